@@ -1,0 +1,115 @@
+//! # bevy_avalanche
+//!
+//! Real-time flowing snow avalanches for Bevy: particles simulated by a discrete-element model
+//! on the GPU (uniform-grid neighbour search; spring, damping, shear and attraction contacts;
+//! heightmap terrain collision), after Güçer & Özgüç's flowing-avalanche model.
+//!
+//! ```no_run
+//! use bevy::prelude::*;
+//! use bevy_avalanche::prelude::*;
+//!
+//! fn main() {
+//!     App::new()
+//!         .add_plugins((DefaultPlugins, AvalanchePlugins))
+//!         .add_systems(Startup, setup)
+//!         .run();
+//! }
+//!
+//! fn setup(mut commands: Commands, mut maps: ResMut<Assets<Heightmap>>) {
+//!     let map = maps.add(ProceduralMountain::default().build());
+//!     commands.spawn(AvalancheTerrain::new(map));
+//!     commands.spawn(ReleaseZone::rect(Vec2::new(128.0, 40.0), Vec2::new(20.0, 10.0), 2.0));
+//! }
+//! ```
+
+pub mod clock;
+pub mod demo;
+pub mod headless;
+pub mod params;
+pub mod sim;
+pub mod terrain;
+
+use bevy::app::PluginGroupBuilder;
+use bevy::prelude::*;
+
+use clock::{AvalancheSim, advance_sim_clock};
+use params::{ActiveParams, DemParams, ParamsRejected, SimSettings, TerrainContact, validate_params};
+
+/// The crate's systems, all in `PostUpdate`, chained in this order:
+///
+/// 1. `Params`: validate changed coefficients into [`params::ActiveParams`];
+/// 2. `Terrain`: build collision planes and the mesh for a (re)loaded heightmap;
+/// 3. `Spawn`: resets and release zones turn into particles;
+/// 4. `Clock`: advance `Time<AvalancheSim>` and decide this frame's substeps;
+/// 5. `Step`: the CPU path simulates (the GPU path runs later, in the render world);
+/// 6. `Readback`: statistics from the CPU path or the latest GPU readback.
+///
+/// Edit coefficients and spawn zones in `Update` (or before `Params`) to take effect this frame.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum AvalancheSystems {
+    Params,
+    Terrain,
+    Spawn,
+    Clock,
+    Step,
+    Readback,
+}
+
+/// Coefficient resources, validation, the simulation clock and the system-set order.
+pub struct AvalancheCorePlugin;
+
+impl Plugin for AvalancheCorePlugin {
+    fn build(&self, app: &mut App) {
+        app.configure_sets(
+            PostUpdate,
+            (
+                AvalancheSystems::Params,
+                AvalancheSystems::Terrain,
+                AvalancheSystems::Spawn,
+                AvalancheSystems::Clock,
+                AvalancheSystems::Step,
+                AvalancheSystems::Readback,
+            )
+                .chain(),
+        )
+        .init_resource::<DemParams>()
+        .init_resource::<TerrainContact>()
+        .init_resource::<SimSettings>()
+        .init_resource::<ActiveParams>()
+        .init_resource::<Time<AvalancheSim>>()
+        .add_message::<ParamsRejected>()
+        .register_type::<DemParams>()
+        .register_type::<TerrainContact>()
+        .register_type::<SimSettings>()
+        .add_systems(
+            PostUpdate,
+            (
+                validate_params.in_set(AvalancheSystems::Params),
+                advance_sim_clock.in_set(AvalancheSystems::Clock),
+            ),
+        );
+    }
+}
+
+/// Everything bevy_avalanche adds, as separately replaceable plugins.
+pub struct AvalanchePlugins;
+
+impl PluginGroup for AvalanchePlugins {
+    fn build(self) -> PluginGroupBuilder {
+        PluginGroupBuilder::start::<Self>()
+            .add(AvalancheCorePlugin)
+            .add(terrain::TerrainPlugin)
+            .add(sim::ParticleSimPlugin)
+    }
+}
+
+/// The types most apps need.
+pub mod prelude {
+    pub use crate::clock::{AvalancheSim, ClockMode};
+    pub use crate::params::{DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
+    pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
+    pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
+    pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};
+    pub use crate::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain, TerrainPlanes};
+    pub use crate::{AvalanchePlugins, AvalancheSystems};
+}

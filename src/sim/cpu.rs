@@ -1,0 +1,229 @@
+//! The CPU oracle and fallback: the GPU pipeline's steps in plain Rust (rayon), with the same data
+//! layout and the same order of operations, so tests can hold the kernels to it and machines
+//! without compute shaders can still simulate.
+
+use std::sync::atomic::{AtomicU32, Ordering};
+
+use bevy::math::{IVec3, Vec3, Vec4Swizzles};
+use rayon::prelude::*;
+
+use super::grid::SimGrid;
+use super::layout::{FRICTION_VISCOUS, FRICTION_VOELLMY, Particle, SimUniform, StepCounters};
+use crate::terrain::TerrainPlanes;
+
+/// Whether a particle takes part in contacts (twin of `in_grid` in common.wgsl).
+#[inline]
+pub fn in_grid(p: &Particle) -> bool {
+    p.is_alive() && p.position().is_finite() && p.velocity().is_finite()
+}
+
+/// Force on a particle at `pa` with velocity `va` and radius `ra` from `b` (Eqs. 3–11).
+#[inline]
+pub fn contact_force(u: &SimUniform, pa: Vec3, va: Vec3, ra: f32, b: &Particle) -> Vec3 {
+    let d = pa - b.position();
+    let dist2 = d.dot(d);
+    let reach = ra + b.radius();
+    if !(dist2 < reach * reach && dist2 > 1e-12) {
+        return Vec3::ZERO;
+    }
+    let dist = dist2.sqrt();
+    let n = d / dist;
+    let dv = b.velocity() - va;
+    let dv_t = dv - dv.dot(n) * n;
+    u.spring * (reach - dist) * n + u.damping * dv + u.shear * dv_t - u.attraction * d
+}
+
+/// Contact tolerance of the terrain (`CONTACT_SKIN` in terrain.wgsl).
+pub const CONTACT_SKIN: f32 = 1.02;
+
+fn signed_distance(planes: &TerrainPlanes, pos: Vec3) -> (Vec3, f32) {
+    let plane = planes.plane_at(pos.x, pos.z).unwrap_or(Vec3::Y.extend(f32::NEG_INFINITY));
+    let n = plane.xyz();
+    (n, n.dot(pos) - plane.w)
+}
+
+/// Terrain velocity response (Eqs. 14–15) at the particle's current position.
+pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: Vec3, r: f32) -> Vec3 {
+    let (n, dist) = signed_distance(planes, pos);
+    let mut v = vel;
+    if dist < r + u.attraction_range {
+        v -= u.terrain_attraction * u.dt * n;
+    }
+    if dist < r * CONTACT_SKIN {
+        let vn = v.dot(n);
+        let mut vt = v - vn * n;
+        let (mut vn_out, mut impulse) = (vn, 0.0);
+        let gap = dist - r;
+        let close = gap.max(0.0) / u.dt;
+        if vn < -close {
+            vn_out = if gap > 0.0 { -close } else { -u.restitution * vn };
+            impulse = vn_out - vn;
+        }
+        let speed = vt.length();
+        let loss = if u.friction_law == FRICTION_VISCOUS {
+            speed * (1.0 - 1.0 / (1.0 + u.friction * u.dt))
+        } else {
+            let mut loss = u.coulomb_mu * impulse;
+            if u.friction_law == FRICTION_VOELLMY {
+                loss += u.gravity.length() * speed * speed / (u.voellmy_xi * 2.0 * r) * u.dt;
+            }
+            loss
+        };
+        if speed > 0.0 {
+            vt *= (speed - loss).max(0.0) / speed;
+        }
+        v = vt + vn_out * n;
+    }
+    v
+}
+
+/// Penetration resolution (Eq. 13): moves the particle out along n̂ by r − Δc.
+pub fn terrain_project(planes: &TerrainPlanes, pos: Vec3, r: f32) -> Vec3 {
+    let (n, dist) = signed_distance(planes, pos);
+    if dist < r { pos + (r - dist) * n } else { pos }
+}
+
+/// The particle state and grid arrays of the CPU path.
+#[derive(Clone, Debug)]
+pub struct CpuSim {
+    pub grid: SimGrid,
+    pub capacity: u32,
+    /// Canonical particles, in the grid order of the last step.
+    pub particles: Vec<Particle>,
+    /// Sorted (cell id, particle index) pairs of the last sort.
+    pub keys: Vec<u32>,
+    pub values: Vec<u32>,
+    pub cell_start: Vec<u32>,
+    pub cell_end: Vec<u32>,
+    pub counters: StepCounters,
+    sorted: Vec<Particle>,
+}
+
+impl CpuSim {
+    pub fn new(grid: SimGrid, capacity: u32) -> Self {
+        let cells = grid.num_cells() as usize;
+        Self {
+            grid,
+            capacity,
+            particles: Vec::new(),
+            keys: Vec::new(),
+            values: Vec::new(),
+            cell_start: vec![0; cells],
+            cell_end: vec![0; cells],
+            counters: StepCounters::default(),
+            sorted: Vec::new(),
+        }
+    }
+
+    /// Appends particles up to the capacity; returns how many were taken.
+    pub fn append(&mut self, new: &[Particle]) -> usize {
+        let room = (self.capacity as usize).saturating_sub(self.particles.len());
+        let taken = room.min(new.len());
+        self.particles.extend_from_slice(&new[..taken]);
+        taken
+    }
+
+    pub fn clear(&mut self) {
+        self.particles.clear();
+        self.counters = StepCounters::default();
+    }
+
+    /// Hash, stable sort by cell, cell ranges and reorder into `sorted` (Eqs. 1–2, §2). Ranges of
+    /// empty cells are left stale; a range counts only when `keys[cell_start[c]] == c`.
+    pub fn build_grid(&mut self) {
+        let grid = self.grid;
+        let dead = grid.dead_key();
+        let mut pairs: Vec<u64> = self
+            .particles
+            .par_iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let key = if in_grid(p) { grid.cell_id(grid.cell_coord(p.position())) } else { dead };
+                ((key as u64) << 32) | i as u64
+            })
+            .collect();
+        // Values are distinct, so sorting whole pairs equals a stable sort by key.
+        pairs.par_sort_unstable();
+        self.keys = pairs.par_iter().map(|&kv| (kv >> 32) as u32).collect();
+        self.values = pairs.par_iter().map(|&kv| kv as u32).collect();
+        let n = self.keys.len();
+        for j in 0..n {
+            let c = self.keys[j];
+            if c >= dead {
+                break;
+            }
+            if j == 0 || self.keys[j - 1] != c {
+                self.cell_start[c as usize] = j as u32;
+            }
+            if j + 1 == n || self.keys[j + 1] != c {
+                self.cell_end[c as usize] = j as u32 + 1;
+            }
+        }
+        let particles = &self.particles;
+        self.sorted = self.values.par_iter().map(|&i| particles[i as usize]).collect();
+    }
+
+    /// Sum of contact forces on sorted particle `j` over the 27 surrounding cells.
+    fn gather_force(&self, u: &SimUniform, j: usize, pa: Vec3, va: Vec3, ra: f32) -> Vec3 {
+        let home = self.grid.cell_coord(pa);
+        let mut force = Vec3::ZERO;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let c = self.grid.cell_id(home + IVec3::new(dx, dy, dz));
+                    let start = self.cell_start[c as usize];
+                    if self.keys.get(start as usize) != Some(&c) {
+                        continue; // empty cell with a stale range
+                    }
+                    for k in start..self.cell_end[c as usize] {
+                        if k as usize != j {
+                            force += contact_force(u, pa, va, ra, &self.sorted[k as usize]);
+                        }
+                    }
+                }
+            }
+        }
+        force
+    }
+
+    /// One substep (`u.num_particles` is ignored: every stored particle is stepped).
+    pub fn step(&mut self, u: &SimUniform, planes: &TerrainPlanes) {
+        self.build_grid();
+        let outside = AtomicU32::new(0);
+        let non_finite = AtomicU32::new(0);
+        let this = &*self;
+        let next: Vec<Particle> = (0..this.sorted.len())
+            .into_par_iter()
+            .map(|j| {
+                let p = this.sorted[j];
+                let (r, inv_mass) = (p.radius(), p.vel_inv_mass.w);
+                let removed = |c: Vec3, v: Vec3| Particle { pos_radius: c.extend(-r), vel_inv_mass: v.extend(inv_mass) };
+                if !p.is_alive() {
+                    return p;
+                }
+                if !in_grid(&p) {
+                    non_finite.fetch_add(1, Ordering::Relaxed);
+                    return removed(Vec3::ZERO, Vec3::ZERO);
+                }
+                let force = this.gather_force(u, j, p.position(), p.velocity(), r);
+                let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
+                if planes.contains(p.position().x, p.position().z) {
+                    v = terrain_velocity(u, planes, p.position(), v, r);
+                }
+                let c = p.position() + v * u.dt;
+                if !(c.is_finite() && v.is_finite()) {
+                    non_finite.fetch_add(1, Ordering::Relaxed);
+                    return removed(Vec3::ZERO, Vec3::ZERO);
+                }
+                if !planes.contains(c.x, c.z) {
+                    outside.fetch_add(1, Ordering::Relaxed);
+                    return removed(c, v);
+                }
+                Particle { pos_radius: terrain_project(planes, c, r).extend(r), vel_inv_mass: v.extend(inv_mass) }
+            })
+            .collect();
+        self.particles = next;
+        self.counters.removed_outside += outside.into_inner();
+        self.counters.removed_non_finite += non_finite.into_inner();
+    }
+}

@@ -1,0 +1,59 @@
+// Layouts shared by the simulation kernels; twins of `sim/layout.rs` (checked by a test).
+
+struct Particle {
+    pos_radius: vec4<f32>,
+    vel_inv_mass: vec4<f32>,
+}
+
+struct SimUniform {
+    spring: f32,
+    damping: f32,
+    shear: f32,
+    attraction: f32,
+    gravity: vec3<f32>,
+    dt: f32,
+    grid_dims: vec3<u32>,
+    num_cells: u32,
+    terrain_origin: vec2<f32>,
+    terrain_cell: f32,
+    cell_size: f32,
+    terrain_dims: vec2<u32>,
+    friction_law: u32,
+    num_particles: u32,
+    restitution: f32,
+    friction: f32,
+    coulomb_mu: f32,
+    voellmy_xi: f32,
+    terrain_attraction: f32,
+    attraction_range: f32,
+    _pad: vec2<f32>,
+}
+
+@group(0) @binding(0) var<uniform> sim: SimUniform;
+
+fn is_alive(p: Particle) -> bool {
+    return p.pos_radius.w > 0.0;
+}
+
+// No NaN or infinity in any component (exponent bits not all set).
+fn finite3(v: vec3<f32>) -> bool {
+    let e = bitcast<vec3<u32>>(v) & vec3<u32>(0x7f800000u);
+    return all(e != vec3<u32>(0x7f800000u));
+}
+
+// Whether a particle takes part in contacts: alive with a finite state. A non-finite particle
+// is kept out of every cell (so it cannot poison its neighbours) and removed by the step.
+fn in_grid(p: Particle) -> bool {
+    return is_alive(p) && finite3(p.pos_radius.xyz) && finite3(p.vel_inv_mass.xyz);
+}
+
+// Eq. 1 before the modulo.
+fn cell_coord(p: vec3<f32>) -> vec3<i32> {
+    return vec3<i32>(floor(p / sim.cell_size));
+}
+
+// Eq. 1's wrap (power-of-two dims) and Eq. 2's linear id.
+fn cell_id(c: vec3<i32>) -> u32 {
+    let g = vec3<u32>(c & (vec3<i32>(sim.grid_dims) - vec3<i32>(1)));
+    return g.x + g.y * sim.grid_dims.x + g.z * sim.grid_dims.x * sim.grid_dims.y;
+}

@@ -1,0 +1,25 @@
+// Cell hash (Eqs. 1–2): one (cell id, particle index) pair per particle slot.
+// Removed (and non-finite) particles get key `num_cells`, so the sort moves them behind every live one.
+
+@group(0) @binding(1) var<storage, read> particles: array<Particle>;
+@group(0) @binding(2) var<storage, read_write> keys: array<u32>;
+@group(0) @binding(3) var<storage, read_write> values: array<u32>;
+
+@compute @workgroup_size(256)
+fn hash(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let i = thread_index(wg, num_wg, lid);
+    if i >= sim.num_particles {
+        return;
+    }
+    let p = particles[i];
+    var key = sim.num_cells;
+    if in_grid(p) {
+        key = cell_id(cell_coord(p.pos_radius.xyz));
+    }
+    keys[i] = key;
+    values[i] = i;
+}

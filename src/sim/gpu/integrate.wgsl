@@ -1,0 +1,54 @@
+// One substep per sorted particle: gather forces, symplectic Euler (Eq. 12) with the terrain's
+// velocity response applied before the position update (so a particle held by friction does not
+// creep), removal of particles that left the terrain or stopped being finite, then penetration
+// resolution. Reads the sorted copy, writes the canonical buffer in sorted order.
+
+@group(0) @binding(5) var<storage, read_write> particles: array<Particle>;
+// [0]: removed off the terrain, [1]: removed as non-finite.
+@group(0) @binding(6) var<storage, read_write> counters: array<atomic<u32>, 4>;
+
+// A removed particle keeps its slot with a negative radius.
+fn removed(c: vec3<f32>, r: f32, v: vec3<f32>, inv_mass: f32) -> Particle {
+    return Particle(vec4<f32>(c, -r), vec4<f32>(v, inv_mass));
+}
+
+@compute @workgroup_size(256)
+fn step(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let j = thread_index(wg, num_wg, lid);
+    if j >= sim.num_particles {
+        return;
+    }
+    let p = sorted[j];
+    let r = p.pos_radius.w;
+    let inv_mass = p.vel_inv_mass.w;
+    if !is_alive(p) {
+        particles[j] = p;
+        return;
+    }
+    if !in_grid(p) {
+        atomicAdd(&counters[1], 1u);
+        particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
+        return;
+    }
+    let force = gather_force(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r);
+    var v = p.vel_inv_mass.xyz + (force * inv_mass + sim.gravity) * sim.dt;
+    if on_terrain(p.pos_radius.xyz) {
+        v = terrain_velocity(p.pos_radius.xyz, v, r);
+    }
+    let c = p.pos_radius.xyz + v * sim.dt;
+    if !(finite3(c) && finite3(v)) {
+        atomicAdd(&counters[1], 1u);
+        particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
+        return;
+    }
+    if !on_terrain(c) {
+        atomicAdd(&counters[0], 1u);
+        particles[j] = removed(c, r, v, inv_mass);
+        return;
+    }
+    particles[j] = Particle(vec4<f32>(terrain_project(c, r), r), vec4<f32>(v, inv_mass));
+}

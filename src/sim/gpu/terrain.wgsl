@@ -1,0 +1,84 @@
+// Terrain collision (Eqs. 13–15) against the plane of the triangle under the particle.
+// Twins of `terrain_velocity` and `terrain_project` in cpu.rs.
+
+const FRICTION_VISCOUS: u32 = 0u;
+const FRICTION_COULOMB: u32 = 1u;
+const FRICTION_VOELLMY: u32 = 2u;
+
+@group(0) @binding(4) var<storage, read> planes: array<vec4<f32>>;
+
+fn on_terrain(p: vec3<f32>) -> bool {
+    let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
+    return f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y);
+}
+
+// The plane (n̂, d) under p; p must be on the terrain.
+fn terrain_plane(p: vec3<f32>) -> vec4<f32> {
+    let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
+    let cell = min(vec2<u32>(floor(f)), sim.terrain_dims - vec2<u32>(1u));
+    let t = f - floor(f);
+    var tri = 1u;
+    if t.x >= t.y {
+        tri = 0u;
+    }
+    return planes[2u * (cell.y * sim.terrain_dims.x + cell.x) + tri];
+}
+
+// A particle is in contact when its centre is within r·CONTACT_SKIN of its plane, so one
+// resting exactly at distance r (as the projection leaves it) still counts.
+const CONTACT_SKIN: f32 = 1.02;
+
+// Velocity response (Eqs. 14–15) against the plane under the particle's current position:
+// attraction towards the surface, removal of the inward normal velocity plus restitution, and
+// tangential friction by the chosen law.
+fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, r: f32) -> vec3<f32> {
+    let plane = terrain_plane(pos);
+    let n = plane.xyz;
+    let dist = dot(n, pos) - plane.w;
+    var v = vel;
+    if dist < r + sim.attraction_range {
+        v -= sim.terrain_attraction * sim.dt * n;
+    }
+    if dist < r * CONTACT_SKIN {
+        let vn = dot(v, n);
+        var vt = v - vn * n;
+        var vn_out = vn;
+        var impulse = 0.0;
+        // Inward speed allowed this step: just enough to close a remaining gap.
+        let gap = dist - r;
+        let close = max(gap, 0.0) / sim.dt;
+        if vn < -close {
+            if gap > 0.0 {
+                vn_out = -close;
+            } else {
+                vn_out = -sim.restitution * vn;
+            }
+            impulse = vn_out - vn;
+        }
+        let speed = length(vt);
+        var loss = 0.0;
+        if sim.friction_law == FRICTION_VISCOUS {
+            loss = speed * (1.0 - 1.0 / (1.0 + sim.friction * sim.dt));
+        } else {
+            loss = sim.coulomb_mu * impulse;
+            if sim.friction_law == FRICTION_VOELLMY {
+                loss += length(sim.gravity) * speed * speed / (sim.voellmy_xi * 2.0 * r) * sim.dt;
+            }
+        }
+        if speed > 0.0 {
+            vt *= max(speed - loss, 0.0) / speed;
+        }
+        v = vt + vn_out * n;
+    }
+    return v;
+}
+
+// Penetration resolution (Eq. 13): move the particle out along n̂ by r − Δc.
+fn terrain_project(pos: vec3<f32>, r: f32) -> vec3<f32> {
+    let plane = terrain_plane(pos);
+    let dist = dot(plane.xyz, pos) - plane.w;
+    if dist < r {
+        return pos + (r - dist) * plane.xyz;
+    }
+    return pos;
+}

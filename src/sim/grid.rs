@@ -1,0 +1,65 @@
+//! The uniform neighbour grid (paper Eqs. 1–2): wrapped cell coordinates and linear cell ids.
+
+use bevy::math::{IVec3, UVec3, Vec3};
+
+/// Radix digit width of the GPU sort (bits per pass).
+pub const RADIX_BITS: u32 = 4;
+
+/// A wrapped uniform grid. Invariant: every dimension is a power of two ≥ 4 (so the 27 cells
+/// around any cell are distinct) and `cell_size` ≥ the largest contact distance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SimGrid {
+    pub dims: UVec3,
+    pub cell_size: f32,
+}
+
+impl SimGrid {
+    /// Checks the grid invariants; `Err` names the offending value.
+    pub fn validate(&self) -> Result<(), String> {
+        for d in self.dims.to_array() {
+            if d < 4 || !d.is_power_of_two() {
+                return Err(format!("grid dimension {d} must be a power of two >= 4"));
+            }
+        }
+        if self.num_cells_u64() >= 1 << 31 {
+            return Err(format!("grid of {} cells is too large (max 2^31)", self.num_cells_u64()));
+        }
+        if !(self.cell_size.is_finite() && self.cell_size > 0.0) {
+            return Err(format!("cell size {} must be finite and > 0", self.cell_size));
+        }
+        Ok(())
+    }
+
+    fn num_cells_u64(&self) -> u64 {
+        self.dims.x as u64 * self.dims.y as u64 * self.dims.z as u64
+    }
+
+    pub fn num_cells(&self) -> u32 {
+        self.num_cells_u64() as u32
+    }
+
+    /// The sort key of a removed particle: one past the last cell, so removed particles sort last.
+    pub fn dead_key(&self) -> u32 {
+        self.num_cells()
+    }
+
+    /// Radix passes needed to sort keys in `0..=dead_key()`.
+    pub fn radix_passes(&self) -> u32 {
+        let bits = 32 - self.dead_key().leading_zeros();
+        bits.div_ceil(RADIX_BITS)
+    }
+
+    /// Unwrapped integer cell of a position (Eq. 1 before the modulo).
+    #[inline]
+    pub fn cell_coord(&self, p: Vec3) -> IVec3 {
+        (p / self.cell_size).floor().as_ivec3()
+    }
+
+    /// Linear id (Eq. 2) of a possibly out-of-range cell coordinate, wrapped on every axis.
+    #[inline]
+    pub fn cell_id(&self, c: IVec3) -> u32 {
+        let m = self.dims.as_ivec3() - IVec3::ONE;
+        let g = (c & m).as_uvec3();
+        g.x + g.y * self.dims.x + g.z * self.dims.x * self.dims.y
+    }
+}

@@ -1,0 +1,133 @@
+//! GPU data layouts shared by the WGSL kernels and the CPU oracle.
+//!
+//! Each `#[repr(C)]` struct here has a WGSL twin in `gpu/common.wgsl`; the test
+//! `layouts_match_wgsl` reflects the shader with naga and compares sizes and offsets.
+
+use bevy::math::{Vec3, Vec4};
+use bytemuck::{Pod, Zeroable};
+
+/// One simulated snow particle: 32 bytes.
+///
+/// Invariants: a live particle has `radius > 0` and `inv_mass > 0`. A removed particle has
+/// `radius <= 0`; it keeps its slot (sorted to the end of the grid order) until the next reset.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Particle {
+    /// `xyz`: centre in metres (world space), `w`: radius in metres.
+    pub pos_radius: Vec4,
+    /// `xyz`: velocity in m/s, `w`: inverse mass in 1/kg.
+    pub vel_inv_mass: Vec4,
+}
+
+impl Particle {
+    pub fn new(position: Vec3, velocity: Vec3, radius: f32, mass: f32) -> Self {
+        Self {
+            pos_radius: position.extend(radius),
+            vel_inv_mass: velocity.extend(1.0 / mass),
+        }
+    }
+    #[inline]
+    pub fn position(&self) -> Vec3 {
+        self.pos_radius.truncate()
+    }
+    #[inline]
+    pub fn velocity(&self) -> Vec3 {
+        self.vel_inv_mass.truncate()
+    }
+    #[inline]
+    pub fn radius(&self) -> f32 {
+        self.pos_radius.w
+    }
+    #[inline]
+    pub fn mass(&self) -> f32 {
+        1.0 / self.vel_inv_mass.w
+    }
+    #[inline]
+    pub fn is_alive(&self) -> bool {
+        self.pos_radius.w > 0.0
+    }
+}
+
+/// Terrain friction law, as stored in [`SimUniform::friction_law`].
+pub const FRICTION_VISCOUS: u32 = 0;
+pub const FRICTION_COULOMB: u32 = 1;
+pub const FRICTION_VOELLMY: u32 = 2;
+
+/// Per-frame simulation constants (one uniform buffer, 128 bytes). Built from the validated
+/// authoring resources by [`crate::params::ActiveParams::uniform`]; never edited by hand.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct SimUniform {
+    /// Spring stiffness k (N/m).
+    pub spring: f32,
+    /// Damping μ (N·s/m).
+    pub damping: f32,
+    /// Shear α (N·s/m).
+    pub shear: f32,
+    /// Attraction β (N/m).
+    pub attraction: f32,
+    /// Gravity (m/s²).
+    pub gravity: Vec3,
+    /// Substep length Δt (s).
+    pub dt: f32,
+    /// Grid cells per axis, each a power of two ≥ 4.
+    pub grid_dims: [u32; 3],
+    /// `grid_dims.x * grid_dims.y * grid_dims.z`; also the sort key of a removed particle.
+    pub num_cells: u32,
+    /// World position (x, z) of the terrain's first height sample.
+    pub terrain_origin: [f32; 2],
+    /// Terrain cell size (m).
+    pub terrain_cell: f32,
+    /// Grid cell size s (m).
+    pub cell_size: f32,
+    /// Terrain cells along x and z.
+    pub terrain_dims: [u32; 2],
+    /// One of `FRICTION_*`.
+    pub friction_law: u32,
+    /// Particle slots in use (live and removed).
+    pub num_particles: u32,
+    /// Normal restitution e against the terrain, in [0, 1).
+    pub restitution: f32,
+    /// Viscous terrain friction (1/s).
+    pub friction: f32,
+    /// Coulomb friction coefficient (tan of the friction angle).
+    pub coulomb_mu: f32,
+    /// Voellmy turbulence ξ (m/s²).
+    pub voellmy_xi: f32,
+    /// Terrain attraction (m/s²), acting within `attraction_range` of the surface.
+    pub terrain_attraction: f32,
+    /// Range of the terrain attraction above a particle's contact distance (m).
+    pub attraction_range: f32,
+    pub _pad: [f32; 2],
+}
+
+/// Counters the step kernel increments atomically (one `array<atomic<u32>, 4>`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct StepCounters {
+    /// Particles removed because they left the terrain's extent.
+    pub removed_outside: u32,
+    /// Particles removed because their state became NaN or infinite.
+    pub removed_non_finite: u32,
+    pub _pad: [u32; 2],
+}
+
+/// Radix-sort pass constants (one uniform per pass).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct SortUniform {
+    pub num_keys: u32,
+    pub num_tiles: u32,
+    pub shift: u32,
+    pub _pad: u32,
+}
+
+/// Prefix-scan level constants (one uniform per level).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
+pub struct ScanUniform {
+    pub len: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}

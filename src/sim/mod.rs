@@ -1,0 +1,242 @@
+//! The particle simulation: release zones, the GPU pipeline (render world) or the CPU oracle
+//! (main world), and statistics.
+
+pub mod cpu;
+pub mod gpu;
+pub mod grid;
+pub mod layout;
+mod render_world;
+pub mod spawn;
+pub mod stats;
+
+use std::sync::Arc;
+
+use bevy::prelude::*;
+use bevy::render::renderer::{RenderAdapter, RenderDevice};
+
+use crate::AvalancheSystems;
+use crate::clock::AvalancheSim;
+use crate::params::ActiveParams;
+use crate::terrain::TerrainPlanes;
+use cpu::CpuSim;
+use grid::SimGrid;
+use layout::{Particle, SimUniform};
+pub use render_world::{GpuSimState, ReadbackChannel};
+use spawn::{ReleaseError, ReleaseZone, Released, release_particles};
+use stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
+
+/// Which path to simulate on.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// The GPU when the adapter has compute shaders, else the CPU oracle with a warning.
+    #[default]
+    Auto,
+    /// Always the CPU oracle.
+    Cpu,
+}
+
+/// Structural settings: buffer sizes and the neighbour grid. Read when the simulation starts.
+#[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq)]
+#[reflect(Resource)]
+pub struct SimConfig {
+    /// Particle slots (GPU memory: about 80 bytes each).
+    pub capacity: u32,
+    /// Wrapped grid cells per axis; powers of two ≥ 4.
+    pub grid_dims: UVec3,
+    /// Largest particle radius (m); the grid cell is twice this.
+    pub max_radius: f32,
+    pub backend: BackendChoice,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self { capacity: 1 << 18, grid_dims: UVec3::new(128, 32, 128), max_radius: 0.5, backend: BackendChoice::Auto }
+    }
+}
+
+impl SimConfig {
+    pub fn grid(&self) -> SimGrid {
+        SimGrid { dims: self.grid_dims, cell_size: 2.0 * self.max_radius }
+    }
+}
+
+/// Removes every particle and re-arms every release zone.
+#[derive(Message, Clone, Copy, Debug, Default)]
+pub struct ResetAvalanche;
+
+/// Sent when a release zone cannot release (also logged).
+#[derive(Message, Clone, Debug)]
+pub struct ReleaseFailed {
+    pub zone: Entity,
+    pub error: ReleaseError,
+}
+
+/// This frame's new particles and reset, handed to the render world.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct FrameSpawns {
+    pub reset: bool,
+    /// Slot of `particles[0]`.
+    pub first_slot: u32,
+    pub particles: Arc<Vec<Particle>>,
+}
+
+/// Slots in use, authoritative on both paths (removed particles keep their slot until reset).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct ParticleSlots(pub u32);
+
+/// The CPU path's state, present only when it simulates.
+#[derive(Resource, Deref, DerefMut)]
+pub struct CpuBackend(pub CpuSim);
+
+/// The uniform both paths read: validated coefficients, grid and terrain.
+pub fn build_uniform(active: &ActiveParams, grid: &SimGrid, planes: &TerrainPlanes, slots: u32) -> SimUniform {
+    let mut u = SimUniform::default();
+    active.write_uniform(&mut u);
+    u.grid_dims = grid.dims.to_array();
+    u.num_cells = grid.num_cells();
+    u.cell_size = grid.cell_size;
+    u.terrain_origin = planes.origin.to_array();
+    u.terrain_cell = planes.cell_size;
+    u.terrain_dims = planes.cells.to_array();
+    u.num_particles = slots;
+    u
+}
+
+/// Simulates particles on the GPU (or the CPU fallback) and keeps [`SimStats`].
+pub struct ParticleSimPlugin;
+
+impl Plugin for ParticleSimPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<SimConfig>()
+            .init_resource::<SimStats>()
+            .init_resource::<SimReadback>()
+            .init_resource::<ParticleSnapshot>()
+            .init_resource::<FrameSpawns>()
+            .init_resource::<ParticleSlots>()
+            .add_message::<ResetAvalanche>()
+            .add_message::<ReleaseFailed>()
+            .register_type::<SimConfig>()
+            .register_type::<SimStats>()
+            .register_type::<SimReadback>()
+            .register_type::<ReleaseZone>()
+            .add_systems(
+                PostUpdate,
+                (
+                    (choose_backend, release_zones).chain().in_set(AvalancheSystems::Spawn),
+                    step_cpu.in_set(AvalancheSystems::Step),
+                ),
+            );
+        render_world::build(app);
+    }
+}
+
+fn choose_backend(
+    mut commands: Commands,
+    config: Res<SimConfig>,
+    mut stats: ResMut<SimStats>,
+    device: Option<Res<RenderDevice>>,
+    adapter: Option<Res<RenderAdapter>>,
+) {
+    if stats.backend != SimBackend::Pending {
+        return;
+    }
+    let compute = device.is_some_and(|d| d.limits().max_compute_workgroups_per_dimension > 0)
+        && adapter.is_none_or(|a| {
+            a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
+        });
+    stats.backend = match config.backend {
+        BackendChoice::Cpu => SimBackend::Cpu,
+        BackendChoice::Auto if compute => SimBackend::Gpu,
+        BackendChoice::Auto => {
+            warn!("no GPU compute shaders available: simulating avalanches on the CPU");
+            SimBackend::Cpu
+        }
+    };
+    if stats.backend == SimBackend::Cpu {
+        commands.insert_resource(CpuBackend(CpuSim::new(config.grid(), config.capacity)));
+    }
+    info!("avalanche simulation backend: {:?}", stats.backend);
+}
+
+#[allow(clippy::too_many_arguments)]
+fn release_zones(
+    mut commands: Commands,
+    mut resets: MessageReader<ResetAvalanche>,
+    mut failed: MessageWriter<ReleaseFailed>,
+    zones: Query<(Entity, &ReleaseZone, Has<Released>)>,
+    planes: Option<Res<TerrainPlanes>>,
+    config: Res<SimConfig>,
+    mut slots: ResMut<ParticleSlots>,
+    mut spawns: ResMut<FrameSpawns>,
+    mut active: ResMut<ActiveParams>,
+    mut stats: ResMut<SimStats>,
+    mut cpu: Option<ResMut<CpuBackend>>,
+) {
+    *spawns = FrameSpawns { first_slot: slots.0, ..default() };
+    let reset = resets.read().count() > 0;
+    if reset {
+        spawns.reset = true;
+        spawns.first_slot = 0;
+        slots.0 = 0;
+        if let Some(cpu) = cpu.as_mut() {
+            cpu.clear();
+        }
+        let backend = stats.backend;
+        *stats = SimStats { backend, ..default() };
+    }
+    let Some(planes) = planes else { return };
+    let mut batch = Vec::new();
+    for (entity, zone, released) in &zones {
+        if released && !reset {
+            continue;
+        }
+        let room = config.capacity.saturating_sub(slots.0 + batch.len() as u32) as u64;
+        match release_particles(zone, &planes, config.max_radius, room) {
+            Ok(particles) => {
+                commands.entity(entity).insert(Released { particles: particles.len() as u32 });
+                let mass = particles.iter().map(Particle::mass).fold(f32::INFINITY, f32::min);
+                if mass < active.min_mass {
+                    active.min_mass = mass;
+                }
+                batch.extend(particles);
+            }
+            Err(error) => {
+                warn!("release zone {entity} did not release: {error}");
+                commands.entity(entity).insert(Released { particles: 0 });
+                stats.rejected_releases += 1;
+                failed.write(ReleaseFailed { zone: entity, error });
+            }
+        }
+    }
+    if let Some(cpu) = cpu.as_mut() {
+        cpu.append(&batch);
+    }
+    slots.0 += batch.len() as u32;
+    spawns.particles = Arc::new(batch);
+}
+
+fn step_cpu(
+    cpu: Option<ResMut<CpuBackend>>,
+    planes: Option<Res<TerrainPlanes>>,
+    active: Res<ActiveParams>,
+    clock: Res<Time<AvalancheSim>>,
+    readback: Res<SimReadback>,
+    mut stats: ResMut<SimStats>,
+    mut snapshot: ResMut<ParticleSnapshot>,
+) {
+    let (Some(mut cpu), Some(planes)) = (cpu, planes) else { return };
+    let u = build_uniform(&active, &cpu.grid, &planes, cpu.particles.len() as u32);
+    let steps = clock.context().substeps();
+    if !cpu.particles.is_empty() {
+        for _ in 0..steps {
+            cpu.step(&u, &planes);
+        }
+        stats.substeps += steps as u64;
+    }
+    stats.sim_time = clock.elapsed_secs();
+    stats.measure(&cpu.particles, cpu.counters);
+    if readback.enabled {
+        snapshot.particles.clone_from(&cpu.particles);
+        snapshot.substeps = stats.substeps;
+    }
+}

@@ -1,0 +1,262 @@
+//! Render-world side of the GPU path: extraction, buffer upkeep, the per-frame compute pass
+//! (in the `RenderGraph` schedule, before the cameras draw) and the non-blocking readback.
+
+use std::sync::atomic::{AtomicU8, Ordering};
+use std::sync::{Arc, Mutex};
+
+use bevy::core_pipeline::schedule::camera_driver;
+use bevy::diagnostic::FrameCount;
+use bevy::prelude::*;
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, RenderGraphSystems, RenderQueue};
+use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
+use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
+
+use super::gpu::GpuSim;
+use super::layout::{Particle, SimUniform, StepCounters};
+use super::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
+use super::{FrameSpawns, SimConfig, build_uniform};
+use crate::AvalancheSystems;
+use crate::clock::AvalancheSim;
+use crate::params::ActiveParams;
+use crate::terrain::TerrainPlanes;
+
+/// A GPU readback handed from the render world to the main world.
+#[derive(Clone, Debug, Default)]
+pub struct GpuReadout {
+    pub particles: Vec<Particle>,
+    pub counters: StepCounters,
+    pub substeps: u64,
+}
+
+/// Mailbox for the latest readback (shared by both worlds).
+#[derive(Resource, Clone, Default)]
+pub struct ReadbackChannel(pub Arc<Mutex<Option<GpuReadout>>>);
+
+/// What the render world needs from this frame's main world.
+#[derive(Resource, Clone)]
+struct ExtractedSim {
+    config: SimConfig,
+    uniform: SimUniform,
+    substeps: u32,
+    substeps_total: u64,
+    spawns: FrameSpawns,
+    planes: Option<TerrainPlanes>,
+    readback: bool,
+}
+
+enum ReadbackStage {
+    Idle,
+    Copied { slots: u32, substeps: u64 },
+    /// `status`: 0 while mapping, 1 when mapped, 2 when mapping failed.
+    Mapping { slots: u32, substeps: u64, status: Arc<AtomicU8> },
+}
+
+/// The GPU simulation of the render world. `sim` is `None` until the first frame on the GPU
+/// path, or when the configuration does not fit the device (the error is logged once).
+#[derive(Resource)]
+pub struct GpuSimState {
+    pub sim: Option<GpuSim>,
+    config: Option<SimConfig>,
+    terrain_generation: u64,
+    slots: u32,
+    staging: Option<wgpu::Buffer>,
+    stage: ReadbackStage,
+}
+
+impl GpuSimState {
+    /// The canonical particle buffer (`array<Particle>`, `slots()` entries), for rendering.
+    pub fn particle_buffer(&self) -> Option<&wgpu::Buffer> {
+        self.sim.as_ref().map(|s| &s.particles)
+    }
+    pub fn slots(&self) -> u32 {
+        self.slots
+    }
+}
+
+pub(super) fn build(app: &mut App) {
+    let channel = ReadbackChannel::default();
+    app.insert_resource(channel.clone())
+        .add_systems(PostUpdate, collect_readback.in_set(AvalancheSystems::Readback));
+    let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+    render_app
+        .insert_resource(channel)
+        .insert_resource(GpuSimState {
+            sim: None,
+            config: None,
+            terrain_generation: 0,
+            slots: 0,
+            staging: None,
+            stage: ReadbackStage::Idle,
+        })
+        .add_systems(ExtractSchedule, extract_sim)
+        .add_systems(Render, prepare_sim.in_set(RenderSystems::PrepareResources))
+        .add_systems(Render, map_readback.in_set(RenderSystems::Cleanup))
+        .add_systems(RenderGraph, run_sim.in_set(RenderGraphSystems::Render).before(camera_driver));
+}
+
+#[allow(clippy::too_many_arguments)]
+fn extract_sim(
+    mut commands: Commands,
+    stats: Extract<Res<SimStats>>,
+    config: Extract<Res<SimConfig>>,
+    active: Extract<Res<ActiveParams>>,
+    clock: Extract<Res<Time<AvalancheSim>>>,
+    spawns: Extract<Res<FrameSpawns>>,
+    planes: Extract<Option<Res<TerrainPlanes>>>,
+    readback: Extract<Res<SimReadback>>,
+    frame: Extract<Res<FrameCount>>,
+) {
+    if stats.backend != SimBackend::Gpu {
+        commands.remove_resource::<ExtractedSim>();
+        return;
+    }
+    let uniform = planes
+        .as_ref()
+        .map(|p| build_uniform(&active, &config.grid(), p, 0))
+        .unwrap_or_default();
+    commands.insert_resource(ExtractedSim {
+        config: **config,
+        uniform,
+        substeps: clock.context().substeps(),
+        substeps_total: stats.substeps,
+        spawns: spawns.clone(),
+        planes: planes.as_ref().map(|p| (**p).clone()),
+        readback: readback.enabled && frame.0 % readback.interval.max(1) == 0,
+    });
+}
+
+fn prepare_sim(
+    ext: Option<Res<ExtractedSim>>,
+    mut state: ResMut<GpuSimState>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+) {
+    let Some(ext) = ext else { return };
+    let device = device.wgpu_device();
+    let state = &mut *state;
+    if state.config != Some(ext.config) {
+        if state.config.is_some() {
+            warn!("SimConfig changed: the GPU simulation restarts empty");
+        }
+        state.config = Some(ext.config);
+        state.terrain_generation = 0;
+        state.slots = 0;
+        state.staging = None;
+        state.stage = ReadbackStage::Idle;
+        state.sim = match GpuSim::new(device, ext.config.grid(), ext.config.capacity) {
+            Ok(sim) => Some(sim),
+            Err(err) => {
+                error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity or grid_dims, or use BackendChoice::Cpu");
+                None
+            }
+        };
+    }
+    let Some(sim) = state.sim.as_mut() else { return };
+    if let Some(planes) = &ext.planes
+        && planes.generation != state.terrain_generation
+    {
+        match sim.upload_terrain(device, planes) {
+            Ok(()) => state.terrain_generation = planes.generation,
+            Err(err) => {
+                error!("terrain not uploaded: {err}; keeping the previous terrain");
+                state.terrain_generation = planes.generation;
+            }
+        }
+    }
+    if ext.spawns.reset {
+        state.slots = 0;
+        sim.reset_counters(&queue);
+    }
+    let new = &ext.spawns.particles;
+    let first = ext.spawns.first_slot.min(sim.capacity);
+    let taken = new.len().min((sim.capacity - first) as usize);
+    sim.write_particles(&queue, first, &new[..taken]);
+    if taken > 0 || ext.spawns.reset {
+        state.slots = first + taken as u32;
+    }
+    sim.write_uniform(&queue, &ext.uniform, state.slots);
+}
+
+fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>) {
+    let Some(ext) = ext else { return };
+    let state = &mut *state;
+    let Some(sim) = state.sim.as_ref() else { return };
+    let encoder = ctx.command_encoder();
+    sim.encode_substeps(encoder, ext.substeps);
+    if ext.readback && matches!(state.stage, ReadbackStage::Idle) && state.slots > 0 {
+        let bytes = 16 + state.slots as u64 * 32;
+        if state.staging.as_ref().is_none_or(|b| b.size() < bytes) {
+            state.staging = Some(ctx.render_device().wgpu_device().create_buffer(&wgpu::BufferDescriptor {
+                label: Some("avalanche readback"),
+                size: 16 + sim.capacity as u64 * 32,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            }));
+        }
+        let staging = state.staging.as_ref().unwrap();
+        let encoder = ctx.command_encoder();
+        encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, 16);
+        encoder.copy_buffer_to_buffer(&sim.particles, 0, staging, 16, bytes - 16);
+        state.stage = ReadbackStage::Copied {
+            slots: state.slots,
+            substeps: ext.substeps_total,
+        };
+    }
+}
+
+/// After the frame's submit: start mapping a fresh copy, or hand a mapped one to the main world.
+fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, channel: Res<ReadbackChannel>) {
+    let state = &mut *state;
+    let _ = device.poll(wgpu::PollType::Poll);
+    let Some(staging) = state.staging.as_ref() else { return };
+    match &state.stage {
+        ReadbackStage::Idle => {}
+        &ReadbackStage::Copied { slots, substeps } => {
+            let status = Arc::new(AtomicU8::new(0));
+            let flag = status.clone();
+            staging.map_async(wgpu::MapMode::Read, ..16 + slots as u64 * 32, move |r| {
+                flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::Release);
+            });
+            state.stage = ReadbackStage::Mapping { slots, substeps, status };
+        }
+        ReadbackStage::Mapping { slots, substeps, status } => {
+            match status.load(Ordering::Acquire) {
+                0 => return,
+                1 => {}
+                _ => {
+                    error!("avalanche readback: mapping the staging buffer failed; retrying");
+                    state.stage = ReadbackStage::Idle;
+                    return;
+                }
+            }
+            let bytes = 16 + *slots as u64 * 32;
+            let readout = {
+                let data = staging.get_mapped_range(..bytes);
+                GpuReadout {
+                    counters: pod_read_unaligned(&data[..16]),
+                    particles: pod_collect_to_vec::<u8, Particle>(&data[16..]),
+                    substeps: *substeps,
+                }
+            };
+            staging.unmap();
+            *channel.0.lock().unwrap() = Some(readout);
+            state.stage = ReadbackStage::Idle;
+        }
+    }
+}
+
+fn collect_readback(
+    channel: Res<ReadbackChannel>,
+    clock: Res<Time<AvalancheSim>>,
+    mut stats: ResMut<SimStats>,
+    mut snapshot: ResMut<ParticleSnapshot>,
+) {
+    if stats.backend == SimBackend::Gpu {
+        stats.substeps += clock.context().substeps() as u64;
+        stats.sim_time = clock.elapsed_secs();
+    }
+    let Some(readout) = channel.0.lock().unwrap().take() else { return };
+    stats.measure(&readout.particles, readout.counters);
+    snapshot.particles = readout.particles;
+    snapshot.substeps = readout.substeps;
+}

@@ -1,0 +1,145 @@
+//! Release zones: where and how much snow is released onto the terrain.
+
+use bevy::prelude::*;
+use std::f32::consts::PI;
+
+use super::layout::Particle;
+use crate::terrain::TerrainPlanes;
+
+/// Default snow density (kg/m³): dense flowing snow.
+pub const DEFAULT_DENSITY: f32 = 300.0;
+
+/// Mass of a spherical particle (kg).
+pub fn particle_mass(radius: f32, density: f32) -> f32 {
+    density * 4.0 / 3.0 * PI * radius.powi(3)
+}
+
+/// Outline of a release zone in world (x, z).
+#[derive(Reflect, Clone, Debug, PartialEq)]
+pub enum ReleaseShape {
+    Rect { center: Vec2, half_size: Vec2 },
+    /// A simple polygon (either winding).
+    Polygon(Vec<Vec2>),
+}
+
+impl ReleaseShape {
+    fn bounds(&self) -> (Vec2, Vec2) {
+        match self {
+            Self::Rect { center, half_size } => (*center - half_size.abs(), *center + half_size.abs()),
+            Self::Polygon(points) => points.iter().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p))),
+        }
+    }
+
+    /// Even-odd point-in-polygon test.
+    pub fn contains(&self, p: Vec2) -> bool {
+        match self {
+            Self::Rect { center, half_size } => ((p - *center).abs() - half_size.abs()).max_element() <= 0.0,
+            Self::Polygon(points) => {
+                let mut inside = false;
+                for (i, a) in points.iter().enumerate() {
+                    let b = points[(i + 1) % points.len()];
+                    if (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y) {
+                        inside = !inside;
+                    }
+                }
+                inside
+            }
+        }
+    }
+}
+
+/// A slab of snow laid on the terrain as a lattice of particles, released once.
+#[derive(Component, Reflect, Clone, Debug)]
+pub struct ReleaseZone {
+    pub shape: ReleaseShape,
+    /// Slab depth (m), measured vertically.
+    pub depth: f32,
+    /// Particle radius (m); at most `SimConfig::max_radius`.
+    pub radius: f32,
+    /// Snow density (kg/m³).
+    pub density: f32,
+    /// Initial velocity (m/s).
+    pub velocity: Vec3,
+}
+
+impl ReleaseZone {
+    pub fn rect(center: Vec2, half_size: Vec2, depth: f32) -> Self {
+        Self {
+            shape: ReleaseShape::Rect { center, half_size },
+            depth,
+            radius: 0.5,
+            density: DEFAULT_DENSITY,
+            velocity: Vec3::ZERO,
+        }
+    }
+}
+
+/// Marks a zone whose snow has been released.
+#[derive(Component, Clone, Copy, Debug)]
+pub struct Released {
+    pub particles: u32,
+}
+
+/// Why a release zone produced no particles.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ReleaseError {
+    #[error("radius {0} m must be finite, > 0 and at most the grid's max radius {1} m")]
+    BadRadius(f32, f32),
+    #[error("density {0} kg/m³ must be finite and > 0")]
+    BadDensity(f32),
+    #[error("depth {0} m must be finite and at least one particle diameter")]
+    BadDepth(f32),
+    #[error("the zone has zero area or lies entirely off the terrain")]
+    Empty,
+    #[error("the zone would release up to {0} particles; only {1} fit")]
+    TooMany(u64, u64),
+}
+
+/// Lays the zone's particles: columns 2r apart inside the shape, layers 2r apart above the
+/// surface, a small deterministic jitter breaking the lattice's symmetry.
+pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius: f32, limit: u64) -> Result<Vec<Particle>, ReleaseError> {
+    let r = zone.radius;
+    if !(r.is_finite() && r > 0.0 && r <= max_radius) {
+        return Err(ReleaseError::BadRadius(r, max_radius));
+    }
+    if !(zone.density.is_finite() && zone.density > 0.0) {
+        return Err(ReleaseError::BadDensity(zone.density));
+    }
+    if !(zone.depth.is_finite() && zone.depth >= 2.0 * r) {
+        return Err(ReleaseError::BadDepth(zone.depth));
+    }
+    let (lo, hi) = zone.shape.bounds();
+    let spacing = 2.0 * r * 1.001;
+    let cols = ((hi - lo) / spacing).floor();
+    if !(cols.x >= 0.0 && cols.y >= 0.0) {
+        return Err(ReleaseError::Empty);
+    }
+    let layers = (zone.depth / (2.0 * r) + 1e-3).floor().max(1.0) as u64;
+    let upper_bound = (cols.x as u64 + 1) * (cols.y as u64 + 1) * layers;
+    let mass = particle_mass(r, zone.density);
+    let mut out = Vec::new();
+    for iz in 0..=cols.y as u32 {
+        for ix in 0..=cols.x as u32 {
+            let p = lo + Vec2::new(ix as f32, iz as f32) * spacing;
+            if !zone.shape.contains(p) {
+                continue;
+            }
+            let Some(plane) = planes.plane_at(p.x, p.y) else { continue };
+            let ground = (plane.w - plane.x * p.x - plane.z * p.y) / plane.y;
+            for k in 0..layers {
+                if out.len() as u64 >= limit {
+                    return Err(ReleaseError::TooMany(upper_bound, limit));
+                }
+                let seed = (out.len() as u32).wrapping_mul(2654435761);
+                let jitter = Vec2::new((seed & 0xff) as f32, ((seed >> 8) & 0xff) as f32) / 255.0 - 0.5;
+                let xz = p + jitter * 0.02 * r;
+                let y = ground + r * 1.05 / plane.y + k as f32 * spacing;
+                out.push(Particle::new(Vec3::new(xz.x, y, xz.y), zone.velocity, r, mass));
+            }
+        }
+    }
+    if out.is_empty() {
+        return Err(ReleaseError::Empty);
+    }
+    Ok(out)
+}

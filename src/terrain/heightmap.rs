@@ -1,0 +1,94 @@
+//! Heightmaps: a regular grid of height samples, from ESRI ASCII grids, 16-bit PNGs or the
+//! procedural mountain.
+
+use bevy::prelude::*;
+
+/// A regular grid of heights. Sample `(ix, iz)` sits at world
+/// `(origin.x + ix·cell_size, heights[iz·width + ix], origin.y + iz·cell_size)`.
+///
+/// Invariants (checked by [`Heightmap::new`]): `width, depth ≥ 2`, `heights.len() == width·depth`,
+/// every height finite, `cell_size > 0`.
+#[derive(Asset, TypePath, Clone, Debug, PartialEq)]
+pub struct Heightmap {
+    pub width: u32,
+    pub depth: u32,
+    pub cell_size: f32,
+    /// World (x, z) of sample (0, 0), in metres.
+    pub origin: Vec2,
+    pub heights: Vec<f32>,
+}
+
+/// Why a heightmap could not be made or read.
+#[derive(Debug, thiserror::Error)]
+pub enum HeightmapError {
+    #[error("heightmap is {width} × {depth} samples; at least 2 × 2 are needed")]
+    TooSmall { width: u32, depth: u32 },
+    #[error("heightmap has {got} samples, expected {width} × {depth} = {}", width * depth)]
+    WrongCount { width: u32, depth: u32, got: usize },
+    #[error("height at sample ({ix}, {iz}) is {value}, not a finite number")]
+    NonFinite { ix: u32, iz: u32, value: f32 },
+    #[error("cell size {0} must be finite and > 0")]
+    BadCellSize(f32),
+    #[error("ESRI ASCII grid, line {line}: {message}")]
+    Asc { line: usize, message: String },
+    #[error("PNG heightmap: {0}")]
+    Png(String),
+    #[error("reading heightmap: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+impl Heightmap {
+    pub fn new(
+        width: u32,
+        depth: u32,
+        cell_size: f32,
+        origin: Vec2,
+        heights: Vec<f32>,
+    ) -> Result<Self, HeightmapError> {
+        if width < 2 || depth < 2 {
+            return Err(HeightmapError::TooSmall { width, depth });
+        }
+        if heights.len() != width as usize * depth as usize {
+            return Err(HeightmapError::WrongCount { width, depth, got: heights.len() });
+        }
+        if !(cell_size.is_finite() && cell_size > 0.0) {
+            return Err(HeightmapError::BadCellSize(cell_size));
+        }
+        if let Some(i) = heights.iter().position(|h| !h.is_finite()) {
+            let (ix, iz) = (i as u32 % width, i as u32 / width);
+            return Err(HeightmapError::NonFinite { ix, iz, value: heights[i] });
+        }
+        Ok(Self { width, depth, cell_size, origin, heights })
+    }
+
+    /// A flat plane at height `y`, `cells` × `cells` cells.
+    pub fn flat(cells: u32, cell_size: f32, y: f32) -> Self {
+        let n = cells + 1;
+        Self::new(n, n, cell_size, Vec2::ZERO, vec![y; (n * n) as usize]).expect("valid flat map")
+    }
+
+    /// A plane tilted by `angle` (radians) falling along +x, `cells` × `cells` cells.
+    pub fn inclined(cells: u32, cell_size: f32, angle: f32) -> Self {
+        let n = cells + 1;
+        let top = cells as f32 * cell_size * angle.tan();
+        let heights = (0..n * n)
+            .map(|i| top - (i % n) as f32 * cell_size * angle.tan())
+            .collect();
+        Self::new(n, n, cell_size, Vec2::ZERO, heights).expect("valid inclined map")
+    }
+
+    #[inline]
+    pub fn sample(&self, ix: u32, iz: u32) -> f32 {
+        self.heights[(iz * self.width + ix) as usize]
+    }
+
+    /// World-space extent (x, z) of the map.
+    pub fn size(&self) -> Vec2 {
+        Vec2::new((self.width - 1) as f32, (self.depth - 1) as f32) * self.cell_size
+    }
+
+    /// Lowest and highest sample.
+    pub fn height_range(&self) -> (f32, f32) {
+        self.heights.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &h| (lo.min(h), hi.max(h)))
+    }
+}

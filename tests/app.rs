@@ -1,0 +1,91 @@
+//! The plugin in real apps: the CPU fallback without a renderer, and the GPU path on lavapipe.
+
+use bevy::prelude::*;
+use bevy_avalanche::headless::{finish_for_manual_updates, headless_plugins};
+use bevy_avalanche::params::ActiveParams;
+use bevy_avalanche::prelude::*;
+use bevy_avalanche::sim::build_uniform;
+use bevy_avalanche::sim::cpu::CpuSim;
+
+fn scene(app: &mut App, substeps: u32) {
+    let map = Heightmap::inclined(96, 1.0, 35f32.to_radians());
+    let handle = app.world_mut().resource_mut::<Assets<Heightmap>>().add(map);
+    app.world_mut().spawn(AvalancheTerrain::new(handle));
+    app.world_mut().spawn(ReleaseZone::rect(Vec2::new(30.0, 48.0), Vec2::new(6.0, 6.0), 2.0));
+    app.insert_resource(SimConfig { capacity: 4096, grid_dims: UVec3::new(64, 32, 64), ..default() });
+    app.insert_resource(SimReadback { enabled: true, interval: 1 });
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(substeps);
+}
+
+#[test]
+fn without_a_renderer_the_cpu_path_simulates() {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default(), AvalanchePlugins));
+    scene(&mut app, 5);
+    app.update();
+    let start = app.world().resource::<SimStats>().centroid;
+    for _ in 1..30 {
+        app.update();
+    }
+    let stats = app.world().resource::<SimStats>().clone();
+    assert_eq!(stats.backend, SimBackend::Cpu, "no compute: CPU fallback");
+    assert!(stats.live > 250, "{} live", stats.live);
+    assert_eq!(stats.substeps, 5 * 30, "every frame stepped");
+    assert!(stats.mean_speed > 1.0 && stats.centroid.x > start.x + 0.5, "{start} -> {stats:?}");
+    // Pause, single step, reset.
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().paused = true;
+    app.update();
+    assert_eq!(app.world().resource::<SimStats>().substeps, stats.substeps);
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().single_step();
+    app.update();
+    assert_eq!(app.world().resource::<SimStats>().substeps, stats.substeps + 1);
+    app.world_mut().write_message(ResetAvalanche);
+    app.update();
+    let after = app.world().resource::<SimStats>();
+    assert_eq!(after.live, stats.slots, "reset re-releases the zone");
+}
+
+#[test]
+fn gpu_path_runs_in_a_headless_app_and_matches_the_oracle() {
+    let mut app = App::new();
+    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins));
+    scene(&mut app, 4);
+    finish_for_manual_updates(&mut app);
+    let mut initial: Option<ParticleSnapshot> = None;
+    let mut last = None;
+    for _ in 0..60 {
+        app.update();
+        let snapshot = app.world().resource::<ParticleSnapshot>();
+        match &initial {
+            None if !snapshot.particles.is_empty() => initial = Some(snapshot.clone()),
+            Some(first) if snapshot.substeps >= first.substeps + 60 => {
+                last = Some(snapshot.clone());
+                break;
+            }
+            _ => {}
+        }
+    }
+    let stats = app.world().resource::<SimStats>().clone();
+    assert_eq!(stats.backend, SimBackend::Gpu);
+    let (first, last) = (initial.expect("a readback arrived"), last.expect("a readback 60 substeps later"));
+    assert!(stats.live > 250 && stats.live == stats.slots, "{stats:?}");
+    // Replay the same substeps on the CPU oracle from the first snapshot.
+    let planes = app.world().resource::<TerrainPlanes>().clone();
+    let config = *app.world().resource::<SimConfig>();
+    let active = *app.world().resource::<ActiveParams>();
+    let mut cpu = CpuSim::new(config.grid(), config.capacity);
+    cpu.append(&first.particles);
+    let u = build_uniform(&active, &config.grid(), &planes, cpu.particles.len() as u32);
+    for _ in first.substeps..last.substeps {
+        cpu.step(&u, &planes);
+    }
+    let mut expected = SimStats::default();
+    expected.measure(&cpu.particles, cpu.counters);
+    let mut got = SimStats::default();
+    got.measure(&last.particles, Default::default());
+    let mut before = SimStats::default();
+    before.measure(&first.particles, Default::default());
+    assert!(got.centroid.distance(expected.centroid) < 1e-3, "{} vs {}", got.centroid, expected.centroid);
+    assert!((got.kinetic_energy - expected.kinetic_energy).abs() < 1e-3 * expected.kinetic_energy.max(1.0));
+    assert!(got.centroid.x > before.centroid.x + 0.05, "flows downhill: {} -> {}", before.centroid, got.centroid);
+}

@@ -1,0 +1,147 @@
+//! Shared harness: a GPU device, seeded random particles, and drivers for both paths.
+
+use std::sync::OnceLock;
+
+use bevy::math::{UVec3, Vec3};
+use bevy_avalanche::params::ActiveParams;
+use bevy_avalanche::sim::build_uniform;
+use bevy_avalanche::sim::cpu::CpuSim;
+use bevy_avalanche::sim::gpu::{GpuSim, headless_device, read_buffer_blocking};
+use bevy_avalanche::sim::grid::SimGrid;
+use bevy_avalanche::sim::layout::{Particle, SimUniform, StepCounters};
+use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
+
+pub struct Gpu {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+}
+
+/// The shared test device; fails loudly when no Vulkan adapter exists.
+pub fn gpu() -> &'static Gpu {
+    static GPU: OnceLock<Gpu> = OnceLock::new();
+    GPU.get_or_init(|| {
+        let (device, queue, info) = headless_device().expect("a Vulkan adapter (lavapipe) for the GPU tests");
+        eprintln!("GPU tests on {} ({:?})", info.name, info.backend);
+        Gpu { device, queue }
+    })
+}
+
+/// xorshift64*: reproducible random numbers without a dependency.
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_f32(&mut self) -> f32 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        ((self.0.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32) / (1u64 << 24) as f32
+    }
+    pub fn range(&mut self, lo: f32, hi: f32) -> f32 {
+        lo + (hi - lo) * self.next_f32()
+    }
+    pub fn vec3(&mut self, lo: Vec3, hi: Vec3) -> Vec3 {
+        Vec3::new(self.range(lo.x, hi.x), self.range(lo.y, hi.y), self.range(lo.z, hi.z))
+    }
+}
+
+pub fn grid(dims: UVec3) -> SimGrid {
+    SimGrid { dims, cell_size: 1.0 }
+}
+
+pub fn particle(p: Vec3, v: Vec3) -> Particle {
+    Particle::new(p, v, 0.5, 157.0)
+}
+
+/// Flat ground at y = 0, `cells` × `cells` cells of 1 m.
+pub fn flat(cells: u32) -> TerrainPlanes {
+    TerrainPlanes::from_heightmap(&Heightmap::flat(cells, 1.0, 0.0), 1)
+}
+
+pub fn uniform(active: &ActiveParams, grid: &SimGrid, planes: &TerrainPlanes, n: u32) -> SimUniform {
+    build_uniform(active, grid, planes, n)
+}
+
+/// The grid arrays after one hash/sort/cells pass.
+#[derive(Debug, PartialEq)]
+pub struct GridArrays {
+    pub keys: Vec<u32>,
+    pub values: Vec<u32>,
+    pub cell_start: Vec<u32>,
+    pub cell_end: Vec<u32>,
+}
+
+fn read_u32s(buffer: &wgpu::Buffer, count: usize) -> Vec<u32> {
+    let g = gpu();
+    bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, buffer, count as u64 * 4))
+}
+
+pub fn cpu_grid(grid: SimGrid, particles: &[Particle]) -> GridArrays {
+    let mut cpu = CpuSim::new(grid, particles.len() as u32);
+    cpu.append(particles);
+    cpu.build_grid();
+    GridArrays { keys: cpu.keys, values: cpu.values, cell_start: cpu.cell_start, cell_end: cpu.cell_end }
+}
+
+pub fn gpu_grid(grid: SimGrid, particles: &[Particle], max_groups: u32) -> GridArrays {
+    let g = gpu();
+    let n = particles.len() as u32;
+    let mut sim = GpuSim::with_dispatch_limit(&g.device, grid, n, max_groups).expect("GpuSim");
+    sim.write_particles(&g.queue, 0, particles);
+    let u = uniform(&ActiveParams::default(), &grid, &flat(4), n);
+    sim.write_uniform(&g.queue, &u, n);
+    let mut encoder = g.device.create_command_encoder(&Default::default());
+    {
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        sim.encode_grid(&mut pass);
+    }
+    g.queue.submit([encoder.finish()]);
+    let f = sim.sorted_pair();
+    let cells = grid.num_cells() as usize;
+    GridArrays {
+        keys: read_u32s(&sim.keys[f], n as usize),
+        values: read_u32s(&sim.values[f], n as usize),
+        cell_start: read_u32s(&sim.cell_start, cells),
+        cell_end: read_u32s(&sim.cell_end, cells),
+    }
+}
+
+/// Runs `steps` substeps on the GPU and reads the particles and counters back.
+pub fn gpu_steps(grid: SimGrid, planes: &TerrainPlanes, u: &SimUniform, particles: &[Particle], steps: u32) -> (Vec<Particle>, StepCounters) {
+    let g = gpu();
+    let n = particles.len() as u32;
+    let mut sim = GpuSim::new(&g.device, grid, n).expect("GpuSim");
+    sim.upload_terrain(&g.device, planes).expect("terrain");
+    sim.write_particles(&g.queue, 0, particles);
+    sim.reset_counters(&g.queue);
+    sim.write_uniform(&g.queue, u, n);
+    let mut encoder = g.device.create_command_encoder(&Default::default());
+    sim.encode_substeps(&mut encoder, steps);
+    g.queue.submit([encoder.finish()]);
+    let out = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &sim.particles, n as u64 * 32));
+    let counters = bytemuck::pod_read_unaligned(&read_buffer_blocking(&g.device, &g.queue, &sim.counters, 16));
+    (out, counters)
+}
+
+/// Runs `steps` substeps of the CPU oracle.
+pub fn cpu_steps(grid: SimGrid, planes: &TerrainPlanes, u: &SimUniform, particles: &[Particle], steps: u32) -> CpuSim {
+    let mut cpu = CpuSim::new(grid, particles.len() as u32);
+    cpu.append(particles);
+    for _ in 0..steps {
+        cpu.step(u, planes);
+    }
+    cpu
+}
+
+/// A simple-cubic block of `nx × ny × nz` touching-but-not-overlapping particles, jittered.
+pub fn block(origin: Vec3, nx: u32, ny: u32, nz: u32, rng: &mut Rng) -> Vec<Particle> {
+    let mut out = Vec::new();
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let j = rng.vec3(Vec3::splat(-0.01), Vec3::splat(0.01));
+                out.push(particle(origin + Vec3::new(x as f32, y as f32, z as f32) * 1.002 + j, Vec3::ZERO));
+            }
+        }
+    }
+    out
+}

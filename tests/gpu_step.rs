@@ -1,0 +1,73 @@
+//! A full GPU substep agrees with the CPU oracle.
+
+use bevy::math::UVec3;
+use bevy_avalanche::params::ActiveParams;
+use bevy_avalanche::sim::layout::Particle;
+use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
+use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
+
+use crate::common::{cpu_steps, gpu_steps, grid, uniform};
+
+/// Matches each GPU particle to the nearest CPU one (live ones ≥ 0.9 m apart) and returns the
+/// largest position difference.
+fn max_position_error(gpu: &[Particle], cpu: &[Particle]) -> f32 {
+    let mut cpu: Vec<Particle> = cpu.iter().copied().filter(Particle::is_alive).collect();
+    cpu.sort_by(|a, b| a.pos_radius.x.total_cmp(&b.pos_radius.x));
+    let live: Vec<&Particle> = gpu.iter().filter(|p| p.is_alive()).collect();
+    assert_eq!(live.len(), cpu.len(), "live counts");
+    let mut worst = 0.0f32;
+    for p in live {
+        let x = p.pos_radius.x;
+        let start = cpu.partition_point(|q| q.pos_radius.x < x - 0.3);
+        let best = cpu[start..]
+            .iter()
+            .take_while(|q| q.pos_radius.x <= x + 0.3)
+            .map(|q| q.position().distance(p.position()))
+            .fold(f32::INFINITY, f32::min);
+        worst = worst.max(best);
+    }
+    worst
+}
+
+fn dense_flow(n_side: f32) -> (TerrainPlanes, Vec<Particle>) {
+    let planes = TerrainPlanes::from_heightmap(&Heightmap::inclined(128, 1.0, 35f32.to_radians()), 1);
+    let zone = ReleaseZone::rect(bevy::math::Vec2::new(40.0, 64.0), bevy::math::Vec2::splat(n_side), 2.0);
+    let mut particles = release_particles(&zone, &planes, 0.5, u64::MAX).unwrap();
+    for (i, p) in particles.iter_mut().enumerate() {
+        p.vel_inv_mass.x = 2.0 + (i % 7) as f32 * 0.1;
+    }
+    (planes, particles)
+}
+
+#[test]
+fn substeps_match_the_cpu_oracle() {
+    for half in [12.0, 38.0] {
+        let (planes, particles) = dense_flow(half);
+        assert!((1000..12_000).contains(&particles.len()), "{} particles", particles.len());
+        let g = grid(UVec3::new(64, 32, 64));
+        let u = uniform(&ActiveParams::default(), &g, &planes, particles.len() as u32);
+        let steps = 8;
+        let (gpu, gpu_counters) = gpu_steps(g, &planes, &u, &particles, steps);
+        let cpu = cpu_steps(g, &planes, &u, &particles, steps);
+        let err = max_position_error(&gpu, &cpu.particles);
+        assert!(err < 1e-4, "{} particles: max position error {err} m", particles.len());
+        assert_eq!(gpu_counters, cpu.counters);
+        let moved = gpu.iter().zip(&particles).any(|(a, b)| a.position() != b.position());
+        assert!(moved);
+    }
+}
+
+#[test]
+fn nan_particle_is_removed_and_counted_without_harming_neighbours() {
+    let (planes, mut particles) = dense_flow(4.0);
+    particles[10].vel_inv_mass.y = f32::NAN;
+    let g = grid(UVec3::new(64, 32, 64));
+    let u = uniform(&ActiveParams::default(), &g, &planes, particles.len() as u32);
+    let (gpu, counters) = gpu_steps(g, &planes, &u, &particles, 4);
+    assert_eq!(counters.removed_non_finite, 1);
+    assert_eq!(gpu.iter().filter(|p| p.is_alive()).count(), particles.len() - 1);
+    assert!(gpu.iter().filter(|p| p.is_alive()).all(|p| p.position().is_finite() && p.velocity().is_finite()));
+    let cpu = cpu_steps(g, &planes, &u, &particles, 4);
+    assert_eq!(cpu.counters.removed_non_finite, 1);
+    assert!(max_position_error(&gpu, &cpu.particles) < 1e-4);
+}

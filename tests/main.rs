@@ -1,0 +1,12 @@
+//! The integration tests: one binary, a module per capability. GPU tests run on whatever Vulkan
+//! adapter is present (Mesa's lavapipe in CI).
+
+mod common;
+
+mod app;
+mod bad_input;
+mod gpu_grid;
+mod gpu_step;
+mod physics;
+mod shaders;
+mod terrain;

@@ -1,0 +1,80 @@
+//! Every WGSL module parses and validates with naga, and its structs match the Rust layouts.
+
+use std::mem::{offset_of, size_of};
+
+use bevy_avalanche::sim::layout::{Particle, ScanUniform, SimUniform, SortUniform};
+use bevy_avalanche::sim::gpu::kernels::{MODULES, module_source};
+
+fn parse(parts: &[&str]) -> naga::Module {
+    let source = module_source(parts);
+    naga::front::wgsl::parse_str(&source).unwrap_or_else(|e| panic!("{}", e.emit_to_string(&source)))
+}
+
+#[test]
+fn every_module_validates() {
+    for (label, parts, entries) in MODULES {
+        let module = parse(parts);
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{label}: {e:?}"));
+        for entry in entries {
+            assert!(module.entry_points.iter().any(|e| e.name == *entry), "{label} lacks {entry}");
+        }
+    }
+}
+
+/// (member name, byte offset) pairs and the size of a WGSL struct.
+fn wgsl_layout(module: &naga::Module, name: &str) -> (Vec<(String, u32)>, u32) {
+    let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("no struct {name}"));
+    let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("{name} is not a struct") };
+    (members.iter().map(|m| (m.name.clone().unwrap(), m.offset)).collect(), *span)
+}
+
+macro_rules! rust_layout {
+    ($ty:ty; $($field:ident),* $(,)?) => {
+        (vec![$((stringify!($field).to_string(), offset_of!($ty, $field) as u32)),*], size_of::<$ty>() as u32)
+    };
+}
+
+#[test]
+fn layouts_match_wgsl() {
+    let step = parse(MODULES[4].1);
+    assert_eq!(wgsl_layout(&step, "Particle"), rust_layout!(Particle; pos_radius, vel_inv_mass));
+    assert_eq!(
+        wgsl_layout(&step, "SimUniform"),
+        rust_layout!(SimUniform; spring, damping, shear, attraction, gravity, dt, grid_dims, num_cells,
+            terrain_origin, terrain_cell, cell_size, terrain_dims, friction_law, num_particles,
+            restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, _pad)
+    );
+    let sort = parse(MODULES[1].1);
+    assert_eq!(wgsl_layout(&sort, "SortUniform"), rust_layout!(SortUniform; num_keys, num_tiles, shift, _pad));
+    let scan = parse(MODULES[2].1);
+    assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, _pad0, _pad1, _pad2));
+}
+
+#[test]
+fn rust_constants_match_wgsl() {
+    use bevy_avalanche::sim::gpu::{RADIX, SCAN_BLOCK, WORKGROUP_SIZE};
+    let consts = |parts: &[&str]| {
+        let m = parse(parts);
+        m.constants
+            .iter()
+            .filter_map(|(_, c)| {
+                let name = c.name.clone()?;
+                match m.global_expressions[c.init] {
+                    naga::Expression::Literal(naga::Literal::U32(v)) => Some((name, v)),
+                    naga::Expression::Literal(naga::Literal::F32(v)) => Some((name, v.to_bits())),
+                    _ => None,
+                }
+            })
+            .collect::<std::collections::HashMap<_, _>>()
+    };
+    let sort = consts(MODULES[1].1);
+    assert_eq!(sort["WORKGROUP_SIZE"], WORKGROUP_SIZE);
+    assert_eq!(sort["RADIX"], RADIX);
+    assert_eq!(consts(MODULES[2].1)["BLOCK"], SCAN_BLOCK);
+    let step = consts(MODULES[4].1);
+    assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::cpu::CONTACT_SKIN.to_bits());
+    use bevy_avalanche::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY};
+    assert_eq!([step["FRICTION_VISCOUS"], step["FRICTION_COULOMB"], step["FRICTION_VOELLMY"]], [FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_VOELLMY]);
+}

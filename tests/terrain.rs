@@ -1,0 +1,116 @@
+//! Heightmap readers, collision planes and the procedural mountain.
+
+use bevy::math::{Vec2, Vec3};
+use bevy_avalanche::terrain::asc::{parse_asc, write_asc};
+use bevy_avalanche::terrain::png::parse_png;
+use bevy_avalanche::terrain::{Heightmap, HeightmapError, ProceduralMountain, TerrainPlanes};
+
+const GRID: &str = "ncols 3\nnrows 2\nxllcorner 1000\nyllcorner 2000\ncellsize 10\nNODATA_value -9999\n1 2 3\n4 5 6\n";
+
+#[test]
+fn asc_corner_and_centre_origins() {
+    let (h, map) = parse_asc(GRID).unwrap();
+    assert_eq!((map.width, map.depth, map.cell_size), (3, 2, 10.0));
+    assert_eq!(map.heights, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0], "row 0 is the north row");
+    assert_eq!(h.lower_left_center.to_array(), [1005.0, 2005.0], "corner origin shifts half a cell");
+    let centred = GRID.replace("xllcorner", "xllcenter").replace("yllcorner", "YLLCENTER");
+    let (h, _) = parse_asc(&centred).unwrap();
+    assert_eq!(h.lower_left_center.to_array(), [1000.0, 2000.0]);
+}
+
+#[test]
+fn asc_crlf_and_nodata_and_counts() {
+    let (_, a) = parse_asc(&GRID.replace('\n', "\r\n")).unwrap();
+    assert_eq!(a.heights.len(), 6);
+    let hole = GRID.replace("5 6", "-9999 6");
+    let err = parse_asc(&hole).unwrap_err().to_string();
+    assert!(err.contains("NODATA at row 1, column 1"), "{err}");
+    let short = GRID.replace("4 5 6", "4 5");
+    assert!(parse_asc(&short).unwrap_err().to_string().contains("5 values"));
+    let long = GRID.replace("4 5 6", "4 5 6 7");
+    assert!(parse_asc(&long).unwrap_err().to_string().contains("more than"));
+    let unknown = GRID.replace("cellsize", "cellsise");
+    assert!(parse_asc(&unknown).unwrap_err().to_string().contains("unknown header key `cellsise`"));
+    let missing = GRID.replace("nrows 2\n", "");
+    assert!(parse_asc(&missing).unwrap_err().to_string().contains("nrows"));
+}
+
+#[test]
+fn asc_round_trip() {
+    let (h, map) = parse_asc(GRID).unwrap();
+    let text = write_asc(&h, &map.heights);
+    let (h2, map2) = parse_asc(&text).unwrap();
+    assert_eq!((h, map), (h2, map2));
+}
+
+#[test]
+fn png_16_bit_heights() {
+    let mut img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(4, 3);
+    for (x, y, p) in img.enumerate_pixels_mut() {
+        *p = image::Luma([(x * 20000 + y * 1000) as u16]);
+    }
+    let mut bytes = Vec::new();
+    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png).unwrap();
+    let map = parse_png(&bytes, 2.0, -10.0, 55.535).unwrap();
+    assert_eq!((map.width, map.depth, map.cell_size), (4, 3, 2.0));
+    let expected = -10.0 + 65.535 * (3.0 * 20000.0 + 2.0 * 1000.0) / 65535.0;
+    assert!((map.sample(3, 2) - expected).abs() < 1e-4, "{} vs {expected}", map.sample(3, 2));
+    assert!(matches!(parse_png(&bytes, 1.0, f32::NAN, 1.0), Err(HeightmapError::Png(_))));
+}
+
+#[test]
+fn planes_reproduce_an_inclined_plane_exactly() {
+    let angle = 30f32.to_radians();
+    let map = Heightmap::inclined(16, 0.5, angle);
+    let planes = TerrainPlanes::from_heightmap(&map, 1);
+    assert_eq!(planes.planes.len(), 2 * 16 * 16);
+    let expected_n = Vec3::new(angle.sin(), angle.cos(), 0.0);
+    for p in planes.planes.iter() {
+        assert!(p.truncate().distance(expected_n) < 1e-5, "normal {p}");
+    }
+    for (x, z) in [(0.1, 0.1), (3.3, 7.9), (7.99, 0.01)] {
+        let analytic = (8.0 - x) * angle.tan();
+        assert!((planes.height_at(x, z).unwrap() - analytic).abs() < 1e-4);
+    }
+    assert!(planes.plane_at(-0.01, 1.0).is_none() && planes.plane_at(1.0, 8.0).is_none());
+}
+
+#[test]
+fn planes_interpolate_each_triangle_of_a_bumpy_cell() {
+    let map = Heightmap::new(2, 2, 2.0, Vec2::new(10.0, 20.0), vec![0.0, 2.0, 1.0, 5.0]).unwrap();
+    let planes = TerrainPlanes::from_heightmap(&map, 1);
+    // Triangle 0 (tx >= tz) spans corners 00, 10, 11; triangle 1 spans 00, 11, 01.
+    let h = |tx: f32, tz: f32| planes.height_at(10.0 + 2.0 * tx, 20.0 + 2.0 * tz).unwrap();
+    assert!((h(0.75, 0.25) - (0.0 + 2.0 * 0.75 + 3.0 * 0.25)).abs() < 1e-5);
+    assert!((h(0.25, 0.75) - (0.0 + 4.0 * 0.25 + 1.0 * 0.75)).abs() < 1e-5);
+    assert!((h(0.999, 0.999) - 5.0).abs() < 0.01);
+}
+
+#[test]
+fn procedural_mountain_is_seeded_and_slopes_down() {
+    let m = ProceduralMountain { cells: 64, ..Default::default() };
+    let a = m.build();
+    assert_eq!(a, m.build(), "same seed, same terrain");
+    assert_ne!(a, ProceduralMountain { seed: 8, ..m }.build());
+    let row_mean = |iz: u32| (0..a.width).map(|ix| a.sample(ix, iz)).sum::<f32>() / a.width as f32;
+    assert!(row_mean(6) > row_mean(32) + 20.0 && row_mean(32) > row_mean(60), "falls along +z");
+}
+
+#[test]
+fn terrain_mesh_matches_the_planes() {
+    use bevy::mesh::{Indices, VertexAttributeValues};
+    let map = ProceduralMountain { cells: 8, ..Default::default() }.build();
+    let mesh = bevy_avalanche::terrain::mesh::terrain_mesh(&map);
+    let Some(Indices::U32(idx)) = mesh.indices() else { panic!("u32 indices") };
+    assert_eq!(idx.len(), 6 * 64);
+    let Some(VertexAttributeValues::Float32x3(pos)) = mesh.attribute(bevy::mesh::Mesh::ATTRIBUTE_POSITION) else { panic!() };
+    let planes = TerrainPlanes::from_heightmap(&map, 1);
+    for tri in idx.chunks(3) {
+        let [a, b, c] = [0, 1, 2].map(|k| Vec3::from_array(pos[tri[k] as usize]));
+        let normal = (b - a).cross(c - a);
+        assert!(normal.y > 0.0, "counter-clockwise seen from above");
+        let centre = (a + b + c) / 3.0;
+        let plane = planes.plane_at(centre.x, centre.z).unwrap();
+        assert!(plane.truncate().distance(normal.normalize()) < 1e-4, "same triangle as the planes");
+    }
+}
