@@ -89,3 +89,39 @@ fn gpu_path_runs_in_a_headless_app_and_matches_the_oracle() {
     assert!((got.kinetic_energy - expected.kinetic_energy).abs() < 1e-3 * expected.kinetic_energy.max(1.0));
     assert!(got.centroid.x > before.centroid.x + 0.05, "flows downhill: {} -> {}", before.centroid, got.centroid);
 }
+
+#[test]
+fn real_time_clock_runs_fixed_substeps_paused_faster_and_capped() {
+    use bevy::time::TimeUpdateStrategy;
+    use bevy_avalanche::AvalancheCorePlugin;
+    use std::time::Duration;
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AvalancheCorePlugin));
+    app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(20)));
+    let dt = app.world().resource::<ActiveParams>().stable_dt();
+    let mut run = |app: &mut App, frames: u32| {
+        let mut total = 0;
+        for _ in 0..frames {
+            app.update();
+            total += app.world().resource::<Time<AvalancheSim>>().context().substeps();
+        }
+        total
+    };
+    let warm_up = run(&mut app, 2);
+    let steps = run(&mut app, 50);
+    let expected = 50.0 * 0.02 / dt;
+    assert!((steps as f32 - expected).abs() <= 1.0, "{steps} substeps for 1 s of frames, expected {expected}");
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().speed = 2.0;
+    let fast = run(&mut app, 50);
+    assert!((fast as f32 - 2.0 * expected).abs() <= 1.0, "double speed: {fast}");
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().paused = true;
+    assert_eq!(run(&mut app, 10), 0, "paused");
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().paused = false;
+    app.world_mut().resource_mut::<bevy_avalanche::params::SimSettings>().max_substeps_per_frame = 2;
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().speed = 16.0;
+    assert_eq!(run(&mut app, 5), 10, "capped at 2 per frame");
+    assert!(app.world().resource::<Time<AvalancheSim>>().context().capped_frames >= 5);
+    let elapsed = app.world().resource::<Time<AvalancheSim>>().elapsed_secs();
+    let substeps = warm_up + steps + fast + 10;
+    assert!((elapsed - substeps as f32 * dt).abs() < 1e-3, "sim time {elapsed} for {substeps} substeps");
+}

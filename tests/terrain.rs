@@ -114,3 +114,60 @@ fn terrain_mesh_matches_the_planes() {
         assert!(plane.truncate().distance(normal.normalize()) < 1e-4, "same triangle as the planes");
     }
 }
+
+#[test]
+fn heightmap_files_load_through_the_asset_server() {
+    use bevy::prelude::*;
+    use bevy_avalanche::terrain::AvalancheTerrain;
+    use bevy_avalanche::terrain::loader::HeightmapSettings;
+    let dir = std::env::temp_dir().join(format!("bevy_avalanche_assets_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("grid.asc"), GRID).unwrap();
+    let img = image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::from_fn(5, 4, |x, _| image::Luma([x as u16 * 16000]));
+    img.save(dir.join("ramp.png")).unwrap();
+
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin { file_path: dir.to_string_lossy().into(), ..default() }, ImagePlugin::default(), bevy_avalanche::AvalanchePlugins));
+    let server = app.world().resource::<AssetServer>().clone();
+    let asc: Handle<Heightmap> = server.load("grid.asc");
+    let png: Handle<Heightmap> = server.load_with_settings("ramp.png", |s: &mut HeightmapSettings| {
+        s.cell_size = 2.5;
+        s.max_height = 64.0;
+        s.vertical_scale = 0.5;
+    });
+    let terrain = app.world_mut().spawn(AvalancheTerrain::new(asc.clone())).id();
+    for _ in 0..500 {
+        app.update();
+        let maps = app.world().resource::<Assets<Heightmap>>();
+        if maps.get(&asc).is_some() && maps.get(&png).is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    }
+    let maps = app.world().resource::<Assets<Heightmap>>();
+    assert_eq!(maps.get(&asc).expect(".asc loaded").heights, vec![1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+    let ramp = maps.get(&png).expect("typed PNG loaded by the heightmap loader");
+    assert_eq!((ramp.width, ramp.depth, ramp.cell_size), (5, 4, 2.5));
+    assert!((ramp.sample(4, 0) - 0.5 * 64.0 * 64000.0 / 65535.0).abs() < 1e-3);
+    app.update();
+    let planes = app.world().resource::<TerrainPlanes>();
+    assert_eq!((planes.cells.x, planes.cells.y, planes.cell_size), (2, 1, 10.0), "planes follow the terrain entity's map");
+    // Swapping the entity's map rebuilds the planes.
+    app.world_mut().entity_mut(terrain).insert(AvalancheTerrain::new(png));
+    app.update();
+    assert_eq!(app.world().resource::<TerrainPlanes>().cells.x, 4);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn large_terrains_build_and_upload() {
+    use bevy_avalanche::sim::gpu::GpuSim;
+    let map = ProceduralMountain { cells: 1024, ..Default::default() }.build();
+    let planes = TerrainPlanes::from_heightmap(&map, 1);
+    assert_eq!(planes.planes.len(), 2 * 1024 * 1024);
+    assert!(planes.planes.iter().all(|p| p.is_finite() && p.y > 0.0 && (p.truncate().length() - 1.0).abs() < 1e-5));
+    let g = crate::common::gpu();
+    let mut sim = GpuSim::new(&g.device, crate::common::grid(bevy::math::UVec3::splat(16)), 16).unwrap();
+    sim.upload_terrain(&g.device, &planes).expect("a 1024 × 1024 terrain fits");
+    assert!(sim.has_terrain());
+}

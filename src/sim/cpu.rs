@@ -4,7 +4,7 @@
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use bevy::math::{IVec3, Vec3, Vec4Swizzles};
+use bevy::math::{IVec3, Vec3, Vec3A, Vec4Swizzles};
 use rayon::prelude::*;
 
 use super::grid::SimGrid;
@@ -17,18 +17,19 @@ pub fn in_grid(p: &Particle) -> bool {
     p.is_alive() && p.position().is_finite() && p.velocity().is_finite()
 }
 
-/// Force on a particle at `pa` with velocity `va` and radius `ra` from `b` (Eqs. 3–11).
+/// Force on a particle at `pa` with velocity `va` and radius `ra` from `b` (Eqs. 3–11), in SIMD
+/// lanes (`Vec3A`); the same operations as `contact_force` in forces.wgsl.
 #[inline]
-pub fn contact_force(u: &SimUniform, pa: Vec3, va: Vec3, ra: f32, b: &Particle) -> Vec3 {
-    let d = pa - b.position();
+pub fn contact_force(u: &SimUniform, pa: Vec3A, va: Vec3A, ra: f32, b: &Particle) -> Vec3A {
+    let d = pa - Vec3A::from_vec4(b.pos_radius);
     let dist2 = d.dot(d);
-    let reach = ra + b.radius();
+    let reach = ra + b.pos_radius.w;
     if !(dist2 < reach * reach && dist2 > 1e-12) {
-        return Vec3::ZERO;
+        return Vec3A::ZERO;
     }
     let dist = dist2.sqrt();
     let n = d / dist;
-    let dv = b.velocity() - va;
+    let dv = Vec3A::from_vec4(b.vel_inv_mass) - va;
     let dv_t = dv - dv.dot(n) * n;
     u.spring * (reach - dist) * n + u.damping * dv + u.shear * dv_t - u.attraction * d
 }
@@ -163,27 +164,50 @@ impl CpuSim {
         self.sorted = self.values.par_iter().map(|&i| particles[i as usize]).collect();
     }
 
-    /// Sum of contact forces on sorted particle `j` over the 27 surrounding cells.
-    fn gather_force(&self, u: &SimUniform, j: usize, pa: Vec3, va: Vec3, ra: f32) -> Vec3 {
+    /// The sorted slots of cell `c`, or an empty range for an empty cell (stale entries rejected).
+    #[inline]
+    fn cell_range(&self, c: u32) -> std::ops::Range<usize> {
+        let start = self.cell_start[c as usize] as usize;
+        if self.keys.get(start) == Some(&c) { start..self.cell_end[c as usize] as usize } else { 0..0 }
+    }
+
+    /// Sum of contact forces on a particle over the 27 surrounding cells, visited in the order of
+    /// `gather_force` in forces.wgsl (z, then y, then x; within a cell by sorted slot). Cells
+    /// x−1, x, x+1 of a row have consecutive ids unless the row wraps, so their slots form one
+    /// contiguous run; the particle itself adds exactly zero, as on the GPU.
+    fn gather_force(&self, u: &SimUniform, pa: Vec3, va: Vec3, ra: f32) -> Vec3 {
         let home = self.grid.cell_coord(pa);
-        let mut force = Vec3::ZERO;
+        let (pa, va) = (Vec3A::from(pa), Vec3A::from(va));
+        let gx = home.x & (self.grid.dims.x as i32 - 1);
+        let contiguous = gx >= 1 && gx + 1 < self.grid.dims.x as i32;
+        let mut force = Vec3A::ZERO;
         for dz in -1..=1 {
             for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let c = self.grid.cell_id(home + IVec3::new(dx, dy, dz));
-                    let start = self.cell_start[c as usize];
-                    if self.keys.get(start as usize) != Some(&c) {
-                        continue; // empty cell with a stale range
+                let row = home + IVec3::new(0, dy, dz);
+                if contiguous {
+                    let (mut lo, mut hi) = (usize::MAX, 0);
+                    for dx in -1..=1 {
+                        let r = self.cell_range(self.grid.cell_id(row + IVec3::X * dx));
+                        if !r.is_empty() {
+                            lo = lo.min(r.start);
+                            hi = r.end;
+                        }
                     }
-                    for k in start..self.cell_end[c as usize] {
-                        if k as usize != j {
-                            force += contact_force(u, pa, va, ra, &self.sorted[k as usize]);
+                    if lo < hi {
+                        for b in &self.sorted[lo..hi] {
+                            force += contact_force(u, pa, va, ra, b);
+                        }
+                    }
+                } else {
+                    for dx in -1..=1 {
+                        for b in &self.sorted[self.cell_range(self.grid.cell_id(row + IVec3::X * dx))] {
+                            force += contact_force(u, pa, va, ra, b);
                         }
                     }
                 }
             }
         }
-        force
+        force.into()
     }
 
     /// One substep (`u.num_particles` is ignored: every stored particle is stepped).
@@ -205,7 +229,7 @@ impl CpuSim {
                     non_finite.fetch_add(1, Ordering::Relaxed);
                     return removed(Vec3::ZERO, Vec3::ZERO);
                 }
-                let force = this.gather_force(u, j, p.position(), p.velocity(), r);
+                let force = this.gather_force(u, p.position(), p.velocity(), r);
                 let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
                 if planes.contains(p.position().x, p.position().z) {
                     v = terrain_velocity(u, planes, p.position(), v, r);

@@ -20,11 +20,13 @@ pub struct HeightmapSettings {
     pub min_height: f32,
     /// Height of white in a PNG (m).
     pub max_height: f32,
+    /// Multiplies every height after reading (vertical exaggeration; 1 keeps the file's scale).
+    pub vertical_scale: f32,
 }
 
 impl Default for HeightmapSettings {
     fn default() -> Self {
-        Self { cell_size: 1.0, min_height: 0.0, max_height: 100.0 }
+        Self { cell_size: 1.0, min_height: 0.0, max_height: 100.0, vertical_scale: 1.0 }
     }
 }
 
@@ -49,13 +51,16 @@ impl AssetLoader for HeightmapLoader {
             .path()
             .extension()
             .is_some_and(|e| e.eq_ignore_ascii_case("asc"));
-        if is_asc {
+        let mut map = if is_asc {
             let text = std::str::from_utf8(&bytes)
                 .map_err(|e| HeightmapError::Asc { line: 0, message: format!("not text: {e}") })?;
-            Ok(parse_asc(text)?.1)
+            parse_asc(text)?.1
         } else {
-            parse_png(&bytes, settings.cell_size, settings.min_height, settings.max_height)
-        }
+            parse_png(&bytes, settings.cell_size, settings.min_height, settings.max_height)?
+        };
+        let scale = settings.vertical_scale;
+        map.heights.iter_mut().for_each(|h| *h *= scale);
+        Heightmap::new(map.width, map.depth, map.cell_size, map.origin, map.heights)
     }
 
     fn extensions(&self) -> &[&str] {

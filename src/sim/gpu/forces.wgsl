@@ -21,7 +21,7 @@ fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, b: Particle) -> vec3<f32
     return sim.spring * (reach - dist) * n + sim.damping * dv + sim.shear * dv_t - sim.attraction * d;
 }
 
-fn gather_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
+fn gather_force(pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
     let home = cell_coord(pa);
     var force = vec3<f32>(0.0);
     for (var dz = -1; dz <= 1; dz++) {
@@ -34,9 +34,8 @@ fn gather_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
                 }
                 let end = cell_end[c];
                 for (var k = start; k < end; k++) {
-                    if k != j {
-                        force += contact_force(pa, va, ra, sorted[k]);
-                    }
+                    // The particle itself is among the candidates and adds exactly zero.
+                    force += contact_force(pa, va, ra, sorted[k]);
                 }
             }
         }
