@@ -23,6 +23,7 @@
 //! ```
 
 pub mod clock;
+pub mod compute;
 pub mod demo;
 pub mod headless;
 pub mod params;

@@ -99,7 +99,7 @@ fn real_time_clock_runs_fixed_substeps_paused_faster_and_capped() {
     app.add_plugins((MinimalPlugins, AvalancheCorePlugin));
     app.insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(20)));
     let dt = app.world().resource::<ActiveParams>().stable_dt();
-    let mut run = |app: &mut App, frames: u32| {
+    let run = |app: &mut App, frames: u32| {
         let mut total = 0;
         for _ in 0..frames {
             app.update();

@@ -88,7 +88,8 @@ fn dispatches_fold_into_two_dimensions() {
 #[test]
 fn stale_ranges_of_emptied_cells_are_rejected() {
     use bevy_avalanche::params::ActiveParams;
-    use bevy_avalanche::sim::gpu::{GpuSim, read_buffer_blocking};
+    use bevy_avalanche::compute::read_buffer_blocking;
+    use bevy_avalanche::sim::gpu::GpuSim;
     use crate::common::{flat, gpu, uniform};
     let g = gpu();
     let dims = UVec3::splat(8);

@@ -6,6 +6,7 @@ mod common;
 mod app;
 mod bad_input;
 mod gpu_grid;
+mod gpu_scan;
 mod gpu_step;
 mod physics;
 mod shaders;

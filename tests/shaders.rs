@@ -2,17 +2,25 @@
 
 use std::mem::{offset_of, size_of};
 
-use bevy_avalanche::sim::layout::{Particle, ScanUniform, SimUniform, SortUniform};
-use bevy_avalanche::sim::gpu::kernels::{MODULES, module_source};
+use bevy_avalanche::compute::scan::{self, ScanUniform};
+use bevy_avalanche::sim::gpu::kernels::MODULES;
+use bevy_avalanche::sim::layout::{Particle, SimUniform, SortUniform};
+
+/// Every compute module of the crate: `(label, parts, entry points)`.
+fn all_modules() -> Vec<(&'static str, &'static [&'static str], &'static [&'static str])> {
+    let mut all = MODULES.to_vec();
+    all.push(scan::MODULE);
+    all
+}
 
 fn parse(parts: &[&str]) -> naga::Module {
-    let source = module_source(parts);
+    let source = parts.join("\n");
     naga::front::wgsl::parse_str(&source).unwrap_or_else(|e| panic!("{}", e.emit_to_string(&source)))
 }
 
 #[test]
 fn every_module_validates() {
-    for (label, parts, entries) in MODULES {
+    for (label, parts, entries) in all_modules() {
         let module = parse(parts);
         naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty())
             .validate(&module)
@@ -38,7 +46,7 @@ macro_rules! rust_layout {
 
 #[test]
 fn layouts_match_wgsl() {
-    let step = parse(MODULES[4].1);
+    let step = parse(MODULES[3].1);
     assert_eq!(wgsl_layout(&step, "Particle"), rust_layout!(Particle; pos_radius, vel_inv_mass));
     assert_eq!(
         wgsl_layout(&step, "SimUniform"),
@@ -48,13 +56,15 @@ fn layouts_match_wgsl() {
     );
     let sort = parse(MODULES[1].1);
     assert_eq!(wgsl_layout(&sort, "SortUniform"), rust_layout!(SortUniform; num_keys, num_tiles, shift, _pad));
-    let scan = parse(MODULES[2].1);
+    let scan = parse(scan::MODULE.1);
     assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, _pad0, _pad1, _pad2));
 }
 
 #[test]
 fn rust_constants_match_wgsl() {
-    use bevy_avalanche::sim::gpu::{RADIX, SCAN_BLOCK, WORKGROUP_SIZE};
+    use bevy_avalanche::compute::WORKGROUP_SIZE;
+    use bevy_avalanche::compute::scan::SCAN_BLOCK;
+    use bevy_avalanche::sim::gpu::RADIX;
     let consts = |parts: &[&str]| {
         let m = parse(parts);
         m.constants
@@ -72,8 +82,8 @@ fn rust_constants_match_wgsl() {
     let sort = consts(MODULES[1].1);
     assert_eq!(sort["WORKGROUP_SIZE"], WORKGROUP_SIZE);
     assert_eq!(sort["RADIX"], RADIX);
-    assert_eq!(consts(MODULES[2].1)["BLOCK"], SCAN_BLOCK);
-    let step = consts(MODULES[4].1);
+    assert_eq!(consts(scan::MODULE.1)["BLOCK"], SCAN_BLOCK);
+    let step = consts(MODULES[3].1);
     assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::cpu::CONTACT_SKIN.to_bits());
     use bevy_avalanche::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY};
     assert_eq!([step["FRICTION_VISCOUS"], step["FRICTION_COULOMB"], step["FRICTION_VOELLMY"]], [FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_VOELLMY]);

@@ -130,11 +130,14 @@ fn heightmap_files_load_through_the_asset_server() {
     app.add_plugins((MinimalPlugins, AssetPlugin { file_path: dir.to_string_lossy().into(), ..default() }, ImagePlugin::default(), bevy_avalanche::AvalanchePlugins));
     let server = app.world().resource::<AssetServer>().clone();
     let asc: Handle<Heightmap> = server.load("grid.asc");
-    let png: Handle<Heightmap> = server.load_with_settings("ramp.png", |s: &mut HeightmapSettings| {
-        s.cell_size = 2.5;
-        s.max_height = 64.0;
-        s.vertical_scale = 0.5;
-    });
+    let png: Handle<Heightmap> = server
+        .load_builder()
+        .with_settings(|s: &mut HeightmapSettings| {
+            s.cell_size = 2.5;
+            s.max_height = 64.0;
+            s.vertical_scale = 0.5;
+        })
+        .load("ramp.png");
     let terrain = app.world_mut().spawn(AvalancheTerrain::new(asc.clone())).id();
     for _ in 0..500 {
         app.update();

@@ -121,13 +121,3 @@ pub struct SortUniform {
     pub shift: u32,
     pub _pad: u32,
 }
-
-/// Prefix-scan level constants (one uniform per level).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
-pub struct ScanUniform {
-    pub len: u32,
-    pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
-}

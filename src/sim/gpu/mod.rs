@@ -8,14 +8,12 @@ use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
-use super::layout::{Particle, ScanUniform, SimUniform, SortUniform, StepCounters};
+use super::layout::{Particle, SimUniform, SortUniform, StepCounters};
+use crate::compute::scan::PrefixScan;
+use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::terrain::TerrainPlanes;
 use kernels::Kernels;
 
-/// Threads per workgroup in every kernel (`WORKGROUP_SIZE` in dispatch.wgsl).
-pub const WORKGROUP_SIZE: u32 = 256;
-/// Elements per block of the prefix scan (`BLOCK` in scan.wgsl).
-pub const SCAN_BLOCK: u32 = 512;
 /// Buckets per radix digit.
 pub const RADIX: u32 = 16;
 
@@ -30,57 +28,10 @@ pub enum GpuSimError {
     Grid(String),
 }
 
-/// Splits `groups` workgroups over x and y so neither exceeds `max_per_dim`.
-pub fn dispatch_dims(groups: u32, max_per_dim: u32) -> (u32, u32) {
-    if groups <= max_per_dim {
-        (groups.max(1), 1)
-    } else {
-        (max_per_dim, groups.div_ceil(max_per_dim))
-    }
-}
-
-/// Element counts of each prefix-scan level for `len` elements: level k+1 holds level k's block sums.
-pub fn scan_levels(len: u32) -> Vec<u32> {
-    let mut levels = vec![len.max(1)];
-    while *levels.last().unwrap() > SCAN_BLOCK {
-        levels.push(levels.last().unwrap().div_ceil(SCAN_BLOCK));
-    }
-    levels
-}
-
 /// Bytes of GPU memory per particle slot (particles, sorted copy, two key/value pairs, histogram).
 pub const fn bytes_per_particle() -> u64 {
     let particle = std::mem::size_of::<Particle>() as u64;
     2 * particle + 4 * 4
-}
-
-fn storage(device: &wgpu::Device, label: &str, size: u64, extra: wgpu::BufferUsages) -> wgpu::Buffer {
-    device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some(label),
-        size: size.max(16).next_multiple_of(16),
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC | extra,
-        mapped_at_creation: false,
-    })
-}
-
-fn uniform_buffer<T: bytemuck::Pod>(device: &wgpu::Device, label: &str, value: &T) -> wgpu::Buffer {
-    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-        label: Some(label),
-        contents: bytes_of(value),
-        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-    })
-}
-
-fn bind(device: &wgpu::Device, pipeline: &wgpu::ComputePipeline, buffers: &[(u32, &wgpu::Buffer)]) -> wgpu::BindGroup {
-    let entries: Vec<wgpu::BindGroupEntry> = buffers
-        .iter()
-        .map(|&(binding, buffer)| wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() })
-        .collect();
-    device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &entries,
-    })
 }
 
 /// GPU buffers, pipelines and bind groups of the simulation for a fixed capacity and grid.
@@ -101,15 +52,13 @@ pub struct GpuSim {
     pub cell_start: wgpu::Buffer,
     pub cell_end: wgpu::Buffer,
     pub counters: wgpu::Buffer,
-    /// Histogram and block sums: `scan_buffers[0]` is the sort histogram.
-    _scan_buffers: Vec<wgpu::Buffer>,
+    /// Digit-major tile histograms of the radix sort, scanned in place into scatter offsets.
+    pub histogram: wgpu::Buffer,
+    histogram_scan: PrefixScan,
     sort_uniforms: Vec<wgpu::Buffer>,
-    scan_uniforms: Vec<wgpu::Buffer>,
     hash_group: wgpu::BindGroup,
     /// Per radix pass: (count, scatter).
     sort_groups: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
-    /// Per scan level: (scan_blocks, add_block_sums).
-    scan_groups: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
     cells_group: wgpu::BindGroup,
     step_group: Option<wgpu::BindGroup>,
     planes: Option<wgpu::Buffer>,
@@ -136,7 +85,7 @@ impl GpuSim {
         if limits.max_compute_workgroups_per_dimension == 0 {
             return Err(GpuSimError::NoCompute);
         }
-        let max_binding = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
+        let max_binding = max_binding(device);
         let capacity = capacity.max(1);
         let particle_bytes = capacity as u64 * std::mem::size_of::<Particle>() as u64;
         for (what, bytes) in [
@@ -160,23 +109,14 @@ impl GpuSim {
         let cell_end = storage(device, "avalanche cell end", cell_bytes, wgpu::BufferUsages::empty());
         let counters = storage(device, "avalanche counters", 16, wgpu::BufferUsages::empty());
 
-        let levels = scan_levels(RADIX * capacity.div_ceil(WORKGROUP_SIZE));
-        let mut scan_buffers: Vec<wgpu::Buffer> =
-            levels.iter().map(|&len| storage(device, "avalanche scan level", len as u64 * 4, wgpu::BufferUsages::empty())).collect();
-        scan_buffers.push(storage(device, "avalanche scan total", 4, wgpu::BufferUsages::empty()));
-        let scan_uniforms: Vec<wgpu::Buffer> =
-            levels.iter().map(|_| uniform_buffer(device, "avalanche scan uniform", &ScanUniform::default())).collect();
-        let scan_groups = (0..levels.len())
-            .map(|k| {
-                let entries = [(0, &scan_uniforms[k]), (1, &scan_buffers[k]), (2, &scan_buffers[k + 1])];
-                (bind(device, &kernels.scan_blocks, &entries), bind(device, &kernels.add_block_sums, &entries))
-            })
-            .collect();
+        let histogram_len = RADIX * capacity.div_ceil(WORKGROUP_SIZE);
+        let histogram = storage(device, "avalanche sort histogram", histogram_len as u64 * 4, wgpu::BufferUsages::empty());
+        let histogram_scan = PrefixScan::new(device, &histogram, histogram_len);
 
         let passes = grid.radix_passes();
         let sort_uniforms: Vec<wgpu::Buffer> =
             (0..passes).map(|_| uniform_buffer(device, "avalanche sort uniform", &SortUniform::default())).collect();
-        let hist = &scan_buffers[0];
+        let hist = &histogram;
         let sort_groups = (0..passes as usize)
             .map(|p| {
                 let (i, o) = (p % 2, 1 - p % 2);
@@ -209,12 +149,11 @@ impl GpuSim {
             cell_start,
             cell_end,
             counters,
-            _scan_buffers: scan_buffers,
+            histogram,
+            histogram_scan,
             sort_uniforms,
-            scan_uniforms,
             hash_group,
             sort_groups,
-            scan_groups,
             cells_group,
             step_group: None,
             planes: None,
@@ -225,8 +164,7 @@ impl GpuSim {
     /// Uploads the terrain's collision planes; `Err` (and the previous terrain kept) if too large.
     pub fn upload_terrain(&mut self, device: &wgpu::Device, planes: &TerrainPlanes) -> Result<(), GpuSimError> {
         let bytes = (planes.planes.len() * 16) as u64;
-        let limits = device.limits();
-        let max = (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size);
+        let max = max_binding(device);
         if bytes > max {
             return Err(GpuSimError::BufferTooLarge { what: "the terrain planes", bytes, max });
         }
@@ -289,28 +227,13 @@ impl GpuSim {
                 let s = SortUniform { num_keys: n, num_tiles: tiles, shift: p as u32 * super::grid::RADIX_BITS, _pad: 0 };
                 queue.write_buffer(buffer, 0, bytes_of(&s));
             }
-            for (len, buffer) in scan_levels(RADIX * tiles).iter().zip(&self.scan_uniforms) {
-                queue.write_buffer(buffer, 0, bytes_of(&ScanUniform { len: *len, ..Default::default() }));
-            }
+            self.histogram_scan.set_len(queue, RADIX * tiles);
             self.num_particles = n;
         }
     }
 
     fn dispatch(&self, pass: &mut wgpu::ComputePass, pipeline: &wgpu::ComputePipeline, group: &wgpu::BindGroup, groups: u32) {
-        let (x, y) = dispatch_dims(groups, self.max_groups);
-        pass.set_pipeline(pipeline);
-        pass.set_bind_group(0, group, &[]);
-        pass.dispatch_workgroups(x, y, 1);
-    }
-
-    fn encode_scan(&self, pass: &mut wgpu::ComputePass, len: u32) {
-        let levels = scan_levels(len);
-        for (k, &l) in levels.iter().enumerate() {
-            self.dispatch(pass, &self.kernels.scan_blocks, &self.scan_groups[k].0, l.div_ceil(SCAN_BLOCK));
-        }
-        for k in (0..levels.len() - 1).rev() {
-            self.dispatch(pass, &self.kernels.add_block_sums, &self.scan_groups[k].1, levels[k].div_ceil(WORKGROUP_SIZE));
-        }
+        dispatch(pass, pipeline, group, groups, self.max_groups);
     }
 
     /// Hash, sort, cell ranges and reorder (everything before the force pass).
@@ -323,7 +246,7 @@ impl GpuSim {
         self.dispatch(pass, &self.kernels.hash, &self.hash_group, groups);
         for (count, scatter) in &self.sort_groups {
             self.dispatch(pass, &self.kernels.count, count, groups);
-            self.encode_scan(pass, RADIX * groups);
+            self.histogram_scan.encode(pass, self.max_groups);
             self.dispatch(pass, &self.kernels.scatter, scatter, groups);
         }
         self.dispatch(pass, &self.kernels.find_cells, &self.cells_group, groups);
@@ -351,43 +274,3 @@ impl GpuSim {
     }
 }
 
-/// Copies `bytes` of `buffer` to the CPU, waiting for the GPU (tests, benchmarks, `--headless`).
-pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: &wgpu::Buffer, bytes: u64) -> Vec<u8> {
-    let size = bytes.next_multiple_of(4).max(4);
-    let staging = device.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("avalanche blocking readback"),
-        size,
-        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        mapped_at_creation: false,
-    });
-    let mut encoder = device.create_command_encoder(&Default::default());
-    encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
-    queue.submit([encoder.finish()]);
-    staging.map_async(wgpu::MapMode::Read, .., |r| r.expect("map readback buffer"));
-    device.poll(wgpu::PollType::wait_indefinitely()).expect("GPU poll");
-    let mut data = staging.get_mapped_range(..).to_vec();
-    staging.unmap();
-    data.truncate(bytes as usize);
-    data
-}
-
-/// A device of its own, outside any Bevy app, for tests, benchmarks and tools. Honours
-/// `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and `WGPU_FORCE_FALLBACK_ADAPTER` like Bevy does.
-pub fn headless_device() -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo), String> {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let force_fallback_adapter = std::env::var("WGPU_FORCE_FALLBACK_ADAPTER").is_ok_and(|v| !(v.is_empty() || v == "0" || v == "false"));
-    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
-        power_preference: wgpu::PowerPreference::HighPerformance,
-        force_fallback_adapter,
-        compatible_surface: None,
-    }))
-    .map_err(|e| format!("no GPU adapter (install a Vulkan driver such as Mesa's lavapipe): {e}"))?;
-    let info = adapter.get_info();
-    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
-        label: Some("avalanche headless device"),
-        required_limits: adapter.limits(),
-        ..Default::default()
-    }))
-    .map_err(|e| format!("could not open {}: {e}", info.name))?;
-    Ok((device, queue, info))
-}

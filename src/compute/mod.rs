@@ -1,0 +1,140 @@
+//! Compute building blocks shared by the simulation and the mesher: buffer and bind-group helpers,
+//! dispatches folded past the 65,535-workgroup limit, a multi-level prefix scan, blocking reads
+//! for tests and tools, and a device of its own outside Bevy.
+
+pub mod scan;
+
+use std::borrow::Cow;
+
+use bytemuck::bytes_of;
+use wgpu::util::DeviceExt;
+
+/// Threads per workgroup in every kernel (`WORKGROUP_SIZE` in dispatch.wgsl).
+pub const WORKGROUP_SIZE: u32 = 256;
+
+/// `dispatch.wgsl`: linear indices of dispatches folded into two dimensions.
+pub const DISPATCH_WGSL: &str = include_str!("dispatch.wgsl");
+
+/// Splits `groups` workgroups over x and y so neither exceeds `max_per_dim`.
+pub fn dispatch_dims(groups: u32, max_per_dim: u32) -> (u32, u32) {
+    if groups <= max_per_dim {
+        (groups.max(1), 1)
+    } else {
+        (max_per_dim, groups.div_ceil(max_per_dim))
+    }
+}
+
+/// Records one dispatch of `groups` workgroups (at least one), folded past `max_per_dim`.
+pub fn dispatch(
+    pass: &mut wgpu::ComputePass,
+    pipeline: &wgpu::ComputePipeline,
+    group: &wgpu::BindGroup,
+    groups: u32,
+    max_per_dim: u32,
+) {
+    let (x, y) = dispatch_dims(groups, max_per_dim);
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, group, &[]);
+    pass.dispatch_workgroups(x, y, 1);
+}
+
+/// Compiles one WGSL module (its `parts` joined) and a pipeline per entry point, layouts derived
+/// from the shader.
+pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&str]) -> Vec<wgpu::ComputePipeline> {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some(label),
+        source: wgpu::ShaderSource::Wgsl(Cow::Owned(parts.join("\n"))),
+    });
+    entries
+        .iter()
+        .map(|entry| {
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: None,
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        })
+        .collect()
+}
+
+/// A storage buffer of at least `size` bytes (rounded up to 16), copyable both ways.
+pub fn storage(device: &wgpu::Device, label: &str, size: u64, extra: wgpu::BufferUsages) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: size.max(16).next_multiple_of(16),
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC | extra,
+        mapped_at_creation: false,
+    })
+}
+
+/// A uniform buffer holding `value`.
+pub fn uniform_buffer<T: bytemuck::Pod>(device: &wgpu::Device, label: &str, value: &T) -> wgpu::Buffer {
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents: bytes_of(value),
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+    })
+}
+
+/// A bind group for group 0 of `pipeline`, each buffer bound whole at its binding.
+pub fn bind(device: &wgpu::Device, pipeline: &wgpu::ComputePipeline, buffers: &[(u32, &wgpu::Buffer)]) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry> = buffers
+        .iter()
+        .map(|&(binding, buffer)| wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() })
+        .collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &entries,
+    })
+}
+
+/// The smaller of the device's largest storage binding and largest buffer (bytes).
+pub fn max_binding(device: &wgpu::Device) -> u64 {
+    let limits = device.limits();
+    (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size)
+}
+
+/// Copies `bytes` of `buffer` to the CPU, waiting for the GPU (tests, benchmarks, `--headless`).
+pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: &wgpu::Buffer, bytes: u64) -> Vec<u8> {
+    let size = bytes.next_multiple_of(4).max(4);
+    let staging = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("avalanche blocking readback"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
+    queue.submit([encoder.finish()]);
+    staging.map_async(wgpu::MapMode::Read, .., |r| r.expect("map readback buffer"));
+    device.poll(wgpu::PollType::wait_indefinitely()).expect("GPU poll");
+    let mut data = staging.get_mapped_range(..).to_vec();
+    staging.unmap();
+    data.truncate(bytes as usize);
+    data
+}
+
+/// A device of its own, outside any Bevy app, for tests, benchmarks and tools. Honours
+/// `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and `WGPU_FORCE_FALLBACK_ADAPTER` like Bevy does.
+pub fn headless_device() -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo), String> {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let force_fallback_adapter = std::env::var("WGPU_FORCE_FALLBACK_ADAPTER").is_ok_and(|v| !(v.is_empty() || v == "0" || v == "false"));
+    let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
+        power_preference: wgpu::PowerPreference::HighPerformance,
+        force_fallback_adapter,
+        compatible_surface: None,
+    }))
+    .map_err(|e| format!("no GPU adapter (install a Vulkan driver such as Mesa's lavapipe): {e}"))?;
+    let info = adapter.get_info();
+    let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("avalanche headless device"),
+        required_limits: adapter.limits(),
+        ..Default::default()
+    }))
+    .map_err(|e| format!("could not open {}: {e}", info.name))?;
+    Ok((device, queue, info))
+}
