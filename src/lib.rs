@@ -26,6 +26,7 @@ pub mod clock;
 pub mod compute;
 pub mod demo;
 pub mod headless;
+pub mod mesher;
 pub mod params;
 pub mod sim;
 pub mod terrain;

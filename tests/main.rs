@@ -8,6 +8,7 @@ mod bad_input;
 mod gpu_grid;
 mod gpu_scan;
 mod gpu_step;
+mod mesher;
 mod physics;
 mod shaders;
 mod terrain;

@@ -10,6 +10,7 @@ use bevy_avalanche::sim::layout::{Particle, SimUniform, SortUniform};
 fn all_modules() -> Vec<(&'static str, &'static [&'static str], &'static [&'static str])> {
     let mut all = MODULES.to_vec();
     all.push(scan::MODULE);
+    all.extend(bevy_avalanche::mesher::gpu::MODULES);
     all
 }
 
@@ -58,6 +59,13 @@ fn layouts_match_wgsl() {
     assert_eq!(wgsl_layout(&sort, "SortUniform"), rust_layout!(SortUniform; num_keys, num_tiles, shift, _pad));
     let scan = parse(scan::MODULE.1);
     assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, _pad0, _pad1, _pad2));
+    use bevy_avalanche::mesher::{cpu::SurfaceVertex, field::MesherUniform, gpu::MODULES as MESHER};
+    let generate = parse(MESHER[3].1);
+    assert_eq!(
+        wgsl_layout(&generate, "MesherUniform"),
+        rust_layout!(MesherUniform; fixed_origin, voxel_size, dims, follow, iso, mass_scale, radius_ref, max_triangles)
+    );
+    assert_eq!(wgsl_layout(&generate, "SurfaceVertex"), rust_layout!(SurfaceVertex; position, normal));
 }
 
 #[test]

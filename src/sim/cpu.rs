@@ -116,6 +116,11 @@ impl CpuSim {
         }
     }
 
+    /// The particles in the grid order of the last [`CpuSim::build_grid`] (what the cell ranges index).
+    pub fn sorted(&self) -> &[Particle] {
+        &self.sorted
+    }
+
     /// Appends particles up to the capacity; returns how many were taken.
     pub fn append(&mut self, new: &[Particle]) -> usize {
         let room = (self.capacity as usize).saturating_sub(self.particles.len());

@@ -191,6 +191,11 @@ impl GpuSim {
         Ok(())
     }
 
+    /// The simulation uniform (binding 0 of kernels that include common.wgsl).
+    pub fn uniform_buffer(&self) -> &wgpu::Buffer {
+        &self.uniform
+    }
+
     pub fn has_terrain(&self) -> bool {
         self.step_group.is_some()
     }

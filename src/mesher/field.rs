@@ -1,0 +1,87 @@
+//! The surface field (Eq. 16) and its GPU constants.
+//!
+//! f(x) = Σ_p (m_p / M) · R / max(g_p, R/10) · w(g_p / h), over particles within one grid cell h
+//! of x, g_p = |x − c_p|, w(q) = (1 − q²)² a window that takes Eq. 16's inverse-distance field
+//! smoothly to zero at the neighbour-search range (the truncated 1/g tail would otherwise jump
+//! as particles cross cell borders). M and R are the mass and radius of a reference particle, so
+//! f is dimensionless: an isolated reference particle reaches f ≈ 0.56 at one radius.
+
+use bevy::math::{IVec3, Vec3, Vec3A};
+use bytemuck::{Pod, Zeroable};
+
+use crate::sim::grid::SimGrid;
+use crate::sim::layout::Particle;
+
+/// Mesher constants (one uniform); twin of `MesherUniform` in field.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MesherUniform {
+    /// World position of sample (0, 0, 0) when the window is fixed (m).
+    pub fixed_origin: Vec3,
+    /// Voxel edge (m).
+    pub voxel_size: f32,
+    /// Voxels per axis.
+    pub dims: [u32; 3],
+    /// 1 to centre the window on the particles' bounding box each frame, 0 for `fixed_origin`.
+    pub follow: u32,
+    /// Iso level of the surface (dimensionless, see the module docs).
+    pub iso: f32,
+    /// 1 / M, the reference particle's inverse mass (1/kg).
+    pub mass_scale: f32,
+    /// R, the reference particle's radius (m).
+    pub radius_ref: f32,
+    /// Triangle capacity of the vertex buffer.
+    pub max_triangles: u32,
+}
+
+impl MesherUniform {
+    pub fn sample_dims(&self) -> [u32; 3] {
+        self.dims.map(|d| d + 1)
+    }
+    pub fn num_samples(&self) -> u32 {
+        self.sample_dims().iter().product()
+    }
+    pub fn num_voxels(&self) -> u32 {
+        self.dims.iter().product()
+    }
+}
+
+/// The particles in grid order with their cell ranges: what the field reads (the simulation's
+/// sorted arrays, on the GPU or the CPU).
+pub struct GridView<'a> {
+    pub grid: SimGrid,
+    pub particles: &'a [Particle],
+    pub keys: &'a [u32],
+    pub cell_start: &'a [u32],
+    pub cell_end: &'a [u32],
+}
+
+impl GridView<'_> {
+    /// The field at `x`; the same candidates in the same order as `field` in field.wgsl.
+    pub fn field(&self, u: &MesherUniform, x: Vec3) -> f32 {
+        let home = self.grid.cell_coord(x);
+        let h = self.grid.cell_size;
+        let xa = Vec3A::from(x);
+        let mut f = 0.0;
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let c = self.grid.cell_id(home + IVec3::new(dx, dy, dz));
+                    let start = self.cell_start[c as usize];
+                    if self.keys.get(start as usize) != Some(&c) {
+                        continue;
+                    }
+                    for p in &self.particles[start as usize..self.cell_end[c as usize] as usize] {
+                        let g = (xa - Vec3A::from_vec4(p.pos_radius)).length();
+                        if g < h {
+                            let q = g / h;
+                            let w = (1.0 - q * q) * (1.0 - q * q);
+                            f += u.mass_scale / p.vel_inv_mass.w * u.radius_ref / g.max(0.1 * u.radius_ref) * w;
+                        }
+                    }
+                }
+            }
+        }
+        f
+    }
+}

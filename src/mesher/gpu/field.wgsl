@@ -1,0 +1,53 @@
+// Samples the field of Eq. 16 at every voxel corner from the simulation's sorted grid.
+// Twin of `GridView::field` in field.rs.
+
+@group(0) @binding(2) var<storage, read> state: array<u32>;
+@group(0) @binding(3) var<storage, read> particles: array<Particle>;
+@group(0) @binding(4) var<storage, read> cell_start: array<u32>;
+@group(0) @binding(5) var<storage, read> cell_end: array<u32>;
+@group(0) @binding(6) var<storage, read> sorted_keys: array<u32>;
+@group(0) @binding(7) var<storage, read_write> field: array<f32>;
+
+fn field_at(x: vec3<f32>) -> f32 {
+    let home = cell_coord(x);
+    let h = sim.cell_size;
+    var f = 0.0;
+    for (var dz = -1; dz <= 1; dz++) {
+        for (var dy = -1; dy <= 1; dy++) {
+            for (var dx = -1; dx <= 1; dx++) {
+                let c = cell_id(home + vec3<i32>(dx, dy, dz));
+                let start = cell_start[c];
+                if start >= sim.num_particles || sorted_keys[start] != c {
+                    continue;
+                }
+                let end = cell_end[c];
+                for (var k = start; k < end; k++) {
+                    let p = particles[k];
+                    let g = length(x - p.pos_radius.xyz);
+                    if g < h {
+                        let q = g / h;
+                        let w = (1.0 - q * q) * (1.0 - q * q);
+                        f += mesher.mass_scale / p.vel_inv_mass.w * mesher.radius_ref / max(g, 0.1 * mesher.radius_ref) * w;
+                    }
+                }
+            }
+        }
+    }
+    return f;
+}
+
+@compute @workgroup_size(256)
+fn sample_field(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let i = thread_index(wg, num_wg, lid);
+    let d = sample_dims();
+    if i >= d.x * d.y * d.z {
+        return;
+    }
+    let s = vec3<f32>(f32(i % d.x), f32(i / d.x % d.y), f32(i / (d.x * d.y)));
+    let origin = vec3<f32>(bitcast<f32>(state[STATE_ORIGIN]), bitcast<f32>(state[STATE_ORIGIN + 1u]), bitcast<f32>(state[STATE_ORIGIN + 2u]));
+    field[i] = field_at(origin + s * mesher.voxel_size);
+}

@@ -1,0 +1,164 @@
+//! The GPU mesher, after NVIDIA's marching-cubes sample: window → field → classify → scan →
+//! compact → generate (indirect dispatch) → indirect draw arguments, all in one compute pass.
+//! Nothing is read back: the vertex count for the draw is written by the GPU.
+
+use bytemuck::{bytes_of, cast_slice};
+use wgpu::util::DeviceExt;
+
+use super::field::MesherUniform;
+use super::tables::case_tables;
+use crate::compute::scan::PrefixScan;
+use crate::compute::{DISPATCH_WGSL, WORKGROUP_SIZE, bind, compile, dispatch, max_binding, storage, uniform_buffer};
+use crate::sim::gpu::GpuSim;
+use crate::sim::gpu::kernels::COMMON_WGSL;
+
+pub const SURFACE_WGSL: &str = include_str!("surface.wgsl");
+pub const WINDOW_WGSL: &str = include_str!("window.wgsl");
+pub const FIELD_WGSL: &str = include_str!("field.wgsl");
+pub const VOXELS_WGSL: &str = include_str!("voxels.wgsl");
+pub const GENERATE_WGSL: &str = include_str!("generate.wgsl");
+
+/// The mesher's modules: `(label, parts, entry points)`.
+pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
+    ("mesher window", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, WINDOW_WGSL], &["reset_bounds", "accumulate_bounds", "place_window"]),
+    ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, FIELD_WGSL], &["sample_field"]),
+    ("mesher voxels", &[DISPATCH_WGSL, SURFACE_WGSL, VOXELS_WGSL], &["classify", "compact", "finish"]),
+    ("mesher generate", &[DISPATCH_WGSL, SURFACE_WGSL, GENERATE_WGSL], &["generate"]),
+];
+
+/// Word offsets in the state buffer (`STATE_*` in surface.wgsl).
+pub const STATE_DISPATCH: u64 = 0;
+pub const STATE_DRAW: u64 = 4;
+pub const STATE_TRIANGLES: usize = 8;
+pub const STATE_ACTIVE: usize = 9;
+pub const STATE_ORIGIN: usize = 12;
+pub const STATE_WORDS: usize = 24;
+
+/// Bytes of one surface vertex.
+pub const VERTEX_BYTES: u64 = 32;
+
+/// Why the mesher cannot be built as configured.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("the mesher's {what} needs {bytes} bytes in one buffer; the device allows {max}")]
+pub struct MesherTooLarge {
+    pub what: &'static str,
+    pub bytes: u64,
+    pub max: u64,
+}
+
+/// Buffers, pipelines and bind groups for one sample-grid size, bound to one [`GpuSim`].
+pub struct GpuMesher {
+    pub uniform: MesherUniform,
+    uniform_buffer: wgpu::Buffer,
+    /// Field samples, x fastest.
+    pub field: wgpu::Buffer,
+    pub voxel_case: wgpu::Buffer,
+    pub voxel_triangles: wgpu::Buffer,
+    /// Surface vertices (`SurfaceVertex`), unindexed triangles; bind as a vertex buffer.
+    pub vertices: wgpu::Buffer,
+    /// Indirect dispatch and draw arguments, totals and the window origin (`STATE_*`).
+    pub state: wgpu::Buffer,
+    max_groups: u32,
+    pipelines: Vec<wgpu::ComputePipeline>,
+    groups: Vec<wgpu::BindGroup>,
+    triangle_scan: PrefixScan,
+    active_scan: PrefixScan,
+}
+
+impl GpuMesher {
+    /// `particles` is the simulation's array in grid order: `sim.particles` after a substep.
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, sim: &GpuSim, particles: &wgpu::Buffer, uniform: MesherUniform) -> Result<Self, MesherTooLarge> {
+        let voxels = uniform.num_voxels();
+        let max = max_binding(device);
+        for (what, bytes) in [
+            ("field", uniform.num_samples() as u64 * 4),
+            ("voxel arrays", voxels as u64 * 4),
+            ("vertex buffer", uniform.max_triangles as u64 * 3 * VERTEX_BYTES),
+        ] {
+            if bytes > max {
+                return Err(MesherTooLarge { what, bytes, max });
+            }
+        }
+        let none = wgpu::BufferUsages::empty();
+        let field = storage(device, "mesher field", uniform.num_samples() as u64 * 4, none);
+        let voxel_case = storage(device, "mesher voxel case", voxels as u64 * 4, none);
+        let voxel_triangles = storage(device, "mesher voxel triangles", voxels as u64 * 4, none);
+        let voxel_active = storage(device, "mesher voxel active", voxels as u64 * 4, none);
+        let active = storage(device, "mesher active voxels", voxels as u64 * 4, none);
+        let vertices = storage(device, "mesher vertices", uniform.max_triangles.max(1) as u64 * 3 * VERTEX_BYTES, wgpu::BufferUsages::VERTEX);
+        let state = storage(device, "mesher state", STATE_WORDS as u64 * 4, wgpu::BufferUsages::INDIRECT);
+        let tables = case_tables();
+        let table: Vec<u32> = tables.offsets.iter().chain(&tables.edges).copied().collect();
+        let table = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("mesher case table"),
+            contents: cast_slice(&table),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let uniform_buffer = uniform_buffer(device, "mesher uniform", &uniform);
+        let pipelines: Vec<wgpu::ComputePipeline> =
+            MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries)).collect();
+        let simu = sim.uniform_buffer();
+        let keys = &sim.keys[sim.sorted_pair()];
+        let (u, m) = (simu, &uniform_buffer);
+        let voxel_entries = [(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (6, &voxel_active), (7, &active), (8, &state)];
+        let pick = |ids: &[u32]| -> Vec<(u32, &wgpu::Buffer)> { voxel_entries.iter().copied().filter(|(b, _)| ids.contains(b)).collect() };
+        let groups = vec![
+            bind(device, &pipelines[0], &[(2, &state)]),
+            bind(device, &pipelines[1], &[(0, u), (2, &state), (3, particles)]),
+            bind(device, &pipelines[2], &[(1, m), (2, &state)]),
+            bind(device, &pipelines[3], &[(0, u), (1, m), (2, &state), (3, particles), (4, &sim.cell_start), (5, &sim.cell_end), (6, keys), (7, &field)]),
+            bind(device, &pipelines[4], &pick(&[1, 2, 3, 4, 5, 6])),
+            bind(device, &pipelines[5], &pick(&[1, 3, 4, 6, 7])),
+            bind(device, &pipelines[6], &pick(&[1, 3, 4, 5, 6, 8])),
+            bind(device, &pipelines[7], &[(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (7, &active), (8, &state), (9, &vertices)]),
+        ];
+        let mut triangle_scan = PrefixScan::new(device, &voxel_triangles, voxels);
+        let mut active_scan = PrefixScan::new(device, &voxel_active, voxels);
+        triangle_scan.set_len(queue, voxels);
+        active_scan.set_len(queue, voxels);
+        Ok(Self {
+            uniform,
+            uniform_buffer,
+            field,
+            voxel_case,
+            voxel_triangles,
+            vertices,
+            state,
+            max_groups: device.limits().max_compute_workgroups_per_dimension,
+            pipelines,
+            groups,
+            triangle_scan,
+            active_scan,
+        })
+    }
+
+    /// Updates the constants that do not change the buffer sizes (iso, window, voxel size).
+    pub fn write_uniform(&mut self, queue: &wgpu::Queue, uniform: MesherUniform) {
+        debug_assert_eq!((uniform.dims, uniform.max_triangles), (self.uniform.dims, self.uniform.max_triangles));
+        self.uniform = uniform;
+        queue.write_buffer(&self.uniform_buffer, 0, bytes_of(&uniform));
+    }
+
+    /// Records the whole mesher for `num_particles` slots (the simulation's uniform holds it too).
+    pub fn encode(&self, pass: &mut wgpu::ComputePass, num_particles: u32) {
+        let (p, g, m) = (&self.pipelines, &self.groups, self.max_groups);
+        let voxel_groups = self.uniform.num_voxels().div_ceil(WORKGROUP_SIZE);
+        dispatch(pass, &p[0], &g[0], 1, m);
+        dispatch(pass, &p[1], &g[1], num_particles.div_ceil(WORKGROUP_SIZE), m);
+        dispatch(pass, &p[2], &g[2], 1, m);
+        dispatch(pass, &p[3], &g[3], self.uniform.num_samples().div_ceil(WORKGROUP_SIZE), m);
+        dispatch(pass, &p[4], &g[4], voxel_groups, m);
+        self.triangle_scan.encode(pass, m);
+        self.active_scan.encode(pass, m);
+        dispatch(pass, &p[5], &g[5], voxel_groups, m);
+        dispatch(pass, &p[6], &g[6], 1, m);
+        pass.set_pipeline(&p[7]);
+        pass.set_bind_group(0, &g[7], &[]);
+        pass.dispatch_workgroups_indirect(&self.state, STATE_DISPATCH * 4);
+    }
+
+    /// Byte offset of the indirect draw arguments in [`GpuMesher::state`].
+    pub const fn draw_args_offset() -> u64 {
+        STATE_DRAW * 4
+    }
+}

@@ -1,0 +1,48 @@
+// Shared by the mesher's kernels: its uniform, the layout of the small `state` buffer, the
+// case table, and index helpers. Twins: `MesherUniform` in field.rs, `STATE_*` in gpu/mod.rs.
+
+struct MesherUniform {
+    fixed_origin: vec3<f32>,
+    voxel_size: f32,
+    dims: vec3<u32>,
+    follow: u32,
+    iso: f32,
+    mass_scale: f32,
+    radius_ref: f32,
+    max_triangles: u32,
+}
+
+@group(0) @binding(1) var<uniform> mesher: MesherUniform;
+
+// state[]: generate's dispatch args (0..3), the draw args (4..8), triangles before clamping (8),
+// active voxels (9), window origin as f32 bits (12..15), bounds as ordered u32s (16..22).
+const STATE_DISPATCH: u32 = 0u;
+const STATE_DRAW: u32 = 4u;
+const STATE_TRIANGLES: u32 = 8u;
+const STATE_ACTIVE: u32 = 9u;
+const STATE_ORIGIN: u32 = 12u;
+const STATE_BOUNDS: u32 = 16u;
+
+// Case table: offsets[0..257] then triangle edge indices (see tables.rs).
+const CASE_EDGES: u32 = 257u;
+
+fn sample_dims() -> vec3<u32> {
+    return mesher.dims + vec3<u32>(1u);
+}
+
+fn num_voxels() -> u32 {
+    return mesher.dims.x * mesher.dims.y * mesher.dims.z;
+}
+
+fn voxel_coord(v: u32) -> vec3<u32> {
+    return vec3<u32>(v % mesher.dims.x, v / mesher.dims.x % mesher.dims.y, v / (mesher.dims.x * mesher.dims.y));
+}
+
+fn sample_index(s: vec3<u32>) -> u32 {
+    let d = sample_dims();
+    return s.x + s.y * d.x + s.z * d.x * d.y;
+}
+
+fn corner_offset(c: u32) -> vec3<u32> {
+    return vec3<u32>(c & 1u, (c >> 1u) & 1u, (c >> 2u) & 1u);
+}

@@ -1,0 +1,66 @@
+//! The snow surface: marching cubes over the field of Eq. 16, on the GPU, with a CPU reference.
+
+pub mod cpu;
+pub mod field;
+pub mod gpu;
+pub mod tables;
+
+use bevy::prelude::*;
+
+/// Where the mesher's sample grid sits.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq)]
+pub enum MesherWindow {
+    /// Centred on the particles' bounding box each frame (computed on the GPU).
+    Follow,
+    /// Sample (0, 0, 0) at this world position (m).
+    Fixed(Vec3),
+}
+
+/// Settings of the marching-cubes surface.
+#[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq)]
+#[reflect(Resource)]
+pub struct MesherSettings {
+    pub enabled: bool,
+    /// Voxels per axis (each ≥ 1; 128³ by default).
+    pub dims: UVec3,
+    /// Voxel edge (m).
+    pub voxel_size: f32,
+    /// Iso level (dimensionless; an isolated particle's surface sits at its radius near 0.56).
+    pub iso: f32,
+    pub window: MesherWindow,
+    /// Triangle capacity (32 bytes per vertex, 96 per triangle).
+    pub max_triangles: u32,
+}
+
+impl Default for MesherSettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            dims: UVec3::splat(128),
+            voxel_size: 1.0,
+            iso: 0.5,
+            window: MesherWindow::Follow,
+            max_triangles: 1 << 20,
+        }
+    }
+}
+
+impl MesherSettings {
+    /// The GPU constants for particles whose reference has mass `mass` (kg) and radius `radius` (m).
+    pub fn uniform(&self, mass: f32, radius: f32) -> field::MesherUniform {
+        let (follow, fixed_origin) = match self.window {
+            MesherWindow::Follow => (1, Vec3::ZERO),
+            MesherWindow::Fixed(o) => (0, o),
+        };
+        field::MesherUniform {
+            fixed_origin,
+            voxel_size: self.voxel_size,
+            dims: self.dims.max(UVec3::ONE).to_array(),
+            follow,
+            iso: self.iso,
+            mass_scale: 1.0 / mass,
+            radius_ref: radius,
+            max_triangles: self.max_triangles,
+        }
+    }
+}
