@@ -28,6 +28,7 @@ pub mod demo;
 pub mod headless;
 pub mod mesher;
 pub mod params;
+pub mod render;
 pub mod sim;
 pub mod terrain;
 
@@ -102,13 +103,16 @@ impl PluginGroup for AvalanchePlugins {
             .add(AvalancheCorePlugin)
             .add(terrain::TerrainPlugin)
             .add(sim::ParticleSimPlugin)
+            .add(render::SnowRenderPlugin)
     }
 }
 
 /// The types most apps need.
 pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
+    pub use crate::mesher::{MesherSettings, MesherWindow};
     pub use crate::params::{DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
+    pub use crate::render::SnowRendering;
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
     pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};

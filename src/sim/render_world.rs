@@ -12,6 +12,9 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
 
 use super::gpu::GpuSim;
+use super::spawn::{DEFAULT_DENSITY, particle_mass};
+use crate::mesher::MesherSettings;
+use crate::mesher::gpu::GpuMesher;
 use super::layout::{Particle, SimUniform, StepCounters};
 use super::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
 use super::{FrameSpawns, SimConfig, build_uniform};
@@ -42,6 +45,7 @@ struct ExtractedSim {
     spawns: FrameSpawns,
     planes: Option<TerrainPlanes>,
     readback: bool,
+    mesher: MesherSettings,
 }
 
 enum ReadbackStage {
@@ -56,6 +60,8 @@ enum ReadbackStage {
 #[derive(Resource)]
 pub struct GpuSimState {
     pub sim: Option<GpuSim>,
+    /// The marching-cubes surface of the particles, while `MesherSettings::enabled`.
+    pub mesher: Option<GpuMesher>,
     config: Option<SimConfig>,
     terrain_generation: u64,
     slots: u32,
@@ -82,6 +88,7 @@ pub(super) fn build(app: &mut App) {
         .insert_resource(channel)
         .insert_resource(GpuSimState {
             sim: None,
+            mesher: None,
             config: None,
             terrain_generation: 0,
             slots: 0,
@@ -105,6 +112,8 @@ fn extract_sim(
     planes: Extract<Option<Res<TerrainPlanes>>>,
     readback: Extract<Res<SimReadback>>,
     frame: Extract<Res<FrameCount>>,
+    mesher: Extract<Option<Res<MesherSettings>>>,
+    viewers: Extract<Query<&crate::render::SnowRendering>>,
 ) {
     if stats.backend != SimBackend::Gpu {
         commands.remove_resource::<ExtractedSim>();
@@ -122,6 +131,12 @@ fn extract_sim(
         spawns: spawns.clone(),
         planes: planes.as_ref().map(|p| (**p).clone()),
         readback: readback.enabled && frame.0 % readback.interval.max(1) == 0,
+        // The surface is meshed only while some camera draws it.
+        mesher: mesher
+            .as_deref()
+            .copied()
+            .filter(|_| viewers.iter().any(|v| v.surface))
+            .unwrap_or(MesherSettings { enabled: false, ..default() }),
     });
 }
 
@@ -143,6 +158,7 @@ fn prepare_sim(
         state.slots = 0;
         state.staging = None;
         state.stage = ReadbackStage::Idle;
+        state.mesher = None;
         state.sim = match GpuSim::new(device, ext.config.grid(), ext.config.capacity) {
             Ok(sim) => Some(sim),
             Err(err) => {
@@ -175,6 +191,31 @@ fn prepare_sim(
         state.slots = first + taken as u32;
     }
     sim.write_uniform(&queue, &ext.uniform, state.slots);
+    prepare_mesher(state, &ext.mesher, ext.config.max_radius, device, &queue);
+}
+
+/// Keeps the mesher in step with its settings: rebuilt when the buffer sizes change.
+fn prepare_mesher(state: &mut GpuSimState, settings: &MesherSettings, max_radius: f32, device: &wgpu::Device, queue: &wgpu::Queue) {
+    let Some(sim) = state.sim.as_ref() else { return };
+    if !settings.enabled {
+        state.mesher = None;
+        return;
+    }
+    let uniform = settings.uniform(particle_mass(max_radius, DEFAULT_DENSITY), max_radius);
+    match state.mesher.as_mut() {
+        Some(m) if (m.uniform.dims, m.uniform.max_triangles) == (uniform.dims, uniform.max_triangles) => {
+            if m.uniform != uniform {
+                m.write_uniform(queue, uniform);
+            }
+        }
+        _ => match GpuMesher::new(device, queue, sim, &sim.particles, uniform) {
+            Ok(m) => state.mesher = Some(m),
+            Err(err) => {
+                error!("snow surface disabled: {err}; lower MesherSettings::dims or max_triangles");
+                state.mesher = None;
+            }
+        },
+    }
 }
 
 fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>) {
@@ -183,6 +224,10 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     let Some(sim) = state.sim.as_ref() else { return };
     let encoder = ctx.command_encoder();
     sim.encode_substeps(encoder, ext.substeps);
+    if let Some(mesher) = &state.mesher {
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche surface"), timestamp_writes: None });
+        mesher.encode(&mut pass, state.slots);
+    }
     if ext.readback && matches!(state.stage, ReadbackStage::Idle) && state.slots > 0 {
         let bytes = 16 + state.slots as u64 * 32;
         if state.staging.as_ref().is_none_or(|b| b.size() < bytes) {
@@ -248,6 +293,7 @@ fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, chann
 fn collect_readback(
     channel: Res<ReadbackChannel>,
     clock: Res<Time<AvalancheSim>>,
+    slots: Res<super::ParticleSlots>,
     mut stats: ResMut<SimStats>,
     mut snapshot: ResMut<ParticleSnapshot>,
 ) {
@@ -255,7 +301,12 @@ fn collect_readback(
         stats.substeps += clock.context().substeps() as u64;
         stats.sim_time = clock.elapsed_secs();
     }
-    let Some(readout) = channel.0.lock().unwrap().take() else { return };
+    let Some(readout) = channel.0.lock().unwrap().take() else {
+        if stats.backend == SimBackend::Gpu {
+            stats.slots = slots.0;
+        }
+        return;
+    };
     stats.measure(&readout.particles, readout.counters);
     snapshot.particles = readout.particles;
     snapshot.substeps = readout.substeps;

@@ -1,0 +1,89 @@
+//! Snow rendering: the particles as lit sphere impostors and the marching-cubes surface, drawn
+//! straight from the simulation's and the mesher's GPU buffers in the main 3D pass (after Bevy's
+//! opaque phase, so they depth-test against the terrain), fogged like Bevy's `DistanceFog`.
+
+mod draw;
+pub mod view;
+
+use bevy::core_pipeline::Core3dSystems;
+use bevy::core_pipeline::core_3d::main_opaque_pass_3d;
+use bevy::core_pipeline::core_3d::main_transparent_pass_3d;
+use bevy::core_pipeline::schedule::Core3d;
+use bevy::light::GlobalAmbientLight;
+use bevy::prelude::*;
+use bevy::render::extract_component::{ExtractComponent, ExtractComponentPlugin};
+use bevy::render::{Extract, ExtractSchedule, RenderApp};
+
+pub use draw::SnowDrawState;
+
+/// Draws the avalanche for a camera: put it on each `Camera3d` that should show the snow.
+#[derive(Component, ExtractComponent, Reflect, Clone, Copy, Debug)]
+#[reflect(Component)]
+pub struct SnowRendering {
+    /// Draw the particles as sphere impostors.
+    pub sprites: bool,
+    /// Draw the marching-cubes surface.
+    pub surface: bool,
+    /// Impostor radius over particle radius.
+    pub sprite_scale: f32,
+    /// How far impostors are moved towards the camera (m), so they stand proud of the surface.
+    pub sprite_lift: f32,
+    pub sprite_color: Color,
+    pub surface_color: Color,
+}
+
+impl Default for SnowRendering {
+    fn default() -> Self {
+        Self {
+            sprites: true,
+            surface: true,
+            sprite_scale: 0.9,
+            sprite_lift: 0.15,
+            sprite_color: Color::srgb(0.93, 0.95, 1.0),
+            surface_color: Color::srgb(0.9, 0.93, 0.98),
+        }
+    }
+}
+
+/// The scene's light as the snow shaders see it: the first directional light and the ambient.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct SnowLighting {
+    /// Unit vector towards the light.
+    pub direction: Vec3,
+    /// Illuminance × colour (lux, linear).
+    pub color: Vec3,
+    /// Ambient luminance × colour (cd/m², linear).
+    pub ambient: Vec3,
+}
+
+/// Draws sprites and the surface of every camera with [`SnowRendering`].
+pub struct SnowRenderPlugin;
+
+impl Plugin for SnowRenderPlugin {
+    fn build(&self, app: &mut App) {
+        app.register_type::<SnowRendering>().add_plugins(ExtractComponentPlugin::<SnowRendering>::default());
+        let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+        render_app
+            .init_resource::<SnowLighting>()
+            .init_resource::<SnowDrawState>()
+            .add_systems(ExtractSchedule, extract_lighting)
+            .add_systems(
+                Core3d,
+                draw::draw_snow.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass),
+            );
+    }
+}
+
+fn extract_lighting(
+    mut lighting: ResMut<SnowLighting>,
+    lights: Extract<Query<(&DirectionalLight, &GlobalTransform)>>,
+    ambient: Extract<Option<Res<GlobalAmbientLight>>>,
+) {
+    let (direction, color) = lights
+        .iter()
+        .next()
+        .map(|(l, t)| (t.back().as_vec3(), LinearRgba::from(l.color).to_vec3() * l.illuminance))
+        .unwrap_or((Vec3::Y, Vec3::ZERO));
+    let ambient = ambient.as_ref().map_or(Vec3::ZERO, |a| LinearRgba::from(a.color).to_vec3() * a.brightness);
+    *lighting = SnowLighting { direction, color, ambient };
+}
