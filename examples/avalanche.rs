@@ -56,7 +56,7 @@ fn main() {
     }
     app.add_plugins(AvalanchePlugins)
         .insert_resource(ClearColor(Color::srgb(0.62, 0.74, 0.88)))
-        .insert_resource(GlobalAmbientLight { brightness: 900.0, ..default() })
+        .insert_resource(GlobalAmbientLight { brightness: 500.0, ..default() })
         .insert_resource(args.clone())
         .add_systems(Startup, setup);
     if args.headless {
@@ -81,19 +81,21 @@ fn setup(mut commands: Commands, mut maps: ResMut<Assets<Heightmap>>, mut images
     commands.spawn(AvalancheTerrain::new(map));
     commands.spawn(ReleaseZone::rect(Vec2::new(0.5 * size, 0.12 * size + 12.0), Vec2::new(30.0, 12.0), 3.0));
     commands.spawn((
-        DirectionalLight { illuminance: 15_000.0, shadow_maps_enabled: true, ..default() },
-        Transform::from_xyz(-60.0, 160.0, 220.0).looking_at(Vec3::new(128.0, 0.0, 110.0), Vec3::Y),
+        DirectionalLight { illuminance: 9_000.0, shadow_maps_enabled: true, ..default() },
+        Transform::from_xyz(300.0, 140.0, 200.0).looking_at(Vec3::new(128.0, 0.0, 110.0), Vec3::Y),
     ));
     let mut camera = commands.spawn((
         Camera3d::default(),
-        Transform::from_xyz(128.0, 80.0, 250.0).looking_at(Vec3::new(128.0, 35.0, 80.0), Vec3::Y),
+        Transform::from_xyz(178.0, 88.0, 118.0).looking_at(Vec3::new(128.0, 66.0, 52.0), Vec3::Y),
         DistanceFog {
             color: Color::srgba(0.68, 0.77, 0.88, 1.0),
             directional_light_color: Color::srgba(1.0, 0.95, 0.85, 0.4),
             directional_light_exponent: 20.0,
             falloff: FogFalloff::Linear { start: 120.0, end: 600.0 },
         },
+        bevy::camera::Hdr,
         SnowRendering::default(),
+        SnowGlitter::default(),
         FreeCamera::default(),
     ));
     if args.headless {
@@ -133,7 +135,7 @@ fn keys(
     input: Res<ButtonInput<KeyCode>>,
     mut clock: ResMut<Time<AvalancheSim>>,
     mut reset: MessageWriter<ResetAvalanche>,
-    mut cameras: Query<(&mut SnowRendering, Has<DistanceFog>, Entity), With<Camera3d>>,
+    mut cameras: Query<(&mut SnowRendering, Has<DistanceFog>, Has<SnowGlitter>, Entity), With<Camera3d>>,
     mut commands: Commands,
     mut fog_store: Local<Option<DistanceFog>>,
     fogs: Query<&DistanceFog>,
@@ -154,12 +156,19 @@ fn keys(
     {
         commands.spawn(zone.clone());
     }
-    for (mut snow, has_fog, entity) in &mut cameras {
+    for (mut snow, has_fog, has_glitter, entity) in &mut cameras {
         if input.just_pressed(KeyCode::Digit1) {
             snow.sprites = !snow.sprites;
         }
         if input.just_pressed(KeyCode::Digit2) {
             snow.surface = !snow.surface;
+        }
+        if input.just_pressed(KeyCode::Digit3) {
+            if has_glitter {
+                commands.entity(entity).remove::<SnowGlitter>();
+            } else {
+                commands.entity(entity).insert(SnowGlitter::default());
+            }
         }
         if input.just_pressed(KeyCode::Digit4) {
             if has_fog {
@@ -178,7 +187,7 @@ fn hud(mut text: Single<&mut Text, With<Hud>>, stats: Res<SimStats>, diagnostics
         .and_then(|d| d.smoothed())
         .unwrap_or(0.0);
     text.0 = format!(
-        "{:.1} ms/frame · {} particles · t = {:.1} s{}\nSpace pause · N step · R reset · E release · 1 sprites · 2 surface · 4 fog · WASD/mouse fly",
+        "{:.1} ms/frame · {} particles · t = {:.1} s{}\nSpace pause · N step · R reset · E release · 1 sprites · 2 surface · 3 glitter · 4 fog · WASD/mouse fly",
         ms,
         stats.slots,
         clock.elapsed_secs(),

@@ -112,7 +112,7 @@ pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
     pub use crate::mesher::{MesherSettings, MesherWindow};
     pub use crate::params::{DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
-    pub use crate::render::SnowRendering;
+    pub use crate::render::{SnowGlitter, SnowRendering};
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
     pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};

@@ -127,7 +127,7 @@ fn mask(device: &wgpu::Device, size: UVec2, samples: u32) -> SnowMask {
 
 #[allow(clippy::too_many_arguments)]
 pub fn draw_snow(
-    view: ViewQuery<(&ExtractedView, &ExtractedCamera, &ViewTarget, &ViewDepthTexture, &Msaa, &SnowRendering, Option<&DistanceFog>)>,
+    view: ViewQuery<(&ExtractedView, &ExtractedCamera, &ViewTarget, &ViewDepthTexture, &Msaa, &SnowRendering, Option<&DistanceFog>, Option<&super::SnowGlitter>)>,
     sim: Res<GpuSimState>,
     lighting: Res<SnowLighting>,
     mut state: ResMut<SnowDrawState>,
@@ -135,7 +135,7 @@ pub fn draw_snow(
     mut ctx: RenderContext,
 ) {
     let entity = view.entity();
-    let (extracted, camera, target, depth, msaa, settings, fog) = view.into_inner();
+    let (extracted, camera, target, depth, msaa, settings, fog, glitter) = view.into_inner();
     let Some(sim_gpu) = sim.sim.as_ref() else { return };
     let device = ctx.render_device().wgpu_device().clone();
     let format = extracted.target_format;
@@ -159,6 +159,8 @@ pub fn draw_snow(
         ambient: lighting.ambient,
         sprite_color: LinearRgba::from(settings.sprite_color).to_vec4(),
         surface_color: LinearRgba::from(settings.surface_color).to_vec4(),
+        sparkle_size: glitter.map_or(0.06, |g| g.size.max(1e-3)),
+        tonemap_in_shader: (!camera.hdr) as u32,
         ..default()
     };
     u.set_fog(fog);

@@ -3,6 +3,7 @@
 //! opaque phase, so they depth-test against the terrain), fogged like Bevy's `DistanceFog`.
 
 mod draw;
+pub mod glitter;
 pub mod view;
 
 use bevy::core_pipeline::Core3dSystems;
@@ -14,7 +15,8 @@ use bevy::prelude::*;
 use bevy::render::extract_component::{ExtractComponent, ExtractComponentPlugin};
 use bevy::render::{Extract, ExtractSchedule, RenderApp};
 
-pub use draw::SnowDrawState;
+pub use draw::{SNOW_MASK_FORMAT, SnowDrawState, SnowMask};
+pub use glitter::SnowGlitter;
 
 /// Draws the avalanche for a camera: put it on each `Camera3d` that should show the snow.
 #[derive(Component, ExtractComponent, Reflect, Clone, Copy, Debug)]
@@ -61,15 +63,21 @@ pub struct SnowRenderPlugin;
 
 impl Plugin for SnowRenderPlugin {
     fn build(&self, app: &mut App) {
-        app.register_type::<SnowRendering>().add_plugins(ExtractComponentPlugin::<SnowRendering>::default());
+        app.register_type::<SnowRendering>()
+            .register_type::<SnowGlitter>()
+            .add_plugins((ExtractComponentPlugin::<SnowRendering>::default(), ExtractComponentPlugin::<SnowGlitter>::default()));
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
         render_app
             .init_resource::<SnowLighting>()
             .init_resource::<SnowDrawState>()
+            .init_resource::<glitter::GlitterState>()
             .add_systems(ExtractSchedule, extract_lighting)
             .add_systems(
                 Core3d,
-                draw::draw_snow.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass),
+                (
+                    draw::draw_snow.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass),
+                    glitter::glitter_pass.in_set(Core3dSystems::EarlyPostProcess),
+                ),
             );
     }
 }

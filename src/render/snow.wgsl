@@ -27,7 +27,13 @@ struct SnowView {
     fog_be: vec3<f32>,
     fog_light_exponent: f32,
     fog_bi: vec3<f32>,
-    _pad: f32,
+    // Edge of the world-space cells that each get one glitter facet (m).
+    sparkle_size: f32,
+    // 1 when the view is not HDR: Bevy then tonemaps inside material shaders, so do we.
+    tonemap_in_shader: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> view: SnowView;
@@ -58,6 +64,24 @@ fn shade_snow(albedo: vec3<f32>, n: vec3<f32>, p: vec3<f32>) -> vec3<f32> {
     let direct = view.light_color * (albedo / PI * (diffuse + 0.5 * scatter) + specular);
     let ambient = view.ambient * albedo;
     return (direct + ambient) * view.exposure;
+}
+
+// Output colour for the view: unchanged for HDR views (Bevy's tonemapping pass follows),
+// else tonemapped here with the ACES fit (Narkowicz 2015) and clamped.
+fn finish_color(c: vec3<f32>) -> vec4<f32> {
+    if view.tonemap_in_shader == 0u {
+        return vec4<f32>(c, 1.0);
+    }
+    let t = clamp((c * (2.51 * c + 0.03)) / (c * (2.43 * c + 0.59) + 0.14), vec3<f32>(0.0), vec3<f32>(1.0));
+    return vec4<f32>(t, 1.0);
+}
+
+// The snow mask beside colour: world normal × ½ + ½, and in alpha a random value in (0, 1] fixed
+// to the world-space sparkle cell of `p` (0 marks "no snow"), for the glitter pass.
+fn snow_mask(n: vec3<f32>, p: vec3<f32>) -> vec4<f32> {
+    let cell = floor(p / view.sparkle_size);
+    let seed = fract(sin(dot(cell, vec3<f32>(12.9898, 78.233, 37.719))) * 43758.5453);
+    return vec4<f32>(n * 0.5 + 0.5, 0.001 + 0.999 * seed);
 }
 
 // Fog as Bevy's `DistanceFog` computes it (bevy_pbr's fog.wgsl), so snow and terrain fade alike.

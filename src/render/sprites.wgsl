@@ -54,8 +54,8 @@ fn fragment(in: SpriteOut) -> SpriteFragment {
     let n = normalize((view.world_from_view * vec4<f32>(n_view, 0.0)).xyz);
     let p = (view.world_from_view * vec4<f32>(p_view, 1.0)).xyz;
     var out: SpriteFragment;
-    out.color = vec4<f32>(apply_fog(shade_snow(view.sprite_color.rgb, n, p), p), 1.0);
-    out.snow = vec4<f32>(n * 0.5 + 0.5, 1.0);
+    out.color = finish_color(apply_fog(shade_snow(view.sprite_color.rgb, n, p), p));
+    out.snow = snow_mask(n, p);
     out.depth = clip.z / clip.w;
     return out;
 }

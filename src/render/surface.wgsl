@@ -25,7 +25,7 @@ struct SurfaceFragment {
 fn fragment(in: SurfaceOut) -> SurfaceFragment {
     let n = normalize(in.normal);
     var out: SurfaceFragment;
-    out.color = vec4<f32>(apply_fog(shade_snow(view.surface_color.rgb, n, in.world), in.world), 1.0);
-    out.snow = vec4<f32>(n * 0.5 + 0.5, 1.0);
+    out.color = finish_color(apply_fog(shade_snow(view.surface_color.rgb, n, in.world), in.world));
+    out.snow = snow_mask(n, in.world);
     return out;
 }

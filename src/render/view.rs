@@ -34,7 +34,11 @@ pub struct SnowView {
     pub fog_be: Vec3,
     pub fog_light_exponent: f32,
     pub fog_bi: Vec3,
-    pub _pad: f32,
+    pub sparkle_size: f32,
+    pub tonemap_in_shader: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
 impl SnowView {

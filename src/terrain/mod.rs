@@ -93,8 +93,8 @@ fn rebuild_terrain(
             commands.entity(entity).insert((
                 Mesh3d(meshes.add(mesh::terrain_mesh(map))),
                 MeshMaterial3d(materials.add(StandardMaterial {
-                    base_color: Color::srgb(0.92, 0.94, 0.98),
-                    perceptual_roughness: 0.85,
+                    base_color: Color::srgb(0.74, 0.78, 0.86),
+                    perceptual_roughness: 0.9,
                     ..default()
                 })),
             ));

@@ -1,0 +1,155 @@
+//! The glitter post-process: a camera component and a fullscreen pass in `EarlyPostProcess`
+//! (after the main pass, before tonemapping) reading the snow mask the snow draws wrote.
+
+use std::collections::HashMap;
+
+use bevy::math::{Mat4, Vec2, Vec3};
+use bevy::prelude::*;
+use bevy::render::camera::ExtractedCamera;
+use bevy::render::extract_component::ExtractComponent;
+use bevy::render::renderer::{RenderContext, RenderQueue, ViewQuery};
+use bevy::render::view::{ExtractedView, ViewTarget};
+use bytemuck::{Pod, Zeroable, bytes_of};
+
+use super::SnowLighting;
+use super::draw::SnowDrawState;
+use crate::compute::uniform_buffer;
+
+pub const GLITTER_WGSL: &str = include_str!("glitter.wgsl");
+
+/// Sparkles on the snow for a camera with [`super::SnowRendering`].
+#[derive(Component, ExtractComponent, Reflect, Clone, Copy, Debug)]
+#[reflect(Component)]
+pub struct SnowGlitter {
+    /// Brightness of a full sparkle relative to the direct light.
+    pub intensity: f32,
+    /// Fraction of sparkle cells that hold a facet (0..=1).
+    pub density: f32,
+    /// Edge of a sparkle cell on the snow (m).
+    pub size: f32,
+    /// Phong exponent of a facet: higher is smaller, sharper glints.
+    pub sharpness: f32,
+    /// Spread of facet tilts around the surface normal.
+    pub roughness: f32,
+}
+
+impl Default for SnowGlitter {
+    fn default() -> Self {
+        Self { intensity: 0.6, density: 0.08, size: 0.06, sharpness: 400.0, roughness: 0.6 }
+    }
+}
+
+/// Twin of `Glitter` in glitter.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct GlitterUniform {
+    pub world_from_clip: Mat4,
+    pub camera_position: Vec3,
+    pub intensity: f32,
+    pub light_direction: Vec3,
+    pub density: f32,
+    pub light_color: Vec3,
+    pub sharpness: f32,
+    pub viewport: Vec2,
+    pub roughness: f32,
+    pub _pad: f32,
+}
+
+struct ViewGlitter {
+    uniform: wgpu::Buffer,
+    /// Bind group and the source texture view it was made for.
+    group: Option<(wgpu::BindGroup, wgpu::TextureView, wgpu::TextureView)>,
+}
+
+/// Render-world state of the glitter pass.
+#[derive(Resource, Default)]
+pub struct GlitterState {
+    pipelines: HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>,
+    views: HashMap<Entity, ViewGlitter>,
+}
+
+fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderPipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        label: Some("snow glitter"),
+        source: wgpu::ShaderSource::Wgsl(GLITTER_WGSL.into()),
+    });
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some("snow glitter"),
+        layout: None,
+        vertex: wgpu::VertexState { module: &module, entry_point: Some("vertex"), compilation_options: Default::default(), buffers: &[] },
+        primitive: Default::default(),
+        depth_stencil: None,
+        multisample: Default::default(),
+        fragment: Some(wgpu::FragmentState {
+            module: &module,
+            entry_point: Some("fragment"),
+            compilation_options: Default::default(),
+            targets: &[Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL })],
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+pub fn glitter_pass(
+    view: ViewQuery<(&ExtractedView, &ExtractedCamera, &ViewTarget, &SnowGlitter)>,
+    snow: Res<SnowDrawState>,
+    lighting: Res<SnowLighting>,
+    mut state: ResMut<GlitterState>,
+    queue: Res<RenderQueue>,
+    mut ctx: RenderContext,
+) {
+    let entity = view.entity();
+    let (extracted, camera, target, settings) = view.into_inner();
+    let Some(mask) = snow.mask(entity) else { return };
+    let device = ctx.render_device().wgpu_device().clone();
+    let format = target.main_texture_format();
+    let state = &mut *state;
+    let pipeline = state.pipelines.entry(format).or_insert_with(|| pipeline(&device, format));
+    let view_from_world = extracted.world_from_view.to_matrix().inverse();
+    let size = camera.physical_target_size.unwrap_or(UVec2::ONE).as_vec2();
+    let u = GlitterUniform {
+        world_from_clip: (extracted.clip_from_view * view_from_world).inverse(),
+        camera_position: extracted.world_from_view.translation(),
+        intensity: settings.intensity,
+        light_direction: lighting.direction,
+        density: settings.density.clamp(0.0, 1.0),
+        light_color: lighting.color * camera.exposure,
+        sharpness: settings.sharpness.max(1.0),
+        viewport: size,
+        roughness: settings.roughness,
+        _pad: 0.0,
+    };
+    let res = state.views.entry(entity).or_insert_with(|| ViewGlitter { uniform: uniform_buffer(&device, "snow glitter", &u), group: None });
+    queue.write_buffer(&res.uniform, 0, bytes_of(&u));
+    let post = target.post_process_write();
+    let source: &wgpu::TextureView = post.source;
+    if res.group.as_ref().is_none_or(|(_, s, m)| s != source || m != mask.resolved()) {
+        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("snow glitter"),
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: res.uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(source) },
+                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(mask.resolved()) },
+            ],
+        });
+        res.group = Some((group, source.clone(), mask.resolved().clone()));
+    }
+    let mut pass = ctx.command_encoder().begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some("snow glitter"),
+        color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+            view: post.destination,
+            depth_slice: None,
+            resolve_target: None,
+            ops: wgpu::Operations::default(),
+        })],
+        depth_stencil_attachment: None,
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    });
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, &res.group.as_ref().unwrap().0, &[]);
+    pass.draw(0..3, 0..1);
+}
