@@ -10,5 +10,6 @@ mod gpu_scan;
 mod gpu_step;
 mod mesher;
 mod physics;
+mod render;
 mod shaders;
 mod terrain;

@@ -1,0 +1,152 @@
+//! Rendering on lavapipe: headless frames of a small avalanche, measured pixel by pixel.
+
+use std::sync::{Arc, Mutex};
+
+use bevy::camera::RenderTarget;
+use bevy::pbr::{DistanceFog, FogFalloff};
+use bevy::prelude::*;
+use bevy::render::render_resource::TextureFormat;
+use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
+use bevy_avalanche::headless::{finish_for_manual_updates, headless_plugins};
+use bevy_avalanche::prelude::*;
+
+const W: u32 = 160;
+const H: u32 = 120;
+
+struct Scene {
+    app: App,
+    target: Handle<Image>,
+    camera: Entity,
+}
+
+fn scene(fog: Option<DistanceFog>) -> Scene {
+    let mut app = App::new();
+    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins));
+    app.insert_resource(SimConfig { capacity: 2048, grid_dims: UVec3::new(64, 32, 64), ..default() });
+    app.insert_resource(MesherSettings { dims: UVec3::splat(32), voxel_size: 0.75, ..default() });
+    app.insert_resource(SimReadback { enabled: true, interval: 1 });
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(2);
+    let map = Heightmap::inclined(64, 1.0, 25f32.to_radians());
+    let top = 64.0 * 25f32.to_radians().tan();
+    let world = app.world_mut();
+    let handle = world.resource_mut::<Assets<Heightmap>>().add(map);
+    world.spawn(AvalancheTerrain::new(handle));
+    world.spawn(ReleaseZone::rect(Vec2::new(18.0, 32.0), Vec2::new(6.0, 6.0), 2.0));
+    world.spawn((DirectionalLight { illuminance: 8000.0, ..default() }, Transform::from_xyz(0.0, 50.0, 20.0).looking_at(Vec3::new(30.0, 0.0, 32.0), Vec3::Y)));
+    let target = world.resource_mut::<Assets<Image>>().add(Image::new_target_texture(W, H, TextureFormat::Rgba8UnormSrgb, None));
+    let h0 = top - 2.0 * 25f32.to_radians().tan();
+    let camera = world
+        .spawn((
+            Camera3d::default(),
+            Msaa::Off,
+            RenderTarget::Image(target.clone().into()),
+            Transform::from_xyz(2.0, h0 + 9.0, 32.0).looking_at(Vec3::new(30.0, top - 30.0 * 25f32.to_radians().tan(), 32.0), Vec3::Y),
+            SnowRendering::default(),
+        ))
+        .id();
+    if let Some(fog) = fog {
+        world.entity_mut(camera).insert(fog);
+    }
+    finish_for_manual_updates(&mut app);
+    for _ in 0..8 {
+        app.update();
+    }
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().paused = true;
+    app.update();
+    Scene { app, target, camera }
+}
+
+/// Renders frames until a screenshot of the target arrives; returns RGBA8 pixels.
+fn capture(s: &mut Scene) -> Vec<[u8; 4]> {
+    let slot: Arc<Mutex<Option<Image>>> = Arc::default();
+    let out = slot.clone();
+    s.app.world_mut().spawn(Screenshot::image(s.target.clone())).observe(move |e: On<ScreenshotCaptured>| {
+        *out.lock().unwrap() = Some(e.image.clone());
+    });
+    for _ in 0..10 {
+        s.app.update();
+        if let Some(image) = slot.lock().unwrap().take() {
+            let data = image.data.expect("pixels");
+            assert_eq!(data.len(), (W * H * 4) as usize);
+            return data.chunks(4).map(|c| [c[0], c[1], c[2], c[3]]).collect();
+        }
+    }
+    panic!("no screenshot");
+}
+
+fn luma(p: [u8; 4]) -> f32 {
+    (0.2126 * p[0] as f32 + 0.7152 * p[1] as f32 + 0.0722 * p[2] as f32) / 255.0
+}
+
+fn differs(a: [u8; 4], b: [u8; 4]) -> bool {
+    a.iter().zip(&b).any(|(x, y)| x.abs_diff(*y) > 2)
+}
+
+fn set_snow(s: &mut Scene, f: impl FnOnce(&mut SnowRendering)) {
+    f(&mut s.app.world_mut().get_mut::<SnowRendering>(s.camera).unwrap());
+}
+
+/// Pixel of each live particle's centre, for particles in front of the camera.
+fn projected_particles(s: &mut Scene) -> Vec<Vec2> {
+    let world = s.app.world_mut();
+    let (camera, transform) = world.query::<(&Camera, &GlobalTransform)>().single(world).unwrap();
+    let snapshot = world.resource::<ParticleSnapshot>();
+    snapshot.particles.iter().filter(|p| p.is_alive()).filter_map(|p| camera.world_to_viewport(transform, p.position()).ok()).collect()
+}
+
+#[test]
+fn snow_shows_where_particles_are_glitter_only_on_snow_and_fog_brightens_distance() {
+    let mut s = scene(None);
+    let with_snow = capture(&mut s);
+    set_snow(&mut s, |r| (r.sprites, r.surface) = (false, false));
+    let bare = capture(&mut s);
+
+    // A real frame: no black or NaN-dark pixels, sky and terrain lit.
+    assert!(with_snow.iter().all(|p| luma(*p) > 0.05), "no black pixels");
+    let snow_mask: Vec<bool> = with_snow.iter().zip(&bare).map(|(a, b)| differs(*a, *b)).collect();
+    let snow_pixels = snow_mask.iter().filter(|&&m| m).count();
+    assert!(snow_pixels > 200, "{snow_pixels} snow pixels");
+
+    // Present where particles are, absent where they are not.
+    let centres = projected_particles(&mut s);
+    assert!(centres.len() > 100, "{} particles in view", centres.len());
+    let at = |p: Vec2| (p.y as u32).min(H - 1) * W + (p.x as u32).min(W - 1);
+    let covered = centres.iter().filter(|c| snow_mask[at(**c) as usize]).count();
+    assert!(covered as f32 > 0.9 * centres.len() as f32, "{covered} of {} particle centres show snow", centres.len());
+    for (i, &m) in snow_mask.iter().enumerate() {
+        if m {
+            let p = Vec2::new((i as u32 % W) as f32 + 0.5, (i as u32 / W) as f32 + 0.5);
+            let near = centres.iter().map(|c| c.distance(p)).fold(f32::INFINITY, f32::min);
+            assert!(near < 12.0, "snow pixel {p} is {near} px from every particle");
+        }
+    }
+
+    // Glitter changes the picture only on snow pixels.
+    set_snow(&mut s, |r| (r.sprites, r.surface) = (true, true));
+    let camera = s.camera;
+    s.app.world_mut().entity_mut(camera).insert(SnowGlitter { intensity: 4.0, density: 1.0, sharpness: 4.0, size: 0.05, roughness: 1.0 });
+    let glitter = capture(&mut s);
+    let changed: Vec<usize> = (0..glitter.len()).filter(|&i| differs(glitter[i], with_snow[i])).collect();
+    assert!(changed.len() > 20, "glitter changed {} pixels", changed.len());
+    assert!(changed.iter().all(|&i| snow_mask[i]), "glitter outside the snow");
+    s.app.world_mut().entity_mut(camera).remove::<SnowGlitter>();
+
+    // Fog raises the brightness of the distant terrain (Bevy fogs it; the same scene, fogged from
+    // the start, since Bevy specialises its pipelines on the camera's fog).
+    let bright = Color::LinearRgba(LinearRgba::rgb(3.0, 3.0, 3.0));
+    let mut fogged_scene = scene(Some(DistanceFog { color: bright, falloff: FogFalloff::Linear { start: 5.0, end: 80.0 }, ..default() }));
+    let fogged = capture(&mut fogged_scene);
+    if let Ok(dir) = std::env::var("AVALANCHE_RENDER_DUMP") {
+        for (name, img) in [("snow", &with_snow), ("bare", &bare), ("glitter", &glitter), ("fog", &fogged)] {
+            let bytes: Vec<u8> = img.iter().flatten().copied().collect();
+            image::RgbaImage::from_raw(W, H, bytes).unwrap().save(format!("{dir}/{name}.png")).unwrap();
+        }
+    }
+    let band = |img: &[[u8; 4]], rows: std::ops::Range<u32>| {
+        rows.flat_map(|y| (0..W).map(move |x| (y * W + x) as usize)).filter(|&i| !snow_mask[i]).map(|i| luma(img[i])).sum::<f32>()
+    };
+    let (far_before, far_after) = (band(&with_snow, 48..64), band(&fogged, 48..64));
+    assert!(far_after > far_before * 1.05, "distant terrain {far_before} -> {far_after}");
+    let (near_before, near_after) = (band(&with_snow, 110..120), band(&fogged, 110..120));
+    assert!(far_after - far_before > 2.0 * (near_after - near_before).abs(), "fog grows with distance");
+}
