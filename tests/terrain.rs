@@ -174,3 +174,35 @@ fn large_terrains_build_and_upload() {
     sim.upload_terrain(&g.device, &planes).expect("a 1024 × 1024 terrain fits");
     assert!(sim.has_terrain());
 }
+
+#[test]
+fn terrain_lod_chunks_cover_the_map_at_every_level() {
+    use bevy::mesh::{Indices, VertexAttributeValues};
+    use bevy_avalanche::terrain::TerrainLod;
+    use bevy_avalanche::terrain::mesh::{chunk_levels, chunk_mesh};
+    let map = ProceduralMountain { cells: 200, ..Default::default() }.build();
+    let lod = TerrainLod::default();
+    let levels = chunk_levels(&map, &lod);
+    assert_eq!(levels.len(), 4 * 4 * 3, "a 200-cell map in 64-cell chunks, three levels each");
+    for level in levels.iter().filter(|l| l.cells.0 == bevy::math::UVec2::ZERO) {
+        let (lo, hi) = level.cells;
+        let mesh = chunk_mesh(&map, lo.x, lo.y, hi.x, hi.y, level.step, 0.0);
+        let Some(Indices::U32(idx)) = mesh.indices() else { panic!() };
+        let per_side = (64 / level.step) as usize;
+        assert_eq!(idx.len(), 6 * per_side * per_side, "step {}", level.step);
+        let Some(VertexAttributeValues::Float32x3(pos)) = mesh.attribute(bevy::mesh::Mesh::ATTRIBUTE_POSITION) else { panic!() };
+        for p in pos {
+            let (ix, iz) = (p[0] as u32, p[2] as u32);
+            assert_eq!(p[1], map.sample(ix, iz), "vertices sit on height samples");
+        }
+        let (start, end) = level.range.unwrap();
+        assert!(start < end);
+    }
+    // Bands tile the distance axis: each level starts where the finer one ends.
+    let bands: Vec<(f32, f32)> = levels[..3].iter().map(|l| l.range.unwrap()).collect();
+    assert_eq!(bands, vec![(0.0, 140.0), (140.0, 320.0), (320.0, f32::INFINITY)]);
+    // A skirt adds a strip below the border, facing outwards.
+    let skirted = chunk_mesh(&map, 0, 0, 64, 64, 2, 4.0);
+    let Some(Indices::U32(idx)) = skirted.indices() else { panic!() };
+    assert_eq!(idx.len(), 6 * 32 * 32 + 6 * 4 * 32);
+}

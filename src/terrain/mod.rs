@@ -7,11 +7,13 @@ pub mod mesh;
 pub mod planes;
 pub mod png;
 pub mod procedural;
+pub mod texture;
 
 use bevy::asset::AssetLoadFailedEvent;
 use bevy::prelude::*;
 
 pub use heightmap::{Heightmap, HeightmapError};
+pub use mesh::TerrainLod;
 pub use planes::TerrainPlanes;
 pub use procedural::ProceduralMountain;
 
@@ -45,6 +47,8 @@ pub struct TerrainPlugin;
 impl Plugin for TerrainPlugin {
     fn build(&self, app: &mut App) {
         app.init_asset::<Heightmap>()
+            .init_resource::<TerrainLod>()
+            .register_type::<TerrainLod>()
             .init_asset_loader::<loader::HeightmapLoader>()
             .add_message::<TerrainLoadFailed>()
             .add_systems(
@@ -64,15 +68,24 @@ fn report_failed_loads(
     }
 }
 
-/// Rebuilds planes (and the mesh) when the terrain entity or its heightmap changes.
+/// Marks the level-of-detail chunk meshes spawned for a terrain.
+#[derive(Component)]
+pub struct TerrainChunk;
+
+/// Rebuilds planes (and the chunk meshes) when the terrain entity or its heightmap changes.
+#[allow(clippy::too_many_arguments)]
 fn rebuild_terrain(
     mut commands: Commands,
     mut events: MessageReader<AssetEvent<Heightmap>>,
-    terrains: Query<(Entity, Ref<AvalancheTerrain>)>,
+    terrains: Query<(Entity, Ref<AvalancheTerrain>, Option<&Children>)>,
+    chunks: Query<(), With<TerrainChunk>>,
     maps: Res<Assets<Heightmap>>,
+    lod: Res<TerrainLod>,
     planes: Option<Res<TerrainPlanes>>,
     mut meshes: Option<ResMut<Assets<Mesh>>>,
     mut materials: Option<ResMut<Assets<StandardMaterial>>>,
+    mut images: Option<ResMut<Assets<Image>>>,
+    mut material: Local<Option<Handle<StandardMaterial>>>,
 ) {
     let changed: Vec<AssetId<Heightmap>> = events
         .read()
@@ -82,22 +95,34 @@ fn rebuild_terrain(
         })
         .collect();
     let built = planes.as_ref().map_or(0, |p| p.generation);
-    for (entity, terrain) in &terrains {
+    for (entity, terrain, children) in &terrains {
         let id = terrain.heightmap.id();
         if !(terrain.is_changed() || changed.contains(&id)) {
             continue;
         }
         let Some(map) = maps.get(id) else { continue };
         commands.insert_resource(TerrainPlanes::from_heightmap(map, built + 1));
-        if let (true, Some(meshes), Some(materials)) = (terrain.mesh, meshes.as_mut(), materials.as_mut()) {
-            commands.entity(entity).insert((
-                Mesh3d(meshes.add(mesh::terrain_mesh(map))),
-                MeshMaterial3d(materials.add(StandardMaterial {
-                    base_color: Color::srgb(0.74, 0.78, 0.86),
-                    perceptual_roughness: 0.9,
-                    ..default()
-                })),
-            ));
+        for child in children.into_iter().flatten() {
+            if chunks.contains(*child) {
+                commands.entity(*child).despawn();
+            }
+        }
+        if let (true, Some(meshes), Some(materials), Some(images)) = (terrain.mesh, meshes.as_mut(), materials.as_mut(), images.as_mut()) {
+            let material = material.get_or_insert_with(|| materials.add(texture::snow_ground_material(images))).clone();
+            let skirt = 2.0 * map.cell_size * (1 << lod.distances.len()) as f32;
+            for level in mesh::chunk_levels(map, &lod) {
+                let (lo, hi) = level.cells;
+                let chunk = mesh::chunk_mesh(map, lo.x, lo.y, hi.x, hi.y, level.step, if level.range.is_some() { skirt } else { 0.0 });
+                let mut e = commands.spawn((TerrainChunk, Mesh3d(meshes.add(chunk)), MeshMaterial3d(material.clone()), ChildOf(entity)));
+                if let Some((start, end)) = level.range {
+                    let f = 0.5 * lod.fade;
+                    e.insert(bevy::camera::visibility::VisibilityRange {
+                        start_margin: (start - f).max(0.0)..(start + f).max(0.0),
+                        end_margin: (end - f)..(end + f),
+                        use_aabb: true,
+                    });
+                }
+            }
         }
         info!("terrain ready: {} × {} samples, cell {} m", map.width, map.depth, map.cell_size);
         break;
