@@ -38,10 +38,20 @@ struct Args {
     /// Fixed substeps per frame (headless runs are deterministic).
     #[arg(long, default_value_t = 6)]
     substeps: u32,
+    /// Headless benchmark: print the frame time and the GPU time of each pass (timestamp
+    /// queries, where the adapter has them) averaged over the run.
+    #[arg(long)]
+    bench: bool,
 }
 
 fn main() {
-    let args = Args::parse();
+    let mut args = Args::parse();
+    args.headless |= args.bench;
+    if !args.headless && std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+        eprintln!("No display found: rendering off-screen to avalanche.png instead (see --help).");
+        args.headless = true;
+        args.screenshot.get_or_insert_with(|| PathBuf::from("avalanche.png"));
+    }
     let mut app = App::new();
     if args.headless {
         app.add_plugins(headless_plugins());
@@ -59,6 +69,9 @@ fn main() {
         .insert_resource(GlobalAmbientLight { brightness: 500.0, ..default() })
         .insert_resource(args.clone())
         .add_systems(Startup, setup);
+    if args.bench {
+        app.add_plugins((bevy::render::diagnostic::RenderDiagnosticsPlugin, FrameTimeDiagnosticsPlugin::default()));
+    }
     if args.headless {
         app.insert_resource(SimReadback { enabled: true, interval: 10 });
         app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(args.substeps);
@@ -115,10 +128,21 @@ fn setup(mut commands: Commands, mut maps: ResMut<Assets<Heightmap>>, mut images
 #[derive(Resource)]
 struct HeadlessTarget(Handle<Image>);
 
-fn headless_capture(mut commands: Commands, mut frame: Local<u32>, args: Res<Args>, target: Res<HeadlessTarget>, stats: Res<SimStats>, mut exit: MessageWriter<AppExit>) {
+fn headless_capture(
+    mut commands: Commands,
+    mut frame: Local<u32>,
+    args: Res<Args>,
+    target: Res<HeadlessTarget>,
+    stats: Res<SimStats>,
+    diagnostics: Res<DiagnosticsStore>,
+    mut exit: MessageWriter<AppExit>,
+) {
     *frame += 1;
     if *frame == args.frames {
         info!("{} particles live after {:.2} s", stats.live, stats.sim_time);
+        if args.bench {
+            print_bench(&diagnostics, &stats, &args);
+        }
         if let Some(path) = &args.screenshot {
             commands.spawn(Screenshot::image(target.0.clone())).observe(save_to_disk(path.clone()));
         }
@@ -126,6 +150,21 @@ fn headless_capture(mut commands: Commands, mut frame: Local<u32>, args: Res<Arg
     if *frame > args.frames + 3 {
         exit.write(AppExit::Success);
     }
+}
+
+/// Frame time and GPU time per pass, averaged over the diagnostics' history.
+fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &Args) {
+    use bevy::diagnostic::DiagnosticPath;
+    let avg = |path: &str| diagnostics.get(&DiagnosticPath::new(path.to_string())).and_then(|d| d.average());
+    println!("{} particles, {} substeps per frame, {}×{} px", stats.slots, args.substeps, args.width, args.height);
+    println!("{:<12} {:>12} {:>12}", "pass", "GPU ms", "CPU ms");
+    for pass in ["simulation", "mesher", "snow", "glitter"] {
+        let gpu = avg(&format!("render/avalanche_{pass}/elapsed_gpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
+        let cpu = avg(&format!("render/avalanche_{pass}/elapsed_cpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
+        println!("{pass:<12} {gpu:>12} {cpu:>12}");
+    }
+    let frame = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str()).map_or("n/a".into(), |v| format!("{v:.2}"));
+    println!("{:<12} {:>12}   (whole frame, wall clock)", "frame", frame);
 }
 
 #[derive(Component)]

@@ -7,6 +7,7 @@ use bevy::core_pipeline::core_3d::CORE_3D_DEPTH_FORMAT;
 use bevy::pbr::DistanceFog;
 use bevy::prelude::*;
 use bevy::render::camera::ExtractedCamera;
+use bevy::render::diagnostic::RecordDiagnostics;
 use bevy::render::render_resource::StoreOp;
 use bevy::render::renderer::{RenderContext, RenderQueue, ViewQuery};
 use bevy::render::view::{ExtractedView, ViewDepthTexture, ViewTarget};
@@ -192,6 +193,8 @@ pub fn draw_snow(
     }
     let mask = res.mask.as_ref().unwrap();
 
+    let diagnostics = ctx.diagnostic_recorder();
+    let diagnostics = diagnostics.as_deref();
     let color = target.get_color_attachment();
     let mask_attachment = wgpu::RenderPassColorAttachment {
         view: &mask.view,
@@ -207,6 +210,7 @@ pub fn draw_snow(
         occlusion_query_set: None,
         multiview_mask: None,
     });
+    let span = diagnostics.pass_span(&mut pass, "avalanche_snow");
     if settings.surface
         && let Some(mesher) = sim.mesher.as_ref()
     {
@@ -220,4 +224,5 @@ pub fn draw_snow(
         pass.set_bind_group(0, &res.sprites.as_ref().unwrap().0, &[]);
         pass.draw(0..6, 0..sim.slots());
     }
+    span.end(&mut pass);
 }

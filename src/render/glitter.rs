@@ -6,6 +6,7 @@ use std::collections::HashMap;
 use bevy::math::{Mat4, Vec2, Vec3};
 use bevy::prelude::*;
 use bevy::render::camera::ExtractedCamera;
+use bevy::render::diagnostic::RecordDiagnostics;
 use bevy::render::extract_component::ExtractComponent;
 use bevy::render::renderer::{RenderContext, RenderQueue, ViewQuery};
 use bevy::render::view::{ExtractedView, ViewTarget};
@@ -136,6 +137,8 @@ pub fn glitter_pass(
         });
         res.group = Some((group, source.clone(), mask.resolved().clone()));
     }
+    let diagnostics = ctx.diagnostic_recorder();
+    let diagnostics = diagnostics.as_deref();
     let mut pass = ctx.command_encoder().begin_render_pass(&wgpu::RenderPassDescriptor {
         label: Some("snow glitter"),
         color_attachments: &[Some(wgpu::RenderPassColorAttachment {
@@ -149,7 +152,9 @@ pub fn glitter_pass(
         occlusion_query_set: None,
         multiview_mask: None,
     });
+    let span = diagnostics.pass_span(&mut pass, "avalanche_glitter");
     pass.set_pipeline(pipeline);
     pass.set_bind_group(0, &res.group.as_ref().unwrap().0, &[]);
     pass.draw(0..3, 0..1);
+    span.end(&mut pass);
 }

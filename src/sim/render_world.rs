@@ -7,6 +7,7 @@ use std::sync::{Arc, Mutex};
 use bevy::core_pipeline::schedule::camera_driver;
 use bevy::diagnostic::FrameCount;
 use bevy::prelude::*;
+use bevy::render::diagnostic::RecordDiagnostics;
 use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, RenderGraphSystems, RenderQueue};
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
@@ -222,11 +223,19 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     let Some(ext) = ext else { return };
     let state = &mut *state;
     let Some(sim) = state.sim.as_ref() else { return };
+    // GPU time per pass reaches `DiagnosticsStore` as render/avalanche_*/elapsed_gpu when
+    // Bevy's `RenderDiagnosticsPlugin` is added and the adapter has timestamp queries.
+    let diagnostics = ctx.diagnostic_recorder();
+    let diagnostics = diagnostics.as_deref();
     let encoder = ctx.command_encoder();
+    let span = diagnostics.time_span(encoder, "avalanche_simulation");
     sim.encode_substeps(encoder, ext.substeps);
+    span.end(encoder);
     if let Some(mesher) = &state.mesher {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche surface"), timestamp_writes: None });
+        let span = diagnostics.pass_span(&mut pass, "avalanche_mesher");
         mesher.encode(&mut pass, state.slots);
+        span.end(&mut pass);
     }
     if ext.readback && matches!(state.stage, ReadbackStage::Idle) && state.slots > 0 {
         let bytes = 16 + state.slots as u64 * 32;

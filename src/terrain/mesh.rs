@@ -17,13 +17,11 @@ pub struct TerrainLod {
     /// Camera distances (m, to a chunk's centre) where each coarser level takes over; level k
     /// samples every 2^k-th height. Empty: one full-detail level.
     pub distances: Vec<f32>,
-    /// Cross-fade width at each switch (m).
-    pub fade: f32,
 }
 
 impl Default for TerrainLod {
     fn default() -> Self {
-        Self { chunk_cells: 64, distances: vec![140.0, 320.0], fade: 12.0 }
+        Self { chunk_cells: 64, distances: vec![140.0, 320.0] }
     }
 }
 

@@ -54,7 +54,8 @@ impl Plugin for TerrainPlugin {
             .add_systems(
                 PostUpdate,
                 (report_failed_loads, rebuild_terrain).chain().in_set(AvalancheSystems::Terrain),
-            );
+            )
+            .add_systems(PostUpdate, select_lod.before(bevy::camera::visibility::VisibilitySystems::VisibilityPropagate));
     }
 }
 
@@ -68,9 +69,25 @@ fn report_failed_loads(
     }
 }
 
-/// Marks the level-of-detail chunk meshes spawned for a terrain.
-#[derive(Component)]
-pub struct TerrainChunk;
+/// A level-of-detail chunk mesh of the terrain: shown while the nearest camera's distance to
+/// `centre` lies in `range` (m).
+#[derive(Component, Clone, Copy, Debug)]
+pub struct TerrainChunk {
+    pub centre: Vec3,
+    pub range: (f32, f32),
+}
+
+/// Shows each chunk's level for the nearest camera and hides the others (the skirts cover the
+/// seams between neighbours at different levels).
+fn select_lod(cameras: Query<&GlobalTransform, With<Camera3d>>, mut chunks: Query<(&TerrainChunk, &mut Visibility)>) {
+    let eyes: Vec<Vec3> = cameras.iter().map(GlobalTransform::translation).collect();
+    for (chunk, mut visibility) in &mut chunks {
+        let d = eyes.iter().map(|e| e.distance(chunk.centre)).fold(f32::INFINITY, f32::min);
+        let (lo, hi) = chunk.range;
+        let shown = eyes.is_empty() && lo == 0.0 || d >= lo && d < hi;
+        visibility.set_if_neq(if shown { Visibility::Inherited } else { Visibility::Hidden });
+    }
+}
 
 /// Rebuilds planes (and the chunk meshes) when the terrain entity or its heightmap changes.
 #[allow(clippy::too_many_arguments)]
@@ -113,15 +130,14 @@ fn rebuild_terrain(
             for level in mesh::chunk_levels(map, &lod) {
                 let (lo, hi) = level.cells;
                 let chunk = mesh::chunk_mesh(map, lo.x, lo.y, hi.x, hi.y, level.step, if level.range.is_some() { skirt } else { 0.0 });
-                let mut e = commands.spawn((TerrainChunk, Mesh3d(meshes.add(chunk)), MeshMaterial3d(material.clone()), ChildOf(entity)));
-                if let Some((start, end)) = level.range {
-                    let f = 0.5 * lod.fade;
-                    e.insert(bevy::camera::visibility::VisibilityRange {
-                        start_margin: (start - f).max(0.0)..(start + f).max(0.0),
-                        end_margin: (end - f)..(end + f),
-                        use_aabb: true,
-                    });
-                }
+                let mid = (lo + hi).as_vec2() * 0.5 * map.cell_size + map.origin;
+                let centre = Vec3::new(mid.x, map.sample(((lo.x + hi.x) / 2).min(map.width - 1), ((lo.y + hi.y) / 2).min(map.depth - 1)), mid.y);
+                commands.spawn((
+                    TerrainChunk { centre, range: level.range.unwrap_or((0.0, f32::INFINITY)) },
+                    Mesh3d(meshes.add(chunk)),
+                    MeshMaterial3d(material.clone()),
+                    ChildOf(entity),
+                ));
             }
         }
         info!("terrain ready: {} × {} samples, cell {} m", map.width, map.depth, map.cell_size);

@@ -48,13 +48,13 @@ pub fn snow_ground_images(seed: i32) -> (Image, Image) {
     let at = |h: &[f32], x: i64, y: i64| h[(y.rem_euclid(n as i64) as u32 * n + x.rem_euclid(n as i64) as u32) as usize];
     let mut color = Vec::with_capacity((n * n * 4) as usize);
     let mut normal = Vec::with_capacity((n * n * 4) as usize);
-    let bump = 3.0;
+    let bump = 1.2;
     for i in 0..(n * n) as i64 {
         let (x, y) = (i % n as i64, i / n as i64);
         let shade = 0.9 + 0.05 * at(&height, x, y) + 0.03 * at(&grain, x, y);
         let c = (shade.clamp(0.0, 1.0) * 255.0) as u8;
         color.extend_from_slice(&[c, c, (c as f32 * 1.02).min(255.0) as u8, 255]);
-        let h = |x, y| at(&height, x, y) + 0.3 * at(&grain, x, y);
+        let h = |x, y| at(&height, x, y) + 0.1 * at(&grain, x, y);
         let dx = (h(x + 1, y) - h(x - 1, y)) * bump;
         let dy = (h(x, y + 1) - h(x, y - 1)) * bump;
         let v = Vec3::new(-dx, -dy, 1.0).normalize() * 0.5 + 0.5;
