@@ -103,6 +103,7 @@ impl PluginGroup for AvalanchePlugins {
             .add(AvalancheCorePlugin)
             .add(terrain::TerrainPlugin)
             .add(sim::ParticleSimPlugin)
+            .add(mesher::MesherPlugin)
             .add(render::SnowRenderPlugin)
     }
 }

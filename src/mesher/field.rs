@@ -9,6 +9,7 @@
 use bevy::math::{IVec3, Vec3, Vec3A};
 use bytemuck::{Pod, Zeroable};
 
+use crate::sim::cpu::cell_range;
 use crate::sim::grid::SimGrid;
 use crate::sim::layout::Particle;
 
@@ -67,11 +68,7 @@ impl GridView<'_> {
             for dy in -1..=1 {
                 for dx in -1..=1 {
                     let c = self.grid.cell_id(home + IVec3::new(dx, dy, dz));
-                    let start = self.cell_start[c as usize];
-                    if self.keys.get(start as usize) != Some(&c) {
-                        continue;
-                    }
-                    for p in &self.particles[start as usize..self.cell_end[c as usize] as usize] {
+                    for p in &self.particles[cell_range(self.keys, self.cell_start, self.cell_end, c)] {
                         let g = (xa - Vec3A::from_vec4(p.pos_radius)).length();
                         if g < h {
                             let q = g / h;

@@ -7,6 +7,16 @@ pub mod tables;
 
 use bevy::prelude::*;
 
+/// The surface's settings; the meshing itself runs in the simulation's render-world pass, after
+/// the substeps, whenever a camera with `SnowRendering::surface` needs it.
+pub struct MesherPlugin;
+
+impl Plugin for MesherPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<MesherSettings>().register_type::<MesherSettings>();
+    }
+}
+
 /// Where the mesher's sample grid sits.
 #[derive(Reflect, Clone, Copy, Debug, PartialEq)]
 pub enum MesherWindow {

@@ -34,6 +34,14 @@ pub fn contact_force(u: &SimUniform, pa: Vec3A, va: Vec3A, ra: f32, b: &Particle
     u.spring * (reach - dist) * n + u.damping * dv + u.shear * dv_t - u.attraction * d
 }
 
+/// The sorted slots of cell `c`, or an empty range for an empty cell, whose entries may be stale
+/// (twin of `cell_range` in grid.wgsl).
+#[inline]
+pub fn cell_range(keys: &[u32], cell_start: &[u32], cell_end: &[u32], c: u32) -> std::ops::Range<usize> {
+    let start = cell_start[c as usize] as usize;
+    if keys.get(start) == Some(&c) { start..cell_end[c as usize] as usize } else { 0..0 }
+}
+
 /// Contact tolerance of the terrain (`CONTACT_SKIN` in terrain.wgsl).
 pub const CONTACT_SKIN: f32 = 1.02;
 
@@ -169,11 +177,9 @@ impl CpuSim {
         self.sorted = self.values.par_iter().map(|&i| particles[i as usize]).collect();
     }
 
-    /// The sorted slots of cell `c`, or an empty range for an empty cell (stale entries rejected).
     #[inline]
     fn cell_range(&self, c: u32) -> std::ops::Range<usize> {
-        let start = self.cell_start[c as usize] as usize;
-        if self.keys.get(start) == Some(&c) { start..self.cell_end[c as usize] as usize } else { 0..0 }
+        cell_range(&self.keys, &self.cell_start, &self.cell_end, c)
     }
 
     /// Sum of contact forces on a particle over the 27 surrounding cells, visited in the order of

@@ -108,8 +108,6 @@ pub struct ParticleSimPlugin;
 impl Plugin for ParticleSimPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<SimConfig>()
-            .init_resource::<crate::mesher::MesherSettings>()
-            .register_type::<crate::mesher::MesherSettings>()
             .init_resource::<SimStats>()
             .init_resource::<SimReadback>()
             .init_resource::<ParticleSnapshot>()

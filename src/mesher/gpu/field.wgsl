@@ -1,12 +1,9 @@
 // Samples the field of Eq. 16 at every voxel corner from the simulation's sorted grid.
 // Twin of `GridView::field` in field.rs.
 
-@group(0) @binding(2) var<storage, read> state: array<u32>;
-@group(0) @binding(3) var<storage, read> particles: array<Particle>;
-@group(0) @binding(4) var<storage, read> cell_start: array<u32>;
-@group(0) @binding(5) var<storage, read> cell_end: array<u32>;
-@group(0) @binding(6) var<storage, read> sorted_keys: array<u32>;
-@group(0) @binding(7) var<storage, read_write> field: array<f32>;
+@group(0) @binding(4) var<storage, read> state: array<u32>;
+@group(0) @binding(5) var<storage, read> particles: array<Particle>;
+@group(0) @binding(6) var<storage, read_write> field: array<f32>;
 
 fn field_at(x: vec3<f32>) -> f32 {
     let home = cell_coord(x);
@@ -15,13 +12,8 @@ fn field_at(x: vec3<f32>) -> f32 {
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
             for (var dx = -1; dx <= 1; dx++) {
-                let c = cell_id(home + vec3<i32>(dx, dy, dz));
-                let start = cell_start[c];
-                if start >= sim.num_particles || sorted_keys[start] != c {
-                    continue;
-                }
-                let end = cell_end[c];
-                for (var k = start; k < end; k++) {
+                let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
+                for (var k = range.x; k < range.y; k++) {
                     let p = particles[k];
                     let g = length(x - p.pos_radius.xyz);
                     if g < h {

@@ -10,7 +10,7 @@ use super::tables::case_tables;
 use crate::compute::scan::PrefixScan;
 use crate::compute::{DISPATCH_WGSL, WORKGROUP_SIZE, bind, compile, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::gpu::GpuSim;
-use crate::sim::gpu::kernels::COMMON_WGSL;
+use crate::sim::gpu::kernels::{COMMON_WGSL, GRID_WGSL};
 
 pub const SURFACE_WGSL: &str = include_str!("surface.wgsl");
 pub const WINDOW_WGSL: &str = include_str!("window.wgsl");
@@ -21,7 +21,7 @@ pub const GENERATE_WGSL: &str = include_str!("generate.wgsl");
 /// The mesher's modules: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
     ("mesher window", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, WINDOW_WGSL], &["reset_bounds", "accumulate_bounds", "place_window"]),
-    ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, FIELD_WGSL], &["sample_field"]),
+    ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, SURFACE_WGSL, FIELD_WGSL], &["sample_field"]),
     ("mesher voxels", &[DISPATCH_WGSL, SURFACE_WGSL, VOXELS_WGSL], &["classify", "compact", "finish"]),
     ("mesher generate", &[DISPATCH_WGSL, SURFACE_WGSL, GENERATE_WGSL], &["generate"]),
 ];
@@ -106,7 +106,7 @@ impl GpuMesher {
             bind(device, &pipelines[0], &[(2, &state)]),
             bind(device, &pipelines[1], &[(0, u), (2, &state), (3, particles)]),
             bind(device, &pipelines[2], &[(1, m), (2, &state)]),
-            bind(device, &pipelines[3], &[(0, u), (1, m), (2, &state), (3, particles), (4, &sim.cell_start), (5, &sim.cell_end), (6, keys), (7, &field)]),
+            bind(device, &pipelines[3], &[(0, u), (1, m), (2, &sim.cell_start), (3, &sim.cell_end), (7, keys), (4, &state), (5, particles), (6, &field)]),
             bind(device, &pipelines[4], &pick(&[1, 2, 3, 4, 5, 6])),
             bind(device, &pipelines[5], &pick(&[1, 3, 4, 6, 7])),
             bind(device, &pipelines[6], &pick(&[1, 3, 4, 5, 6, 8])),

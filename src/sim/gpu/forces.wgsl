@@ -2,9 +2,6 @@
 // its own force, so no atomics are needed. Twin of `contact_force` / `gather_force` in cpu.rs.
 
 @group(0) @binding(1) var<storage, read> sorted: array<Particle>;
-@group(0) @binding(2) var<storage, read> cell_start: array<u32>;
-@group(0) @binding(3) var<storage, read> cell_end: array<u32>;
-@group(0) @binding(7) var<storage, read> sorted_keys: array<u32>;
 
 // Force on a from b (N): spring k·δ·n, damping μ·Δv, shear α·Δv_t, attraction −β·d.
 fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, b: Particle) -> vec3<f32> {
@@ -27,13 +24,8 @@ fn gather_force(pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
             for (var dx = -1; dx <= 1; dx++) {
-                let c = cell_id(home + vec3<i32>(dx, dy, dz));
-                let start = cell_start[c];
-                if start >= sim.num_particles || sorted_keys[start] != c {
-                    continue; // empty cell with a stale range
-                }
-                let end = cell_end[c];
-                for (var k = start; k < end; k++) {
+                let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
+                for (var k = range.x; k < range.y; k++) {
                     // The particle itself is among the candidates and adds exactly zero.
                     force += contact_force(pa, va, ra, sorted[k]);
                 }

@@ -7,6 +7,7 @@ pub const COMMON_WGSL: &str = include_str!("common.wgsl");
 pub const HASH_WGSL: &str = include_str!("hash.wgsl");
 pub const SORT_WGSL: &str = include_str!("sort.wgsl");
 pub const CELLS_WGSL: &str = include_str!("cells.wgsl");
+pub const GRID_WGSL: &str = include_str!("grid.wgsl");
 pub const FORCES_WGSL: &str = include_str!("forces.wgsl");
 pub const TERRAIN_WGSL: &str = include_str!("terrain.wgsl");
 pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
@@ -18,7 +19,7 @@ pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["find_cells"]),
     (
         "avalanche step",
-        &[DISPATCH_WGSL, COMMON_WGSL, FORCES_WGSL, TERRAIN_WGSL, INTEGRATE_WGSL],
+        &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, INTEGRATE_WGSL],
         &["step"],
     ),
 ];
