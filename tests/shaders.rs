@@ -11,6 +11,7 @@ fn all_modules() -> Vec<(&'static str, &'static [&'static str], &'static [&'stat
     let mut all = MODULES.to_vec();
     all.push(scan::MODULE);
     all.extend(bevy_avalanche::mesher::gpu::MODULES);
+    all.extend(bevy_avalanche::render::MODULES);
     all
 }
 
@@ -66,6 +67,20 @@ fn layouts_match_wgsl() {
         rust_layout!(MesherUniform; fixed_origin, voxel_size, dims, follow, iso, mass_scale, radius_ref, max_triangles)
     );
     assert_eq!(wgsl_layout(&generate, "SurfaceVertex"), rust_layout!(SurfaceVertex; position, normal));
+    use bevy_avalanche::render::{MODULES as RENDER, glitter::GlitterUniform, view::SnowView};
+    let sprites = parse(RENDER[0].1);
+    assert_eq!(
+        wgsl_layout(&sprites, "SnowView"),
+        rust_layout!(SnowView; clip_from_world, view_from_world, clip_from_view, world_from_view, camera_position,
+            exposure, light_direction, sprite_scale, light_color, sprite_lift, ambient, fog_mode, sprite_color,
+            surface_color, fog_color, fog_light_color, fog_be, fog_light_exponent, fog_bi, sparkle_size,
+            tonemap_in_shader, _pad0, _pad1, _pad2)
+    );
+    assert_eq!(wgsl_layout(&sprites, "Particle"), rust_layout!(Particle; pos_radius, vel_inv_mass));
+    assert_eq!(
+        wgsl_layout(&parse(RENDER[2].1), "Glitter"),
+        rust_layout!(GlitterUniform; world_from_clip, camera_position, intensity, light_direction, density, light_color, sharpness, viewport, roughness, _pad)
+    );
 }
 
 #[test]
@@ -95,4 +110,17 @@ fn rust_constants_match_wgsl() {
     assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::cpu::CONTACT_SKIN.to_bits());
     use bevy_avalanche::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY};
     assert_eq!([step["FRICTION_VISCOUS"], step["FRICTION_COULOMB"], step["FRICTION_VOELLMY"]], [FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_VOELLMY]);
+    use bevy_avalanche::mesher::gpu as m;
+    let surface = consts(m::MODULES[3].1);
+    assert_eq!(
+        [surface["STATE_DISPATCH"], surface["STATE_DRAW"], surface["STATE_TRIANGLES"], surface["STATE_ACTIVE"], surface["STATE_ORIGIN"]],
+        [m::STATE_DISPATCH as u32, m::STATE_DRAW as u32, m::STATE_TRIANGLES as u32, m::STATE_ACTIVE as u32, m::STATE_ORIGIN as u32]
+    );
+    assert_eq!(surface["CASE_EDGES"], 257, "the case table's offsets come first");
+    use bevy_avalanche::render::view as v;
+    let snow = consts(bevy_avalanche::render::MODULES[0].1);
+    assert_eq!(
+        [snow["FOG_OFF"], snow["FOG_LINEAR"], snow["FOG_EXPONENTIAL"], snow["FOG_EXPONENTIAL_SQUARED"], snow["FOG_ATMOSPHERIC"]],
+        [v::FOG_OFF, v::FOG_LINEAR, v::FOG_EXPONENTIAL, v::FOG_EXPONENTIAL_SQUARED, v::FOG_ATMOSPHERIC]
+    );
 }

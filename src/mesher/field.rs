@@ -39,11 +39,16 @@ impl MesherUniform {
     pub fn sample_dims(&self) -> [u32; 3] {
         self.dims.map(|d| d + 1)
     }
+    /// Samples in the grid; only meaningful once [`MesherUniform::fits_u32`] holds.
     pub fn num_samples(&self) -> u32 {
         self.sample_dims().iter().product()
     }
     pub fn num_voxels(&self) -> u32 {
         self.dims.iter().product()
+    }
+    /// Whether sample and voxel counts fit the u32 indices the kernels use.
+    pub fn fits_u32(&self) -> bool {
+        self.sample_dims().iter().map(|&d| d as u64).product::<u64>() <= u32::MAX as u64
     }
 }
 

@@ -68,10 +68,10 @@ impl SnowDrawState {
     }
 }
 
-fn pipeline(device: &wgpu::Device, label: &str, source: &str, format: wgpu::TextureFormat, samples: u32, buffers: &[wgpu::VertexBufferLayout], cull: Option<wgpu::Face>) -> wgpu::RenderPipeline {
+fn pipeline(device: &wgpu::Device, label: &str, parts: &[&str], format: wgpu::TextureFormat, samples: u32, buffers: &[wgpu::VertexBufferLayout], cull: Option<wgpu::Face>) -> wgpu::RenderPipeline {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some(label),
-        source: wgpu::ShaderSource::Wgsl([SNOW_WGSL, source].join("\n").into()),
+        source: wgpu::ShaderSource::Wgsl(parts.join("\n").into()),
     });
     let targets = [
         Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }),
@@ -103,8 +103,8 @@ fn pipelines(device: &wgpu::Device, format: wgpu::TextureFormat, samples: u32) -
         attributes: &wgpu::vertex_attr_array![0 => Float32x4, 1 => Float32x4],
     };
     Pipelines {
-        sprites: pipeline(device, "snow sprites", SPRITES_WGSL, format, samples, &[], None),
-        surface: pipeline(device, "snow surface", SURFACE_WGSL, format, samples, &[vertex], Some(wgpu::Face::Back)),
+        sprites: pipeline(device, super::MODULES[0].0, super::MODULES[0].1, format, samples, &[], None),
+        surface: pipeline(device, super::MODULES[1].0, super::MODULES[1].1, format, samples, &[vertex], Some(wgpu::Face::Back)),
     }
 }
 

@@ -16,6 +16,13 @@ use bevy::render::extract_component::{ExtractComponent, ExtractComponentPlugin};
 use bevy::render::{Extract, ExtractSchedule, RenderApp};
 
 pub use draw::{SNOW_MASK_FORMAT, SnowDrawState, SnowMask};
+
+/// The render modules: `(label, parts, entry points)`, vertex and fragment.
+pub const MODULES: [(&str, &[&str], &[&str]); 3] = [
+    ("snow sprites", &[draw::SNOW_WGSL, draw::SPRITES_WGSL], &["vertex", "fragment"]),
+    ("snow surface", &[draw::SNOW_WGSL, draw::SURFACE_WGSL], &["vertex", "fragment"]),
+    ("snow glitter", &[glitter::GLITTER_WGSL], &["vertex", "fragment"]),
+];
 pub use glitter::SnowGlitter;
 
 /// Draws the avalanche for a camera: put it on each `Camera3d` that should show the snow.

@@ -63,6 +63,8 @@ pub struct GpuSimState {
     pub sim: Option<GpuSim>,
     /// The marching-cubes surface of the particles, while `MesherSettings::enabled`.
     pub mesher: Option<GpuMesher>,
+    /// Sizes (dims, max triangles) the device refused, so they are not retried every frame.
+    mesher_refused: Option<([u32; 3], u32)>,
     config: Option<SimConfig>,
     terrain_generation: u64,
     slots: u32,
@@ -90,6 +92,7 @@ pub(super) fn build(app: &mut App) {
         .insert_resource(GpuSimState {
             sim: None,
             mesher: None,
+            mesher_refused: None,
             config: None,
             terrain_generation: 0,
             slots: 0,
@@ -203,17 +206,20 @@ fn prepare_mesher(state: &mut GpuSimState, settings: &MesherSettings, max_radius
         return;
     }
     let uniform = settings.uniform(particle_mass(max_radius, DEFAULT_DENSITY), max_radius);
+    let sizes = (uniform.dims, uniform.max_triangles);
     match state.mesher.as_mut() {
-        Some(m) if (m.uniform.dims, m.uniform.max_triangles) == (uniform.dims, uniform.max_triangles) => {
+        Some(m) if (m.uniform.dims, m.uniform.max_triangles) == sizes => {
             if m.uniform != uniform {
                 m.write_uniform(queue, uniform);
             }
         }
+        _ if state.mesher_refused == Some(sizes) => {}
         _ => match GpuMesher::new(device, queue, sim, &sim.particles, uniform) {
             Ok(m) => state.mesher = Some(m),
             Err(err) => {
                 error!("snow surface disabled: {err}; lower MesherSettings::dims or max_triangles");
                 state.mesher = None;
+                state.mesher_refused = Some(sizes);
             }
         },
     }

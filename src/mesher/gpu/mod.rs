@@ -68,8 +68,12 @@ pub struct GpuMesher {
 impl GpuMesher {
     /// `particles` is the simulation's array in grid order: `sim.particles` after a substep.
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, sim: &GpuSim, particles: &wgpu::Buffer, uniform: MesherUniform) -> Result<Self, MesherTooLarge> {
-        let voxels = uniform.num_voxels();
         let max = max_binding(device);
+        if !uniform.fits_u32() {
+            let [x, y, z] = uniform.sample_dims().map(|d| d as u64);
+            return Err(MesherTooLarge { what: "field", bytes: x * y * z * 4, max });
+        }
+        let voxels = uniform.num_voxels();
         for (what, bytes) in [
             ("field", uniform.num_samples() as u64 * 4),
             ("voxel arrays", voxels as u64 * 4),
