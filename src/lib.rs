@@ -29,6 +29,7 @@ pub mod headless;
 pub mod mesher;
 pub mod params;
 pub mod render;
+pub mod scenario;
 pub mod sim;
 pub mod terrain;
 

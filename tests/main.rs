@@ -11,5 +11,6 @@ mod gpu_step;
 mod mesher;
 mod physics;
 mod render;
+mod scenario;
 mod shaders;
 mod terrain;

@@ -1,0 +1,13 @@
+//! Headless scenarios: a terrain, release areas and coefficients from a RON file in; runout
+//! figures, a summary and deposit and peak-speed maps out. Run them with the `avalanche-run`
+//! program, on the GPU pipeline or (`--cpu`) the CPU oracle.
+
+pub mod file;
+pub mod load;
+pub mod outputs;
+pub mod run;
+
+pub use file::{Scenario, ScenarioError};
+pub use load::LoadedScenario;
+pub use outputs::write_outputs;
+pub use run::{Backend, Progress, RunOptions, RunResult, Summary, run};

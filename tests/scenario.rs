@@ -1,0 +1,114 @@
+//! Scenario files, the runner on both paths, and the analytic incline.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use bevy_avalanche::scenario::{Backend, LoadedScenario, Progress, RunOptions, Scenario, run, write_outputs};
+use bevy_avalanche::terrain::asc::parse_asc;
+
+const SAMPLE: &str = "assets/scenarios/incline.ron";
+
+fn sample() -> Scenario {
+    Scenario::read(Path::new(SAMPLE)).expect("the sample parses")
+}
+
+fn load(s: Scenario) -> Result<LoadedScenario, String> {
+    LoadedScenario::from_scenario(s, Path::new(SAMPLE)).map_err(|e| e.to_string())
+}
+
+fn opts(backend: Backend) -> RunOptions {
+    RunOptions { backend, progress: Progress::Quiet, stop: Arc::default() }
+}
+
+#[test]
+fn bad_scenarios_name_the_file_and_field() {
+    let text = std::fs::read_to_string(SAMPLE).unwrap();
+    let err = Scenario::parse(&text.replace("particle_radius", "particle_radios"), Path::new("x.ron")).unwrap_err().to_string();
+    assert!(err.starts_with("x.ron:") && err.contains("particle_radios"), "{err}");
+    let mut s = sample();
+    s.releases[0].polygon[1] = (500.0, 9.0);
+    let err = load(s).unwrap_err();
+    assert!(err.contains("releases[0].polygon") && err.contains("outside the terrain"), "{err}");
+    let mut s = sample();
+    s.releases[0].depth = 0.2;
+    assert!(load(s).unwrap_err().contains("releases[0].depth"));
+    let mut s = sample();
+    s.duration = -1.0;
+    assert!(load(s).unwrap_err().contains("duration"));
+    let mut s = sample();
+    s.friction = Some(bevy_avalanche::scenario::file::FrictionSpec::Coulomb { mu: f32::NAN });
+    assert!(load(s).unwrap_err().contains("friction"));
+    let mut s = sample();
+    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Asc { path: "missing.asc".into() };
+    let err = load(s).unwrap_err();
+    assert!(err.contains("terrain.path") && err.contains("missing.asc"), "{err}");
+}
+
+#[test]
+fn incline_runout_matches_the_coulomb_block() {
+    let l = load(sample()).unwrap();
+    let r = run(&l, &opts(Backend::Cpu)).unwrap();
+    let s = &r.summary;
+    // Mass balance, exactly, by count and by mass.
+    assert_eq!(s.deposited + s.moving + s.removed_outside + s.removed_non_finite, s.particles_released);
+    let mass = s.mass_deposited_kg + s.mass_moving_kg + s.mass_removed_kg;
+    assert!((mass - s.mass_released_kg).abs() < 1e-6 * s.mass_released_kg);
+    assert!(s.stop_time_s.is_some(), "it comes to rest: {}", s.stop_reason);
+    // Accelerates at g(sin θ − μ cos θ) on the 22° incline.
+    let (theta, mu) = (22f32.to_radians(), 0.35f32);
+    let expected = 9.81 * (theta.sin() - mu * theta.cos());
+    let pts: Vec<(f32, f32)> = s.time_series.iter().filter(|p| (1.0..6.0).contains(&p.t)).map(|p| (p.t, p.centroid[0] / theta.cos())).collect();
+    let a = quadratic_coefficient(&pts) * 2.0;
+    assert!((a - expected).abs() < 0.05 * expected, "acceleration {a} vs {expected}");
+    // Travel angle within 1.5° of the friction angle.
+    let runout = s.runout.as_ref().unwrap();
+    assert!((runout.travel_angle_deg - mu.atan().to_degrees()).abs() < 1.5, "α = {}°", runout.travel_angle_deg);
+    // Deposit depth integrates to the settled volume.
+    let volume: f32 = r.deposit.iter().sum::<f32>() * l.map.cell_size * l.map.cell_size;
+    assert!((volume - s.deposited as f32).abs() < 1e-3, "one m³ per settled particle of 1 m diameter");
+}
+
+/// Least-squares c2 of y = c0 + c1·t + c2·t².
+fn quadratic_coefficient(pts: &[(f32, f32)]) -> f32 {
+    let n = pts.len() as f64;
+    let s = |f: &dyn Fn(f64, f64) -> f64| pts.iter().map(|&(t, y)| f(t as f64, y as f64)).sum::<f64>();
+    let (s1, s2, s3, s4) = (s(&|t, _| t), s(&|t, _| t * t), s(&|t, _| t * t * t), s(&|t, _| t.powi(4)));
+    let (y0, y1, y2) = (s(&|_, y| y), s(&|t, y| t * y), s(&|t, y| t * t * y));
+    let m = [[n, s1, s2], [s1, s2, s3], [s2, s3, s4]];
+    let det = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    let mut m2 = m;
+    for (row, y) in m2.iter_mut().zip([y0, y1, y2]) {
+        row[2] = y;
+    }
+    (det(m2) / det(m)) as f32
+}
+
+#[test]
+fn sample_runs_on_both_paths_and_they_agree() {
+    let mut s = sample();
+    s.duration = 2.0;
+    let l = load(s).unwrap();
+    let cpu = run(&l, &opts(Backend::Cpu)).unwrap().summary;
+    let gpu = run(&l, &opts(Backend::Gpu)).unwrap();
+    let g = &gpu.summary;
+    assert_eq!((g.particles_released, g.in_domain, g.removed_outside), (cpu.particles_released, cpu.in_domain, cpu.removed_outside));
+    assert_eq!(g.time_series.len(), cpu.time_series.len());
+    let (a, b) = (g.time_series.last().unwrap(), cpu.time_series.last().unwrap());
+    let d: f32 = (0..3).map(|k| (a.centroid[k] - b.centroid[k]).powi(2)).sum::<f32>().sqrt();
+    assert!(d < 0.01, "centroids {:?} vs {:?}", a.centroid, b.centroid);
+    assert!((a.kinetic_energy_j - b.kinetic_energy_j).abs() < 0.01 * b.kinetic_energy_j, "{} vs {} J", a.kinetic_energy_j, b.kinetic_energy_j);
+
+    // The outputs: summary and grids that GIS tools (and our reader) open.
+    let dir = std::env::temp_dir().join(format!("avalanche_out_{}", std::process::id()));
+    write_outputs(&dir, &l, &gpu).unwrap();
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["particles_released"], g.particles_released);
+    for (name, grid) in [("deposit", &gpu.deposit), ("peak_speed", &gpu.peak_speed)] {
+        let (_, back) = parse_asc(&std::fs::read_to_string(dir.join(format!("{name}.asc"))).unwrap()).unwrap();
+        assert_eq!(&back.heights, grid, "{name}.asc round trip");
+        let png = image::open(dir.join(format!("{name}.png"))).unwrap();
+        assert_eq!((png.width(), png.height()), (l.map.width, l.map.depth));
+    }
+    assert!(gpu.peak_speed.iter().any(|&v| v > 0.5), "the peak-speed map records the motion");
+    let _ = std::fs::remove_dir_all(dir);
+}
