@@ -87,6 +87,7 @@ fn quadratic_coefficient(pts: &[(f32, f32)]) -> f32 {
 fn sample_runs_on_both_paths_and_they_agree() {
     let mut s = sample();
     s.duration = 2.0;
+    s.outputs.snapshots_every = Some(100);
     let l = load(s).unwrap();
     let cpu = run(&l, &opts(Backend::Cpu)).unwrap().summary;
     let gpu = run(&l, &opts(Backend::Gpu)).unwrap();
@@ -110,5 +111,37 @@ fn sample_runs_on_both_paths_and_they_agree() {
         assert_eq!((png.width(), png.height()), (l.map.width, l.map.depth));
     }
     assert!(gpu.peak_speed.iter().any(|&v| v > 0.5), "the peak-speed map records the motion");
+    let bin = std::fs::read(dir.join("snapshots.bin")).unwrap();
+    let (n, frames) = (u32::from_le_bytes(bin[8..12].try_into().unwrap()) as usize, u32::from_le_bytes(bin[12..16].try_into().unwrap()) as usize);
+    assert_eq!(&bin[..8], b"AVSNAP01");
+    assert_eq!((n, frames), (24, gpu.snapshots.len()));
+    assert!(frames >= 5, "every 100 substeps over 2 s");
+    assert_eq!(bin.len(), 16 + frames * (12 + 32 * n));
+    let step1 = u64::from_le_bytes(bin[16 + 12 + 32 * n + 4..16 + 12 + 32 * n + 12].try_into().unwrap());
+    assert_eq!(step1, 100);
     let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn below_the_friction_angle_the_block_stays_put() {
+    let mut s = sample();
+    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline { angle_deg: 15.0, length: 60.0, runout_angle_deg: 15.0, runout: 10.0, width: 24.0, cell_size: 1.0 };
+    s.duration = 4.0;
+    s.stop_speed = None;
+    let l = load(s).unwrap();
+    let r = run(&l, &opts(Backend::Cpu)).unwrap();
+    let (first, last) = (&r.summary.time_series[0], r.summary.time_series.last().unwrap());
+    let moved = (last.centroid[0] - first.centroid[0]).abs();
+    assert!(moved < 0.02, "tan 15° < 0.35: moved {moved} m");
+}
+
+#[test]
+fn an_interrupted_run_still_reports_what_it_simulated() {
+    let l = load(sample()).unwrap();
+    let o = opts(Backend::Cpu);
+    o.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let r = run(&l, &o).unwrap();
+    assert_eq!(r.summary.stop_reason, "interrupted");
+    assert_eq!(r.summary.deposited + r.summary.moving, r.summary.particles_released);
+    assert_eq!(r.summary.time_series.len(), 1);
 }

@@ -77,6 +77,9 @@ pub struct OutputSpec {
     /// Peak speed grid (`peak_speed.asc`, `peak_speed.png`).
     #[serde(default = "yes")]
     pub peak_speed: bool,
+    /// Write every particle every K substeps to `snapshots.bin` (layout in `outputs.rs`).
+    #[serde(default)]
+    pub snapshots_every: Option<u32>,
 }
 
 fn yes() -> bool {
@@ -85,7 +88,7 @@ fn yes() -> bool {
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        Self { deposit: true, peak_speed: true }
+        Self { deposit: true, peak_speed: true, snapshots_every: None }
     }
 }
 

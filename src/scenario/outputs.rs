@@ -1,5 +1,10 @@
 //! Writes a run's outputs: `summary.json`, and each grid as `.asc` (for GIS tools) and as a
-//! colour-mapped PNG over a hillshade of the terrain.
+//! colour-mapped PNG over a hillshade of the terrain, and optionally `snapshots.bin`.
+//!
+//! `snapshots.bin`, little-endian: the magic `AVSNAP01` (8 bytes), the particle count N (u32),
+//! the frame count F (u32); then F frames, each the simulated time (f32, s), the substep (u64)
+//! and N particles of 32 bytes: position x, y, z (f32, m), radius (f32, m; ≤ 0 once removed),
+//! velocity x, y, z (f32, m/s), inverse mass (f32, 1/kg).
 
 use std::path::Path;
 
@@ -60,5 +65,26 @@ pub fn write_outputs(dir: &Path, l: &LoadedScenario, result: &RunResult) -> Resu
         std::fs::write(dir.join(format!("{name}.asc")), write_asc(&l.header, grid)).map_err(|e| io(name, &e))?;
         map_image(&l.map, grid).save(dir.join(format!("{name}.png"))).map_err(|e| io(name, &e))?;
     }
+    if !result.snapshots.is_empty() {
+        std::fs::write(dir.join("snapshots.bin"), snapshot_bytes(&result.snapshots)).map_err(|e| io("snapshots.bin", &e))?;
+    }
     Ok(())
+}
+
+/// The `snapshots.bin` layout described above.
+pub fn snapshot_bytes(frames: &[(f32, u64, Vec<crate::sim::layout::Particle>)]) -> Vec<u8> {
+    let n = frames.first().map_or(0, |f| f.2.len());
+    let mut out = b"AVSNAP01".to_vec();
+    out.extend((n as u32).to_le_bytes());
+    out.extend((frames.len() as u32).to_le_bytes());
+    for (t, step, particles) in frames {
+        out.extend(t.to_le_bytes());
+        out.extend(step.to_le_bytes());
+        for p in particles {
+            for v in p.pos_radius.to_array().into_iter().chain(p.vel_inv_mass.to_array()) {
+                out.extend(v.to_le_bytes());
+            }
+        }
+    }
+    out
 }

@@ -101,6 +101,8 @@ pub struct RunResult {
     /// Highest speed seen over each sample (m/s).
     pub peak_speed: Vec<f32>,
     pub particles: Vec<Particle>,
+    /// (simulated time, substep, particles) every `snapshots_every` substeps, when asked for.
+    pub snapshots: Vec<(f32, u64, Vec<Particle>)>,
 }
 
 trait Stepper {
@@ -179,7 +181,13 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
 
     let s = &l.scenario;
     let dt = u.dt;
-    let chunk = ((0.05 / dt).round() as u32).max(1);
+    let mut chunk = ((0.05 / dt).round() as u32).max(1);
+    let snapshot_every = s.outputs.snapshots_every.filter(|&k| k > 0);
+    if let Some(k) = snapshot_every {
+        // A chunk that divides K, so snapshots fall on chunk boundaries.
+        chunk = (1..=chunk.min(k)).rev().find(|c| k % c == 0).unwrap_or(1);
+    }
+    let mut snapshots = Vec::new();
     let settle_speed = s.stop_speed.unwrap_or(0.1);
     let bar = (opts.progress == Progress::Auto && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new((s.duration * 1000.0) as u64);
@@ -193,6 +201,9 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let mut next_line = 0.1;
     let (mut particles, mut counters) = stepper.read();
     loop {
+        if snapshot_every.is_some_and(|k| steps % k as u64 == 0) {
+            snapshots.push((t, steps, particles.clone()));
+        }
         let sample = measure(&particles, t);
         for p in particles.iter().filter(|p| p.is_alive()) {
             if let Some(i) = nearest_sample(l, p.position()) {
@@ -278,7 +289,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         runout: runout(l, &particles, settle_speed),
         time_series: series,
     };
-    Ok(RunResult { summary, deposit, peak_speed, particles })
+    Ok(RunResult { summary, deposit, peak_speed, particles, snapshots })
 }
 
 fn measure(particles: &[Particle], t: f32) -> Sample {
