@@ -22,6 +22,7 @@
 //! }
 //! ```
 
+pub mod bench;
 pub mod clock;
 pub mod compute;
 pub mod demo;

@@ -14,7 +14,8 @@ use clap::Parser;
 #[command(about = "Run an avalanche scenario headless: summary.json, deposit and peak-speed grids and maps")]
 struct Args {
     /// The scenario file (RON).
-    scenario: PathBuf,
+    #[arg(required_unless_present = "bench")]
+    scenario: Option<PathBuf>,
     /// Output folder.
     #[arg(long, default_value = "out")]
     out: PathBuf,
@@ -24,14 +25,41 @@ struct Args {
     /// No progress output.
     #[arg(long)]
     quiet: bool,
+    /// Benchmark instead: a dense flow of 16 K, 128 K, 512 K and 1 M particles on the GPU and
+    /// the CPU oracle; a table, and the same as JSON in `<out>/bench.json`.
+    #[arg(long)]
+    bench: bool,
+    /// With --bench: particle counts, comma separated.
+    #[arg(long, value_delimiter = ',', default_values_t = [16_384u32, 131_072, 524_288, 1_048_576])]
+    sizes: Vec<u32>,
 }
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    if args.bench {
+        return match bevy_avalanche::bench::run_bench(&args.sizes, 2.0, true) {
+            Ok(rows) => {
+                print!("{}", bevy_avalanche::bench::table(&rows));
+                let json = serde_json::to_string_pretty(&rows).expect("rows serialise");
+                match std::fs::create_dir_all(&args.out).and_then(|_| std::fs::write(args.out.join("bench.json"), json)) {
+                    Ok(()) => ExitCode::SUCCESS,
+                    Err(e) => {
+                        eprintln!("error: writing bench.json: {e}");
+                        ExitCode::FAILURE
+                    }
+                }
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
+        };
+    }
+    let scenario = args.scenario.expect("clap requires it without --bench");
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
-    let result = LoadedScenario::load(&args.scenario).and_then(|l| {
+    let result = LoadedScenario::load(&scenario).and_then(|l| {
         let opts = RunOptions {
             backend: if args.cpu { Backend::Cpu } else { Backend::Gpu },
             progress: if args.quiet { Progress::Quiet } else { Progress::Auto },

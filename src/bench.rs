@@ -1,0 +1,125 @@
+//! Throughput benchmark of the simulation: a dense, touching face-centred-cubic bed (12 contacts
+//! per particle) flowing down a 20° slope, on the GPU pipeline and the CPU oracle.
+
+use std::time::Instant;
+
+use bevy::math::UVec3;
+use serde::Serialize;
+
+use crate::compute::headless_device;
+use crate::demo::dense_bed;
+use crate::params::ActiveParams;
+use crate::sim::build_uniform;
+use crate::sim::cpu::CpuSim;
+use crate::sim::gpu::{GpuSim, bytes_per_particle};
+use crate::sim::grid::SimGrid;
+use crate::terrain::TerrainPlanes;
+
+/// One path at one size.
+#[derive(Debug, Clone, Serialize)]
+pub struct PathTiming {
+    pub mparticle_steps_per_s: f64,
+    pub ms_per_step: f64,
+    /// Hash, sort, cell ranges and reorder (ms per substep).
+    pub grid_ms: f64,
+    /// Forces, integration and terrain (ms per substep).
+    pub forces_integrate_ms: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRow {
+    pub particles: u32,
+    pub adapter: String,
+    pub gpu: PathTiming,
+    pub cpu: Option<PathTiming>,
+    /// GPU memory per particle, the grid's share included (bytes).
+    pub gpu_bytes_per_particle: f64,
+}
+
+/// A wrapped grid of 2r cells with about four cells per particle.
+pub fn grid_for(n: u32) -> SimGrid {
+    let xz = ((n as f32 * 4.0 / 32.0).sqrt() as u32).next_power_of_two().clamp(16, 1024);
+    SimGrid { dims: UVec3::new(xz, 32, xz), cell_size: 1.0 }
+}
+
+/// Runs `step(k)` (k substeps, blocking) for about `seconds`; returns seconds per substep.
+fn time_per_step(seconds: f64, mut step: impl FnMut(u32)) -> f64 {
+    step(1);
+    let t = Instant::now();
+    step(1);
+    let one = t.elapsed().as_secs_f64().max(1e-6);
+    let k = ((seconds / one) as u32).clamp(1, 2000);
+    let t = Instant::now();
+    step(k);
+    t.elapsed().as_secs_f64() / k as f64
+}
+
+fn timing(n: u32, total: f64, grid: f64) -> PathTiming {
+    PathTiming { mparticle_steps_per_s: n as f64 / total / 1e6, ms_per_step: total * 1e3, grid_ms: grid * 1e3, forces_integrate_ms: (total - grid).max(0.0) * 1e3 }
+}
+
+/// Measures each size for about `seconds` per path and phase.
+pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool) -> Result<Vec<BenchRow>, String> {
+    let (device, queue, info) = headless_device()?;
+    let mut rows = Vec::new();
+    for &n in sizes {
+        let (map, particles) = dense_bed(n, 0.5, 20.0);
+        let planes = TerrainPlanes::from_heightmap(&map, 1);
+        let grid = grid_for(n);
+        let u = build_uniform(&ActiveParams::default(), &grid, &planes, n);
+        let mut sim = GpuSim::new(&device, grid, n).map_err(|e| e.to_string())?;
+        sim.upload_terrain(&device, &planes).map_err(|e| e.to_string())?;
+        sim.write_particles(&queue, 0, &particles);
+        sim.write_uniform(&queue, &u, n);
+        let submit = |encode: &dyn Fn(&mut wgpu::CommandEncoder)| {
+            let mut encoder = device.create_command_encoder(&Default::default());
+            encode(&mut encoder);
+            queue.submit([encoder.finish()]);
+            device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+        };
+        let total = time_per_step(seconds, |k| submit(&|e| sim.encode_substeps(e, k)));
+        let grid_only = time_per_step(seconds / 2.0, |k| {
+            submit(&|e| {
+                let mut pass = e.begin_compute_pass(&Default::default());
+                for _ in 0..k {
+                    sim.encode_grid(&mut pass);
+                }
+            })
+        });
+        let cpu = with_cpu.then(|| {
+            let mut cpu = CpuSim::new(grid, n);
+            cpu.append(&particles);
+            let total = time_per_step(seconds, |k| (0..k).for_each(|_| cpu.step(&u, &planes)));
+            let grid_only = time_per_step(seconds / 2.0, |k| (0..k).for_each(|_| cpu.build_grid()));
+            timing(n, total, grid_only)
+        });
+        rows.push(BenchRow {
+            particles: n,
+            adapter: info.name.clone(),
+            gpu: timing(n, total, grid_only),
+            cpu,
+            gpu_bytes_per_particle: bytes_per_particle() as f64 + grid.num_cells() as f64 * 8.0 / n as f64,
+        });
+    }
+    Ok(rows)
+}
+
+/// The rows as a table.
+pub fn table(rows: &[BenchRow]) -> String {
+    let mut s = format!(
+        "{:>9} | {:>9} {:>8} {:>8} {:>8} | {:>9} {:>8} {:>8} {:>8} | {:>7} | {:>6}\n",
+        "particles", "GPU Mps/s", "ms/step", "grid", "forces", "CPU Mps/s", "ms/step", "grid", "forces", "GPU/CPU", "B/part"
+    );
+    for r in rows {
+        let g = &r.gpu;
+        let c = r.cpu.as_ref().map_or(format!("{:>9} {:>8} {:>8} {:>8}", "-", "-", "-", "-"), |c| {
+            format!("{:>9.3} {:>8.2} {:>8.2} {:>8.2}", c.mparticle_steps_per_s, c.ms_per_step, c.grid_ms, c.forces_integrate_ms)
+        });
+        let ratio = r.cpu.as_ref().map_or("-".into(), |c| format!("{:.2}", c.ms_per_step / g.ms_per_step));
+        s += &format!(
+            "{:>9} | {:>9.3} {:>8.2} {:>8.2} {:>8.2} | {c} | {ratio:>7} | {:>6.1}\n",
+            r.particles, g.mparticle_steps_per_s, g.ms_per_step, g.grid_ms, g.forces_integrate_ms, r.gpu_bytes_per_particle
+        );
+    }
+    s
+}
