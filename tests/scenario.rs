@@ -145,3 +145,27 @@ fn an_interrupted_run_still_reports_what_it_simulated() {
     assert_eq!(r.summary.deposited + r.summary.moving, r.summary.particles_released);
     assert_eq!(r.summary.time_series.len(), 1);
 }
+
+#[test]
+fn a_mask_grid_releases_over_its_set_samples() {
+    use bevy_avalanche::terrain::asc::{AscHeader, write_asc};
+    let base = sample();
+    let l = load(base.clone()).unwrap();
+    let (w, d) = (l.map.width, l.map.depth);
+    let dir = std::env::temp_dir().join(format!("avalanche_mask_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let header = AscHeader { ncols: w, nrows: d, lower_left_center: Default::default(), cellsize: 1.0, nodata: None };
+    let values: Vec<f32> = (0..w * d).map(|i| if (4..8).contains(&(i % w)) && (9..15).contains(&(i / w)) { 1.0 } else { 0.0 }).collect();
+    std::fs::write(dir.join("mask.asc"), write_asc(&header, &values)).unwrap();
+    let file = dir.join("scenario.ron");
+    let mut s = base;
+    s.releases[0].polygon.clear();
+    s.releases[0].mask = Some("mask.asc".into());
+    let masked = LoadedScenario::from_scenario(s.clone(), &file).unwrap();
+    assert!(masked.particles.iter().all(|p| (3.5..8.5).contains(&p.position().x) && (8.5..15.5).contains(&p.position().z)));
+    assert!(masked.particles.len() >= 20, "{} particles", masked.particles.len());
+    std::fs::write(dir.join("mask.asc"), write_asc(&AscHeader { ncols: 3, nrows: 2, ..header }, &[1.0; 6])).unwrap();
+    let err = LoadedScenario::from_scenario(s, &file).unwrap_err().to_string();
+    assert!(err.contains("releases[0].mask") && err.contains("3 × 2"), "{err}");
+    let _ = std::fs::remove_dir_all(dir);
+}

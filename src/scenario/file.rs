@@ -22,12 +22,17 @@ pub enum TerrainSpec {
     Incline { angle_deg: f32, length: f32, runout_angle_deg: f32, runout: f32, width: f32, cell_size: f32 },
 }
 
-/// One release area.
+/// One release area: a polygon, or a mask grid of the terrain's shape.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReleaseSpec {
     /// Corners in the terrain's own coordinates (m).
+    #[serde(default)]
     pub polygon: Vec<(f64, f64)>,
+    /// An ESRI ASCII grid with the terrain's rows and columns: snow is released over the samples
+    /// whose value is above zero.
+    #[serde(default)]
+    pub mask: Option<PathBuf>,
     /// Release depth (m).
     pub depth: f32,
     /// Snow density (kg/m³).

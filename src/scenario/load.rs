@@ -126,20 +126,41 @@ impl LoadedScenario {
         let mut release_top = bevy::math::Vec3::NEG_INFINITY;
         for (i, r) in s.releases.iter().enumerate() {
             let field = format!("releases[{i}]");
-            if r.polygon.len() < 3 {
-                return Err(err(&field, "a polygon needs at least 3 corners".into()));
-            }
-            let polygon: Vec<Vec2> = r.polygon.iter().map(|&(x, y)| to_world(DVec2::new(x, y))).collect();
-            if let Some(p) = polygon.iter().find(|p| !planes.contains(p.x, p.y)) {
-                return Err(err(&format!("{field}.polygon"), format!("corner at world ({}, {}) lies outside the terrain", p.x, p.y)));
-            }
-            for p in &polygon {
-                let h = planes.height_at(p.x, p.y).unwrap_or(f32::NEG_INFINITY);
-                if h > release_top.y {
-                    release_top = bevy::math::Vec3::new(p.x, h, p.y);
+            let shape = match (&r.mask, r.polygon.len()) {
+                (Some(path), 0) => {
+                    let mfield = format!("{field}.mask");
+                    let text = std::fs::read_to_string(base.join(path)).map_err(|e| err(&mfield, format!("{}: {e}", base.join(path).display())))?;
+                    let (_, mask) = parse_asc(&text).map_err(|e| err(&mfield, e.to_string()))?;
+                    if (mask.width, mask.depth) != (map.width, map.depth) {
+                        return Err(err(&mfield, format!("{} × {} samples; the terrain has {} × {}", mask.width, mask.depth, map.width, map.depth)));
+                    }
+                    let set: Vec<bool> = mask.heights.iter().map(|&v| v > 0.0).collect();
+                    for (k, _) in set.iter().enumerate().filter(|(_, s)| **s) {
+                        let (ix, iz) = (k as u32 % map.width, k as u32 / map.width);
+                        let h = map.sample(ix, iz);
+                        if h > release_top.y {
+                            release_top = bevy::math::Vec3::new(map.origin.x + ix as f32 * map.cell_size, h, map.origin.y + iz as f32 * map.cell_size);
+                        }
+                    }
+                    ReleaseShape::Mask { origin: map.origin, cell: map.cell_size, width: map.width, set: std::sync::Arc::new(set) }
                 }
-            }
-            let zone = ReleaseZone { shape: ReleaseShape::Polygon(polygon), depth: r.depth, radius: s.particle_radius, density: r.density, velocity: Default::default() };
+                (None, n) if n >= 3 => {
+                    let polygon: Vec<Vec2> = r.polygon.iter().map(|&(x, y)| to_world(DVec2::new(x, y))).collect();
+                    if let Some(p) = polygon.iter().find(|p| !planes.contains(p.x, p.y)) {
+                        return Err(err(&format!("{field}.polygon"), format!("corner at world ({}, {}) lies outside the terrain", p.x, p.y)));
+                    }
+                    for p in &polygon {
+                        let h = planes.height_at(p.x, p.y).unwrap_or(f32::NEG_INFINITY);
+                        if h > release_top.y {
+                            release_top = bevy::math::Vec3::new(p.x, h, p.y);
+                        }
+                    }
+                    ReleaseShape::Polygon(polygon)
+                }
+                (Some(_), _) => return Err(err(&field, "give a polygon or a mask, not both".into())),
+                (None, _) => return Err(err(&format!("{field}.polygon"), "a polygon needs at least 3 corners".into())),
+            };
+            let zone = ReleaseZone { shape, depth: r.depth, radius: s.particle_radius, density: r.density, velocity: Default::default() };
             let room = MAX_PARTICLES - particles.len() as u64;
             let released = release_particles(&zone, &planes, s.particle_radius, room).map_err(|e| match e {
                 ReleaseError::BadDepth(_) | ReleaseError::Empty => err(&format!("{field}.depth"), format!("{e}: it releases no particles")),

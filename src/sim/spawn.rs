@@ -20,6 +20,8 @@ pub enum ReleaseShape {
     Rect { center: Vec2, half_size: Vec2 },
     /// A simple polygon (either winding).
     Polygon(Vec<Vec2>),
+    /// The samples of a grid that are set: sample (ix, iz) at `origin + (ix, iz)·cell`, row-major.
+    Mask { origin: Vec2, cell: f32, width: u32, set: std::sync::Arc<Vec<bool>> },
 }
 
 impl ReleaseShape {
@@ -27,6 +29,10 @@ impl ReleaseShape {
         match self {
             Self::Rect { center, half_size } => (*center - half_size.abs(), *center + half_size.abs()),
             Self::Polygon(points) => points.iter().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p))),
+            Self::Mask { origin, cell, width, set } => {
+                let rows = set.len() as u32 / width.max(&1);
+                (*origin, *origin + Vec2::new((*width - 1) as f32, rows.saturating_sub(1) as f32) * *cell)
+            }
         }
     }
 
@@ -43,6 +49,11 @@ impl ReleaseShape {
                     }
                 }
                 inside
+            }
+            Self::Mask { origin, cell, width, set } => {
+                let f = ((p - *origin) / *cell).round();
+                let rows = set.len() as u32 / width.max(&1);
+                f.x >= 0.0 && f.y >= 0.0 && (f.x as u32) < *width && (f.y as u32) < rows && set[(f.y as u32 * width + f.x as u32) as usize]
             }
         }
     }
