@@ -169,3 +169,13 @@ fn a_mask_grid_releases_over_its_set_samples() {
     assert!(err.contains("releases[0].mask") && err.contains("3 × 2"), "{err}");
     let _ = std::fs::remove_dir_all(dir);
 }
+
+#[test]
+fn a_release_of_too_many_particles_is_refused_before_allocating() {
+    let mut s = sample();
+    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline { angle_deg: 22.0, length: 4000.0, runout_angle_deg: 0.0, runout: 0.0, width: 4000.0, cell_size: 4.0 };
+    s.releases[0].polygon = vec![(1.0, 1.0), (3999.0, 1.0), (3999.0, 3999.0), (1.0, 3999.0)];
+    s.releases[0].depth = 3.0;
+    let err = load(s).unwrap_err();
+    assert!(err.contains("releases[0]") && err.contains("only 16777216 fit"), "{err}");
+}

@@ -102,7 +102,7 @@ pub enum ReleaseError {
     BadDepth(f32),
     #[error("the zone has zero area or lies entirely off the terrain")]
     Empty,
-    #[error("the zone would release up to {0} particles; only {1} fit")]
+    #[error("the zone would release {0} particles; only {1} fit")]
     TooMany(u64, u64),
 }
 
@@ -128,25 +128,25 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
     let layers = (zone.depth / (2.0 * r) + 1e-3).floor().max(1.0) as u64;
     let upper_bound = (cols.x as u64 + 1) * (cols.y as u64 + 1) * layers;
     let mass = particle_mass(r, zone.density);
+    // Columns inside the shape and over the terrain, with their ground height and plane normal.
+    let columns = (0..=cols.y as u32).flat_map(|iz| (0..=cols.x as u32).map(move |ix| lo + Vec2::new(ix as f32, iz as f32) * spacing)).filter_map(|p| {
+        let plane = zone.shape.contains(p).then(|| planes.plane_at(p.x, p.y)).flatten()?;
+        Some((p, (plane.w - plane.x * p.x - plane.z * p.y) / plane.y, plane.y))
+    });
+    if upper_bound > limit {
+        let count = columns.clone().count() as u64 * layers;
+        if count > limit {
+            return Err(ReleaseError::TooMany(count, limit));
+        }
+    }
     let mut out = Vec::new();
-    for iz in 0..=cols.y as u32 {
-        for ix in 0..=cols.x as u32 {
-            let p = lo + Vec2::new(ix as f32, iz as f32) * spacing;
-            if !zone.shape.contains(p) {
-                continue;
-            }
-            let Some(plane) = planes.plane_at(p.x, p.y) else { continue };
-            let ground = (plane.w - plane.x * p.x - plane.z * p.y) / plane.y;
-            for k in 0..layers {
-                if out.len() as u64 >= limit {
-                    return Err(ReleaseError::TooMany(upper_bound, limit));
-                }
-                let seed = (out.len() as u32).wrapping_mul(2654435761);
-                let jitter = Vec2::new((seed & 0xff) as f32, ((seed >> 8) & 0xff) as f32) / 255.0 - 0.5;
-                let xz = p + jitter * 0.02 * r;
-                let y = ground + r * 1.05 / plane.y + k as f32 * spacing;
-                out.push(Particle::new(Vec3::new(xz.x, y, xz.y), zone.velocity, r, mass));
-            }
+    for (p, ground, ny) in columns {
+        for k in 0..layers {
+            let seed = (out.len() as u32).wrapping_mul(2654435761);
+            let jitter = Vec2::new((seed & 0xff) as f32, ((seed >> 8) & 0xff) as f32) / 255.0 - 0.5;
+            let xz = p + jitter * 0.02 * r;
+            let y = ground + r * 1.05 / ny + k as f32 * spacing;
+            out.push(Particle::new(Vec3::new(xz.x, y, xz.y), zone.velocity, r, mass));
         }
     }
     if out.is_empty() {
