@@ -29,6 +29,7 @@ pub mod demo;
 pub mod headless;
 pub mod mesher;
 pub mod params;
+pub mod presets;
 pub mod render;
 pub mod scenario;
 pub mod sim;
@@ -103,6 +104,7 @@ impl PluginGroup for AvalanchePlugins {
     fn build(self) -> PluginGroupBuilder {
         PluginGroupBuilder::start::<Self>()
             .add(AvalancheCorePlugin)
+            .add(presets::PresetPlugin)
             .add(terrain::TerrainPlugin)
             .add(sim::ParticleSimPlugin)
             .add(mesher::MesherPlugin)
@@ -115,6 +117,7 @@ pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
     pub use crate::mesher::{MesherSettings, MesherWindow};
     pub use crate::params::{DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
+    pub use crate::presets::{LoadPreset, PresetFailed, SavePreset};
     pub use crate::render::{SnowGlitter, SnowRendering};
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};

@@ -10,6 +10,7 @@ mod gpu_scan;
 mod gpu_step;
 mod mesher;
 mod physics;
+mod presets;
 mod render;
 mod scenario;
 mod shaders;
