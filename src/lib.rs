@@ -1,26 +1,4 @@
-//! # bevy_avalanche
-//!
-//! Real-time flowing snow avalanches for Bevy: particles simulated by a discrete-element model
-//! on the GPU (uniform-grid neighbour search; spring, damping, shear and attraction contacts;
-//! heightmap terrain collision), after Güçer & Özgüç's flowing-avalanche model.
-//!
-//! ```no_run
-//! use bevy::prelude::*;
-//! use bevy_avalanche::prelude::*;
-//!
-//! fn main() {
-//!     App::new()
-//!         .add_plugins((DefaultPlugins, AvalanchePlugins))
-//!         .add_systems(Startup, setup)
-//!         .run();
-//! }
-//!
-//! fn setup(mut commands: Commands, mut maps: ResMut<Assets<Heightmap>>) {
-//!     let map = maps.add(ProceduralMountain::default().build());
-//!     commands.spawn(AvalancheTerrain::new(map));
-//!     commands.spawn(ReleaseZone::rect(Vec2::new(128.0, 40.0), Vec2::new(20.0, 10.0), 2.0));
-//! }
-//! ```
+#![doc = include_str!("../README.md")]
 
 pub mod bench;
 pub mod clock;
