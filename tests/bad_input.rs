@@ -137,6 +137,9 @@ fn more_particles_than_the_device_allows_is_an_error() {
     assert!(matches!(err, GpuSimError::Grid(_)));
     let zone = ReleaseZone::rect(Vec2::splat(16.0), Vec2::splat(8.0), 2.0);
     assert!(matches!(release_particles(&zone, &flat(32), 0.5, 100), Err(ReleaseError::TooMany(_, 100))));
+    // A zone vastly larger than the terrain releases over the terrain only, promptly.
+    let huge = ReleaseZone::rect(Vec2::ZERO, Vec2::splat(1e9), 2.0);
+    assert_eq!(release_particles(&huge, &flat(32), 0.5, 1 << 20).unwrap().len(), 32 * 32 * 2);
 }
 
 #[test]

@@ -119,7 +119,9 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
     if !(zone.depth.is_finite() && zone.depth >= 2.0 * r) {
         return Err(ReleaseError::BadDepth(zone.depth));
     }
+    // Only the part over the terrain can release, which also bounds the work for huge shapes.
     let (lo, hi) = zone.shape.bounds();
+    let (lo, hi) = (lo.max(planes.origin), hi.min(planes.origin + planes.size()));
     let spacing = 2.0 * r * 1.001;
     let cols = ((hi - lo) / spacing).floor();
     if !(cols.x >= 0.0 && cols.y >= 0.0) {
