@@ -62,6 +62,11 @@ pub struct SnowDrawState {
 }
 
 impl SnowDrawState {
+    /// Keeps the per-view resources of the views `keep` accepts.
+    pub fn retain_views(&mut self, keep: impl Fn(Entity) -> bool) {
+        self.views.retain(|e, _| keep(*e));
+    }
+
     /// The snow mask drawn for `view` this frame, if any.
     pub fn mask(&self, view: Entity) -> Option<&SnowMask> {
         self.views.get(&view).and_then(|v| v.mask.as_ref())

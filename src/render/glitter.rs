@@ -69,6 +69,13 @@ pub struct GlitterState {
     views: HashMap<Entity, ViewGlitter>,
 }
 
+impl GlitterState {
+    /// Keeps the per-view resources of the views `keep` accepts.
+    pub fn retain_views(&mut self, keep: impl Fn(Entity) -> bool) {
+        self.views.retain(|e, _| keep(*e));
+    }
+}
+
 fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderPipeline {
     let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("snow glitter"),

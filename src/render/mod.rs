@@ -13,7 +13,8 @@ use bevy::core_pipeline::schedule::Core3d;
 use bevy::light::GlobalAmbientLight;
 use bevy::prelude::*;
 use bevy::render::extract_component::{ExtractComponent, ExtractComponentPlugin};
-use bevy::render::{Extract, ExtractSchedule, RenderApp};
+use bevy::render::view::ExtractedView;
+use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 
 pub use draw::{SNOW_MASK_FORMAT, SnowDrawState, SnowMask};
 
@@ -79,6 +80,7 @@ impl Plugin for SnowRenderPlugin {
             .init_resource::<SnowDrawState>()
             .init_resource::<glitter::GlitterState>()
             .add_systems(ExtractSchedule, extract_lighting)
+            .add_systems(Render, forget_removed_views.in_set(RenderSystems::Cleanup))
             .add_systems(
                 Core3d,
                 (
@@ -87,6 +89,12 @@ impl Plugin for SnowRenderPlugin {
                 ),
             );
     }
+}
+
+/// Drops the per-view buffers of cameras that no longer exist.
+fn forget_removed_views(views: Query<Entity, With<ExtractedView>>, mut snow: ResMut<SnowDrawState>, mut glitter: ResMut<glitter::GlitterState>) {
+    snow.retain_views(|e| views.contains(e));
+    glitter.retain_views(|e| views.contains(e));
 }
 
 fn extract_lighting(
