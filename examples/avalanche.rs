@@ -158,7 +158,7 @@ fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &Args) {
     let avg = |path: &str| diagnostics.get(&DiagnosticPath::new(path.to_string())).and_then(|d| d.average());
     println!("{} particles, {} substeps per frame, {}×{} px", stats.slots, args.substeps, args.width, args.height);
     println!("{:<12} {:>12} {:>12}", "pass", "GPU ms", "CPU ms");
-    for pass in ["simulation", "mesher", "snow", "glitter"] {
+    for pass in ["simulation", "mesher", "surface", "sprites", "glitter"] {
         let gpu = avg(&format!("render/avalanche_{pass}/elapsed_gpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
         let cpu = avg(&format!("render/avalanche_{pass}/elapsed_cpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
         println!("{pass:<12} {gpu:>12} {cpu:>12}");

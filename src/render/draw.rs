@@ -200,34 +200,40 @@ pub fn draw_snow(
 
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
-    let color = target.get_color_attachment();
-    let mask_attachment = wgpu::RenderPassColorAttachment {
-        view: &mask.view,
-        depth_slice: None,
-        resolve_target: mask.resolve.as_ref(),
-        ops: wgpu::Operations { load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT), store: wgpu::StoreOp::Store },
-    };
-    let mut pass = ctx.command_encoder().begin_render_pass(&wgpu::RenderPassDescriptor {
-        label: Some("snow"),
-        color_attachments: &[Some(color), Some(mask_attachment)],
-        depth_stencil_attachment: Some(depth.get_attachment(StoreOp::Store)),
-        timestamp_writes: None,
-        occlusion_query_set: None,
-        multiview_mask: None,
-    });
-    let span = diagnostics.pass_span(&mut pass, "avalanche_snow");
-    if settings.surface
-        && let Some(mesher) = sim.mesher.as_ref()
-    {
-        pass.set_pipeline(&pipelines.surface);
-        pass.set_bind_group(0, &res.surface, &[]);
-        pass.set_vertex_buffer(0, mesher.vertices.slice(..));
-        pass.draw_indirect(&mesher.state, GpuMesher::draw_args_offset());
+    // Two passes, so each is timed on its own: the surface clears the mask, the sprites add to it.
+    for (name, clear_mask) in [("avalanche_surface", true), ("avalanche_sprites", false)] {
+        let mask_attachment = wgpu::RenderPassColorAttachment {
+            view: &mask.view,
+            depth_slice: None,
+            resolve_target: mask.resolve.as_ref(),
+            ops: wgpu::Operations {
+                load: if clear_mask { wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT) } else { wgpu::LoadOp::Load },
+                store: wgpu::StoreOp::Store,
+            },
+        };
+        let mut pass = ctx.command_encoder().begin_render_pass(&wgpu::RenderPassDescriptor {
+            label: Some(name),
+            color_attachments: &[Some(target.get_color_attachment()), Some(mask_attachment)],
+            depth_stencil_attachment: Some(depth.get_attachment(StoreOp::Store)),
+            timestamp_writes: None,
+            occlusion_query_set: None,
+            multiview_mask: None,
+        });
+        let span = diagnostics.pass_span(&mut pass, name);
+        if clear_mask {
+            if settings.surface
+                && let Some(mesher) = sim.mesher.as_ref()
+            {
+                pass.set_pipeline(&pipelines.surface);
+                pass.set_bind_group(0, &res.surface, &[]);
+                pass.set_vertex_buffer(0, mesher.vertices.slice(..));
+                pass.draw_indirect(&mesher.state, GpuMesher::draw_args_offset());
+            }
+        } else if settings.sprites && sim.slots() > 0 {
+            pass.set_pipeline(&pipelines.sprites);
+            pass.set_bind_group(0, &res.sprites.as_ref().unwrap().0, &[]);
+            pass.draw(0..6, 0..sim.slots());
+        }
+        span.end(&mut pass);
     }
-    if settings.sprites && sim.slots() > 0 {
-        pass.set_pipeline(&pipelines.sprites);
-        pass.set_bind_group(0, &res.sprites.as_ref().unwrap().0, &[]);
-        pass.draw(0..6, 0..sim.slots());
-    }
-    span.end(&mut pass);
 }

@@ -229,7 +229,8 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     let Some(ext) = ext else { return };
     let state = &mut *state;
     let Some(sim) = state.sim.as_ref() else { return };
-    // GPU time per pass reaches `DiagnosticsStore` as render/avalanche_*/elapsed_gpu when
+    // GPU time per pass (simulation, mesher; the draws add surface, sprites, glitter) reaches
+    // `DiagnosticsStore` as render/avalanche_*/elapsed_gpu when
     // Bevy's `RenderDiagnosticsPlugin` is added and the adapter has timestamp queries.
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
