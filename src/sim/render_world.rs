@@ -65,6 +65,8 @@ pub struct GpuSimState {
     pub mesher: Option<GpuMesher>,
     /// Sizes (dims, max triangles) the device refused, so they are not retried every frame.
     mesher_refused: Option<([u32; 3], u32)>,
+    /// The surface matches the particles and mesher settings (nothing to re-mesh while paused).
+    mesh_fresh: bool,
     config: Option<SimConfig>,
     terrain_generation: u64,
     slots: u32,
@@ -93,6 +95,7 @@ pub(super) fn build(app: &mut App) {
             sim: None,
             mesher: None,
             mesher_refused: None,
+            mesh_fresh: false,
             config: None,
             terrain_generation: 0,
             slots: 0,
@@ -193,6 +196,7 @@ fn prepare_sim(
     sim.write_particles(&queue, first, &new[..taken]);
     if taken > 0 || ext.spawns.reset {
         state.slots = first + taken as u32;
+        state.mesh_fresh = false;
     }
     sim.write_uniform(&queue, &ext.uniform, state.slots);
     prepare_mesher(state, &ext.mesher, ext.config.max_radius, device, &queue);
@@ -211,11 +215,15 @@ fn prepare_mesher(state: &mut GpuSimState, settings: &MesherSettings, max_radius
         Some(m) if (m.uniform.dims, m.uniform.max_triangles) == sizes => {
             if m.uniform != uniform {
                 m.write_uniform(queue, uniform);
+                state.mesh_fresh = false;
             }
         }
         _ if state.mesher_refused == Some(sizes) => {}
         _ => match GpuMesher::new(device, queue, sim, &sim.particles, uniform) {
-            Ok(m) => state.mesher = Some(m),
+            Ok(m) => {
+                state.mesher = Some(m);
+                state.mesh_fresh = false;
+            }
             Err(err) => {
                 error!("snow surface disabled: {err}; lower MesherSettings::dims or max_triangles");
                 state.mesher = None;
@@ -238,11 +246,15 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     let span = diagnostics.time_span(encoder, "avalanche_simulation");
     sim.encode_substeps(encoder, ext.substeps);
     span.end(encoder);
-    if let Some(mesher) = &state.mesher {
+    if let Some(mesher) = &state.mesher
+        && (ext.substeps > 0 || !state.mesh_fresh)
+    {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche surface"), timestamp_writes: None });
         let span = diagnostics.pass_span(&mut pass, "avalanche_mesher");
         mesher.encode(&mut pass, state.slots);
         span.end(&mut pass);
+        drop(pass);
+        state.mesh_fresh = true;
     }
     if ext.readback && matches!(state.stage, ReadbackStage::Idle) && state.slots > 0 {
         let bytes = 16 + state.slots as u64 * 32;
