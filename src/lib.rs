@@ -3,8 +3,11 @@
 pub mod bench;
 pub mod clock;
 pub mod compute;
+pub mod coupling;
 pub mod demo;
 pub mod headless;
+#[cfg(feature = "ice")]
+pub mod ice;
 pub mod mesher;
 pub mod params;
 pub mod presets;
@@ -12,6 +15,8 @@ pub mod render;
 pub mod scenario;
 pub mod sim;
 pub mod terrain;
+#[cfg(feature = "ui")]
+pub mod ui;
 
 use bevy::app::PluginGroupBuilder;
 use bevy::prelude::*;
@@ -24,9 +29,11 @@ use params::{ActiveParams, DemParams, ParamsRejected, SimSettings, TerrainContac
 /// 1. `Params`: validate changed coefficients into [`params::ActiveParams`];
 /// 2. `Terrain`: build collision planes and the mesh for a (re)loaded heightmap;
 /// 3. `Spawn`: resets and release zones turn into particles;
-/// 4. `Clock`: advance `Time<AvalancheSim>` and decide this frame's substeps;
-/// 5. `Step`: the CPU path simulates (the GPU path runs later, in the render world);
-/// 6. `Readback`: statistics from the CPU path or the latest GPU readback.
+/// 4. `Bodies`: rigid bodies with a [`coupling::SnowCollider`] become this frame's colliders (the
+///    `ice` plugin orders this after rapier's writeback);
+/// 5. `Clock`: advance `Time<AvalancheSim>` and decide this frame's substeps;
+/// 6. `Step`: the CPU path simulates (the GPU path runs later, in the render world);
+/// 7. `Readback`: statistics and body impulses from the CPU path or the latest GPU readback.
 ///
 /// Edit coefficients and spawn zones in `Update` (or before `Params`) to take effect this frame.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -34,6 +41,7 @@ pub enum AvalancheSystems {
     Params,
     Terrain,
     Spawn,
+    Bodies,
     Clock,
     Step,
     Readback,
@@ -50,6 +58,7 @@ impl Plugin for AvalancheCorePlugin {
                 AvalancheSystems::Params,
                 AvalancheSystems::Terrain,
                 AvalancheSystems::Spawn,
+                AvalancheSystems::Bodies,
                 AvalancheSystems::Clock,
                 AvalancheSystems::Step,
                 AvalancheSystems::Readback,
@@ -85,6 +94,7 @@ impl PluginGroup for AvalanchePlugins {
             .add(presets::PresetPlugin)
             .add(terrain::TerrainPlugin)
             .add(sim::ParticleSimPlugin)
+            .add(coupling::SnowCouplingPlugin)
             .add(mesher::MesherPlugin)
             .add(render::SnowRenderPlugin)
     }
@@ -93,6 +103,7 @@ impl PluginGroup for AvalanchePlugins {
 /// The types most apps need.
 pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
+    pub use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowCoupling, SnowImpulse, SnowShape};
     pub use crate::mesher::{MesherSettings, MesherWindow};
     pub use crate::params::{DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
     pub use crate::presets::{LoadPreset, PresetFailed, SavePreset};
@@ -101,5 +112,9 @@ pub mod prelude {
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
     pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};
     pub use crate::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain, TerrainPlanes};
+    #[cfg(feature = "ice")]
+    pub use crate::ice::{BreakableJoint, IcePlugin, IceSequence, IceShelf, IceSlate, JointBroken};
+    #[cfg(feature = "ui")]
+    pub use crate::ui::AvalancheUiPlugin;
     pub use crate::{AvalanchePlugins, AvalancheSystems};
 }

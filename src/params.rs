@@ -6,6 +6,8 @@
 //! last valid values, so no NaN or unstable coefficient ever reaches a kernel.
 
 use bevy::prelude::*;
+#[cfg(feature = "ui")]
+use bevy_inspector_egui::prelude::{InspectorOptions, ReflectInspectorOptions};
 use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
 
@@ -14,17 +16,52 @@ use crate::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY, S
 /// Substeps per contact time: Δt is kept at or below t_c / this.
 pub const STEPS_PER_CONTACT: f32 = 16.0;
 
+/// The valid range and unit of one coefficient: what validation enforces and what the UI's
+/// inspector offers (`suffix` is the unit as shown after a number).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ValidRange {
+    pub min: f32,
+    pub max: f32,
+    pub suffix: &'static str,
+}
+
+/// Every coefficient's [`ValidRange`], one definition for validation and the UI.
+pub mod ranges {
+    use super::ValidRange;
+    const fn r(min: f32, max: f32, suffix: &'static str) -> ValidRange {
+        ValidRange { min, max, suffix }
+    }
+    pub const SPRING: ValidRange = r(1.0, 1e8, " N/m");
+    pub const DAMPING: ValidRange = r(0.0, 1e6, " N·s/m");
+    pub const SHEAR: ValidRange = r(0.0, 1e6, " N·s/m");
+    pub const ATTRACTION: ValidRange = r(0.0, 1e7, " N/m");
+    pub const RESTITUTION: ValidRange = r(0.0, 0.999, "");
+    pub const FRICTION: ValidRange = r(0.0, 1e4, " 1/s");
+    pub const COULOMB_MU: ValidRange = r(0.0, 10.0, "");
+    pub const VOELLMY_XI: ValidRange = r(1.0, 1e5, " m/s²");
+    pub const TERRAIN_ATTRACTION: ValidRange = r(0.0, 1e3, " m/s²");
+    pub const ATTRACTION_RANGE: ValidRange = r(0.0, 100.0, " m");
+    pub const GRAVITY: ValidRange = r(-1000.0, 1000.0, " m/s²");
+    pub const DT: ValidRange = r(1e-6, 0.1, " s");
+}
+
 /// Particle–particle contact coefficients (Eqs. 3–11).
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ui", derive(InspectorOptions))]
 #[reflect(Resource)]
+#[cfg_attr(feature = "ui", reflect(InspectorOptions))]
 pub struct DemParams {
     /// Spring stiffness k in N/m; valid 1 ..= 1e8.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::SPRING.min, max = ranges::SPRING.max, suffix = ranges::SPRING.suffix))]
     pub spring: f32,
     /// Damping μ in N·s/m, on the full relative velocity; valid 0 ..= 1e6.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::DAMPING.min, max = ranges::DAMPING.max, suffix = ranges::DAMPING.suffix))]
     pub damping: f32,
     /// Shear α in N·s/m, on the tangential relative velocity; valid 0 ..= 1e6.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::SHEAR.min, max = ranges::SHEAR.max, suffix = ranges::SHEAR.suffix))]
     pub shear: f32,
     /// Attraction β in N/m towards a touching neighbour ("gooey lumps"); valid 0 ..= 1e7.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::ATTRACTION.min, max = ranges::ATTRACTION.max, suffix = ranges::ATTRACTION.suffix))]
     pub attraction: f32,
 }
 
@@ -42,32 +79,44 @@ pub enum FrictionLaw {
 
 /// Particle–terrain contact (Eqs. 13–15).
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ui", derive(InspectorOptions))]
 #[reflect(Resource)]
+#[cfg_attr(feature = "ui", reflect(InspectorOptions))]
 pub struct TerrainContact {
     /// Normal restitution e; valid 0 ..< 1.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::RESTITUTION.min, max = ranges::RESTITUTION.max, suffix = ranges::RESTITUTION.suffix))]
     pub restitution: f32,
     pub friction_law: FrictionLaw,
     /// Viscous friction rate in 1/s; valid 0 ..= 1e4.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::FRICTION.min, max = ranges::FRICTION.max, suffix = ranges::FRICTION.suffix))]
     pub friction: f32,
     /// Coulomb coefficient μ = tan(friction angle); valid 0 ..= 10.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::COULOMB_MU.min, max = ranges::COULOMB_MU.max, suffix = ranges::COULOMB_MU.suffix))]
     pub coulomb_mu: f32,
     /// Voellmy turbulence ξ in m/s²; valid 1 ..= 1e5.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::VOELLMY_XI.min, max = ranges::VOELLMY_XI.max, suffix = ranges::VOELLMY_XI.suffix))]
     pub voellmy_xi: f32,
     /// Attraction towards the surface in m/s² (Eq. 15); valid 0 ..= 1e3.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::TERRAIN_ATTRACTION.min, max = ranges::TERRAIN_ATTRACTION.max, suffix = ranges::TERRAIN_ATTRACTION.suffix))]
     pub attraction: f32,
     /// How far above contact the attraction reaches, in m; valid 0 ..= 100.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::ATTRACTION_RANGE.min, max = ranges::ATTRACTION_RANGE.max, suffix = ranges::ATTRACTION_RANGE.suffix))]
     pub attraction_range: f32,
 }
 
 /// Integration settings (§4).
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "ui", derive(InspectorOptions))]
 #[reflect(Resource)]
+#[cfg_attr(feature = "ui", reflect(InspectorOptions))]
 pub struct SimSettings {
     /// Gravity in m/s²; each component within ±1000.
     pub gravity: Vec3,
     /// Requested substep Δt in s; valid 1e-6 ..= 0.1. Lowered to t_c/16 when the spring needs it.
+    #[cfg_attr(feature = "ui", inspector(min = ranges::DT.min, max = ranges::DT.max, suffix = ranges::DT.suffix))]
     pub dt: f32,
     /// Upper bound on substeps in one frame (1 ..= 10 000); simulated time beyond it is dropped.
+    #[cfg_attr(feature = "ui", inspector(min = 1, max = 10_000))]
     pub max_substeps_per_frame: u32,
 }
 
@@ -129,23 +178,23 @@ impl Default for SimSettings {
 pub struct InvalidParam {
     pub field: &'static str,
     pub value: String,
-    pub range: &'static str,
+    pub range: String,
 }
 
-fn check(field: &'static str, v: f32, lo: f32, hi: f32, range: &'static str) -> Result<(), InvalidParam> {
-    if v.is_finite() && v >= lo && v <= hi {
+fn check(field: &'static str, v: f32, r: ValidRange) -> Result<(), InvalidParam> {
+    if v.is_finite() && v >= r.min && v <= r.max {
         Ok(())
     } else {
-        Err(InvalidParam { field, value: v.to_string(), range })
+        Err(InvalidParam { field, value: v.to_string(), range: format!("{}..={}{}", r.min, r.max, r.suffix) })
     }
 }
 
 impl DemParams {
     pub fn validate(&self) -> Result<(), InvalidParam> {
-        check("DemParams.spring", self.spring, 1.0, 1e8, "1..=1e8 N/m")?;
-        check("DemParams.damping", self.damping, 0.0, 1e6, "0..=1e6 N·s/m")?;
-        check("DemParams.shear", self.shear, 0.0, 1e6, "0..=1e6 N·s/m")?;
-        check("DemParams.attraction", self.attraction, 0.0, 1e7, "0..=1e7 N/m")
+        check("DemParams.spring", self.spring, ranges::SPRING)?;
+        check("DemParams.damping", self.damping, ranges::DAMPING)?;
+        check("DemParams.shear", self.shear, ranges::SHEAR)?;
+        check("DemParams.attraction", self.attraction, ranges::ATTRACTION)
     }
 
     /// Contact time t_c = π·sqrt(m_eff/k) of two particles of mass `mass` (s).
@@ -156,12 +205,12 @@ impl DemParams {
 
 impl TerrainContact {
     pub fn validate(&self) -> Result<(), InvalidParam> {
-        check("TerrainContact.restitution", self.restitution, 0.0, 0.999, "0..1")?;
-        check("TerrainContact.friction", self.friction, 0.0, 1e4, "0..=1e4 1/s")?;
-        check("TerrainContact.coulomb_mu", self.coulomb_mu, 0.0, 10.0, "0..=10")?;
-        check("TerrainContact.voellmy_xi", self.voellmy_xi, 1.0, 1e5, "1..=1e5 m/s²")?;
-        check("TerrainContact.attraction", self.attraction, 0.0, 1e3, "0..=1e3 m/s²")?;
-        check("TerrainContact.attraction_range", self.attraction_range, 0.0, 100.0, "0..=100 m")
+        check("TerrainContact.restitution", self.restitution, ranges::RESTITUTION)?;
+        check("TerrainContact.friction", self.friction, ranges::FRICTION)?;
+        check("TerrainContact.coulomb_mu", self.coulomb_mu, ranges::COULOMB_MU)?;
+        check("TerrainContact.voellmy_xi", self.voellmy_xi, ranges::VOELLMY_XI)?;
+        check("TerrainContact.attraction", self.attraction, ranges::TERRAIN_ATTRACTION)?;
+        check("TerrainContact.attraction_range", self.attraction_range, ranges::ATTRACTION_RANGE)
     }
 }
 
@@ -172,14 +221,14 @@ impl SimSettings {
             ("SimSettings.gravity.y", self.gravity.y),
             ("SimSettings.gravity.z", self.gravity.z),
         ] {
-            check(field, g, -1000.0, 1000.0, "-1000..=1000 m/s²")?;
+            check(field, g, ranges::GRAVITY)?;
         }
-        check("SimSettings.dt", self.dt, 1e-6, 0.1, "1e-6..=0.1 s")?;
+        check("SimSettings.dt", self.dt, ranges::DT)?;
         if !(1..=10_000).contains(&self.max_substeps_per_frame) {
             return Err(InvalidParam {
                 field: "SimSettings.max_substeps_per_frame",
                 value: self.max_substeps_per_frame.to_string(),
-                range: "1..=10000",
+                range: "1..=10000".into(),
             });
         }
         Ok(())

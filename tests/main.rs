@@ -5,9 +5,12 @@ mod common;
 
 mod app;
 mod bad_input;
+mod coupling;
 mod gpu_grid;
 mod gpu_scan;
 mod gpu_step;
+#[cfg(feature = "ice")]
+mod ice;
 mod mesher;
 mod physics;
 mod presets;
@@ -15,3 +18,5 @@ mod render;
 mod scenario;
 mod shaders;
 mod terrain;
+#[cfg(feature = "ui")]
+mod ui;

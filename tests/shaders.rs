@@ -56,6 +56,16 @@ fn layouts_match_wgsl() {
             terrain_origin, terrain_cell, cell_size, terrain_dims, friction_law, num_particles,
             restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, _pad)
     );
+    use bevy_avalanche::coupling::layout::{CouplingUniform, GpuBody};
+    assert_eq!(
+        wgsl_layout(&step, "Body"),
+        rust_layout!(GpuBody; position, shape, rotation, linvel, bound, angvel, radius, half_height, first_plane,
+            num_planes, flags, friction, restitution, _pad)
+    );
+    assert_eq!(
+        wgsl_layout(&step, "CouplingUniform"),
+        rust_layout!(CouplingUniform; broad_origin, broad_cell, num_bodies, broad_dims, impulse_quantum, _pad)
+    );
     let sort = parse(MODULES[1].1);
     assert_eq!(wgsl_layout(&sort, "SortUniform"), rust_layout!(SortUniform; num_keys, num_tiles, shift, _pad));
     let scan = parse(scan::MODULE.1);
@@ -110,6 +120,12 @@ fn rust_constants_match_wgsl() {
     assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::cpu::CONTACT_SKIN.to_bits());
     use bevy_avalanche::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY};
     assert_eq!([step["FRICTION_VISCOUS"], step["FRICTION_COULOMB"], step["FRICTION_VOELLMY"]], [FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_VOELLMY]);
+    use bevy_avalanche::coupling::layout as c;
+    assert_eq!(
+        [step["SHAPE_SPHERE"], step["SHAPE_CAPSULE"], step["SHAPE_CONVEX"], step["BODY_DYNAMIC"]],
+        [c::SHAPE_SPHERE, c::SHAPE_CAPSULE, c::SHAPE_CONVEX, c::BODY_DYNAMIC]
+    );
+    assert_eq!(step["MAX_CONTACT_QUANTA"], c::MAX_CONTACT_QUANTA.to_bits());
     use bevy_avalanche::mesher::gpu as m;
     let surface = consts(m::MODULES[3].1);
     assert_eq!(

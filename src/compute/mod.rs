@@ -2,6 +2,7 @@
 //! dispatches folded past the 65,535-workgroup limit, a multi-level prefix scan, blocking reads
 //! for tests and tools, and a device of its own outside Bevy.
 
+pub mod readback;
 pub mod scan;
 
 use std::borrow::Cow;

@@ -9,6 +9,9 @@ use rayon::prelude::*;
 
 use super::grid::SimGrid;
 use super::layout::{FRICTION_VISCOUS, FRICTION_VOELLMY, Particle, SimUniform, StepCounters};
+use crate::coupling::contact::{ImpulseSums, bodies_project, bodies_velocity};
+use crate::coupling::layout::BodyImpulse;
+use crate::coupling::scene::BodyScene;
 use crate::terrain::TerrainPlanes;
 
 /// Whether a particle takes part in contacts (twin of `in_grid` in common.wgsl).
@@ -105,6 +108,10 @@ pub struct CpuSim {
     pub cell_start: Vec<u32>,
     pub cell_end: Vec<u32>,
     pub counters: StepCounters,
+    /// The rigid bodies of this frame (empty: none).
+    pub bodies: std::sync::Arc<BodyScene>,
+    /// Impulse sums per body slot since the last [`CpuSim::take_impulses`].
+    pub impulses: Vec<BodyImpulse>,
     sorted: Vec<Particle>,
 }
 
@@ -120,6 +127,8 @@ impl CpuSim {
             cell_start: vec![0; cells],
             cell_end: vec![0; cells],
             counters: StepCounters::default(),
+            bodies: Default::default(),
+            impulses: Vec::new(),
             sorted: Vec::new(),
         }
     }
@@ -226,6 +235,7 @@ impl CpuSim {
         self.build_grid();
         let outside = AtomicU32::new(0);
         let non_finite = AtomicU32::new(0);
+        let sums = ImpulseSums::new(self.bodies.bodies.len());
         let this = &*self;
         let next: Vec<Particle> = (0..this.sorted.len())
             .into_par_iter()
@@ -245,6 +255,7 @@ impl CpuSim {
                 if planes.contains(p.position().x, p.position().z) {
                     v = terrain_velocity(u, planes, p.position(), v, r);
                 }
+                v = bodies_velocity(&this.bodies, &sums, u.dt, p.position(), v, r, inv_mass);
                 let c = p.position() + v * u.dt;
                 if !(c.is_finite() && v.is_finite()) {
                     non_finite.fetch_add(1, Ordering::Relaxed);
@@ -254,11 +265,28 @@ impl CpuSim {
                     outside.fetch_add(1, Ordering::Relaxed);
                     return removed(c, v);
                 }
-                Particle { pos_radius: terrain_project(planes, c, r).extend(r), vel_inv_mass: v.extend(inv_mass) }
+                let c = bodies_project(&this.bodies, terrain_project(planes, c, r), r);
+                Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }
             })
             .collect();
         self.particles = next;
         self.counters.removed_outside += outside.into_inner();
         self.counters.removed_non_finite += non_finite.into_inner();
+        let sums = sums.take();
+        if self.impulses.len() < sums.len() {
+            self.impulses.resize(sums.len(), BodyImpulse::default());
+        }
+        for (total, add) in self.impulses.iter_mut().zip(sums) {
+            for k in 0..3 {
+                total.linear[k] = total.linear[k].wrapping_add(add.linear[k]);
+                total.angular[k] = total.angular[k].wrapping_add(add.angular[k]);
+            }
+            total.contacts = total.contacts.wrapping_add(add.contacts);
+        }
+    }
+
+    /// The impulse sums since the last call, zeroed (what the GPU path reads back).
+    pub fn take_impulses(&mut self) -> Vec<BodyImpulse> {
+        std::mem::take(&mut self.impulses)
     }
 }

@@ -113,6 +113,7 @@ impl Plugin for ParticleSimPlugin {
             .init_resource::<ParticleSnapshot>()
             .init_resource::<FrameSpawns>()
             .init_resource::<ParticleSlots>()
+            .init_resource::<crate::coupling::FrameBodies>()
             .add_message::<ResetAvalanche>()
             .add_message::<ReleaseFailed>()
             .register_type::<SimConfig>()
@@ -215,8 +216,10 @@ fn release_zones(
     spawns.particles = Arc::new(batch);
 }
 
+#[allow(clippy::too_many_arguments)]
 fn step_cpu(
     cpu: Option<ResMut<CpuBackend>>,
+    bodies: Res<crate::coupling::FrameBodies>,
     planes: Option<Res<TerrainPlanes>>,
     active: Res<ActiveParams>,
     clock: Res<Time<AvalancheSim>>,
@@ -225,6 +228,9 @@ fn step_cpu(
     mut snapshot: ResMut<ParticleSnapshot>,
 ) {
     let (Some(mut cpu), Some(planes)) = (cpu, planes) else { return };
+    if !Arc::ptr_eq(&cpu.bodies, &bodies.0) {
+        cpu.bodies = bodies.0.clone();
+    }
     let u = build_uniform(&active, &cpu.grid, &planes, cpu.particles.len() as u32);
     let steps = clock.context().substeps();
     if !cpu.particles.is_empty() {

@@ -1,7 +1,6 @@
 //! Render-world side of the GPU path: extraction, buffer upkeep, the per-frame compute pass
 //! (in the `RenderGraph` schedule, before the cameras draw) and the non-blocking readback.
 
-use std::sync::atomic::{AtomicU8, Ordering};
 use std::sync::{Arc, Mutex};
 
 use bevy::core_pipeline::schedule::camera_driver;
@@ -13,6 +12,10 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
 
 use super::gpu::GpuSim;
+use crate::compute::readback::StagedReadback;
+use crate::coupling::layout::BodyImpulse;
+use crate::coupling::scene::BodyScene;
+use crate::coupling::{FrameBodies, ImpulseChannel, ImpulseReadout};
 use super::spawn::{DEFAULT_DENSITY, particle_mass};
 use crate::mesher::MesherSettings;
 use crate::mesher::gpu::GpuMesher;
@@ -47,13 +50,14 @@ struct ExtractedSim {
     planes: Option<TerrainPlanes>,
     readback: bool,
     mesher: MesherSettings,
+    bodies: Arc<BodyScene>,
+    frame: u32,
 }
 
-enum ReadbackStage {
-    Idle,
-    Copied { slots: u32, substeps: u64 },
-    /// `status`: 0 while mapping, 1 when mapped, 2 when mapping failed.
-    Mapping { slots: u32, substeps: u64, status: Arc<AtomicU8> },
+/// What a particle readback holds: slots copied, substeps simulated by then.
+struct ParticleCopy {
+    slots: u32,
+    substeps: u64,
 }
 
 /// The GPU simulation of the render world. `sim` is `None` until the first frame on the GPU
@@ -70,8 +74,11 @@ pub struct GpuSimState {
     config: Option<SimConfig>,
     terrain_generation: u64,
     slots: u32,
-    staging: Option<wgpu::Buffer>,
-    stage: ReadbackStage,
+    particle_readback: StagedReadback<ParticleCopy>,
+    /// The body scene last uploaded.
+    bodies: Option<Arc<BodyScene>>,
+    /// Body impulse sums; the metadata is the frame of the copy.
+    impulse_readback: StagedReadback<u32>,
 }
 
 impl GpuSimState {
@@ -86,11 +93,14 @@ impl GpuSimState {
 
 pub(super) fn build(app: &mut App) {
     let channel = ReadbackChannel::default();
+    let impulses = ImpulseChannel::default();
     app.insert_resource(channel.clone())
+        .insert_resource(impulses.clone())
         .add_systems(PostUpdate, collect_readback.in_set(AvalancheSystems::Readback));
     let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
     render_app
         .insert_resource(channel)
+        .insert_resource(impulses)
         .insert_resource(GpuSimState {
             sim: None,
             mesher: None,
@@ -99,8 +109,9 @@ pub(super) fn build(app: &mut App) {
             config: None,
             terrain_generation: 0,
             slots: 0,
-            staging: None,
-            stage: ReadbackStage::Idle,
+            particle_readback: StagedReadback::new("avalanche particle readback"),
+            bodies: None,
+            impulse_readback: StagedReadback::new("avalanche impulse readback"),
         })
         .add_systems(ExtractSchedule, extract_sim)
         .add_systems(Render, prepare_sim.in_set(RenderSystems::PrepareResources))
@@ -121,6 +132,7 @@ fn extract_sim(
     frame: Extract<Res<FrameCount>>,
     mesher: Extract<Option<Res<MesherSettings>>>,
     viewers: Extract<Query<&crate::render::SnowRendering>>,
+    bodies: Extract<Res<FrameBodies>>,
 ) {
     if stats.backend != SimBackend::Gpu {
         commands.remove_resource::<ExtractedSim>();
@@ -144,6 +156,8 @@ fn extract_sim(
             .copied()
             .filter(|_| viewers.iter().any(|v| v.surface))
             .unwrap_or(MesherSettings { enabled: false, ..default() }),
+        bodies: bodies.0.clone(),
+        frame: frame.0,
     });
 }
 
@@ -163,8 +177,9 @@ fn prepare_sim(
         state.config = Some(ext.config);
         state.terrain_generation = 0;
         state.slots = 0;
-        state.staging = None;
-        state.stage = ReadbackStage::Idle;
+        state.particle_readback.clear();
+        state.impulse_readback.clear();
+        state.bodies = None;
         state.mesher = None;
         state.sim = match GpuSim::new(device, ext.config.grid(), ext.config.capacity) {
             Ok(sim) => Some(sim),
@@ -185,6 +200,12 @@ fn prepare_sim(
                 state.terrain_generation = planes.generation;
             }
         }
+    }
+    if state.bodies.as_ref().is_none_or(|b| !Arc::ptr_eq(b, &ext.bodies)) {
+        if let Err(err) = sim.upload_bodies(device, &queue, &ext.bodies) {
+            error!("rigid bodies not uploaded: {err}; keeping the previous ones");
+        }
+        state.bodies = Some(ext.bodies.clone());
     }
     if ext.spawns.reset {
         state.slots = 0;
@@ -256,65 +277,47 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
         drop(pass);
         state.mesh_fresh = true;
     }
-    if ext.readback && matches!(state.stage, ReadbackStage::Idle) && state.slots > 0 {
+    let device = ctx.render_device().wgpu_device().clone();
+    let encoder = ctx.command_encoder();
+    if ext.readback && state.slots > 0 {
         let bytes = 16 + state.slots as u64 * 32;
-        if state.staging.as_ref().is_none_or(|b| b.size() < bytes) {
-            state.staging = Some(ctx.render_device().wgpu_device().create_buffer(&wgpu::BufferDescriptor {
-                label: Some("avalanche readback"),
-                size: 16 + sim.capacity as u64 * 32,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            }));
+        if let Some(staging) = state.particle_readback.begin(&device, bytes, 16 + sim.capacity as u64 * 32) {
+            encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, 16);
+            encoder.copy_buffer_to_buffer(&sim.particles, 0, staging, 16, bytes - 16);
+            state.particle_readback.copied(bytes, ParticleCopy { slots: state.slots, substeps: ext.substeps_total });
         }
-        let staging = state.staging.as_ref().unwrap();
-        let encoder = ctx.command_encoder();
-        encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, 16);
-        encoder.copy_buffer_to_buffer(&sim.particles, 0, staging, 16, bytes - 16);
-        state.stage = ReadbackStage::Copied {
-            slots: state.slots,
-            substeps: ext.substeps_total,
-        };
+    }
+    let bytes = sim.bodies.impulse_bytes();
+    if bytes > 0
+        && let Some(staging) = state.impulse_readback.begin(&device, bytes, bytes)
+    {
+        sim.bodies.take_impulses(encoder, staging, 0);
+        state.impulse_readback.copied(bytes, ext.frame);
     }
 }
 
-/// After the frame's submit: start mapping a fresh copy, or hand a mapped one to the main world.
-fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, channel: Res<ReadbackChannel>) {
-    let state = &mut *state;
+/// After the frame's submit: start mapping fresh copies, or hand mapped ones to the main world.
+fn map_readback(
+    mut state: ResMut<GpuSimState>,
+    device: Res<RenderDevice>,
+    channel: Res<ReadbackChannel>,
+    impulses: Res<ImpulseChannel>,
+) {
     let _ = device.poll(wgpu::PollType::Poll);
-    let Some(staging) = state.staging.as_ref() else { return };
-    match &state.stage {
-        ReadbackStage::Idle => {}
-        &ReadbackStage::Copied { slots, substeps } => {
-            let status = Arc::new(AtomicU8::new(0));
-            let flag = status.clone();
-            staging.map_async(wgpu::MapMode::Read, ..16 + slots as u64 * 32, move |r| {
-                flag.store(if r.is_ok() { 1 } else { 2 }, Ordering::Release);
-            });
-            state.stage = ReadbackStage::Mapping { slots, substeps, status };
-        }
-        ReadbackStage::Mapping { slots, substeps, status } => {
-            match status.load(Ordering::Acquire) {
-                0 => return,
-                1 => {}
-                _ => {
-                    error!("avalanche readback: mapping the staging buffer failed; retrying");
-                    state.stage = ReadbackStage::Idle;
-                    return;
-                }
-            }
-            let bytes = 16 + *slots as u64 * 32;
-            let readout = {
-                let data = staging.get_mapped_range(..bytes);
-                GpuReadout {
-                    counters: pod_read_unaligned(&data[..16]),
-                    particles: pod_collect_to_vec::<u8, Particle>(&data[16..]),
-                    substeps: *substeps,
-                }
-            };
-            staging.unmap();
-            *channel.0.lock().unwrap() = Some(readout);
-            state.stage = ReadbackStage::Idle;
-        }
+    let readout = state.particle_readback.poll(|data, copy| GpuReadout {
+        counters: pod_read_unaligned(&data[..16]),
+        particles: pod_collect_to_vec::<u8, Particle>(&data[16..16 + copy.slots as usize * 32]),
+        substeps: copy.substeps,
+    });
+    if let Some(readout) = readout {
+        *channel.0.lock().unwrap() = Some(readout);
+    }
+    let readout = state.impulse_readback.poll(|data, frame| ImpulseReadout {
+        impulses: pod_collect_to_vec::<u8, BodyImpulse>(data),
+        frame,
+    });
+    if let Some(readout) = readout {
+        impulses.deliver(readout);
     }
 }
 

@@ -1,7 +1,8 @@
-// One substep per sorted particle: gather forces, symplectic Euler (Eq. 12) with the terrain's
-// velocity response applied before the position update (so a particle held by friction does not
-// creep), removal of particles that left the terrain or stopped being finite, then penetration
-// resolution. Reads the sorted copy, writes the canonical buffer in sorted order.
+// One substep per sorted particle: gather forces, symplectic Euler (Eq. 12) with the velocity
+// responses of the terrain and the rigid bodies applied before the position update (so a particle
+// held by friction does not creep), removal of particles that left the terrain or stopped being
+// finite, then penetration resolution (terrain, then bodies). Reads the sorted copy, writes the
+// canonical buffer in sorted order.
 
 @group(0) @binding(5) var<storage, read_write> particles: array<Particle>;
 // [0]: removed off the terrain, [1]: removed as non-finite.
@@ -39,6 +40,7 @@ fn step(
     if on_terrain(p.pos_radius.xyz) {
         v = terrain_velocity(p.pos_radius.xyz, v, r);
     }
+    v = bodies_velocity(p.pos_radius.xyz, v, r, inv_mass);
     let c = p.pos_radius.xyz + v * sim.dt;
     if !(finite3(c) && finite3(v)) {
         atomicAdd(&counters[1], 1u);
@@ -50,5 +52,5 @@ fn step(
         particles[j] = removed(c, r, v, inv_mass);
         return;
     }
-    particles[j] = Particle(vec4<f32>(terrain_project(c, r), r), vec4<f32>(v, inv_mass));
+    particles[j] = Particle(vec4<f32>(bodies_project(terrain_project(c, r), r), r), vec4<f32>(v, inv_mass));
 }

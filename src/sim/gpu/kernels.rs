@@ -11,6 +11,7 @@ pub const GRID_WGSL: &str = include_str!("grid.wgsl");
 pub const FORCES_WGSL: &str = include_str!("forces.wgsl");
 pub const TERRAIN_WGSL: &str = include_str!("terrain.wgsl");
 pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
+pub const BODIES_WGSL: &str = include_str!("../../coupling/bodies.wgsl");
 
 /// The source of each compiled module: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
@@ -19,7 +20,7 @@ pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["find_cells"]),
     (
         "avalanche step",
-        &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, INTEGRATE_WGSL],
+        &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL],
         &["step"],
     ),
 ];

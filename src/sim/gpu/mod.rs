@@ -11,8 +11,13 @@ use super::grid::SimGrid;
 use super::layout::{Particle, SimUniform, SortUniform, StepCounters};
 use crate::compute::scan::PrefixScan;
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
+use crate::coupling::layout::{BodyImpulse, CouplingUniform, GpuBody};
+use crate::coupling::scene::BodyScene;
 use crate::terrain::TerrainPlanes;
 use kernels::Kernels;
+
+/// Storage buffers the step kernel binds at once (the device must allow this many per stage).
+pub const STEP_STORAGE_BUFFERS: u32 = 11;
 
 /// Buckets per radix digit.
 pub const RADIX: u32 = 16;
@@ -22,6 +27,8 @@ pub const RADIX: u32 = 16;
 pub enum GpuSimError {
     #[error("the adapter has no compute shaders")]
     NoCompute,
+    #[error("the step kernel binds {needed} storage buffers; the device allows {max} per stage")]
+    TooFewStorageBuffers { needed: u32, max: u32 },
     #[error("{what} needs {bytes} bytes in one buffer; the device allows {max}")]
     BufferTooLarge { what: &'static str, bytes: u64, max: u64 },
     #[error("invalid grid: {0}")]
@@ -62,6 +69,8 @@ pub struct GpuSim {
     cells_group: wgpu::BindGroup,
     step_group: Option<wgpu::BindGroup>,
     planes: Option<wgpu::Buffer>,
+    /// The rigid bodies the particles collide with (see [`GpuSim::upload_bodies`]).
+    pub bodies: GpuBodies,
     /// Slots in use, as last written by [`GpuSim::set_num_particles`].
     num_particles: u32,
 }
@@ -84,6 +93,12 @@ impl GpuSim {
         let limits = device.limits();
         if limits.max_compute_workgroups_per_dimension == 0 {
             return Err(GpuSimError::NoCompute);
+        }
+        if limits.max_storage_buffers_per_shader_stage < STEP_STORAGE_BUFFERS {
+            return Err(GpuSimError::TooFewStorageBuffers {
+                needed: STEP_STORAGE_BUFFERS,
+                max: limits.max_storage_buffers_per_shader_stage,
+            });
         }
         let max_binding = max_binding(device);
         let capacity = capacity.max(1);
@@ -157,6 +172,7 @@ impl GpuSim {
             cells_group,
             step_group: None,
             planes: None,
+            bodies: GpuBodies::new(device, 1, 1, 1),
             num_particles: 0,
         })
     }
@@ -173,6 +189,48 @@ impl GpuSim {
             contents: cast_slice(planes.planes.as_slice()),
             usage: wgpu::BufferUsages::STORAGE,
         });
+        self.planes = Some(buffer);
+        self.rebind_step(device);
+        Ok(())
+    }
+
+    /// Uploads this frame's bodies, growing their buffers (and keeping the impulse sums) as needed;
+    /// `Err` (and the previous bodies kept) if they do not fit one buffer.
+    pub fn upload_bodies(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, scene: &BodyScene) -> Result<(), GpuSimError> {
+        let max = max_binding(device);
+        for (what, bytes) in [
+            ("the bodies", (scene.bodies.len() * std::mem::size_of::<GpuBody>()) as u64),
+            ("the body planes", scene.planes.len() as u64 * 16),
+            ("the body broad phase", scene.broad.len() as u64 * 4),
+        ] {
+            if bytes > max {
+                return Err(GpuSimError::BufferTooLarge { what, bytes, max });
+            }
+        }
+        let b = &self.bodies;
+        let fits = scene.bodies.len() <= b.body_capacity
+            && scene.planes.len() <= b.plane_capacity
+            && scene.broad.len() <= b.broad_capacity;
+        if !fits {
+            let grown = GpuBodies::new(
+                device,
+                scene.bodies.len().max(2 * b.body_capacity),
+                scene.planes.len().max(2 * b.plane_capacity),
+                scene.broad.len().max(2 * b.broad_capacity),
+            );
+            let mut encoder = device.create_command_encoder(&Default::default());
+            encoder.copy_buffer_to_buffer(&b.impulses, 0, &grown.impulses, 0, b.impulses.size());
+            queue.submit([encoder.finish()]);
+            self.bodies = grown;
+            self.rebind_step(device);
+        }
+        self.bodies.write(queue, scene);
+        Ok(())
+    }
+
+    fn rebind_step(&mut self, device: &wgpu::Device) {
+        let Some(planes) = &self.planes else { return };
+        let b = &self.bodies;
         self.step_group = Some(bind(
             device,
             &self.kernels.step,
@@ -181,14 +239,17 @@ impl GpuSim {
                 (1, &self.sorted),
                 (2, &self.cell_start),
                 (3, &self.cell_end),
-                (4, &buffer),
+                (4, planes),
                 (5, &self.particles),
                 (6, &self.counters),
                 (7, &self.keys[self.sorted_pair()]),
+                (8, &b.uniform),
+                (9, &b.bodies),
+                (10, &b.planes),
+                (11, &b.broad),
+                (12, &b.impulses),
             ],
         ));
-        self.planes = Some(buffer);
-        Ok(())
     }
 
     /// The simulation uniform (binding 0 of kernels that include common.wgsl).
@@ -279,3 +340,64 @@ impl GpuSim {
     }
 }
 
+
+/// The bodies' GPU buffers; `impulses` holds the sums since they were last taken.
+pub struct GpuBodies {
+    pub uniform: wgpu::Buffer,
+    pub bodies: wgpu::Buffer,
+    pub planes: wgpu::Buffer,
+    pub broad: wgpu::Buffer,
+    /// One [`BodyImpulse`] per body slot, as `atomic<i32>`s.
+    pub impulses: wgpu::Buffer,
+    body_capacity: usize,
+    plane_capacity: usize,
+    broad_capacity: usize,
+    /// Bodies in the last upload.
+    pub num_bodies: u32,
+}
+
+impl GpuBodies {
+    fn new(device: &wgpu::Device, bodies: usize, planes: usize, broad: usize) -> Self {
+        let none = wgpu::BufferUsages::empty();
+        let body_bytes = std::mem::size_of::<GpuBody>() as u64;
+        Self {
+            uniform: uniform_buffer(device, "avalanche coupling uniform", &CouplingUniform::default()),
+            bodies: storage(device, "avalanche bodies", bodies as u64 * body_bytes, none),
+            planes: storage(device, "avalanche body planes", planes as u64 * 16, none),
+            broad: storage(device, "avalanche body broad phase", broad as u64 * 4, none),
+            impulses: storage(device, "avalanche body impulses", bodies as u64 * std::mem::size_of::<BodyImpulse>() as u64, none),
+            body_capacity: bodies,
+            plane_capacity: planes,
+            broad_capacity: broad,
+            num_bodies: 0,
+        }
+    }
+
+    fn write(&mut self, queue: &wgpu::Queue, scene: &BodyScene) {
+        queue.write_buffer(&self.uniform, 0, bytes_of(&scene.uniform));
+        for (buffer, bytes) in [
+            (&self.bodies, cast_slice::<GpuBody, u8>(&scene.bodies)),
+            (&self.planes, cast_slice(&scene.planes)),
+            (&self.broad, cast_slice(&scene.broad)),
+        ] {
+            if !bytes.is_empty() {
+                queue.write_buffer(buffer, 0, bytes);
+            }
+        }
+        self.num_bodies = scene.uniform.num_bodies;
+    }
+
+    /// Bytes of impulse sums for the bodies of the last upload.
+    pub fn impulse_bytes(&self) -> u64 {
+        self.num_bodies as u64 * std::mem::size_of::<BodyImpulse>() as u64
+    }
+
+    /// Copies the impulse sums to `staging` (at `offset`) and zeroes them, in one encoder.
+    pub fn take_impulses(&self, encoder: &mut wgpu::CommandEncoder, staging: &wgpu::Buffer, offset: u64) {
+        let bytes = self.impulse_bytes();
+        if bytes > 0 {
+            encoder.copy_buffer_to_buffer(&self.impulses, 0, staging, offset, bytes);
+            encoder.clear_buffer(&self.impulses, 0, Some(bytes));
+        }
+    }
+}

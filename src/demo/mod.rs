@@ -56,3 +56,5 @@ pub fn dense_bed(n: u32, r: f32, slope_deg: f32) -> (Heightmap, Vec<crate::sim::
     }
     (map, out)
 }
+
+pub mod app;

@@ -1,0 +1,252 @@
+//! What the example scenes share: command-line options, the app (window or off-screen), the
+//! camera, keys, the HUD, screenshots and the `--bench` report.
+
+use std::path::PathBuf;
+
+use bevy::camera_controller::free_camera::{FreeCamera, FreeCameraPlugin};
+use bevy::diagnostic::{DiagnosticPath, DiagnosticsStore, FrameTimeDiagnosticsPlugin};
+use bevy::pbr::{DistanceFog, FogFalloff};
+use bevy::prelude::*;
+use bevy::render::view::screenshot::{Screenshot, save_to_disk};
+use bevy::window::ExitCondition;
+
+use crate::clock::{AvalancheSim, ClockMode};
+use crate::headless::headless_plugins;
+use crate::render::{SnowGlitter, SnowRendering};
+use crate::sim::ResetAvalanche;
+use crate::sim::spawn::ReleaseZone;
+use crate::sim::stats::{SimReadback, SimStats};
+
+/// Options every example scene takes.
+#[derive(clap::Args, Resource, Clone, Debug)]
+pub struct SceneArgs {
+    /// Render off-screen, without a window.
+    #[arg(long)]
+    pub headless: bool,
+    /// Frames to run before the screenshot and exit (headless).
+    #[arg(long, default_value_t = 120)]
+    pub frames: u32,
+    /// Save a PNG of the last frame.
+    #[arg(long)]
+    pub screenshot: Option<PathBuf>,
+    /// Output size for headless rendering.
+    #[arg(long, default_value_t = 960)]
+    pub width: u32,
+    #[arg(long, default_value_t = 540)]
+    pub height: u32,
+    /// Fixed substeps per frame (headless runs are deterministic).
+    #[arg(long, default_value_t = 6)]
+    pub substeps: u32,
+    /// Headless benchmark: print the frame time and the GPU time of each pass (timestamp
+    /// queries, where the adapter has them) averaged over the run.
+    #[arg(long)]
+    pub bench: bool,
+    /// Show the parameter panel from the start (windowed runs show it; toggle with F1).
+    #[arg(long)]
+    pub panel: bool,
+}
+
+impl SceneArgs {
+    /// Falls back to off-screen rendering (and `default_shot`) when there is no display.
+    pub fn resolve(&mut self, default_shot: &str) {
+        self.headless |= self.bench;
+        if !self.headless && std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
+            eprintln!("No display found: rendering off-screen to {default_shot} instead (see --help).");
+            self.headless = true;
+            self.screenshot.get_or_insert_with(|| PathBuf::from(default_shot));
+        }
+    }
+}
+
+/// An app with a window (fly camera, keys, HUD) or off-screen (fixed substeps, readback, capture),
+/// the avalanche plugins still to be added by the caller.
+pub fn scene_app(args: &SceneArgs, title: &str) -> App {
+    let mut app = App::new();
+    if args.headless {
+        app.add_plugins(headless_plugins());
+    } else {
+        app.add_plugins(DefaultPlugins.set(WindowPlugin {
+            primary_window: Some(Window { title: title.into(), ..default() }),
+            exit_condition: ExitCondition::OnPrimaryClosed,
+            ..default()
+        }))
+        .add_plugins(FreeCameraPlugin)
+        .add_systems(Update, (keys, hud));
+    }
+    if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
+        app.add_plugins(FrameTimeDiagnosticsPlugin::default());
+    }
+    if args.bench {
+        app.add_plugins(bevy::render::diagnostic::RenderDiagnosticsPlugin);
+    }
+    app.insert_resource(ClearColor(Color::srgb(0.62, 0.74, 0.88)))
+        .insert_resource(GlobalAmbientLight { brightness: 500.0, ..default() })
+        .insert_resource(args.clone());
+    if args.headless {
+        app.insert_resource(SimReadback { enabled: true, interval: 10 });
+        app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(args.substeps);
+        app.add_systems(Update, headless_capture);
+    }
+    app
+}
+
+/// Runs the app; a failed exit ends the process with status 1.
+pub fn run_scene(mut app: App, name: &str) {
+    let exit = app.run();
+    if exit.is_error() {
+        eprintln!("{name}: {exit:?}");
+        std::process::exit(1);
+    }
+}
+
+/// The render target of an off-screen camera.
+#[derive(Resource)]
+pub struct HeadlessTarget(pub Handle<Image>);
+
+/// Spawns the scene camera at `transform` with fog, snow rendering and glitter, rendering to an
+/// image when headless; windowed, also the HUD text.
+pub fn spawn_scene_camera(commands: &mut Commands, images: &mut Assets<Image>, args: &SceneArgs, transform: Transform) -> Entity {
+    let mut camera = commands.spawn((
+        Camera3d::default(),
+        transform,
+        DistanceFog {
+            color: Color::srgba(0.68, 0.77, 0.88, 1.0),
+            directional_light_color: Color::srgba(1.0, 0.95, 0.85, 0.4),
+            directional_light_exponent: 20.0,
+            falloff: FogFalloff::Linear { start: 120.0, end: 600.0 },
+        },
+        bevy::camera::Hdr,
+        SnowRendering::default(),
+        SnowGlitter::default(),
+        FreeCamera::default(),
+    ));
+    let id = camera.id();
+    if args.headless {
+        let image = Image::new_target_texture(args.width, args.height, bevy::render::render_resource::TextureFormat::Rgba8UnormSrgb, None);
+        let handle = images.add(image);
+        camera.insert(bevy::camera::RenderTarget::Image(handle.clone().into()));
+        commands.insert_resource(HeadlessTarget(handle));
+    } else {
+        commands.spawn((
+            Text::new(""),
+            Node { position_type: PositionType::Absolute, bottom: px(8), left: px(8), ..default() },
+            Hud,
+        ));
+    }
+    id
+}
+
+/// The scene's sun.
+pub fn spawn_sun(commands: &mut Commands, from: Vec3, towards: Vec3) {
+    commands.spawn((
+        DirectionalLight { illuminance: 9_000.0, shadow_maps_enabled: true, ..default() },
+        Transform::from_translation(from).looking_at(towards, Vec3::Y),
+    ));
+}
+
+fn headless_capture(
+    mut commands: Commands,
+    mut frame: Local<u32>,
+    args: Res<SceneArgs>,
+    target: Option<Res<HeadlessTarget>>,
+    stats: Res<SimStats>,
+    diagnostics: Res<DiagnosticsStore>,
+    mut exit: MessageWriter<AppExit>,
+) {
+    *frame += 1;
+    if *frame == args.frames {
+        info!("{} particles live after {:.2} s", stats.live, stats.sim_time);
+        if args.bench {
+            print_bench(&diagnostics, &stats, &args);
+        }
+        if let (Some(path), Some(target)) = (&args.screenshot, target) {
+            commands.spawn(Screenshot::image(target.0.clone())).observe(save_to_disk(path.clone()));
+        }
+    }
+    if *frame > args.frames + 3 {
+        exit.write(AppExit::Success);
+    }
+}
+
+/// Frame time and GPU time per pass, averaged over the diagnostics' history.
+fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &SceneArgs) {
+    let avg = |path: &str| diagnostics.get(&DiagnosticPath::new(path.to_string())).and_then(|d| d.average());
+    println!("{} particles, {} substeps per frame, {}×{} px", stats.slots, args.substeps, args.width, args.height);
+    println!("{:<12} {:>12} {:>12}", "pass", "GPU ms", "CPU ms");
+    for pass in ["simulation", "mesher", "surface", "sprites", "glitter"] {
+        let gpu = avg(&format!("render/avalanche_{pass}/elapsed_gpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
+        let cpu = avg(&format!("render/avalanche_{pass}/elapsed_cpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
+        println!("{pass:<12} {gpu:>12} {cpu:>12}");
+    }
+    let frame = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str()).map_or("n/a".into(), |v| format!("{v:.2}"));
+    println!("{:<12} {:>12}   (whole frame, wall clock)", "frame", frame);
+}
+
+#[derive(Component)]
+struct Hud;
+
+/// Space pause · N step · R reset · E release · 1 sprites · 2 surface · 3 glitter · 4 fog.
+#[allow(clippy::too_many_arguments)]
+fn keys(
+    input: Res<ButtonInput<KeyCode>>,
+    mut clock: ResMut<Time<AvalancheSim>>,
+    mut reset: MessageWriter<ResetAvalanche>,
+    mut cameras: Query<(&mut SnowRendering, Has<DistanceFog>, Has<SnowGlitter>, Entity), With<Camera3d>>,
+    mut commands: Commands,
+    mut fog_store: Local<Option<DistanceFog>>,
+    fogs: Query<&DistanceFog>,
+    zones: Query<&ReleaseZone>,
+) {
+    let sim = clock.context_mut();
+    if input.just_pressed(KeyCode::Space) {
+        sim.paused = !sim.paused;
+    }
+    if input.just_pressed(KeyCode::KeyN) {
+        sim.single_step();
+    }
+    if input.just_pressed(KeyCode::KeyR) {
+        reset.write(ResetAvalanche);
+    }
+    if input.just_pressed(KeyCode::KeyE)
+        && let Some(zone) = zones.iter().next()
+    {
+        commands.spawn(zone.clone());
+    }
+    for (mut snow, has_fog, has_glitter, entity) in &mut cameras {
+        if input.just_pressed(KeyCode::Digit1) {
+            snow.sprites = !snow.sprites;
+        }
+        if input.just_pressed(KeyCode::Digit2) {
+            snow.surface = !snow.surface;
+        }
+        if input.just_pressed(KeyCode::Digit3) {
+            if has_glitter {
+                commands.entity(entity).remove::<SnowGlitter>();
+            } else {
+                commands.entity(entity).insert(SnowGlitter::default());
+            }
+        }
+        if input.just_pressed(KeyCode::Digit4) {
+            if has_fog {
+                *fog_store = fogs.get(entity).ok().cloned();
+                commands.entity(entity).remove::<DistanceFog>();
+            } else if let Some(fog) = fog_store.clone() {
+                commands.entity(entity).insert(fog);
+            }
+        }
+    }
+}
+
+fn hud(mut text: Single<&mut Text, With<Hud>>, stats: Res<SimStats>, diagnostics: Res<DiagnosticsStore>, clock: Res<Time<AvalancheSim>>) {
+    let ms = diagnostics
+        .get(&FrameTimeDiagnosticsPlugin::FRAME_TIME)
+        .and_then(|d| d.smoothed())
+        .unwrap_or(0.0);
+    text.0 = format!(
+        "{:.1} ms/frame · {} particles · t = {:.1} s{}\nSpace pause · N step · R reset · E release · 1 sprites · 2 surface · 3 glitter · 4 fog · F1 panel · WASD/mouse fly",
+        ms,
+        stats.slots,
+        clock.elapsed_secs(),
+        if clock.context().paused { " (paused)" } else { "" }
+    );
+}

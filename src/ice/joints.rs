@@ -1,0 +1,72 @@
+//! Breakable joints: a rapier impulse joint that is removed once the force or torque it carries
+//! exceeds its strength.
+
+use bevy::prelude::*;
+use bevy_rapier3d::plugin::context::{RapierContextJoints, RapierContextSimulation};
+use bevy_rapier3d::prelude::*;
+
+/// Put beside an [`ImpulseJoint`]: the joint breaks (its entity is despawned) when, after a physics
+/// step, the constraint force exceeds `max_force` (N) or the torque exceeds `max_torque` (N·m).
+#[derive(Component, Reflect, Clone, Copy, Debug, PartialEq)]
+#[reflect(Component)]
+pub struct BreakableJoint {
+    pub max_force: f32,
+    pub max_torque: f32,
+}
+
+/// The force (N) and torque (N·m) a joint carried in the last physics step.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq)]
+#[reflect(Component)]
+pub struct JointLoad {
+    pub force: f32,
+    pub torque: f32,
+}
+
+/// Sent when a breakable joint snaps.
+#[derive(Message, Clone, Copy, Debug)]
+pub struct JointBroken {
+    pub joint: Entity,
+    /// The two bodies it held.
+    pub bodies: (Entity, Entity),
+    pub load: JointLoad,
+}
+
+/// Measures every breakable joint's load from rapier's solver impulses and breaks the overloaded
+/// (after the physics step, before the writeback).
+pub fn break_joints(
+    mut commands: Commands,
+    contexts: Query<(&RapierContextJoints, &RapierContextSimulation)>,
+    mut joints: Query<(Entity, &RapierImpulseJointHandle, &BreakableJoint, &ImpulseJoint, &ChildOf, Option<&mut JointLoad>)>,
+    mut broken: MessageWriter<JointBroken>,
+    mode: Res<TimestepMode>,
+) {
+    let Ok((set, simulation)) = contexts.single() else { return };
+    // Rapier stores the impulse of its last solver iteration: the step is split into bevy_rapier's
+    // substeps, each into the solver's iterations.
+    let substeps = match *mode {
+        TimestepMode::Fixed { substeps, .. } | TimestepMode::Variable { substeps, .. } | TimestepMode::Interpolated { substeps, .. } => substeps,
+    };
+    let ip = &simulation.integration_parameters;
+    let dt = ip.dt / (substeps.max(1) * ip.num_solver_iterations.max(1)) as f32;
+    if !(dt > 0.0) {
+        return;
+    }
+    for (entity, handle, strength, joint, parent, stored) in &mut joints {
+        let Some(j) = set.impulse_joints.get(handle.0) else { continue };
+        let i = j.impulses;
+        let load = JointLoad {
+            force: Vec3::new(i[0], i[1], i[2]).length() / dt,
+            torque: Vec3::new(i[3], i[4], i[5]).length() / dt,
+        };
+        match stored {
+            Some(mut stored) => *stored = load,
+            None => {
+                commands.entity(entity).insert(load);
+            }
+        }
+        if load.force > strength.max_force || load.torque > strength.max_torque {
+            commands.entity(entity).despawn();
+            broken.write(JointBroken { joint: entity, bodies: (joint.parent, parent.parent()), load });
+        }
+    }
+}

@@ -1,0 +1,88 @@
+//! The in-game parameter panel (feature `ui`): every coefficient resource with its valid range and
+//! unit (bevy-inspector-egui), presets, release/reset/pause/step, and live statistics.
+//!
+//! [`AvalancheUiPlugin`] adds `bevy_egui` (unless present). The panel toggles with
+//! [`AvalancheUi::toggle_key`] (F1). Egui draws after the cameras' post-processing, so the glitter
+//! pass never sparkles on the panel.
+
+mod panel;
+
+use std::path::PathBuf;
+
+use bevy::diagnostic::FrameTimeDiagnosticsPlugin;
+use bevy::prelude::*;
+use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
+use bevy_inspector_egui::DefaultInspectorConfigPlugin;
+
+use crate::sim::stats::SimStats;
+
+/// Panel state and settings.
+#[derive(Resource, Clone, Debug)]
+pub struct AvalancheUi {
+    pub visible: bool,
+    pub toggle_key: KeyCode,
+    /// Folder of the preset files (`<name>.ron`).
+    pub preset_dir: PathBuf,
+    /// Name typed in the save/load box.
+    pub preset_name: String,
+    /// The last preset or coefficient message shown.
+    pub message: Option<String>,
+}
+
+impl Default for AvalancheUi {
+    fn default() -> Self {
+        Self {
+            visible: true,
+            toggle_key: KeyCode::F1,
+            preset_dir: PathBuf::from("assets/presets"),
+            preset_name: "my_snow".into(),
+            message: None,
+        }
+    }
+}
+
+/// Substeps per second of wall-clock time, smoothed over about half a second.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct StepRate {
+    pub substeps_per_second: f64,
+    last: Option<(f64, u64)>,
+}
+
+/// The egui panel.
+pub struct AvalancheUiPlugin;
+
+impl Plugin for AvalancheUiPlugin {
+    fn build(&self, app: &mut App) {
+        if !app.is_plugin_added::<EguiPlugin>() {
+            app.add_plugins(EguiPlugin::default());
+        }
+        if !app.is_plugin_added::<DefaultInspectorConfigPlugin>() {
+            app.add_plugins(DefaultInspectorConfigPlugin);
+        }
+        if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
+            app.add_plugins(FrameTimeDiagnosticsPlugin::default());
+        }
+        app.init_resource::<AvalancheUi>()
+            .init_resource::<StepRate>()
+            .add_systems(Update, (toggle, measure_rate, panel::collect_messages))
+            .add_systems(EguiPrimaryContextPass, panel::draw);
+    }
+}
+
+fn toggle(input: Option<Res<ButtonInput<KeyCode>>>, mut ui: ResMut<AvalancheUi>) {
+    if input.is_some_and(|i| i.just_pressed(ui.toggle_key)) {
+        ui.visible = !ui.visible;
+    }
+}
+
+fn measure_rate(time: Res<Time<Real>>, stats: Res<SimStats>, mut rate: ResMut<StepRate>) {
+    let now = time.elapsed_secs_f64();
+    match rate.last {
+        Some((t0, s0)) if now - t0 >= 0.5 => {
+            rate.substeps_per_second = stats.substeps.saturating_sub(s0) as f64 / (now - t0);
+            rate.last = Some((now, stats.substeps));
+        }
+        None => rate.last = Some((now, stats.substeps)),
+        _ => {}
+    }
+}
