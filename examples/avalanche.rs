@@ -24,7 +24,7 @@ fn main() {
     let mut args = Args::parse();
     args.scene.resolve("avalanche.png");
     let mut app = scene_app(&args.scene, "bevy_avalanche");
-    app.add_plugins(AvalanchePlugins).insert_resource(args.clone()).add_systems(Startup, setup);
+    app.insert_resource(args.clone()).add_systems(Startup, setup);
     #[cfg(feature = "ui")]
     {
         app.add_plugins(AvalancheUiPlugin);

@@ -46,7 +46,7 @@ fn main() {
     let mut app = scene_app(&args.scene, "bevy_avalanche: ice slates");
     app.insert_resource(SimConfig { capacity: args.particles + args.particles / 4 + 1024, max_radius: RADIUS, ..default() })
         .insert_resource(SnowCoupling { two_way: !args.no_coupling, ..default() })
-        .add_plugins((AvalanchePlugins, IcePlugin))
+        .add_plugins(IcePlugin)
         .insert_resource(args.clone())
         .add_systems(Startup, setup)
         .add_systems(Update, place_obstacles);
@@ -93,8 +93,8 @@ fn setup(
     let depth = (args.particles as f32 / (columns.x * columns.y)).ceil().max(1.0) * 2.0 * RADIUS;
     let zone = ReleaseZone { radius: RADIUS, ..ReleaseZone::rect(Vec2::new(mid, cliff.ledge.x - 16.0), half, depth) };
     commands.insert_resource(IceSequence { break_at: args.break_at, release_at: args.release_at, release: Some(zone), broken: false, released: false });
-    spawn_sun(&mut commands, Vec3::new(mid + 150.0, 160.0, 40.0), Vec3::new(mid, 40.0, 110.0));
-    let eye = Transform::from_xyz(mid - 70.0, 75.0, edge + 70.0).looking_at(Vec3::new(mid, 52.0, edge + 10.0), Vec3::Y);
+    spawn_sun(&mut commands, Vec3::new(mid + 120.0, 180.0, edge + 160.0), Vec3::new(mid, 50.0, edge));
+    let eye = Transform::from_xyz(mid + 38.0, 76.0, edge + 62.0).looking_at(Vec3::new(mid - 4.0, 60.0, edge - 6.0), Vec3::Y);
     spawn_scene_camera(&mut commands, &mut images, &args.scene, eye);
 }
 
@@ -112,16 +112,21 @@ fn place_obstacles(
     }
     *done = true;
     let bark = materials.add(StandardMaterial { base_color: Color::srgb(0.28, 0.2, 0.14), perceptual_roughness: 0.9, ..default() });
+    let needles = materials.add(StandardMaterial { base_color: Color::srgb(0.12, 0.24, 0.16), perceptual_roughness: 0.9, ..default() });
+    let crown = meshes.add(Cone { radius: 1.8, height: 6.5 }.mesh().resolution(12).build());
     let stone = materials.add(StandardMaterial { base_color: Color::srgb(0.42, 0.42, 0.45), perceptual_roughness: 0.8, ..default() });
     let cliff = IceCliff::default();
     let mid = 0.5 * cliff.cells.x as f32;
     for i in 0..14 {
         let x = mid - 42.0 + (i % 7) as f32 * 14.0 + (i / 7) as f32 * 7.0;
-        let z = cliff.ledge.y + 40.0 + (i / 7) as f32 * 22.0;
+        let z = cliff.ledge.y + 18.0 + (i / 7) as f32 * 16.0;
         let tree = Obstacle::Tree { height: 9.0, radius: 0.35 };
-        tree.spawn(&mut commands, &planes, Vec2::new(x, z), Some((meshes.add(tree.mesh()), bark.clone())));
+        if let Some(trunk) = tree.spawn(&mut commands, &planes, Vec2::new(x, z), Some((meshes.add(tree.mesh()), bark.clone()))) {
+            // The crown is only looks: the snow meets the trunk.
+            commands.spawn((Mesh3d(crown.clone()), MeshMaterial3d(needles.clone()), Transform::from_xyz(0.0, 2.2, 0.0), ChildOf(trunk)));
+        }
     }
-    for (k, at) in [(0, Vec2::new(mid - 12.0, cliff.ledge.y + 28.0)), (1, Vec2::new(mid + 16.0, cliff.ledge.y + 55.0)), (2, Vec2::new(mid + 4.0, cliff.ledge.y + 90.0))] {
+    for (k, at) in [(0, Vec2::new(mid - 12.0, cliff.ledge.y + 12.0)), (1, Vec2::new(mid + 16.0, cliff.ledge.y + 26.0)), (2, Vec2::new(mid + 4.0, cliff.ledge.y + 44.0))] {
         let rock = if k == 1 { Obstacle::Block { half_extents: Vec3::new(2.5, 1.5, 2.0), yaw: 0.6 } } else { Obstacle::Rock { radius: 2.2 } };
         rock.spawn(&mut commands, &planes, at, Some((meshes.add(rock.mesh()), stone.clone())));
     }

@@ -215,3 +215,37 @@ fn snow_pushes_a_free_slate_and_coupling_off_leaves_it_untouched() {
     assert!(moved.xz().length() < 1e-3 && moved.y.abs() < 5e-3, "coupling off: the slate moved {moved}");
     assert!(beyond > n / 4, "coupling off: the snow passes through ({beyond} of {n} beyond)");
 }
+
+#[test]
+fn the_scripted_shelf_breaks_loose_and_falls_off_the_cliff() {
+    use bevy_avalanche::ice::cliff::IceCliff;
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default(), TransformPlugin, AvalanchePlugins, IcePlugin));
+    app.insert_resource(SimConfig { capacity: 1024, backend: bevy_avalanche::sim::BackendChoice::Cpu, ..default() });
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(5);
+    let cliff = IceCliff::default();
+    let handle = app.world_mut().resource_mut::<Assets<Heightmap>>().add(cliff.build());
+    app.world_mut().spawn(AvalancheTerrain { heightmap: handle, mesh: false });
+    let shelf = IceShelf {
+        centre: Vec3::new(0.5 * cliff.cells.x as f32, cliff.ledge_y() + 0.02, cliff.ledge.y + 3.0),
+        hold_behind_z: Some(f32::INFINITY),
+        ..default()
+    };
+    app.world_mut().commands().queue(move |world: &mut World| {
+        shelf.spawn(&mut world.commands(), |_| None);
+    });
+    app.insert_resource(IceSequence { break_at: 0.2, release_at: 100.0, release: None, broken: false, released: false });
+    app.update();
+    let joints_before = joints(&mut app);
+    let start = std::time::Instant::now();
+    for _ in 0..150 {
+        app.update();
+    }
+    let after = slates(&mut app);
+    let fallen = after.iter().filter(|(_, p)| p.y < cliff.ledge_y() - 3.0).count();
+    let broken = joints_before - joints(&mut app);
+    eprintln!("{fallen} of {} slates fell, {broken} of {joints_before} joints broke, {:?}", after.len(), start.elapsed());
+    assert_eq!(after.len(), 232);
+    assert!(fallen > 100, "{fallen} slates fell off the cliff");
+    assert!(broken > joints_before / 3, "{broken} of {joints_before} joints broke");
+}

@@ -130,23 +130,12 @@ fn bodies_velocity(pos: vec3<f32>, vel: vec3<f32>, r: f32, inv_mass: f32) -> vec
         let rel = v - surface;
         let vn = dot(rel, n);
         var vt = rel - vn * n;
-        var vn_out = vn;
-        var impulse = 0.0;
-        let gap = dist - r;
-        let close = max(gap, 0.0) / sim.dt;
-        if vn < -close {
-            if gap > 0.0 {
-                vn_out = -close;
-            } else {
-                vn_out = -b.restitution * vn;
-            }
-            impulse = vn_out - vn;
-        }
+        let normal = normal_response(vn, dist - r, b.restitution);
         let speed = length(vt);
         if speed > 0.0 {
-            vt *= max(speed - b.friction * impulse, 0.0) / speed;
+            vt *= max(speed - b.friction * normal.y, 0.0) / speed;
         }
-        let next = vt + vn_out * n + surface;
+        let next = vt + normal.x * n + surface;
         if (b.flags & BODY_DYNAMIC) != 0u {
             let reaction = (v - next) / inv_mass;
             add_impulse(i, reaction, cross(arm, reaction));
@@ -162,7 +151,7 @@ fn bodies_project(pos: vec3<f32>, r: f32) -> vec3<f32> {
     let range = broad_range(pos);
     for (var k = range.x; k < range.y; k++) {
         let b = bodies[body_broad[k]];
-        let to_body = c - b.position;
+        let to_body = pos - b.position;
         if dot(to_body, to_body) >= (b.bound + r) * (b.bound + r) {
             continue;
         }

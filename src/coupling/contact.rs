@@ -12,7 +12,7 @@ use bevy::math::{Vec3, Vec4Swizzles};
 
 use super::layout::{BodyImpulse, GpuBody, SHAPE_CAPSULE, SHAPE_CONVEX, SHAPE_SPHERE, quantise};
 use super::scene::BodyScene;
-use crate::sim::cpu::CONTACT_SKIN;
+use crate::sim::cpu::{CONTACT_SKIN, normal_response};
 
 /// Outward unit normal (world) and signed distance of `p` from the body's surface (twin of
 /// `body_distance`). Convex shapes use the largest plane distance: exact inside and over faces,
@@ -71,15 +71,16 @@ impl ImpulseSums {
     }
 }
 
+/// The bodies in the broad-phase column of `p` whose bounding sphere reaches within `r` of `p`.
+fn near<'a>(scene: &'a BodyScene, p: Vec3, r: f32) -> impl Iterator<Item = (usize, &'a GpuBody)> {
+    scene.candidates(p).iter().map(|&i| (i as usize, &scene.bodies[i as usize])).filter(move |(_, b)| p.distance_squared(b.position) < (b.bound + r) * (b.bound + r))
+}
+
 /// Velocity response of a particle to every body it touches, in broad-phase order, adding each
 /// dynamic body's reaction to `sums` (twin of `bodies_velocity`).
 pub fn bodies_velocity(scene: &BodyScene, sums: &ImpulseSums, dt: f32, pos: Vec3, vel: Vec3, r: f32, inv_mass: f32) -> Vec3 {
     let mut v = vel;
-    for &i in scene.candidates(pos) {
-        let b = &scene.bodies[i as usize];
-        if pos.distance_squared(b.position) >= (b.bound + r) * (b.bound + r) {
-            continue;
-        }
+    for (i, b) in near(scene, pos, r) {
         let (n, dist) = body_distance(b, &scene.planes, pos);
         if !(dist < r * CONTACT_SKIN) {
             continue;
@@ -89,13 +90,7 @@ pub fn bodies_velocity(scene: &BodyScene, sums: &ImpulseSums, dt: f32, pos: Vec3
         let rel = v - surface;
         let vn = rel.dot(n);
         let mut vt = rel - vn * n;
-        let (mut vn_out, mut impulse) = (vn, 0.0);
-        let gap = dist - r;
-        let close = gap.max(0.0) / dt;
-        if vn < -close {
-            vn_out = if gap > 0.0 { -close } else { -b.restitution * vn };
-            impulse = vn_out - vn;
-        }
+        let (vn_out, impulse) = normal_response(vn, dist - r, b.restitution, dt);
         let speed = vt.length();
         if speed > 0.0 {
             vt *= (speed - b.friction * impulse).max(0.0) / speed;
@@ -103,7 +98,7 @@ pub fn bodies_velocity(scene: &BodyScene, sums: &ImpulseSums, dt: f32, pos: Vec3
         let next = vt + vn_out * n + surface;
         if b.is_dynamic() {
             let reaction = (v - next) / inv_mass;
-            sums.add(i as usize, reaction, arm.cross(reaction), scene.uniform.impulse_quantum);
+            sums.add(i, reaction, arm.cross(reaction), scene.uniform.impulse_quantum);
         }
         v = next;
     }
@@ -113,11 +108,7 @@ pub fn bodies_velocity(scene: &BodyScene, sums: &ImpulseSums, dt: f32, pos: Vec3
 /// Pushes a particle out of every body it overlaps (twin of `bodies_project`).
 pub fn bodies_project(scene: &BodyScene, pos: Vec3, r: f32) -> Vec3 {
     let mut c = pos;
-    for &i in scene.candidates(pos) {
-        let b = &scene.bodies[i as usize];
-        if c.distance_squared(b.position) >= (b.bound + r) * (b.bound + r) {
-            continue;
-        }
+    for (_, b) in near(scene, pos, r) {
         let (n, dist) = body_distance(b, &scene.planes, c);
         if dist < r {
             c += (r - dist) * n;

@@ -10,6 +10,7 @@ use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy::window::ExitCondition;
 
+use crate::AvalanchePlugins;
 use crate::clock::{AvalancheSim, ClockMode};
 use crate::headless::headless_plugins;
 use crate::render::{SnowGlitter, SnowRendering};
@@ -58,8 +59,8 @@ impl SceneArgs {
     }
 }
 
-/// An app with a window (fly camera, keys, HUD) or off-screen (fixed substeps, readback, capture),
-/// the avalanche plugins still to be added by the caller.
+/// An app with [`AvalanchePlugins`] and a window (fly camera, keys, HUD) or off-screen (fixed
+/// substeps, readback, capture).
 pub fn scene_app(args: &SceneArgs, title: &str) -> App {
     let mut app = App::new();
     if args.headless {
@@ -73,6 +74,7 @@ pub fn scene_app(args: &SceneArgs, title: &str) -> App {
         .add_plugins(FreeCameraPlugin)
         .add_systems(Update, (keys, hud));
     }
+    app.add_plugins(AvalanchePlugins);
     if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
         app.add_plugins(FrameTimeDiagnosticsPlugin::default());
     }
@@ -168,9 +170,14 @@ fn headless_capture(
     }
 }
 
-/// Frame time and GPU time per pass, averaged over the diagnostics' history.
+/// Frame time and GPU time per pass, averaged over the later half of the run (the first frames
+/// compile pipelines and release the snow).
 fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &SceneArgs) {
-    let avg = |path: &str| diagnostics.get(&DiagnosticPath::new(path.to_string())).and_then(|d| d.average());
+    let avg = |path: &str| {
+        let values: Vec<f64> = diagnostics.get(&DiagnosticPath::new(path.to_string()))?.values().copied().collect();
+        let later = &values[values.len() / 2..];
+        (!later.is_empty()).then(|| later.iter().sum::<f64>() / later.len() as f64)
+    };
     println!("{} particles, {} substeps per frame, {}×{} px", stats.slots, args.substeps, args.width, args.height);
     println!("{:<12} {:>12} {:>12}", "pass", "GPU ms", "CPU ms");
     for pass in ["simulation", "mesher", "surface", "sprites", "glitter"] {

@@ -31,6 +31,15 @@ pub struct JointBroken {
     pub load: JointLoad,
 }
 
+/// Counts of the ice scene, for HUDs and the panel.
+#[derive(Resource, Reflect, Clone, Copy, Debug, Default, PartialEq)]
+#[reflect(Resource)]
+pub struct IceStats {
+    pub slates: u32,
+    pub joints_intact: u32,
+    pub joints_broken: u32,
+}
+
 /// Measures every breakable joint's load from rapier's solver impulses and breaks the overloaded
 /// (after the physics step, before the writeback).
 pub fn break_joints(
@@ -39,7 +48,11 @@ pub fn break_joints(
     mut joints: Query<(Entity, &RapierImpulseJointHandle, &BreakableJoint, &ImpulseJoint, &ChildOf, Option<&mut JointLoad>)>,
     mut broken: MessageWriter<JointBroken>,
     mode: Res<TimestepMode>,
+    mut stats: ResMut<IceStats>,
+    slates: Query<(), With<super::IceSlate>>,
 ) {
+    stats.slates = slates.iter().count() as u32;
+    stats.joints_intact = joints.iter().count() as u32;
     let Ok((set, simulation)) = contexts.single() else { return };
     // Rapier stores the impulse of its last solver iteration: the step is split into bevy_rapier's
     // substeps, each into the solver's iterations.
@@ -67,6 +80,8 @@ pub fn break_joints(
         if load.force > strength.max_force || load.torque > strength.max_torque {
             commands.entity(entity).despawn();
             broken.write(JointBroken { joint: entity, bodies: (joint.parent, parent.parent()), load });
+            stats.joints_broken += 1;
+            stats.joints_intact -= 1;
         }
     }
 }

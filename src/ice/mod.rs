@@ -21,7 +21,7 @@ use bevy_rapier3d::prelude::*;
 use crate::AvalancheSystems;
 use crate::clock::AvalancheSim;
 use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowImpulse};
-pub use joints::{BreakableJoint, JointBroken, JointLoad};
+pub use joints::{BreakableJoint, IceStats, JointBroken, JointLoad};
 pub use sequence::IceSequence;
 pub use shelf::{ICE_DENSITY, IceShelf, IceSlate};
 
@@ -34,6 +34,8 @@ impl Plugin for IcePlugin {
             app.add_plugins(RapierPhysicsPlugin::<NoUserData>::default());
         }
         app.add_message::<JointBroken>()
+            .init_resource::<IceStats>()
+            .register_type::<IceStats>()
             .register_type::<BreakableJoint>()
             .register_type::<JointLoad>()
             .register_type::<IceSlate>()

@@ -54,6 +54,20 @@ fn signed_distance(planes: &TerrainPlanes, pos: Vec3) -> (Vec3, f32) {
     (n, n.dot(pos) - plane.w)
 }
 
+/// Normal part of a contact response (Eq. 14): the inward speed allowed this substep is just enough
+/// to close a remaining `gap`, or, touching, the restitution bounce. Returns the outgoing normal
+/// speed and the normal speed change (twin of `normal_response` in terrain.wgsl).
+#[inline]
+pub fn normal_response(vn: f32, gap: f32, restitution: f32, dt: f32) -> (f32, f32) {
+    let close = gap.max(0.0) / dt;
+    if vn < -close {
+        let out = if gap > 0.0 { -close } else { -restitution * vn };
+        (out, out - vn)
+    } else {
+        (vn, 0.0)
+    }
+}
+
 /// Terrain velocity response (Eqs. 14–15) at the particle's current position.
 pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: Vec3, r: f32) -> Vec3 {
     let (n, dist) = signed_distance(planes, pos);
@@ -64,13 +78,7 @@ pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: 
     if dist < r * CONTACT_SKIN {
         let vn = v.dot(n);
         let mut vt = v - vn * n;
-        let (mut vn_out, mut impulse) = (vn, 0.0);
-        let gap = dist - r;
-        let close = gap.max(0.0) / u.dt;
-        if vn < -close {
-            vn_out = if gap > 0.0 { -close } else { -u.restitution * vn };
-            impulse = vn_out - vn;
-        }
+        let (vn_out, impulse) = normal_response(vn, dist - r, u.restitution, u.dt);
         let speed = vt.length();
         let loss = if u.friction_law == FRICTION_VISCOUS {
             speed * (1.0 - 1.0 / (1.0 + u.friction * u.dt))

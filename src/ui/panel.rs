@@ -87,6 +87,8 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
     let stats = world.resource::<SimStats>().clone();
     let rate = world.resource::<StepRate>().substeps_per_second;
     let readback = world.resource::<SimReadback>().enabled;
+    #[cfg(feature = "ice")]
+    let ice = world.get_resource::<crate::ice::IceStats>().copied();
     let diagnostics = world.resource::<DiagnosticsStore>();
     let avg = |path: String| diagnostics.get(&DiagnosticPath::new(path)).and_then(|d| d.smoothed());
     let frame = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str().to_string());
@@ -113,6 +115,10 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
         };
         row("kinetic energy", ke);
         row("frame", frame.map_or("n/a".into(), |v| format!("{v:.2} ms")));
+        #[cfg(feature = "ice")]
+        if let Some(ice) = ice {
+            row("ice slates", format!("{} slates, {} joints intact, {} broken", ice.slates, ice.joints_intact, ice.joints_broken));
+        }
         for (pass, ms) in passes {
             row(&format!("  {pass}"), ms.map_or("n/a (RenderDiagnosticsPlugin)".into(), |v| format!("{v:.3} ms GPU")));
         }

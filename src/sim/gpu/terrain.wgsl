@@ -28,6 +28,21 @@ fn terrain_plane(p: vec3<f32>) -> vec4<f32> {
 // resting exactly at distance r (as the projection leaves it) still counts.
 const CONTACT_SKIN: f32 = 1.02;
 
+// Normal part of a contact response (Eq. 14): the inward speed allowed this substep is just enough
+// to close a remaining gap, or, touching, the restitution bounce. Returns (outgoing normal speed,
+// normal speed change); twin of `normal_response` in cpu.rs.
+fn normal_response(vn: f32, gap: f32, restitution: f32) -> vec2<f32> {
+    let close = max(gap, 0.0) / sim.dt;
+    if vn < -close {
+        var out = -restitution * vn;
+        if gap > 0.0 {
+            out = -close;
+        }
+        return vec2<f32>(out, out - vn);
+    }
+    return vec2<f32>(vn, 0.0);
+}
+
 // Velocity response (Eqs. 14–15) against the plane under the particle's current position:
 // attraction towards the surface, removal of the inward normal velocity plus restitution, and
 // tangential friction by the chosen law.
@@ -42,19 +57,9 @@ fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, r: f32) -> vec3<f32> {
     if dist < r * CONTACT_SKIN {
         let vn = dot(v, n);
         var vt = v - vn * n;
-        var vn_out = vn;
-        var impulse = 0.0;
-        // Inward speed allowed this step: just enough to close a remaining gap.
-        let gap = dist - r;
-        let close = max(gap, 0.0) / sim.dt;
-        if vn < -close {
-            if gap > 0.0 {
-                vn_out = -close;
-            } else {
-                vn_out = -sim.restitution * vn;
-            }
-            impulse = vn_out - vn;
-        }
+        let normal = normal_response(vn, dist - r, sim.restitution);
+        let vn_out = normal.x;
+        let impulse = normal.y;
         let speed = length(vt);
         var loss = 0.0;
         if sim.friction_law == FRICTION_VISCOUS {
