@@ -1,10 +1,10 @@
 //! Throughput of the GPU pipeline and the CPU oracle on a dense, touching bed flowing down a 20°
 //! slope (12 contacts per particle at the start), for several particle counts.
 //!
-//! `cargo run --example bench -- --sizes 16384,131072,524288 [--json]`
+//! `cargo run --example bench -- --sizes 16384,131072,524288 [--json] [--slates 232]`
 //! (the same as `cargo run --bin avalanche-run -- --bench`).
 
-use bevy_avalanche::bench::{run_bench, table};
+use bevy_avalanche::bench::{run_bench, run_coupling_bench, table};
 use clap::Parser;
 
 #[derive(Parser)]
@@ -21,6 +21,9 @@ struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Also time the substep with this many ice slates lying on the bed (the coupling's cost).
+    #[arg(long)]
+    slates: Option<u32>,
 }
 
 fn main() {
@@ -31,5 +34,17 @@ fn main() {
     } else {
         println!("{} · CPU oracle on {} threads · Mps/s = million particle-steps per second", rows[0].adapter, rayon::current_num_threads());
         print!("{}", table(&rows));
+    }
+    if let Some(slates) = args.slates {
+        for &n in &args.sizes {
+            let r = run_coupling_bench(n, slates, args.seconds).expect("coupling benchmark");
+            println!(
+                "{n} particles, {slates} slates on the bed ({} particles in a column with a slate): GPU substep {:.2} ms without, {:.2} ms with slates ({:.3}×)",
+                r.particles_near_slates,
+                r.without.ms_per_step,
+                r.with.ms_per_step,
+                r.with.ms_per_step / r.without.ms_per_step
+            );
+        }
     }
 }

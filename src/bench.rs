@@ -123,3 +123,75 @@ pub fn table(rows: &[BenchRow]) -> String {
     }
     s
 }
+
+/// The coupling's cost: the dense bed with and without `slates` ice slates (hexagonal prisms,
+/// 1.2 m across the corners, dynamic) lying on its surface in a square patch at its centre.
+#[derive(Debug, Clone, Serialize)]
+pub struct CouplingRow {
+    pub particles: u32,
+    pub slates: u32,
+    /// Particles whose broad-phase column lists a slate.
+    pub particles_near_slates: u32,
+    pub without: PathTiming,
+    pub with: PathTiming,
+}
+
+/// Hexagonal slates on the bed's top surface, tilted with the slope.
+pub fn slates_on_bed(particles: &[crate::sim::layout::Particle], slope_deg: f32, slates: u32) -> (Vec<crate::coupling::layout::GpuBody>, Vec<bevy::math::Vec4>) {
+    use crate::coupling::SnowShape;
+    use crate::coupling::layout::BODY_DYNAMIC;
+    use bevy::math::{Quat, Vec2, Vec3, Vec4};
+    let theta = slope_deg.to_radians();
+    let normal = Vec3::new(theta.sin(), theta.cos(), 0.0);
+    let rotation = Quat::from_rotation_arc(Vec3::Y, normal);
+    let (lo, hi) = particles.iter().fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), p| (lo.min(p.position()), hi.max(p.position())));
+    let centre = (lo + hi) * 0.5;
+    let top = particles.iter().map(|p| p.position().dot(normal)).fold(f32::NEG_INFINITY, f32::max) + 0.5;
+    let outline: Vec<Vec2> = (0..6).map(|k| Vec2::from_angle(-(k as f32) * std::f32::consts::FRAC_PI_3) * 1.2).collect();
+    let shape = SnowShape::prism(&outline, 0.3).expect("a hexagon is convex");
+    let side = (slates as f32).sqrt().ceil() as u32;
+    let tangent = rotation * Vec3::X;
+    let (mut bodies, mut planes) = (Vec::new(), Vec::new());
+    for k in 0..slates {
+        let (i, j) = ((k % side) as f32 - 0.5 * side as f32, (k / side) as f32 - 0.5 * side as f32);
+        let on_plane = centre + tangent * (i * 2.2) + Vec3::Z * (j * 2.2);
+        let mut b = shape.gpu_body(&mut planes);
+        b.position = on_plane + normal * (top + 0.3 - on_plane.dot(normal));
+        b.rotation = Vec4::from(rotation);
+        b.friction = 0.1;
+        b.flags = BODY_DYNAMIC;
+        bodies.push(b);
+    }
+    (bodies, planes)
+}
+
+/// Times the GPU substep of the dense bed of `n` particles without and with `slates` slates.
+pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingRow, String> {
+    use crate::coupling::scene::BodyScene;
+    let (device, queue, _) = headless_device()?;
+    let (map, particles) = dense_bed(n, 0.5, 20.0);
+    let planes = TerrainPlanes::from_heightmap(&map, 1);
+    let grid = grid_for(n);
+    let u = build_uniform(&ActiveParams::default(), &grid, &planes, n);
+    let (bodies, body_planes) = slates_on_bed(&particles, 20.0, slates);
+    let coupling = crate::coupling::SnowCoupling::default();
+    let scene = BodyScene::build(bodies, body_planes, &planes, 0.5, coupling.broad_cell, coupling.impulse_quantum);
+    let near = particles.iter().filter(|p| !scene.candidates(p.position()).is_empty()).count() as u32;
+    let time = |scene: &BodyScene| -> Result<PathTiming, String> {
+        let mut sim = GpuSim::new(&device, grid, n).map_err(|e| e.to_string())?;
+        sim.upload_terrain(&device, &planes).map_err(|e| e.to_string())?;
+        sim.upload_bodies(&device, &queue, scene).map_err(|e| e.to_string())?;
+        sim.write_particles(&queue, 0, &particles);
+        sim.write_uniform(&queue, &u, n);
+        let total = time_per_step(seconds, |k| {
+            let mut encoder = device.create_command_encoder(&Default::default());
+            sim.encode_substeps(&mut encoder, k);
+            queue.submit([encoder.finish()]);
+            device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+        });
+        Ok(timing(n, total, 0.0))
+    };
+    let without = time(&BodyScene::default())?;
+    let with = time(&scene)?;
+    Ok(CouplingRow { particles: n, slates, particles_near_slates: near, without, with })
+}

@@ -154,3 +154,38 @@ fn a_mesher_too_large_for_the_device_is_an_error() {
     let wide = MesherSettings { dims: UVec3::splat(2048), ..Default::default() }.uniform(157.0, 0.5);
     assert!(GpuMesher::new(&g.device, &g.queue, &sim, &sim.particles, wide).is_err(), "2048³ samples cannot fit");
 }
+
+#[test]
+fn broken_snow_colliders_are_skipped_and_the_snow_stays_finite() {
+    use bevy_avalanche::coupling::FrameBodies;
+    use bevy_avalanche::prelude::*;
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default(), TransformPlugin, AvalanchePlugins));
+    app.insert_resource(SimConfig { capacity: 4096, grid_dims: UVec3::new(64, 32, 64), backend: BackendChoice::Cpu, ..default() });
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(4);
+    let handle = app.world_mut().resource_mut::<Assets<Heightmap>>().add(Heightmap::inclined(64, 1.0, 30f32.to_radians()));
+    app.world_mut().spawn(AvalancheTerrain { heightmap: handle, mesh: false });
+    app.world_mut().spawn(ReleaseZone::rect(Vec2::new(20.0, 32.0), Vec2::new(5.0, 5.0), 2.0));
+    // A NaN pose, a NaN radius, a NaN plane and infinite velocity, beside one valid rock.
+    app.world_mut().spawn((Transform::from_xyz(f32::NAN, 0.0, 0.0), SnowCollider::new(SnowShape::Sphere { radius: 1.0 })));
+    app.world_mut().spawn((Transform::from_xyz(30.0, 20.0, 32.0), SnowCollider::new(SnowShape::Sphere { radius: f32::NAN })));
+    app.world_mut().spawn((
+        Transform::from_xyz(32.0, 20.0, 32.0),
+        SnowCollider::new(SnowShape::Convex { planes: vec![Vec4::new(0.0, 1.0, 0.0, f32::NAN)], corners: vec![Vec3::ONE] }),
+    ));
+    app.world_mut().spawn((
+        Transform::from_xyz(34.0, 20.0, 32.0),
+        SnowCollider::new(SnowShape::Capsule { half_height: 1.0, radius: 0.5 }),
+        SnowBodyVelocity { linear: Vec3::INFINITY, angular: Vec3::ZERO },
+    ));
+    app.world_mut().spawn((Transform::from_xyz(36.0, 16.0, 32.0), SnowCollider::new(SnowShape::Sphere { radius: 2.0 })));
+    for _ in 0..30 {
+        app.update();
+    }
+    let scene = app.world().resource::<FrameBodies>().0.clone();
+    let kept: Vec<_> = scene.bodies.iter().filter(|b| b.shape != bevy_avalanche::coupling::layout::SHAPE_NONE).collect();
+    assert_eq!(kept.len(), 1, "only the valid rock is a collider");
+    assert!(scene.planes.iter().all(|p| p.is_finite()));
+    let stats = app.world().resource::<SimStats>();
+    assert!(stats.live > 100 && stats.removed_non_finite == 0 && stats.centroid.is_finite(), "{stats:?}");
+}

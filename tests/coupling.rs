@@ -27,7 +27,7 @@ fn box_scene(planes: &TerrainPlanes, dynamic: bool) -> BodyScene {
     b.friction = 0.3;
     b.restitution = 0.1;
     b.flags = if dynamic { BODY_DYNAMIC } else { 0 };
-    BodyScene::build(vec![GpuBody::default(), b], shape_planes, planes, 0.5, 4.0, QUANTUM)
+    BodyScene::build(vec![GpuBody::default(), b], shape_planes, planes, 0.5, 1.0, QUANTUM)
 }
 
 /// A sheet of particles moving +x at `SPEED` above the ground, one per lane, not touching, aimed

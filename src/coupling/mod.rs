@@ -20,6 +20,8 @@ use std::sync::{Arc, Mutex};
 
 use bevy::diagnostic::FrameCount;
 use bevy::prelude::*;
+#[cfg(feature = "ui")]
+use bevy_inspector_egui::prelude::{InspectorOptions, ReflectInspectorOptions};
 
 use crate::AvalancheSystems;
 use crate::sim::{CpuBackend, SimConfig};
@@ -93,20 +95,26 @@ pub const MAX_BODIES: usize = 65_536;
 
 /// Coupling settings.
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "ui", derive(InspectorOptions))]
 #[reflect(Resource)]
+#[cfg_attr(feature = "ui", reflect(InspectorOptions))]
 pub struct SnowCoupling {
     /// Snow and moving bodies collide and push each other; off: they ignore each other.
     pub two_way: bool,
     /// Fixed-point step of the summed impulses (N·s). One contact adds at most 2²⁴ steps, and a
     /// body's sum between two readbacks must stay below 2³¹ steps.
+    #[cfg_attr(feature = "ui", inspector(min = 1e-6, max = 10.0, suffix = " N·s"))]
     pub impulse_quantum: f32,
-    /// Broad-phase column size (m).
+    /// Broad-phase column size (m); grown so the terrain has at most 256 columns per axis. Smaller
+    /// columns list fewer bodies per particle (1 m: no measurable cost for 232 slates on 131 K
+    /// particles, `cargo run --example bench -- --slates 232`).
+    #[cfg_attr(feature = "ui", inspector(min = 0.5, max = 64.0, suffix = " m"))]
     pub broad_cell: f32,
 }
 
 impl Default for SnowCoupling {
     fn default() -> Self {
-        Self { two_way: true, impulse_quantum: 1e-3, broad_cell: 4.0 }
+        Self { two_way: true, impulse_quantum: 1e-3, broad_cell: 1.0 }
     }
 }
 
@@ -187,7 +195,7 @@ pub fn build_bodies(
     for entity in removed.read() {
         slots.free(entity, frame.0);
     }
-    let mut bodies = vec![GpuBody::default(); 0];
+    let mut bodies = Vec::new();
     let mut shape_planes = Vec::new();
     for (entity, collider, transform, velocity, dynamic) in &colliders {
         let slot = slots.assign(entity) as usize;
@@ -200,6 +208,7 @@ pub fn build_bodies(
         let (_, rotation, position) = transform.to_scale_rotation_translation();
         let velocity = velocity.copied().unwrap_or_default();
         let plane_mark = shape_planes.len();
+        let valid = collider.shape.is_valid();
         let mut body = collider.shape.gpu_body(&mut shape_planes);
         body.position = position;
         body.rotation = Vec4::from(rotation.normalize());
@@ -208,10 +217,8 @@ pub fn build_bodies(
         body.friction = collider.friction.max(0.0);
         body.restitution = collider.restitution.clamp(0.0, 0.99);
         body.flags = if dynamic { BODY_DYNAMIC } else { 0 };
-        let planes_ok = shape_planes[plane_mark..].iter().all(|p: &Vec4| p.is_finite());
-        let finite = [body.bound, body.radius, body.half_height].iter().all(|v| v.is_finite())
-            && (body.position.is_finite() && body.rotation.is_finite() && body.linvel.is_finite() && body.angvel.is_finite());
-        if !(finite && planes_ok) || slot >= MAX_BODIES {
+        let finite = body.position.is_finite() && body.rotation.is_finite() && body.linvel.is_finite() && body.angvel.is_finite();
+        if !(valid && finite) || slot >= MAX_BODIES {
             // A broken pose, velocity or shape is skipped rather than poisoning the snow.
             if !warned.contains(&entity) {
                 warn!("snow collider {entity} skipped: non-finite shape, pose or velocity, or more than {MAX_BODIES} bodies");

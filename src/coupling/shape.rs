@@ -53,6 +53,21 @@ impl SnowShape {
         Some(Self::Convex { planes, corners })
     }
 
+    /// Every size finite and non-negative, every plane finite with a non-zero normal.
+    pub fn is_valid(&self) -> bool {
+        let size = |v: f32| v.is_finite() && v >= 0.0;
+        match self {
+            Self::Sphere { radius } => size(*radius),
+            Self::Capsule { half_height, radius } => size(*half_height) && size(*radius),
+            Self::Cuboid { half_extents } => half_extents.to_array().into_iter().all(size),
+            Self::Convex { planes, corners } => {
+                !planes.is_empty()
+                    && planes.iter().all(|p| p.is_finite() && p.truncate().length_squared() > 0.0)
+                    && corners.iter().all(|c| c.is_finite())
+            }
+        }
+    }
+
     /// The GPU mirror's shape fields; a convex shape appends its planes to `planes`.
     pub fn gpu_body(&self, planes: &mut Vec<Vec4>) -> GpuBody {
         let mut b = GpuBody::default();
