@@ -87,11 +87,11 @@ fn setup(
         };
         shelf.spawn(&mut commands, |slate| Some((meshes.add(slate_mesh(slate)), ice.clone())));
     }
-    // Snow depth for about the requested number of particles over a 56 m × 22 m zone.
-    let (half, spacing) = (Vec2::new(28.0, 11.0), 2.0 * RADIUS * 1.001);
+    // Snow depth for about the requested number of particles over a 56 m × 20 m zone.
+    let (half, spacing) = (Vec2::new(28.0, 10.0), 2.0 * RADIUS * 1.001);
     let columns = (2.0 * half / spacing).floor() + 1.0;
     let depth = (args.particles as f32 / (columns.x * columns.y)).ceil().max(1.0) * 2.0 * RADIUS;
-    let zone = ReleaseZone { radius: RADIUS, ..ReleaseZone::rect(Vec2::new(mid, cliff.ledge.x - 16.0), half, depth) };
+    let zone = ReleaseZone { radius: RADIUS, ..ReleaseZone::rect(Vec2::new(mid, cliff.ledge.x - 12.0), half, depth) };
     commands.insert_resource(IceSequence { break_at: args.break_at, release_at: args.release_at, release: Some(zone), broken: false, released: false });
     spawn_sun(&mut commands, Vec3::new(mid + 120.0, 180.0, edge + 160.0), Vec3::new(mid, 50.0, edge));
     let eye = Transform::from_xyz(mid + 38.0, 76.0, edge + 62.0).looking_at(Vec3::new(mid - 4.0, 60.0, edge - 6.0), Vec3::Y);

@@ -249,3 +249,21 @@ fn the_scripted_shelf_breaks_loose_and_falls_off_the_cliff() {
     assert!(fallen > 100, "{fallen} slates fell off the cliff");
     assert!(broken > joints_before / 3, "{broken} of {joints_before} joints broke");
 }
+
+#[test]
+fn degenerate_shelves_fracture_without_panicking() {
+    for shelf in [
+        IceShelf { slates: 0, ..default() },
+        IceShelf { size: Vec2::ZERO, ..default() },
+        IceShelf { size: Vec2::new(f32::NAN, 3.0), thickness: f32::NAN, ..default() },
+        IceShelf { size: Vec2::new(-4.0, 2.0), slates: 3, ..default() },
+    ] {
+        let fractured = shelf.fracture();
+        for (slate, transform) in &fractured.slates {
+            // A slate that is not a proper convex prism gets no body; a proper one is convex.
+            if let Some(shape) = SnowShape::prism(&slate.outline, slate.half_thickness) {
+                assert!(shape.is_valid() && transform.translation.is_finite(), "{shelf:?}");
+            }
+        }
+    }
+}

@@ -27,10 +27,13 @@ fn the_panel_runs_headless_edits_nothing_by_itself_and_reports_bad_presets() {
     ));
     finish_for_manual_updates(&mut app);
     let dem = *app.world().resource::<DemParams>();
-    for _ in 0..12 {
+    for _ in 0..40 {
         app.update();
     }
-    assert!(app.world().resource::<SimStats>().substeps >= 20, "the simulation ran under the panel");
+    let stats = app.world().resource::<SimStats>();
+    assert!(stats.substeps >= 20, "the simulation ran under the panel");
+    assert!(app.world().resource::<SimReadback>().enabled, "the panel reads statistics back");
+    assert!(stats.live > 0 && stats.kinetic_energy > 0.0, "live statistics: {stats:?}");
     assert_eq!(*app.world().resource::<DemParams>(), dem, "drawing the panel changed no coefficient");
     let ctx = app
         .world_mut()

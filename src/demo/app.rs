@@ -78,7 +78,7 @@ pub fn scene_app(args: &SceneArgs, title: &str) -> App {
     if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
         app.add_plugins(FrameTimeDiagnosticsPlugin::default());
     }
-    if args.bench {
+    if args.bench && !app.is_plugin_added::<bevy::render::diagnostic::RenderDiagnosticsPlugin>() {
         app.add_plugins(bevy::render::diagnostic::RenderDiagnosticsPlugin);
     }
     app.insert_resource(ClearColor(Color::srgb(0.62, 0.74, 0.88)))

@@ -24,7 +24,7 @@ pub struct IceCliff {
 
 impl Default for IceCliff {
     fn default() -> Self {
-        Self { cells: UVec2::new(160, 224), ledge_height: 70.0, ledge: Vec2::new(50.0, 80.0), cliff_drop: 18.0, slope_deg: 27.0, seed: 3 }
+        Self { cells: UVec2::new(160, 224), ledge_height: 70.0, ledge: Vec2::new(58.0, 80.0), cliff_drop: 18.0, slope_deg: 27.0, seed: 3 }
     }
 }
 

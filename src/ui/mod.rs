@@ -10,11 +10,12 @@ mod panel;
 use std::path::PathBuf;
 
 use bevy::diagnostic::FrameTimeDiagnosticsPlugin;
+use bevy::render::diagnostic::RenderDiagnosticsPlugin;
 use bevy::prelude::*;
 use bevy_egui::{EguiPlugin, EguiPrimaryContextPass};
 use bevy_inspector_egui::DefaultInspectorConfigPlugin;
 
-use crate::sim::stats::SimStats;
+use crate::sim::stats::{SimReadback, SimStats};
 
 /// Panel state and settings.
 #[derive(Resource, Clone, Debug)]
@@ -27,6 +28,11 @@ pub struct AvalancheUi {
     pub preset_name: String,
     /// The last preset or coefficient message shown.
     pub message: Option<String>,
+    /// While the panel shows, read the particles back every this many frames (a non-blocking
+    /// copy, for the statistics) if nothing else does; `None`: never turn the readback on.
+    pub stats_readback: Option<u32>,
+    /// The panel turned [`SimReadback`] on (and turns it off when hidden).
+    readback_ours: bool,
 }
 
 impl Default for AvalancheUi {
@@ -37,6 +43,8 @@ impl Default for AvalancheUi {
             preset_dir: PathBuf::from("assets/presets"),
             preset_name: "my_snow".into(),
             message: None,
+            stats_readback: Some(15),
+            readback_ours: false,
         }
     }
 }
@@ -62,9 +70,13 @@ impl Plugin for AvalancheUiPlugin {
         if !app.is_plugin_added::<FrameTimeDiagnosticsPlugin>() {
             app.add_plugins(FrameTimeDiagnosticsPlugin::default());
         }
+        // GPU time per pass (timestamp queries, where the adapter has them).
+        if !app.is_plugin_added::<RenderDiagnosticsPlugin>() {
+            app.add_plugins(RenderDiagnosticsPlugin);
+        }
         app.init_resource::<AvalancheUi>()
             .init_resource::<StepRate>()
-            .add_systems(Update, (toggle, measure_rate, panel::collect_messages))
+            .add_systems(Update, (toggle, stats_readback, measure_rate, panel::collect_messages).chain())
             .add_systems(EguiPrimaryContextPass, panel::draw);
     }
 }
@@ -72,6 +84,20 @@ impl Plugin for AvalancheUiPlugin {
 fn toggle(input: Option<Res<ButtonInput<KeyCode>>>, mut ui: ResMut<AvalancheUi>) {
     if input.is_some_and(|i| i.just_pressed(ui.toggle_key)) {
         ui.visible = !ui.visible;
+    }
+}
+
+fn stats_readback(mut ui: ResMut<AvalancheUi>, mut readback: ResMut<SimReadback>) {
+    match (ui.visible, ui.readback_ours, ui.stats_readback) {
+        (true, false, Some(interval)) if !readback.enabled => {
+            *readback = SimReadback { enabled: true, interval };
+            ui.readback_ours = true;
+        }
+        (false, true, _) => {
+            readback.enabled = false;
+            ui.readback_ours = false;
+        }
+        _ => {}
     }
 }
 

@@ -120,7 +120,7 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
             row("ice slates", format!("{} slates, {} joints intact, {} broken", ice.slates, ice.joints_intact, ice.joints_broken));
         }
         for (pass, ms) in passes {
-            row(&format!("  {pass}"), ms.map_or("n/a (RenderDiagnosticsPlugin)".into(), |v| format!("{v:.3} ms GPU")));
+            row(&format!("  {pass}"), ms.map_or("n/a (no timestamp queries)".into(), |v| format!("{v:.3} ms GPU")));
         }
     });
 }
