@@ -89,8 +89,8 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
     let readback = world.resource::<SimReadback>().enabled;
     #[cfg(feature = "ice")]
     let ice = world.get_resource::<crate::ice::IceStats>().copied();
-    let diagnostics = world.resource::<DiagnosticsStore>();
-    let avg = |path: String| diagnostics.get(&DiagnosticPath::new(path)).and_then(|d| d.smoothed());
+    let diagnostics = world.get_resource::<DiagnosticsStore>();
+    let avg = |path: String| diagnostics?.get(&DiagnosticPath::new(path)).and_then(|d| d.smoothed());
     let frame = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str().to_string());
     let passes: Vec<(&str, Option<f64>)> = ["simulation", "mesher", "surface", "sprites", "glitter"]
         .into_iter()
@@ -111,7 +111,7 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
         let ke = if readback || stats.backend == crate::sim::stats::SimBackend::Cpu {
             format!("{:.3e} J", stats.kinetic_energy)
         } else {
-            "enable SimReadback".into()
+            "off (SimReadback disabled)".into()
         };
         row("kinetic energy", ke);
         row("frame", frame.map_or("n/a".into(), |v| format!("{v:.2} ms")));
