@@ -117,7 +117,8 @@ pub fn spawn_scene_camera(commands: &mut Commands, images: &mut Assets<Image>, a
             directional_light_exponent: 20.0,
             falloff: FogFalloff::Linear { start: 120.0, end: 600.0 },
         },
-        bevy::camera::Hdr,
+        // Not HDR: bevy_egui 0.40 draws nothing over an HDR camera's image (the panel would vanish);
+        // the snow shaders tonemap themselves on LDR cameras.
         SnowRendering::default(),
         SnowGlitter::default(),
         FreeCamera::default(),
