@@ -175,7 +175,7 @@ pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingR
     let u = build_uniform(&ActiveParams::default(), &grid, &planes, n);
     let (bodies, body_planes) = slates_on_bed(&particles, 20.0, slates);
     let coupling = crate::coupling::SnowCoupling::default();
-    let scene = BodyScene::build(bodies, body_planes, &planes, 0.5, coupling.broad_cell, coupling.impulse_quantum);
+    let scene = BodyScene::build(bodies, body_planes, 0.5, coupling.broad_cell, coupling.impulse_quantum);
     let near = particles.iter().filter(|p| !scene.candidates(p.position()).is_empty()).count() as u32;
     let time = |scene: &BodyScene| -> Result<PathTiming, String> {
         let mut sim = GpuSim::new(&device, grid, n).map_err(|e| e.to_string())?;

@@ -19,7 +19,7 @@ const QUANTUM: f32 = 1e-3;
 const SPEED: f32 = 8.0;
 
 /// A box of half extents (1.5, 2, 3) at (30, 4, 32), turned 20° about y, static or free.
-fn box_scene(planes: &TerrainPlanes, dynamic: bool) -> BodyScene {
+fn box_scene(dynamic: bool) -> BodyScene {
     let mut shape_planes = Vec::new();
     let mut b = SnowShape::Cuboid { half_extents: Vec3::new(1.5, 2.0, 3.0) }.gpu_body(&mut shape_planes);
     b.position = Vec3::new(30.0, 4.0, 32.0);
@@ -27,7 +27,7 @@ fn box_scene(planes: &TerrainPlanes, dynamic: bool) -> BodyScene {
     b.friction = 0.3;
     b.restitution = 0.1;
     b.flags = if dynamic { BODY_DYNAMIC } else { 0 };
-    BodyScene::build(vec![GpuBody::default(), b], shape_planes, planes, 0.5, 1.0, QUANTUM)
+    BodyScene::build(vec![GpuBody::default(), b], shape_planes, 0.5, 1.0, QUANTUM)
 }
 
 /// A sheet of particles moving +x at `SPEED` above the ground, one per lane, not touching, aimed
@@ -106,7 +106,7 @@ fn in_shadow(scene: &BodyScene, particles: &[Particle]) -> usize {
 #[test]
 fn a_stream_is_deflected_by_a_fixed_box_and_never_ends_inside_it() {
     let planes = flat(64);
-    let scene = box_scene(&planes, false);
+    let scene = box_scene(false);
     let start = stream();
     let steps = 400;
     let (cpu, cpu_impulses) = cpu_run(&planes, &scene, &start, steps, |ps| assert_outside(&scene, ps));
@@ -114,7 +114,7 @@ fn a_stream_is_deflected_by_a_fixed_box_and_never_ends_inside_it() {
     assert!(cpu_impulses.iter().all(|i| *i == BodyImpulse::default()), "a static body sums nothing");
     // Without the box the stream fills its shadow; with it, the shadow stays empty while the
     // lanes beside it fly on at full speed.
-    let (free, _) = cpu_run(&planes, &BodyScene::build(Vec::new(), Vec::new(), &planes, 0.5, 4.0, QUANTUM), &start, steps, |_| {});
+    let (free, _) = cpu_run(&planes, &BodyScene::build(Vec::new(), Vec::new(), 0.5, 4.0, QUANTUM), &start, steps, |_| {});
     assert!(in_shadow(&scene, &free) >= 9, "{} in the shadow without the box", in_shadow(&scene, &free));
     for particles in [&cpu, &gpu] {
         assert!(particles.iter().all(Particle::is_alive));
@@ -145,7 +145,7 @@ fn momentum(particles: &[Particle]) -> Vec3 {
 #[test]
 fn a_free_body_gains_the_momentum_the_stream_loses() {
     let planes = flat(64);
-    let scene = box_scene(&planes, true);
+    let scene = box_scene(true);
     let start = stream();
     let steps = 240;
     let (cpu, cpu_impulses) = cpu_run(&planes, &scene, &start, steps, |_| {});
@@ -177,7 +177,7 @@ fn angular_impulse_is_the_moment_of_the_contacts() {
     b.rotation = Vec4::W;
     b.friction = 0.5;
     b.flags = BODY_DYNAMIC;
-    let scene = BodyScene::build(vec![b], shape_planes, &planes, 0.5, 4.0, QUANTUM);
+    let scene = BodyScene::build(vec![b], shape_planes, 0.5, 4.0, QUANTUM);
     let start: Vec<Particle> = (0..5).map(|k| particle(Vec3::new(24.0 - 1.2 * k as f32, 5.5, 32.0), Vec3::new(SPEED, 0.0, 0.0))).collect();
     let (_, impulses) = cpu_run(&planes, &scene, &start, 200, |_| {});
     let (linear, angular) = impulses[0].to_world(QUANTUM);
@@ -200,4 +200,26 @@ fn shapes_report_signed_distances() {
     let (n, d) = body_distance(&prism_body, &planes, Vec3::new(0.0, 0.2, 0.0));
     assert!((d + 0.3).abs() < 1e-6 && n.y > 0.99, "inside, nearest the top: {n} {d}");
     assert!(SnowShape::prism(&[bevy::math::Vec2::ZERO, bevy::math::Vec2::X, bevy::math::Vec2::X * 2.0], 1.0).is_none(), "degenerate");
+}
+
+#[test]
+fn the_broad_phase_covers_exactly_where_bodies_reach() {
+    let empty = BodyScene::build(vec![GpuBody::default(); 3], Vec::new(), 0.5, 1.0, QUANTUM);
+    assert_eq!(empty.uniform.broad_dims, [0, 0], "no live body: no columns");
+    assert!(empty.candidates(Vec3::ZERO).is_empty());
+    let scene = box_scene(true);
+    let b = scene.bodies[1];
+    let reach = b.bound + 0.5;
+    let mut rng = crate::common::Rng(7);
+    for _ in 0..2000 {
+        let p = b.position + rng.vec3(Vec3::splat(-2.0 * reach), Vec3::splat(2.0 * reach));
+        let listed = scene.candidates(p).contains(&1);
+        let xz = (p - b.position).with_y(0.0).abs();
+        if xz.max_element() < reach - 1e-3 {
+            assert!(listed, "{p} lies within the box's reach");
+        }
+        if xz.max_element() > reach + 1.0 + 1e-3 {
+            assert!(!listed, "{p} lies a column beyond the box's reach");
+        }
+    }
 }

@@ -45,16 +45,14 @@ fn quat_rotate(q: vec4<f32>, v: vec3<f32>) -> vec3<f32> {
     return v + q.w * t + cross(q.xyz, t);
 }
 
-// The body indices of the column under p (edge columns past the grid): (first, end).
+// The body indices of the column under p, (first, end); none outside the columns.
 fn broad_range(p: vec3<f32>) -> vec2<u32> {
-    if coupling.num_bodies == 0u {
-        return vec2<u32>(0u);
-    }
     let f = floor((p.xz - coupling.broad_origin) / coupling.broad_cell);
-    if !(f.x == f.x && f.y == f.y) {
+    let dims = vec2<f32>(coupling.broad_dims);
+    if !(f.x >= 0.0 && f.y >= 0.0 && f.x < dims.x && f.y < dims.y) {
         return vec2<u32>(0u);
     }
-    let c = vec2<u32>(clamp(f, vec2<f32>(0.0), vec2<f32>(coupling.broad_dims - vec2<u32>(1u))));
+    let c = vec2<u32>(f);
     let column = c.y * coupling.broad_dims.x + c.x;
     let start = body_broad[2u * column];
     return vec2<u32>(start, start + body_broad[2u * column + 1u]);

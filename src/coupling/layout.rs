@@ -61,8 +61,9 @@ impl GpuBody {
 /// Constants of the particle–body contacts (one uniform, 32 bytes).
 ///
 /// The broad phase is a grid of `broad_dims` columns (x, z) of `broad_cell` metres from
-/// `broad_origin`; `body_broad[2·c]` and `[2·c + 1]` are the start and count of column `c`'s
-/// body indices, stored after the `2·broad_dims.x·broad_dims.y` range words.
+/// `broad_origin`, covering where the bodies can reach (zero columns without bodies);
+/// `body_broad[2·c]` and `[2·c + 1]` are the start and count of column `c`'s body indices, stored
+/// after the `2·broad_dims.x·broad_dims.y` range words.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct CouplingUniform {
@@ -94,6 +95,20 @@ pub struct BodyImpulse {
 }
 
 impl BodyImpulse {
+    /// Adds `more` per slot into `sums`, growing it to fit (wrapping, as the GPU's atomics do).
+    pub fn accumulate(sums: &mut Vec<BodyImpulse>, more: &[BodyImpulse]) {
+        if sums.len() < more.len() {
+            sums.resize(more.len(), BodyImpulse::default());
+        }
+        for (a, b) in sums.iter_mut().zip(more) {
+            for k in 0..3 {
+                a.linear[k] = a.linear[k].wrapping_add(b.linear[k]);
+                a.angular[k] = a.angular[k].wrapping_add(b.angular[k]);
+            }
+            a.contacts = a.contacts.wrapping_add(b.contacts);
+        }
+    }
+
     /// `(linear N·s, angular N·m·s)` for a quantum `q`.
     pub fn to_world(&self, q: f32) -> (Vec3, Vec3) {
         let v = |a: [i32; 3]| Vec3::new(a[0] as f32, a[1] as f32, a[2] as f32) * q;

@@ -25,7 +25,6 @@ use bevy_inspector_egui::prelude::{InspectorOptions, ReflectInspectorOptions};
 
 use crate::AvalancheSystems;
 use crate::sim::{CpuBackend, SimConfig};
-use crate::terrain::TerrainPlanes;
 use layout::{BODY_DYNAMIC, BodyImpulse, GpuBody};
 use scene::BodyScene;
 pub use shape::SnowShape;
@@ -105,7 +104,7 @@ pub struct SnowCoupling {
     /// body's sum between two readbacks must stay below 2³¹ steps.
     #[cfg_attr(feature = "ui", inspector(min = 1e-6, max = 10.0, suffix = " N·s"))]
     pub impulse_quantum: f32,
-    /// Broad-phase column size (m); grown so the terrain has at most 256 columns per axis. Smaller
+    /// Broad-phase column size (m); grown so the bodies' region has at most 256 columns per axis. Smaller
     /// columns list fewer bodies per particle (1 m: no measurable cost for 232 slates on 131 K
     /// particles, `cargo run --example bench -- --slates 232`).
     #[cfg_attr(feature = "ui", inspector(min = 0.5, max = 64.0, suffix = " m"))]
@@ -139,16 +138,7 @@ impl ImpulseChannel {
         let mut slot = self.0.lock().unwrap();
         match slot.as_mut() {
             Some(pending) => {
-                if pending.impulses.len() < readout.impulses.len() {
-                    pending.impulses.resize(readout.impulses.len(), BodyImpulse::default());
-                }
-                for (a, b) in pending.impulses.iter_mut().zip(&readout.impulses) {
-                    for k in 0..3 {
-                        a.linear[k] = a.linear[k].wrapping_add(b.linear[k]);
-                        a.angular[k] = a.angular[k].wrapping_add(b.angular[k]);
-                    }
-                    a.contacts = a.contacts.wrapping_add(b.contacts);
-                }
+                BodyImpulse::accumulate(&mut pending.impulses, &readout.impulses);
                 pending.frame = readout.frame;
             }
             None => *slot = Some(readout),
@@ -187,11 +177,9 @@ pub fn build_bodies(
     mut frame_bodies: ResMut<FrameBodies>,
     coupling: Res<SnowCoupling>,
     config: Res<SimConfig>,
-    planes: Option<Res<TerrainPlanes>>,
     frame: Res<FrameCount>,
     mut warned: Local<bevy::platform::collections::HashSet<Entity>>,
 ) {
-    let Some(planes) = planes else { return };
     for entity in removed.read() {
         slots.free(entity, frame.0);
     }
@@ -230,7 +218,7 @@ pub fn build_bodies(
         bodies[slot] = body;
     }
     bodies.resize(bodies.len().max(slots.len().min(MAX_BODIES)), GpuBody::default());
-    let scene = BodyScene::build(bodies, shape_planes, &planes, config.max_radius, coupling.broad_cell, coupling.impulse_quantum);
+    let scene = BodyScene::build(bodies, shape_planes, config.max_radius, coupling.broad_cell, coupling.impulse_quantum);
     if scene != *frame_bodies.0 {
         frame_bodies.0 = Arc::new(scene);
     }

@@ -4,14 +4,14 @@
 use bevy::math::{UVec2, Vec2, Vec3, Vec4};
 
 use super::layout::{CouplingUniform, GpuBody, SHAPE_NONE};
-use crate::terrain::TerrainPlanes;
 
 /// Most broad-phase columns per axis.
 pub const MAX_BROAD_DIMS: u32 = 256;
 
 /// Bodies, planes and broad phase of one frame. Index `i` of `bodies` is the body's slot, the
 /// index of its impulse sum. Invariant: `broad` lists every non-empty slot in each column its
-/// bounding sphere (grown by the largest particle radius) overlaps.
+/// bounding sphere (grown by the largest particle radius) overlaps; the columns cover exactly the
+/// union of those spheres' boxes, so a particle outside them has no candidates.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct BodyScene {
     pub uniform: CouplingUniform,
@@ -22,35 +22,50 @@ pub struct BodyScene {
     pub broad: Vec<u32>,
 }
 
+/// The (x, z) box a body can touch a particle in: its bounding sphere grown by `max_radius`.
+fn reach(b: &GpuBody, max_radius: f32) -> Option<(Vec2, Vec2)> {
+    let (c, r) = (Vec2::new(b.position.x, b.position.z), b.bound + max_radius);
+    (b.shape != SHAPE_NONE && c.is_finite() && r.is_finite()).then_some((c - r, c + r))
+}
+
 impl BodyScene {
-    /// Bins `bodies` into columns of about `cell` metres over the terrain's extent.
-    pub fn build(bodies: Vec<GpuBody>, planes: Vec<Vec4>, terrain: &TerrainPlanes, max_radius: f32, cell: f32, quantum: f32) -> Self {
-        let extent = terrain.cells.as_vec2() * terrain.cell_size;
-        let cell = cell.max(extent.max_element() / MAX_BROAD_DIMS as f32).max(1e-3);
-        let dims = (extent / cell).ceil().as_uvec2().clamp(UVec2::ONE, UVec2::splat(MAX_BROAD_DIMS));
-        let origin = terrain.origin;
+    /// Bins `bodies` into columns of about `cell` metres over the region they can reach (at most
+    /// [`MAX_BROAD_DIMS`] per axis: the columns grow for a wider region).
+    pub fn build(bodies: Vec<GpuBody>, planes: Vec<Vec4>, max_radius: f32, cell: f32, quantum: f32) -> Self {
+        let (lo, hi) = bodies
+            .iter()
+            .filter_map(|b| reach(b, max_radius))
+            .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), (a, b)| (lo.min(a), hi.max(b)));
+        let (origin, cell, dims) = if lo.x <= hi.x {
+            let extent = hi - lo;
+            let cell = cell.max(extent.max_element() / MAX_BROAD_DIMS as f32).max(1e-3);
+            (lo, cell, (extent / cell).ceil().as_uvec2().clamp(UVec2::ONE, UVec2::splat(MAX_BROAD_DIMS)))
+        } else {
+            (Vec2::ZERO, 1.0, UVec2::ZERO)
+        };
         let columns = (dims.x * dims.y) as usize;
-        let mut lists: Vec<Vec<u32>> = vec![Vec::new(); columns];
-        for (i, b) in bodies.iter().enumerate() {
-            if b.shape == SHAPE_NONE {
-                continue;
-            }
-            let reach = b.bound + max_radius;
-            let lo = column(origin, cell, dims, Vec2::new(b.position.x, b.position.z) - reach);
-            let hi = column(origin, cell, dims, Vec2::new(b.position.x, b.position.z) + reach);
-            let (Some(lo), Some(hi)) = (lo, hi) else { continue };
-            for z in lo.y..=hi.y {
-                for x in lo.x..=hi.x {
-                    lists[(z * dims.x + x) as usize].push(i as u32);
-                }
-            }
+        let column = |p: Vec2| ((p - origin) / cell).floor().clamp(Vec2::ZERO, (dims.max(UVec2::ONE) - 1).as_vec2()).as_uvec2();
+        let rects: Vec<(u32, UVec2, UVec2)> =
+            bodies.iter().enumerate().filter_map(|(i, b)| reach(b, max_radius).map(|(a, b)| (i as u32, column(a), column(b)))).collect();
+        let cells_of = |&(_, a, b): &(u32, UVec2, UVec2)| (a.y..=b.y).flat_map(move |z| (a.x..=b.x).map(move |x| (z * dims.x + x) as usize));
+        // Counting sort: column sizes, their starts, then the indices in body order.
+        let mut broad = vec![0u32; 2 * columns];
+        for c in rects.iter().flat_map(cells_of) {
+            broad[2 * c + 1] += 1;
         }
-        let mut broad = Vec::with_capacity(2 * columns + lists.iter().map(Vec::len).sum::<usize>());
-        broad.resize(2 * columns, 0);
-        for (c, list) in lists.iter().enumerate() {
-            broad[2 * c] = broad.len() as u32;
-            broad[2 * c + 1] = list.len() as u32;
-            broad.extend_from_slice(list);
+        let mut start = 2 * columns as u32;
+        for c in 0..columns {
+            broad[2 * c] = start;
+            start += broad[2 * c + 1];
+            broad[2 * c + 1] = 0;
+        }
+        broad.resize(start as usize, 0);
+        for rect in &rects {
+            for c in cells_of(rect) {
+                let slot = broad[2 * c] + broad[2 * c + 1];
+                broad[slot as usize] = rect.0;
+                broad[2 * c + 1] += 1;
+            }
         }
         let uniform = CouplingUniform {
             broad_origin: origin.to_array(),
@@ -67,28 +82,17 @@ impl BodyScene {
         self.uniform.num_bodies == 0
     }
 
-    /// Body indices of the column under `p` (twin of `broad_range` in bodies.wgsl).
+    /// Body indices of the column under `p`; none outside the columns (twin of `broad_range` in
+    /// bodies.wgsl).
     pub fn candidates(&self, p: Vec3) -> &[u32] {
         let u = &self.uniform;
-        if u.num_bodies == 0 {
+        let dims = UVec2::from_array(u.broad_dims);
+        let f = ((Vec2::new(p.x, p.z) - Vec2::from_array(u.broad_origin)) / u.broad_cell).floor();
+        if !(f.x >= 0.0 && f.y >= 0.0 && f.x < dims.x as f32 && f.y < dims.y as f32) {
             return &[];
         }
-        let dims = UVec2::from_array(u.broad_dims);
-        // Positions past the grid use its edge column: the bounding-sphere test rejects the rest.
-        let Some(c) = column(Vec2::from_array(u.broad_origin), u.broad_cell, dims, Vec2::new(p.x, p.z)) else {
-            return &[];
-        };
-        let c = (c.y * dims.x + c.x) as usize;
+        let c = (f.y as u32 * dims.x + f.x as u32) as usize;
         let start = self.broad[2 * c] as usize;
         &self.broad[start..start + self.broad[2 * c + 1] as usize]
     }
-}
-
-/// The column holding `p`, clamped into the grid (`None` for non-finite input).
-fn column(origin: Vec2, cell: f32, dims: UVec2, p: Vec2) -> Option<UVec2> {
-    let f = ((p - origin) / cell).floor();
-    if !f.is_finite() {
-        return None;
-    }
-    Some(f.clamp(Vec2::ZERO, (dims - 1).as_vec2()).as_uvec2())
 }

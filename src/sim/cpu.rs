@@ -280,17 +280,7 @@ impl CpuSim {
         self.particles = next;
         self.counters.removed_outside += outside.into_inner();
         self.counters.removed_non_finite += non_finite.into_inner();
-        let sums = sums.take();
-        if self.impulses.len() < sums.len() {
-            self.impulses.resize(sums.len(), BodyImpulse::default());
-        }
-        for (total, add) in self.impulses.iter_mut().zip(sums) {
-            for k in 0..3 {
-                total.linear[k] = total.linear[k].wrapping_add(add.linear[k]);
-                total.angular[k] = total.angular[k].wrapping_add(add.angular[k]);
-            }
-            total.contacts = total.contacts.wrapping_add(add.contacts);
-        }
+        BodyImpulse::accumulate(&mut self.impulses, &sums.take());
     }
 
     /// The impulse sums since the last call, zeroed (what the GPU path reads back).
