@@ -71,15 +71,15 @@ pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool) -> Result<Vec<Benc
         sim.upload_terrain(&device, &planes).map_err(|e| e.to_string())?;
         sim.write_particles(&queue, 0, &particles);
         sim.write_uniform(&queue, &u, n);
-        let submit = |encode: &dyn Fn(&mut wgpu::CommandEncoder)| {
+        let submit = |encode: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
             let mut encoder = device.create_command_encoder(&Default::default());
             encode(&mut encoder);
             queue.submit([encoder.finish()]);
             device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
         };
-        let total = time_per_step(seconds, |k| submit(&|e| sim.encode_substeps(e, k)));
+        let total = time_per_step(seconds, |k| submit(&mut |e| sim.encode_substeps(e, k)));
         let grid_only = time_per_step(seconds / 2.0, |k| {
-            submit(&|e| {
+            submit(&mut |e| {
                 let mut pass = e.begin_compute_pass(&Default::default());
                 for _ in 0..k {
                     sim.encode_grid(&mut pass);

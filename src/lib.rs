@@ -105,7 +105,7 @@ pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
     pub use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowCoupling, SnowImpulse, SnowShape};
     pub use crate::mesher::{MesherSettings, MesherWindow};
-    pub use crate::params::{DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
+    pub use crate::params::{ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
     pub use crate::presets::{LoadPreset, PresetFailed, SavePreset};
     pub use crate::render::{SnowGlitter, SnowRendering};
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};

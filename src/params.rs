@@ -11,7 +11,7 @@ use bevy_inspector_egui::prelude::{InspectorOptions, ReflectInspectorOptions};
 use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
 
-use crate::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY, SimUniform};
+use crate::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY, SimUniform};
 
 /// Substeps per contact time: Δt is kept at or below t_c / this.
 pub const STEPS_PER_CONTACT: f32 = 16.0;
@@ -35,6 +35,9 @@ pub mod ranges {
     pub const DAMPING: ValidRange = r(0.0, 1e6, " N·s/m");
     pub const SHEAR: ValidRange = r(0.0, 1e6, " N·s/m");
     pub const ATTRACTION: ValidRange = r(0.0, 1e7, " N/m");
+    pub const PARTICLE_RESTITUTION: ValidRange = r(0.02, 1.0, "");
+    pub const PARTICLE_FRICTION: ValidRange = r(0.0, 10.0, "");
+    pub const TANGENTIAL_RATIO: ValidRange = r(0.01, 1.0, "");
     pub const RESTITUTION: ValidRange = r(0.0, 0.999, "");
     pub const FRICTION: ValidRange = r(0.0, 1e4, " 1/s");
     pub const COULOMB_MU: ValidRange = r(0.0, 10.0, "");
@@ -45,24 +48,108 @@ pub mod ranges {
     pub const DT: ValidRange = r(1e-6, 0.1, " s");
 }
 
-/// Particle–particle contact coefficients (Eqs. 3–11).
+/// Which particle–particle contact law the kernels evaluate.
+#[derive(Reflect, Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ContactModel {
+    /// The paper's (Eqs. 3–11): spring k, viscous damping μ and shear α, attraction β. Viscous
+    /// forces vanish at rest, so piles creep and never stop; kept for its lively look.
+    Paper,
+    /// Granular (Cundall–Strack, as LAMMPS `gran/hooke/history`): spring k with a dashpot set by
+    /// the pair restitution, a tangential spring k_t = `tangential_ratio`·k on the accumulated
+    /// sliding displacement of each contact, capped at the Coulomb limit `friction`·F_n, plus the
+    /// attraction β as cohesion. Contacts stick below the limit, so piles come to rest. Particles
+    /// do not rotate (rolling is fully resisted): the angle of repose is set by `friction` alone.
+    Granular,
+}
+
+fn paper_model() -> ContactModel {
+    ContactModel::Paper
+}
+fn default_restitution() -> f32 {
+    SnowPreset::DRY_ICY.dem.restitution
+}
+fn default_friction() -> f32 {
+    SnowPreset::DRY_ICY.dem.friction
+}
+fn default_tangential_ratio() -> f32 {
+    SnowPreset::DRY_ICY.dem.tangential_ratio
+}
+
+/// Particle–particle contact coefficients (Eqs. 3–11, or the granular law of `granular.md` §1).
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "ui", derive(InspectorOptions))]
 #[reflect(Resource)]
 #[cfg_attr(feature = "ui", reflect(InspectorOptions))]
 pub struct DemParams {
-    /// Spring stiffness k in N/m; valid 1 ..= 1e8.
+    /// The contact law; a file without it is read as the paper's (what files held before).
+    #[serde(default = "paper_model")]
+    pub model: ContactModel,
+    /// Spring stiffness k in N/m (both laws); valid 1 ..= 1e8.
     #[cfg_attr(feature = "ui", inspector(min = ranges::SPRING.min, max = ranges::SPRING.max, suffix = ranges::SPRING.suffix))]
     pub spring: f32,
-    /// Damping μ in N·s/m, on the full relative velocity; valid 0 ..= 1e6.
+    /// Paper: damping μ in N·s/m, on the full relative velocity; valid 0 ..= 1e6.
     #[cfg_attr(feature = "ui", inspector(min = ranges::DAMPING.min, max = ranges::DAMPING.max, suffix = ranges::DAMPING.suffix))]
     pub damping: f32,
-    /// Shear α in N·s/m, on the tangential relative velocity; valid 0 ..= 1e6.
+    /// Paper: shear α in N·s/m, on the tangential relative velocity; valid 0 ..= 1e6.
     #[cfg_attr(feature = "ui", inspector(min = ranges::SHEAR.min, max = ranges::SHEAR.max, suffix = ranges::SHEAR.suffix))]
     pub shear: f32,
-    /// Attraction β in N/m towards a touching neighbour ("gooey lumps"); valid 0 ..= 1e7.
+    /// Attraction β in N/m towards a touching neighbour ("gooey lumps", cohesion; both laws);
+    /// valid 0 ..= 1e7.
     #[cfg_attr(feature = "ui", inspector(min = ranges::ATTRACTION.min, max = ranges::ATTRACTION.max, suffix = ranges::ATTRACTION.suffix))]
     pub attraction: f32,
+    /// Granular: normal restitution e of a head-on collision, which sets the normal dashpot
+    /// η_n = 2ζ·sqrt(m_eff·k) (see [`DemParams::damping_ratio`]); valid 0.02 ..= 1.
+    #[serde(default = "default_restitution")]
+    #[cfg_attr(feature = "ui", inspector(min = ranges::PARTICLE_RESTITUTION.min, max = ranges::PARTICLE_RESTITUTION.max))]
+    pub restitution: f32,
+    /// Granular: Coulomb friction coefficient μ_p between particles; valid 0 ..= 10.
+    #[serde(default = "default_friction")]
+    #[cfg_attr(feature = "ui", inspector(min = ranges::PARTICLE_FRICTION.min, max = ranges::PARTICLE_FRICTION.max))]
+    pub friction: f32,
+    /// Granular: tangential to normal stiffness k_t/k (2/7 is usual); valid 0.01 ..= 1.
+    #[serde(default = "default_tangential_ratio")]
+    #[cfg_attr(feature = "ui", inspector(min = ranges::TANGENTIAL_RATIO.min, max = ranges::TANGENTIAL_RATIO.max))]
+    pub tangential_ratio: f32,
+}
+
+impl DemParams {
+    /// The normal damping ratio ζ of the granular dashpot (η_n = 2ζ·sqrt(m_eff·k)) whose head-on
+    /// collision rebounds with `restitution`. The dashpot never pulls (F_n ≥ 0), so a contact ends
+    /// when the force reaches zero, before the overlap does; ζ is solved from that clamped
+    /// restitution (Schwager & Pöschel 2007), not from −ln e/sqrt(π² + ln² e), which would
+    /// rebound up to a third faster.
+    pub fn damping_ratio(&self) -> f32 {
+        let e = f64::from(self.restitution.clamp(ranges::PARTICLE_RESTITUTION.min, 1.0));
+        // clamped_restitution falls monotonically from 1 at ζ = 0; bisect for e.
+        let (mut lo, mut hi) = (0.0f64, MAX_DAMPING_RATIO);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if clamped_restitution(mid) > e { lo = mid } else { hi = mid }
+        }
+        (0.5 * (lo + hi)) as f32
+    }
+}
+
+/// Largest damping ratio the dashpot may have: explicit integration at Δt = t_c/16 stays stable
+/// below ζ ≈ 5; the lowest restitution allowed (0.02) needs ζ ≈ 3.2.
+const MAX_DAMPING_RATIO: f64 = 4.0;
+
+/// Restitution of a head-on collision under a linear spring and a dashpot with damping ratio ζ
+/// that cannot pull: the contact ends at the time t* where k·δ + η·δ̇ = 0 (ω0 = 1 units).
+pub fn clamped_restitution(zeta: f64) -> f64 {
+    let z = zeta.max(0.0);
+    if (z - 1.0).abs() < 1e-9 {
+        return (-2.0f64).exp();
+    }
+    if z < 1.0 {
+        let w = (1.0 - z * z).sqrt();
+        let wt = std::f64::consts::PI - (2.0 * z * w).atan2(1.0 - 2.0 * z * z);
+        -(-z * wt / w).exp() * (wt.cos() - z / w * wt.sin())
+    } else {
+        let w = (z * z - 1.0).sqrt();
+        let wt = (2.0 * z * w / (2.0 * z * z - 1.0)).atanh();
+        -(-z * wt / w).exp() * (wt.cosh() - z / w * wt.sinh())
+    }
 }
 
 /// Terrain friction law (model.md §5; the paper's is `Viscous`).
@@ -128,31 +215,57 @@ pub struct SnowPreset {
 }
 
 impl SnowPreset {
-    /// Dry, icy snow: stiff, lively, no cohesion, slides far.
+    /// Dry, icy snow on the granular law: stiff, no cohesion, heaps stand at about 41° (μ_p 0.3),
+    /// slides on the terrain above 17° (Coulomb 0.3).
     pub const DRY_ICY: Self = Self {
-        dem: DemParams { spring: 2.0e5, damping: 1.7e3, shear: 5.0e2, attraction: 0.0 },
+        dem: DemParams {
+            model: ContactModel::Granular,
+            spring: 2.0e5,
+            damping: 1.7e3,
+            shear: 5.0e2,
+            attraction: 0.0,
+            restitution: 0.2,
+            friction: 0.3,
+            tangential_ratio: 2.0 / 7.0,
+        },
         terrain: TerrainContact {
             restitution: 0.2,
-            friction_law: FrictionLaw::Viscous,
+            friction_law: FrictionLaw::Coulomb,
             friction: 0.3,
-            coulomb_mu: 0.2,
+            coulomb_mu: 0.3,
             voellmy_xi: 2000.0,
             attraction: 0.5,
             attraction_range: 0.25,
         },
     };
-    /// Wet, slushy snow: soft, heavily damped, sticky lumps, high friction.
+    /// Wet, slushy snow on the granular law: soft, barely bouncing, cohesive, heaps at about 54°
+    /// (μ_p 0.5).
     pub const WET_SLUSHY: Self = Self {
-        dem: DemParams { spring: 5.0e4, damping: 2.3e3, shear: 1.5e3, attraction: 2.0e3 },
+        dem: DemParams {
+            model: ContactModel::Granular,
+            spring: 5.0e4,
+            damping: 2.3e3,
+            shear: 1.5e3,
+            attraction: 2.0e3,
+            restitution: 0.05,
+            friction: 0.5,
+            tangential_ratio: 2.0 / 7.0,
+        },
         terrain: TerrainContact {
             restitution: 0.05,
-            friction_law: FrictionLaw::Viscous,
+            friction_law: FrictionLaw::Coulomb,
             friction: 2.0,
             coulomb_mu: 0.5,
             voellmy_xi: 500.0,
             attraction: 2.0,
             attraction_range: 0.5,
         },
+    };
+    /// The paper's dry, icy snow: its contact law (viscous damping and shear) and viscous
+    /// terrain friction. Lively and flowing; piles never quite stop.
+    pub const PAPER: Self = Self {
+        dem: DemParams { model: ContactModel::Paper, ..Self::DRY_ICY.dem },
+        terrain: TerrainContact { friction_law: FrictionLaw::Viscous, coulomb_mu: 0.2, ..Self::DRY_ICY.terrain },
     };
 }
 
@@ -194,7 +307,10 @@ impl DemParams {
         check("DemParams.spring", self.spring, ranges::SPRING)?;
         check("DemParams.damping", self.damping, ranges::DAMPING)?;
         check("DemParams.shear", self.shear, ranges::SHEAR)?;
-        check("DemParams.attraction", self.attraction, ranges::ATTRACTION)
+        check("DemParams.attraction", self.attraction, ranges::ATTRACTION)?;
+        check("DemParams.restitution", self.restitution, ranges::PARTICLE_RESTITUTION)?;
+        check("DemParams.friction", self.friction, ranges::PARTICLE_FRICTION)?;
+        check("DemParams.tangential_ratio", self.tangential_ratio, ranges::TANGENTIAL_RATIO)
     }
 
     /// Contact time t_c = π·sqrt(m_eff/k) of two particles of mass `mass` (s).
@@ -281,6 +397,13 @@ impl ActiveParams {
         u.damping = self.dem.damping;
         u.shear = self.dem.shear;
         u.attraction = self.dem.attraction;
+        u.contact_model = match self.dem.model {
+            ContactModel::Paper => CONTACT_PAPER,
+            ContactModel::Granular => CONTACT_GRANULAR,
+        };
+        u.damping_ratio = self.dem.damping_ratio();
+        u.particle_friction = self.dem.friction;
+        u.tangential_ratio = self.dem.tangential_ratio;
         u.gravity = self.settings.gravity;
         u.dt = self.stable_dt();
         let t = &self.terrain;

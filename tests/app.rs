@@ -31,7 +31,7 @@ fn without_a_renderer_the_cpu_path_simulates() {
     assert_eq!(stats.backend, SimBackend::Cpu, "no compute: CPU fallback");
     assert!(stats.live > 250, "{} live", stats.live);
     assert_eq!(stats.substeps, 5 * 30, "every frame stepped");
-    assert!(stats.mean_speed > 1.0 && stats.centroid.x > start.x + 0.5, "{start} -> {stats:?}");
+    assert!(stats.mean_speed > 1.0 && stats.centroid.x > start.x + 0.25, "{start} -> {stats:?}");
     // Pause, single step, reset.
     app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().paused = true;
     app.update();

@@ -162,6 +162,8 @@ fn snow_against_block(two_way: bool) -> (App, Entity) {
     let mut app = physics_app();
     app.insert_resource(SnowCoupling { two_way, ..default() });
     app.insert_resource(SimSettings { gravity: Vec3::new(0.0, -9.81, 0.0), ..default() });
+    // The paper's viscous terrain friction keeps the slab sliding far enough to pass the block.
+    app.insert_resource(SnowPreset::PAPER.terrain);
     let shape = SnowShape::Cuboid { half_extents: Vec3::new(0.5, 1.5, 2.0) };
     let block = app
         .world_mut()

@@ -9,6 +9,7 @@ mod coupling;
 mod gpu_grid;
 mod gpu_scan;
 mod gpu_step;
+mod granular;
 #[cfg(feature = "ice")]
 mod ice;
 mod mesher;

@@ -2,7 +2,7 @@
 //! to the oracle in gpu_step.rs).
 
 use bevy::math::{UVec3, Vec3};
-use bevy_avalanche::params::{ActiveParams, DemParams, FrictionLaw, SimSettings, TerrainContact};
+use bevy_avalanche::params::{ActiveParams, ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
 use bevy_avalanche::sim::layout::Particle;
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
@@ -40,7 +40,7 @@ fn head_on_restitution_matches_the_spring_dashpot() {
     let m_eff = 0.5 * m;
     let zeta = mu / (2.0 * (k * m_eff).sqrt());
     let expected = (-zeta * std::f32::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
-    let dem = DemParams { spring: k, damping: mu, shear: 300.0, attraction: 0.0 };
+    let dem = DemParams { model: ContactModel::Paper, spring: k, damping: mu, shear: 300.0, attraction: 0.0, ..SnowPreset::PAPER.dem };
     let t_c = dem.contact_time(m);
     let settings = SimSettings { gravity: Vec3::ZERO, dt: t_c / 200.0, max_substeps_per_frame: 10_000 };
     let a = active(dem, TerrainContact::default(), settings);
@@ -124,9 +124,9 @@ fn attraction_holds_a_lump_that_spreads_without_it() {
     let planes = flat(64);
     let g = grid(UVec3::splat(32));
     let lump = block(Vec3::new(30.0, 0.51, 30.0), 4, 6, 4, &mut Rng(3));
-    let terrain = TerrainContact { friction: 0.0, restitution: 0.0, attraction: 0.0, ..Default::default() };
+    let terrain = TerrainContact { friction_law: FrictionLaw::Viscous, friction: 0.0, restitution: 0.0, attraction: 0.0, ..Default::default() };
     let run = |beta: f32| {
-        let dem = DemParams { spring: 5.0e4, damping: 2.0e3, shear: 0.0, attraction: beta };
+        let dem = DemParams { model: ContactModel::Paper, spring: 5.0e4, damping: 2.0e3, shear: 0.0, attraction: beta, ..SnowPreset::PAPER.dem };
         let a = active(dem, terrain, SimSettings::default());
         let u = uniform(&a, &g, &planes, lump.len() as u32);
         let steps = (4.0 / u.dt) as u32;

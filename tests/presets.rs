@@ -9,9 +9,22 @@ use bevy_avalanche::presets::{LoadPreset, PresetFailed, PresetPlugin, SavePreset
 
 #[test]
 fn shipped_presets_are_the_built_in_ones() {
-    for (file, preset) in [("assets/presets/dry_icy.ron", SnowPreset::DRY_ICY), ("assets/presets/wet_slushy.ron", SnowPreset::WET_SLUSHY)] {
+    for (file, preset) in [
+        ("assets/presets/dry_icy.ron", SnowPreset::DRY_ICY),
+        ("assets/presets/wet_slushy.ron", SnowPreset::WET_SLUSHY),
+        ("assets/presets/paper.ron", SnowPreset::PAPER),
+    ] {
         assert_eq!(SnowPreset::load(Path::new(file)).unwrap(), preset, "{file}");
     }
+}
+
+#[test]
+fn a_preset_written_before_the_granular_law_loads_as_the_paper_model() {
+    let old = "(dem: (spring: 200000.0, damping: 1700.0, shear: 500.0, attraction: 0.0), terrain: (restitution: 0.2, \
+               friction_law: Viscous, friction: 0.3, coulomb_mu: 0.2, voellmy_xi: 2000.0, attraction: 0.5, attraction_range: 0.25))";
+    let preset = SnowPreset::from_ron(old, Path::new("old.ron")).unwrap();
+    assert_eq!(preset.dem.model, bevy_avalanche::params::ContactModel::Paper);
+    assert_eq!(preset, SnowPreset::PAPER, "the paper preset is the one such files held");
 }
 
 fn app() -> App {

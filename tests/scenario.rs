@@ -33,6 +33,12 @@ fn bad_scenarios_name_the_file_and_field() {
     s.releases[0].depth = 0.2;
     assert!(load(s).unwrap_err().contains("releases[0].depth"));
     let mut s = sample();
+    s.stop_speed = Some(-0.1);
+    assert!(load(s).unwrap_err().contains("stop_speed"));
+    let mut s = sample();
+    s.stop_energy = 1.5;
+    assert!(load(s).unwrap_err().contains("stop_energy"));
+    let mut s = sample();
     s.duration = -1.0;
     assert!(load(s).unwrap_err().contains("duration"));
     let mut s = sample();
@@ -46,14 +52,18 @@ fn bad_scenarios_name_the_file_and_field() {
 
 #[test]
 fn incline_runout_matches_the_coulomb_block() {
-    let l = load(sample()).unwrap();
+    // Stop at rest (the block's analytic runout), not at 1 % of the peak energy.
+    let l = load(Scenario { stop_energy: 1e-6, ..sample() }).unwrap();
     let r = run(&l, &opts(Backend::Cpu)).unwrap();
     let s = &r.summary;
     // Mass balance, exactly, by count and by mass.
     assert_eq!(s.deposited + s.moving + s.removed_outside + s.removed_non_finite, s.particles_released);
     let mass = s.mass_deposited_kg + s.mass_moving_kg + s.mass_removed_kg;
     assert!((mass - s.mass_released_kg).abs() < 1e-6 * s.mass_released_kg);
-    assert!(s.stop_time_s.is_some(), "it comes to rest: {}", s.stop_reason);
+    // It stops by the energy rule, once the energy fell below 1 % of a peak reached on the way.
+    let stop = s.stop_time_s.unwrap_or_else(|| panic!("it comes to rest: {}", s.stop_reason));
+    let last = s.time_series.last().unwrap();
+    assert!(last.kinetic_energy_j < 0.01 * s.peak_kinetic_energy_j && s.peak_time_s > 1.0 && stop > s.peak_time_s + 1.0);
     // Accelerates at g(sin θ − μ cos θ) on the 22° incline.
     let (theta, mu) = (22f32.to_radians(), 0.35f32);
     let expected = 9.81 * (theta.sin() - mu * theta.cos());
@@ -127,7 +137,7 @@ fn below_the_friction_angle_the_block_stays_put() {
     let mut s = sample();
     s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline { angle_deg: 15.0, length: 60.0, runout_angle_deg: 15.0, runout: 10.0, width: 24.0, cell_size: 1.0 };
     s.duration = 4.0;
-    s.stop_speed = None;
+    s.stop_energy = 0.0;
     let l = load(s).unwrap();
     let r = run(&l, &opts(Backend::Cpu)).unwrap();
     let (first, last) = (&r.summary.time_series[0], r.summary.time_series.last().unwrap());

@@ -54,7 +54,8 @@ fn layouts_match_wgsl() {
         wgsl_layout(&step, "SimUniform"),
         rust_layout!(SimUniform; spring, damping, shear, attraction, gravity, dt, grid_dims, num_cells,
             terrain_origin, terrain_cell, cell_size, terrain_dims, friction_law, num_particles,
-            restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, _pad)
+            restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, contact_model,
+            damping_ratio, particle_friction, tangential_ratio, _pad)
     );
     use bevy_avalanche::coupling::layout::{CouplingUniform, GpuBody};
     assert_eq!(

@@ -128,7 +128,7 @@ fn bodies_velocity(pos: vec3<f32>, vel: vec3<f32>, r: f32, inv_mass: f32) -> vec
         let rel = v - surface;
         let vn = dot(rel, n);
         var vt = rel - vn * n;
-        let normal = normal_response(vn, dist - r, b.restitution);
+        let normal = normal_response(vn, vn, dist - r, b.restitution);
         let speed = length(vt);
         if speed > 0.0 {
             vt *= max(speed - b.friction * normal.y, 0.0) / speed;

@@ -90,7 +90,7 @@ pub fn bodies_velocity(scene: &BodyScene, sums: &ImpulseSums, dt: f32, pos: Vec3
         let rel = v - surface;
         let vn = rel.dot(n);
         let mut vt = rel - vn * n;
-        let (vn_out, impulse) = normal_response(vn, dist - r, b.restitution, dt);
+        let (vn_out, impulse) = normal_response(vn, vn, dist - r, b.restitution, dt);
         let speed = vt.length();
         if speed > 0.0 {
             vt *= (speed - b.friction * impulse).max(0.0) / speed;

@@ -47,8 +47,12 @@ fn default_density() -> f32 {
 /// The coefficient preset the scenario starts from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PresetSpec {
+    /// Granular contacts, dry snow (the default).
     DryIcy,
+    /// Granular contacts, wet cohesive snow.
     WetSlushy,
+    /// The paper's contact law (viscous damping and shear) and viscous terrain friction.
+    Paper,
 }
 
 impl PresetSpec {
@@ -56,6 +60,7 @@ impl PresetSpec {
         match self {
             Self::DryIcy => SnowPreset::DRY_ICY,
             Self::WetSlushy => SnowPreset::WET_SLUSHY,
+            Self::Paper => SnowPreset::PAPER,
         }
     }
 }
@@ -118,14 +123,22 @@ pub struct Scenario {
     pub cohesion: bool,
     /// Simulated time at most (s).
     pub duration: f32,
-    /// Stop once the mean speed falls below this (m/s), after the first second.
+    /// Speed (m/s) below which a particle counts as deposited at the end (default 0.1); ≥ 0.
     #[serde(default)]
     pub stop_speed: Option<f32>,
+    /// Stop once the kinetic energy has fallen below this fraction of its peak, as operational
+    /// models do (AvaFrame's `stopCrit`); 0 runs the whole duration. Default 0.01; 0 ..< 1.
+    #[serde(default = "stop_energy")]
+    pub stop_energy: f32,
     /// Requested substep (s); lowered to the contact time's bound when needed.
     #[serde(default)]
     pub dt: Option<f32>,
     #[serde(default)]
     pub outputs: OutputSpec,
+}
+
+fn stop_energy() -> f32 {
+    0.01
 }
 
 fn dry() -> PresetSpec {

@@ -115,6 +115,14 @@ impl LoadedScenario {
         if !(s.duration.is_finite() && s.duration > 0.0) {
             return Err(err("duration", format!("{} must be > 0 s", s.duration)));
         }
+        if let Some(v) = s.stop_speed
+            && !(v.is_finite() && v >= 0.0)
+        {
+            return Err(err("stop_speed", format!("{v} must be >= 0 m/s")));
+        }
+        if !(s.stop_energy.is_finite() && (0.0..1.0).contains(&s.stop_energy)) {
+            return Err(err("stop_energy", format!("{} must be a fraction in 0..1 of the peak kinetic energy", s.stop_energy)));
+        }
         if !(s.particle_radius.is_finite() && s.particle_radius > 0.0) {
             return Err(err("particle_radius", format!("{} must be > 0 m", s.particle_radius)));
         }

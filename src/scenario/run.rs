@@ -76,17 +76,25 @@ pub struct Summary {
     pub removed_outside: u32,
     pub removed_non_finite: u32,
     pub in_domain: u32,
-    /// Live particles slower than `settle_speed`.
+    /// Live particles in the deposit: every one after a stop by the energy rule (the avalanche has
+    /// stopped, as operational models count it), else those slower than `settle_speed`.
     pub deposited: u32,
     pub moving: u32,
     pub settle_speed: f32,
     pub mass_released_kg: f64,
     pub mass_deposited_kg: f64,
     pub mass_moving_kg: f64,
+    /// Mass still faster than `settle_speed` at the end, whether counted in the deposit or not.
+    pub mass_still_moving_kg: f64,
     pub mass_removed_kg: f64,
     pub simulated_time_s: f32,
-    /// When the stop rule (mean speed below `stop_speed`) ended the run, if it did.
+    /// When the stop rule (kinetic energy below `stop_energy` × its peak) ended the run, if it did.
     pub stop_time_s: Option<f32>,
+    /// The stop rule's fraction of the peak kinetic energy (0: none).
+    pub stop_energy: f32,
+    /// The largest kinetic energy of the run (J) and when it was reached (s).
+    pub peak_kinetic_energy_j: f64,
+    pub peak_time_s: f32,
     pub stop_reason: String,
     pub max_speed_m_s: f32,
     pub runout: Option<Runout>,
@@ -199,6 +207,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let mut series = Vec::new();
     let (mut t, mut steps, mut stop_time, mut reason) = (0.0f32, 0u64, None, "duration reached".to_string());
     let mut next_line = 0.1;
+    let (mut peak_energy, mut peak_time) = (0.0f64, 0.0f32);
     let (mut particles, mut counters) = stepper.read();
     loop {
         if snapshot_every.is_some_and(|k| steps % k as u64 == 0) {
@@ -210,18 +219,19 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
                 peak_speed[i] = peak_speed[i].max(p.velocity().length());
             }
         }
-        let mean = sample.mean_speed;
+        let energy = sample.kinetic_energy_j;
+        if energy > peak_energy {
+            (peak_energy, peak_time) = (energy, t);
+        }
         series.push(sample);
         if opts.stop.load(Ordering::Relaxed) {
             reason = "interrupted".into();
             break;
         }
-        if let Some(stop) = s.stop_speed
-            && t > 1.0
-            && mean < stop
-        {
+        // After the release started moving: the energy has peaked and fallen since.
+        if s.stop_energy > 0.0 && peak_energy > 0.0 && energy < s.stop_energy as f64 * peak_energy {
             stop_time = Some(t);
-            reason = format!("mean speed below {stop} m/s");
+            reason = format!("kinetic energy below {} % of its peak", s.stop_energy * 100.0);
             break;
         }
         if t >= s.duration {
@@ -254,10 +264,15 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let cell_area = l.map.cell_size * l.map.cell_size;
     let mut deposit = vec![0.0f32; l.map.heights.len()];
     let (mut deposited, mut moving, mut mass_dep, mut mass_mov, mut mass_removed) = (0u32, 0u32, 0.0f64, 0.0f64, 0.0f64);
+    let mut still_moving = 0.0f64;
+    let deposit_speed = if stop_time.is_some() { f32::INFINITY } else { settle_speed };
     for p in &particles {
+        if p.is_alive() && p.velocity().length() >= settle_speed {
+            still_moving += p.mass() as f64;
+        }
         if !p.is_alive() {
             mass_removed += p.mass() as f64;
-        } else if p.velocity().length() < settle_speed {
+        } else if p.velocity().length() < deposit_speed {
             deposited += 1;
             mass_dep += p.mass() as f64;
             if let Some(i) = nearest_sample(l, p.position()) {
@@ -281,12 +296,16 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         mass_released_kg: l.particles.iter().map(|p| p.mass() as f64).sum(),
         mass_deposited_kg: mass_dep,
         mass_moving_kg: mass_mov,
+        mass_still_moving_kg: still_moving,
         mass_removed_kg: mass_removed,
         simulated_time_s: t,
         stop_time_s: stop_time,
+        stop_energy: s.stop_energy,
+        peak_kinetic_energy_j: peak_energy,
+        peak_time_s: peak_time,
         stop_reason: reason,
         max_speed_m_s: series.iter().map(|s| s.max_speed).fold(0.0, f32::max),
-        runout: runout(l, &particles, settle_speed),
+        runout: runout(l, &particles, deposit_speed),
         time_series: series,
     };
     Ok(RunResult { summary, deposit, peak_speed, particles, snapshots })

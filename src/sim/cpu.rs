@@ -8,7 +8,7 @@ use bevy::math::{IVec3, Vec3, Vec3A, Vec4Swizzles};
 use rayon::prelude::*;
 
 use super::grid::SimGrid;
-use super::layout::{FRICTION_VISCOUS, FRICTION_VOELLMY, Particle, SimUniform, StepCounters};
+use super::layout::{CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle, SimUniform, StepCounters};
 use crate::coupling::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use crate::coupling::layout::BodyImpulse;
 use crate::coupling::scene::BodyScene;
@@ -37,6 +37,59 @@ pub fn contact_force(u: &SimUniform, pa: Vec3A, va: Vec3A, ra: f32, b: &Particle
     u.spring * (reach - dist) * n + u.damping * dv + u.shear * dv_t - u.attraction * d
 }
 
+/// Granular force on a particle at `pa` (velocity `va`, radius `ra`, inverse mass `inv_ma`) from
+/// `b`, and the contact's new tangential displacement ξ; `None` when they do not touch. `xi_old`
+/// looks up ξ of the last substep (zero for a new contact). The same operations as
+/// `granular_force` in forces.wgsl.
+#[inline]
+pub fn granular_force(
+    u: &SimUniform,
+    pa: Vec3A,
+    va: Vec3A,
+    ra: f32,
+    inv_ma: f32,
+    b: &Particle,
+    xi_old: impl FnOnce() -> Vec3A,
+) -> Option<(Vec3A, Vec3A)> {
+    let d = pa - Vec3A::from_vec4(b.pos_radius);
+    let dist2 = d.dot(d);
+    let reach = ra + b.pos_radius.w;
+    if !(dist2 < reach * reach && dist2 > 1e-12) {
+        return None;
+    }
+    let dist = dist2.sqrt();
+    let n = d / dist;
+    let v = va - Vec3A::from_vec4(b.vel_inv_mass);
+    let vn = v.dot(n);
+    let vt = v - vn * n;
+    let eta_n = 2.0 * u.damping_ratio * (u.spring / (inv_ma + b.vel_inv_mass.w)).sqrt();
+    let f_n = (u.spring * (reach - dist) - eta_n * vn).max(0.0);
+    let mut xi = xi_old();
+    let len = xi.length();
+    xi -= xi.dot(n) * n;
+    let turned = xi.length();
+    if turned > 0.0 {
+        xi *= len / turned;
+    }
+    xi += vt * u.dt;
+    let k_t = u.tangential_ratio * u.spring;
+    let eta_t = 0.5 * eta_n;
+    let mut f_t = -k_t * xi - eta_t * vt;
+    let cap = u.particle_friction * f_n;
+    let f_t_len = f_t.length();
+    if f_t_len > cap {
+        f_t *= cap / f_t_len;
+        xi = -(f_t + eta_t * vt) / k_t;
+    }
+    Some((f_n * n + f_t - u.attraction * d, xi))
+}
+
+/// ξ of the entry for `partner` (slot + 1) among `remembered`, or zero.
+#[inline]
+fn remembered_xi(remembered: &[ContactSlot], partner: u32) -> Vec3A {
+    remembered.iter().find(|e| e.partner == partner).map_or(Vec3A::ZERO, |e| Vec3A::from_array(e.xi))
+}
+
 /// The sorted slots of cell `c`, or an empty range for an empty cell, whose entries may be stale
 /// (twin of `cell_range` in grid.wgsl).
 #[inline]
@@ -55,21 +108,24 @@ fn signed_distance(planes: &TerrainPlanes, pos: Vec3) -> (Vec3, f32) {
 }
 
 /// Normal part of a contact response (Eq. 14): the inward speed allowed this substep is just enough
-/// to close a remaining `gap`, or, touching, the restitution bounce. Returns the outgoing normal
-/// speed and the normal speed change (twin of `normal_response` in terrain.wgsl).
+/// to close a remaining `gap`, or, touching, the restitution bounce of the `approach` speed (the
+/// normal speed before this substep's accelerations: a resting particle does not bounce, so it
+/// cannot chatter down a slope). Returns the outgoing normal speed and the normal speed change
+/// (twin of `normal_response` in terrain.wgsl).
 #[inline]
-pub fn normal_response(vn: f32, gap: f32, restitution: f32, dt: f32) -> (f32, f32) {
+pub fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32, dt: f32) -> (f32, f32) {
     let close = gap.max(0.0) / dt;
     if vn < -close {
-        let out = if gap > 0.0 { -close } else { -restitution * vn };
+        let out = if gap > 0.0 { -close } else { restitution * (-approach).max(0.0) };
         (out, out - vn)
     } else {
         (vn, 0.0)
     }
 }
 
-/// Terrain velocity response (Eqs. 14–15) at the particle's current position.
-pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: Vec3, r: f32) -> Vec3 {
+/// Terrain velocity response (Eqs. 14–15) at the particle's current position; `before` is the
+/// velocity at the start of the substep.
+pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
     let (n, dist) = signed_distance(planes, pos);
     let mut v = vel;
     if dist < r + u.attraction_range {
@@ -78,7 +134,7 @@ pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: 
     if dist < r * CONTACT_SKIN {
         let vn = v.dot(n);
         let mut vt = v - vn * n;
-        let (vn_out, impulse) = normal_response(vn, dist - r, u.restitution, u.dt);
+        let (vn_out, impulse) = normal_response(vn, before.dot(n), dist - r, u.restitution, u.dt);
         let speed = vt.length();
         let loss = if u.friction_law == FRICTION_VISCOUS {
             speed * (1.0 - 1.0 / (1.0 + u.friction * u.dt))
@@ -116,6 +172,10 @@ pub struct CpuSim {
     pub cell_start: Vec<u32>,
     pub cell_end: Vec<u32>,
     pub counters: StepCounters,
+    /// Contact history of the granular law, [`CONTACT_SLOTS`] entries per slot of `particles`.
+    pub history: Vec<ContactSlot>,
+    /// The contact law the history belongs to.
+    contact_model: u32,
     /// The rigid bodies of this frame (empty: none).
     pub bodies: std::sync::Arc<BodyScene>,
     /// Impulse sums per body slot since the last [`CpuSim::take_impulses`].
@@ -135,6 +195,8 @@ impl CpuSim {
             cell_start: vec![0; cells],
             cell_end: vec![0; cells],
             counters: StepCounters::default(),
+            history: Vec::new(),
+            contact_model: 0,
             bodies: Default::default(),
             impulses: Vec::new(),
             sorted: Vec::new(),
@@ -151,11 +213,13 @@ impl CpuSim {
         let room = (self.capacity as usize).saturating_sub(self.particles.len());
         let taken = room.min(new.len());
         self.particles.extend_from_slice(&new[..taken]);
+        self.history.resize(self.particles.len() * CONTACT_SLOTS, ContactSlot::default());
         taken
     }
 
     pub fn clear(&mut self) {
         self.particles.clear();
+        self.history.clear();
         self.counters = StepCounters::default();
     }
 
@@ -199,16 +263,15 @@ impl CpuSim {
         cell_range(&self.keys, &self.cell_start, &self.cell_end, c)
     }
 
-    /// Sum of contact forces on a particle over the 27 surrounding cells, visited in the order of
-    /// `gather_force` in forces.wgsl (z, then y, then x; within a cell by sorted slot). Cells
-    /// x−1, x, x+1 of a row have consecutive ids unless the row wraps, so their slots form one
-    /// contiguous run; the particle itself adds exactly zero, as on the GPU.
-    fn gather_force(&self, u: &SimUniform, pa: Vec3, va: Vec3, ra: f32) -> Vec3 {
+    /// Calls `visit` with the sorted slot of every candidate neighbour of a particle at `pa`, over
+    /// the 27 surrounding cells in the order of `gather_force` in forces.wgsl (z, then y, then x;
+    /// within a cell by sorted slot). Cells x−1, x, x+1 of a row have consecutive ids unless the
+    /// row wraps, so their slots form one contiguous run.
+    #[inline]
+    fn for_each_candidate(&self, pa: Vec3, mut visit: impl FnMut(usize)) {
         let home = self.grid.cell_coord(pa);
-        let (pa, va) = (Vec3A::from(pa), Vec3A::from(va));
         let gx = home.x & (self.grid.dims.x as i32 - 1);
         let contiguous = gx >= 1 && gx + 1 < self.grid.dims.x as i32;
-        let mut force = Vec3A::ZERO;
         for dz in -1..=1 {
             for dy in -1..=1 {
                 let row = home + IVec3::new(0, dy, dz);
@@ -221,63 +284,93 @@ impl CpuSim {
                             hi = r.end;
                         }
                     }
-                    if lo < hi {
-                        for b in &self.sorted[lo..hi] {
-                            force += contact_force(u, pa, va, ra, b);
-                        }
-                    }
+                    (lo..hi).for_each(&mut visit);
                 } else {
                     for dx in -1..=1 {
-                        for b in &self.sorted[self.cell_range(self.grid.cell_id(row + IVec3::X * dx))] {
-                            force += contact_force(u, pa, va, ra, b);
-                        }
+                        self.cell_range(self.grid.cell_id(row + IVec3::X * dx)).for_each(&mut visit);
                     }
                 }
             }
         }
-        force.into()
+    }
+
+    /// Sum of contact forces on the particle at sorted slot `j`; the particle itself adds exactly
+    /// zero, as on the GPU. With the granular law, also its new contact history.
+    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle) -> (Vec3, [ContactSlot; CONTACT_SLOTS]) {
+        let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
+        let mut force = Vec3A::ZERO;
+        let mut next = [ContactSlot::default(); CONTACT_SLOTS];
+        if u.contact_model == CONTACT_GRANULAR {
+            let old = self.values[j] as usize * CONTACT_SLOTS;
+            let remembered = &self.history[old..old + CONTACT_SLOTS];
+            let mut kept = 0;
+            self.for_each_candidate(p.position(), |k| {
+                let partner = self.values[k] + 1;
+                let b = &self.sorted[k];
+                if let Some((f, xi)) = granular_force(u, pa, va, ra, p.vel_inv_mass.w, b, || remembered_xi(remembered, partner)) {
+                    force += f;
+                    if kept < CONTACT_SLOTS {
+                        next[kept] = ContactSlot { partner: k as u32 + 1, xi: xi.to_array() };
+                        kept += 1;
+                    }
+                }
+            });
+        } else {
+            self.for_each_candidate(p.position(), |k| force += contact_force(u, pa, va, ra, &self.sorted[k]));
+        }
+        (force.into(), next)
     }
 
     /// One substep (`u.num_particles` is ignored: every stored particle is stepped).
     pub fn step(&mut self, u: &SimUniform, planes: &TerrainPlanes) {
+        if u.contact_model != self.contact_model {
+            // Another law's entries (or none) are no history for this one.
+            self.contact_model = u.contact_model;
+            self.history.fill(ContactSlot::default());
+        }
+        self.history.resize(self.particles.len() * CONTACT_SLOTS, ContactSlot::default());
         self.build_grid();
         let outside = AtomicU32::new(0);
         let non_finite = AtomicU32::new(0);
         let sums = ImpulseSums::new(self.bodies.bodies.len());
         let this = &*self;
-        let next: Vec<Particle> = (0..this.sorted.len())
+        let none = [ContactSlot::default(); CONTACT_SLOTS];
+        let (next, history): (Vec<Particle>, Vec<[ContactSlot; CONTACT_SLOTS]>) = (0..this.sorted.len())
             .into_par_iter()
             .map(|j| {
                 let p = this.sorted[j];
                 let (r, inv_mass) = (p.radius(), p.vel_inv_mass.w);
                 let removed = |c: Vec3, v: Vec3| Particle { pos_radius: c.extend(-r), vel_inv_mass: v.extend(inv_mass) };
                 if !p.is_alive() {
-                    return p;
+                    return (p, none);
                 }
                 if !in_grid(&p) {
                     non_finite.fetch_add(1, Ordering::Relaxed);
-                    return removed(Vec3::ZERO, Vec3::ZERO);
+                    return (removed(Vec3::ZERO, Vec3::ZERO), none);
                 }
-                let force = this.gather_force(u, p.position(), p.velocity(), r);
+                let (force, contacts) = this.gather_force(u, j, &p);
                 let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
                 if planes.contains(p.position().x, p.position().z) {
-                    v = terrain_velocity(u, planes, p.position(), v, r);
+                    v = terrain_velocity(u, planes, p.position(), v, p.velocity(), r);
                 }
                 v = bodies_velocity(&this.bodies, &sums, u.dt, p.position(), v, r, inv_mass);
                 let c = p.position() + v * u.dt;
                 if !(c.is_finite() && v.is_finite()) {
                     non_finite.fetch_add(1, Ordering::Relaxed);
-                    return removed(Vec3::ZERO, Vec3::ZERO);
+                    return (removed(Vec3::ZERO, Vec3::ZERO), contacts);
                 }
                 if !planes.contains(c.x, c.z) {
                     outside.fetch_add(1, Ordering::Relaxed);
-                    return removed(c, v);
+                    return (removed(c, v), contacts);
                 }
                 let c = bodies_project(&this.bodies, terrain_project(planes, c, r), r);
-                Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }
+                (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, contacts)
             })
-            .collect();
+            .unzip();
         self.particles = next;
+        if u.contact_model == CONTACT_GRANULAR {
+            self.history = history.into_flattened();
+        }
         self.counters.removed_outside += outside.into_inner();
         self.counters.removed_non_finite += non_finite.into_inner();
         BodyImpulse::accumulate(&mut self.impulses, &sums.take());

@@ -53,6 +53,30 @@ pub const FRICTION_VISCOUS: u32 = 0;
 pub const FRICTION_COULOMB: u32 = 1;
 pub const FRICTION_VOELLMY: u32 = 2;
 
+/// Contact law, as stored in [`SimUniform::contact_model`].
+pub const CONTACT_PAPER: u32 = 0;
+pub const CONTACT_GRANULAR: u32 = 1;
+
+/// Contacts whose history a particle keeps (the granular law). Eight covers the 4–6 contacts of a
+/// settled random packing and the 6 of the release lattice with room to spare, and keeps a
+/// million particles' history within one 128 MiB buffer. Contacts beyond the eighth (in the
+/// gather's visiting order) start from no displacement each substep.
+pub const CONTACT_SLOTS: usize = 8;
+
+/// One remembered contact of the granular law: 16 bytes, [`CONTACT_SLOTS`] per particle slot.
+///
+/// Invariant: `partner == 0` marks an empty entry; otherwise `partner − 1` is the partner's slot
+/// in the particle order the entry was written in (the order of the substep that wrote it).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ContactSlot {
+    /// The partner's slot + 1, or 0 for none.
+    pub partner: u32,
+    /// Accumulated tangential displacement ξ of this particle relative to the partner (m),
+    /// in the tangent plane of the contact.
+    pub xi: [f32; 3],
+}
+
 /// Per-frame simulation constants (one uniform buffer, 128 bytes). Built from the validated
 /// authoring resources by [`crate::params::ActiveParams::uniform`]; never edited by hand.
 #[repr(C)]
@@ -98,7 +122,15 @@ pub struct SimUniform {
     pub terrain_attraction: f32,
     /// Range of the terrain attraction above a particle's contact distance (m).
     pub attraction_range: f32,
-    pub _pad: [f32; 2],
+    /// One of `CONTACT_*`.
+    pub contact_model: u32,
+    /// Granular: normal damping ratio ζ (from the pair restitution).
+    pub damping_ratio: f32,
+    /// Granular: Coulomb coefficient μ_p between particles.
+    pub particle_friction: f32,
+    /// Granular: tangential to normal stiffness ratio k_t/k.
+    pub tangential_ratio: f32,
+    pub _pad: [u32; 2],
 }
 
 /// Counters the step kernel increments atomically (one `array<atomic<u32>, 4>`).

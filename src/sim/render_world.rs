@@ -257,7 +257,7 @@ fn prepare_mesher(state: &mut GpuSimState, settings: &MesherSettings, max_radius
 fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>) {
     let Some(ext) = ext else { return };
     let state = &mut *state;
-    let Some(sim) = state.sim.as_ref() else { return };
+    let Some(sim) = state.sim.as_mut() else { return };
     // GPU time per pass (simulation, mesher; the draws add surface, sprites, glitter) reaches
     // `DiagnosticsStore` as render/avalanche_*/elapsed_gpu when
     // Bevy's `RenderDiagnosticsPlugin` is added and the adapter has timestamp queries.

@@ -135,6 +135,9 @@ fn presets(world: &mut World, ui: &mut egui::Ui, actions: &mut Actions) {
         if ui.button("wet / slushy").clicked() {
             actions.preset = Some(SnowPreset::WET_SLUSHY);
         }
+        if ui.button("paper").clicked() {
+            actions.preset = Some(SnowPreset::PAPER);
+        }
     });
     let mut state = world.resource_mut::<AvalancheUi>();
     ui.horizontal(|ui| {

@@ -26,7 +26,11 @@ struct SimUniform {
     voellmy_xi: f32,
     terrain_attraction: f32,
     attraction_range: f32,
-    _pad: vec2<f32>,
+    contact_model: u32,
+    damping_ratio: f32,
+    particle_friction: f32,
+    tangential_ratio: f32,
+    _pad: vec2<u32>,
 }
 
 @group(0) @binding(0) var<uniform> sim: SimUniform;

@@ -35,10 +35,10 @@ fn step(
         particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
         return;
     }
-    let force = gather_force(p.pos_radius.xyz, p.vel_inv_mass.xyz, r);
+    let force = gather_force(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
     var v = p.vel_inv_mass.xyz + (force * inv_mass + sim.gravity) * sim.dt;
     if on_terrain(p.pos_radius.xyz) {
-        v = terrain_velocity(p.pos_radius.xyz, v, r);
+        v = terrain_velocity(p.pos_radius.xyz, v, p.vel_inv_mass.xyz, r);
     }
     v = bodies_velocity(p.pos_radius.xyz, v, r, inv_mass);
     let c = p.pos_radius.xyz + v * sim.dt;

@@ -8,7 +8,7 @@ use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
-use super::layout::{Particle, SimUniform, SortUniform, StepCounters};
+use super::layout::{CONTACT_SLOTS, ContactSlot, Particle, SimUniform, SortUniform, StepCounters};
 use crate::compute::scan::PrefixScan;
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::coupling::layout::{BodyImpulse, CouplingUniform, GpuBody};
@@ -17,7 +17,7 @@ use crate::terrain::TerrainPlanes;
 use kernels::Kernels;
 
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
-pub const STEP_STORAGE_BUFFERS: u32 = 11;
+pub const STEP_STORAGE_BUFFERS: u32 = 14;
 
 /// Buckets per radix digit.
 pub const RADIX: u32 = 16;
@@ -41,9 +41,15 @@ pub const fn bytes_per_particle() -> u64 {
     2 * particle + 4 * 4
 }
 
+/// Bytes of GPU memory per particle slot for the granular law's contact history (two orders).
+pub const fn history_bytes_per_particle() -> u64 {
+    2 * (CONTACT_SLOTS * std::mem::size_of::<ContactSlot>()) as u64
+}
+
 /// GPU buffers, pipelines and bind groups of the simulation for a fixed capacity and grid.
 ///
-/// Invariant: after each substep `particles` holds every slot in grid order, removed ones last.
+/// Invariants: after each substep `particles` holds every slot in grid order, removed ones last,
+/// and `history[parity]` the contact history of the live slots in that order.
 pub struct GpuSim {
     pub grid: SimGrid,
     pub capacity: u32,
@@ -67,8 +73,17 @@ pub struct GpuSim {
     /// Per radix pass: (count, scatter).
     sort_groups: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
     cells_group: wgpu::BindGroup,
-    step_group: Option<wgpu::BindGroup>,
+    /// The step's bind groups by history parity: `[p]` reads `history[p]`, writes `history[1 − p]`.
+    step_groups: Option<[wgpu::BindGroup; 2]>,
     planes: Option<wgpu::Buffer>,
+    /// Contact history ([`CONTACT_SLOTS`] per slot), ping-ponged by the step.
+    pub history: [wgpu::Buffer; 2],
+    /// Which of `history` holds the latest history.
+    parity: usize,
+    /// Slots whose history must be emptied before the next substep (new particles), or all of them
+    /// (the contact law changed).
+    stale_history: Option<std::ops::Range<u32>>,
+    contact_model: u32,
     /// The rigid bodies the particles collide with (see [`GpuSim::upload_bodies`]).
     pub bodies: GpuBodies,
     /// Slots in use, as last written by [`GpuSim::set_num_particles`].
@@ -103,8 +118,10 @@ impl GpuSim {
         let max_binding = max_binding(device);
         let capacity = capacity.max(1);
         let particle_bytes = capacity as u64 * std::mem::size_of::<Particle>() as u64;
+        let history_bytes = capacity as u64 * (CONTACT_SLOTS * std::mem::size_of::<ContactSlot>()) as u64;
         for (what, bytes) in [
             ("the particle array", particle_bytes),
+            ("the contact history", history_bytes),
             ("the cell ranges", grid.num_cells() as u64 * 4),
         ] {
             if bytes > max_binding {
@@ -123,6 +140,10 @@ impl GpuSim {
         let cell_start = storage(device, "avalanche cell start", cell_bytes, wgpu::BufferUsages::empty());
         let cell_end = storage(device, "avalanche cell end", cell_bytes, wgpu::BufferUsages::empty());
         let counters = storage(device, "avalanche counters", 16, wgpu::BufferUsages::empty());
+        let history = [
+            storage(device, "avalanche contact history a", history_bytes, wgpu::BufferUsages::empty()),
+            storage(device, "avalanche contact history b", history_bytes, wgpu::BufferUsages::empty()),
+        ];
 
         let histogram_len = RADIX * capacity.div_ceil(WORKGROUP_SIZE);
         let histogram = storage(device, "avalanche sort histogram", histogram_len as u64 * 4, wgpu::BufferUsages::empty());
@@ -170,8 +191,12 @@ impl GpuSim {
             hash_group,
             sort_groups,
             cells_group,
-            step_group: None,
+            step_groups: None,
             planes: None,
+            history,
+            parity: 0,
+            stale_history: None,
+            contact_model: 0,
             bodies: GpuBodies::new(device, 1, 1, 1),
             num_particles: 0,
         })
@@ -231,25 +256,45 @@ impl GpuSim {
     fn rebind_step(&mut self, device: &wgpu::Device) {
         let Some(planes) = &self.planes else { return };
         let b = &self.bodies;
-        self.step_group = Some(bind(
-            device,
-            &self.kernels.step,
-            &[
-                (0, &self.uniform),
-                (1, &self.sorted),
-                (2, &self.cell_start),
-                (3, &self.cell_end),
-                (4, planes),
-                (5, &self.particles),
-                (6, &self.counters),
-                (7, &self.keys[self.sorted_pair()]),
-                (8, &b.uniform),
-                (9, &b.bodies),
-                (10, &b.planes),
-                (11, &b.broad),
-                (12, &b.impulses),
-            ],
-        ));
+        let f = self.sorted_pair();
+        let group = |p: usize| {
+            bind(
+                device,
+                &self.kernels.step,
+                &[
+                    (0, &self.uniform),
+                    (1, &self.sorted),
+                    (2, &self.cell_start),
+                    (3, &self.cell_end),
+                    (4, planes),
+                    (5, &self.particles),
+                    (6, &self.counters),
+                    (7, &self.keys[f]),
+                    (8, &b.uniform),
+                    (9, &b.bodies),
+                    (10, &b.planes),
+                    (11, &b.broad),
+                    (12, &b.impulses),
+                    (13, &self.values[f]),
+                    (14, &self.history[p]),
+                    (15, &self.history[1 - p]),
+                ],
+            )
+        };
+        self.step_groups = Some([group(0), group(1)]);
+    }
+
+    /// The buffer holding the latest contact history (`array<ContactSlot>`, [`CONTACT_SLOTS`] per
+    /// slot in the particles' order; meaningful with the granular law).
+    pub fn history_buffer(&self) -> &wgpu::Buffer {
+        &self.history[self.parity]
+    }
+
+    fn mark_stale(&mut self, slots: std::ops::Range<u32>) {
+        self.stale_history = Some(match self.stale_history.take() {
+            Some(r) => r.start.min(slots.start)..r.end.max(slots.end),
+            None => slots,
+        });
     }
 
     /// The simulation uniform (binding 0 of kernels that include common.wgsl).
@@ -258,18 +303,20 @@ impl GpuSim {
     }
 
     pub fn has_terrain(&self) -> bool {
-        self.step_group.is_some()
+        self.step_groups.is_some()
     }
 
     pub fn num_particles(&self) -> u32 {
         self.num_particles
     }
 
-    /// Writes particles into slots `first..first + len` (caller keeps within capacity).
-    pub fn write_particles(&self, queue: &wgpu::Queue, first: u32, particles: &[Particle]) {
+    /// Writes particles into slots `first..first + len` (caller keeps within capacity), with no
+    /// contact history.
+    pub fn write_particles(&mut self, queue: &wgpu::Queue, first: u32, particles: &[Particle]) {
         debug_assert!(first as usize + particles.len() <= self.capacity as usize);
         if !particles.is_empty() {
             queue.write_buffer(&self.particles, first as u64 * 32, cast_slice(particles));
+            self.mark_stale(first..first + particles.len() as u32);
         }
     }
 
@@ -287,6 +334,11 @@ impl GpuSim {
         u.num_cells = self.grid.num_cells();
         u.cell_size = self.grid.cell_size;
         queue.write_buffer(&self.uniform, 0, bytes_of(&u));
+        if u.contact_model != self.contact_model {
+            // Another law's entries (or none) are no history for this one.
+            self.contact_model = u.contact_model;
+            self.mark_stale(0..self.capacity);
+        }
         if n != self.num_particles {
             let tiles = n.div_ceil(WORKGROUP_SIZE);
             for (p, buffer) in self.sort_uniforms.iter().enumerate() {
@@ -319,19 +371,30 @@ impl GpuSim {
     }
 
     /// Encodes `substeps` full substeps. Does nothing before a terrain is uploaded.
-    pub fn encode_substeps(&self, encoder: &mut wgpu::CommandEncoder, substeps: u32) {
-        let Some(step_group) = &self.step_group else { return };
-        if self.num_particles == 0 || substeps == 0 {
+    pub fn encode_substeps(&mut self, encoder: &mut wgpu::CommandEncoder, substeps: u32) {
+        if self.step_groups.is_none() || self.num_particles == 0 || substeps == 0 {
             return;
         }
+        if let Some(stale) = self.stale_history.take() {
+            let entry = (CONTACT_SLOTS * std::mem::size_of::<ContactSlot>()) as u64;
+            let end = stale.end.min(self.capacity) as u64;
+            if (stale.start as u64) < end {
+                encoder.clear_buffer(&self.history[self.parity], stale.start as u64 * entry, Some((end - stale.start as u64) * entry));
+            }
+        }
+        let Some(step_groups) = &self.step_groups else { return };
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some("avalanche substeps"),
             timestamp_writes: None,
         });
+        let mut parity = self.parity;
         for _ in 0..substeps {
             self.encode_grid(&mut pass);
-            self.dispatch(&mut pass, &self.kernels.step, step_group, self.num_particles.div_ceil(WORKGROUP_SIZE));
+            self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
+            parity = 1 - parity;
         }
+        drop(pass);
+        self.parity = parity;
     }
 
     /// Index of the buffer pair holding the sorted keys and values.

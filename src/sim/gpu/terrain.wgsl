@@ -29,12 +29,14 @@ fn terrain_plane(p: vec3<f32>) -> vec4<f32> {
 const CONTACT_SKIN: f32 = 1.02;
 
 // Normal part of a contact response (Eq. 14): the inward speed allowed this substep is just enough
-// to close a remaining gap, or, touching, the restitution bounce. Returns (outgoing normal speed,
-// normal speed change); twin of `normal_response` in cpu.rs.
-fn normal_response(vn: f32, gap: f32, restitution: f32) -> vec2<f32> {
+// to close a remaining gap, or, touching, the restitution bounce of the `approach` speed (the
+// normal speed before this substep's accelerations: a resting particle does not bounce, so it
+// cannot chatter down a slope). Returns (outgoing normal speed, normal speed change); twin of
+// `normal_response` in cpu.rs.
+fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32) -> vec2<f32> {
     let close = max(gap, 0.0) / sim.dt;
     if vn < -close {
-        var out = -restitution * vn;
+        var out = restitution * max(-approach, 0.0);
         if gap > 0.0 {
             out = -close;
         }
@@ -45,8 +47,8 @@ fn normal_response(vn: f32, gap: f32, restitution: f32) -> vec2<f32> {
 
 // Velocity response (Eqs. 14–15) against the plane under the particle's current position:
 // attraction towards the surface, removal of the inward normal velocity plus restitution, and
-// tangential friction by the chosen law.
-fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, r: f32) -> vec3<f32> {
+// tangential friction by the chosen law. `before` is the velocity at the start of the substep.
+fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -> vec3<f32> {
     let plane = terrain_plane(pos);
     let n = plane.xyz;
     let dist = dot(n, pos) - plane.w;
@@ -57,7 +59,7 @@ fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, r: f32) -> vec3<f32> {
     if dist < r * CONTACT_SKIN {
         let vn = dot(v, n);
         var vt = v - vn * n;
-        let normal = normal_response(vn, dist - r, sim.restitution);
+        let normal = normal_response(vn, dot(before, n), dist - r, sim.restitution);
         let vn_out = normal.x;
         let impulse = normal.y;
         let speed = length(vt);

@@ -1,0 +1,387 @@
+//! The granular contact law: the contact against its definition, the pair restitution against the
+//! clamped spring–dashpot's analytic value, sticking and sliding, piles that come to rest with a
+//! measured angle of repose, and the GPU path against the CPU oracle.
+
+use bevy::math::{UVec3, Vec3, Vec3A};
+use bevy_avalanche::params::{ActiveParams, ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact, clamped_restitution};
+use bevy_avalanche::sim::cpu::{CpuSim, granular_force};
+use bevy_avalanche::sim::layout::{CONTACT_SLOTS, ContactSlot, Particle};
+use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
+
+use crate::common::{Rng, cpu_steps, flat, gpu, grid, particle, uniform};
+
+/// The granular law with the dry preset's spring, a chosen μ_p, and Coulomb terrain friction.
+fn granular(friction: f32, terrain_mu: f32) -> ActiveParams {
+    let dem = DemParams { friction, ..SnowPreset::DRY_ICY.dem };
+    let terrain = TerrainContact { friction_law: FrictionLaw::Coulomb, coulomb_mu: terrain_mu, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    ActiveParams::try_new(dem, terrain, SimSettings::default(), 157.0).unwrap()
+}
+
+#[test]
+fn contact_sticks_below_the_coulomb_limit_and_slides_at_it() {
+    let a = granular(0.5, 0.3);
+    let u = uniform(&a, &grid(UVec3::splat(16)), &flat(16), 2);
+    let b = particle(Vec3::ZERO, Vec3::ZERO);
+    let (k, k_t) = (u.spring, u.tangential_ratio * u.spring);
+    let inv_m = b.vel_inv_mass.w;
+    let eta_n = 2.0 * u.damping_ratio * (u.spring / (2.0 * inv_m)).sqrt();
+    // Resting overlap of 1 cm along +y, no relative motion: F_n = k·δ, no tangential force.
+    let pa = Vec3A::new(0.0, 0.99, 0.0);
+    let (f, xi) = granular_force(&u, pa, Vec3A::ZERO, 0.5, inv_m, &b, || Vec3A::ZERO).unwrap();
+    assert!((f - Vec3A::Y * k * 0.01).length() < 1e-3 * k * 0.01, "normal force {f}");
+    assert_eq!(xi, Vec3A::ZERO);
+    // A small remembered displacement sticks: F_t = −k_t·ξ, ξ kept.
+    let xi0 = Vec3A::new(1e-4, 0.0, 0.0);
+    let (f, xi) = granular_force(&u, pa, Vec3A::ZERO, 0.5, inv_m, &b, || xi0).unwrap();
+    assert!((f.x + k_t * 1e-4).abs() < 1e-3 * k_t * 1e-4, "sticking force {f}");
+    assert!((xi - xi0).length() < 1e-9);
+    // Sliding at v_t = 0.2 m/s with a large displacement: |F_t| = μ_p·F_n and ξ is cut back so
+    // that −k_t·ξ − η_t·v_t equals the capped force.
+    let vt = Vec3A::new(0.0, 0.0, 0.2);
+    let (f, xi) = granular_force(&u, pa, vt, 0.5, inv_m, &b, || Vec3A::new(0.0, 0.0, 0.05)).unwrap();
+    let f_n = k * 0.01;
+    let f_t = f - Vec3A::Y * f.y;
+    assert!((f.y - f_n).abs() < 1e-3 * f_n);
+    assert!((f_t.length() - 0.5 * f_n).abs() < 1e-3 * f_n, "capped {} of {}", f_t.length(), 0.5 * f_n);
+    assert!(f_t.z < 0.0, "opposes the sliding");
+    let rebuilt = -k_t * xi - 0.5 * eta_n * vt;
+    assert!((rebuilt - f_t).length() < 1e-3 * f_n, "ξ matches the cap: {rebuilt} vs {f_t}");
+    // A remembered displacement out of the tangent plane is turned into it, keeping its length.
+    let (_, xi) = granular_force(&u, pa, Vec3A::ZERO, 0.5, inv_m, &b, || Vec3A::new(3e-5, 4e-5, 0.0)).unwrap();
+    assert!(xi.y.abs() < 1e-9 && (xi.length() - 5e-5).abs() < 1e-9, "turned ξ {xi}");
+    // Separating fast: the dashpot would pull; the normal force is clamped at zero.
+    let (f, _) = granular_force(&u, pa, Vec3A::Y * 5.0, 0.5, inv_m, &b, || Vec3A::ZERO).unwrap();
+    assert!(f.y.abs() < 1e-6, "no pull: {f}");
+    assert!(granular_force(&u, Vec3A::new(0.0, 1.01, 0.0), Vec3A::ZERO, 0.5, inv_m, &b, || Vec3A::ZERO).is_none());
+}
+
+#[test]
+fn pair_restitution_matches_the_clamped_dashpot() {
+    let planes = flat(64);
+    let g = grid(UVec3::splat(32));
+    for e in [0.1f32, 0.3, 0.5, 0.9] {
+        let dem = DemParams { restitution: e, friction: 0.0, attraction: 0.0, ..SnowPreset::DRY_ICY.dem };
+        let t_c = dem.contact_time(157.0);
+        let settings = SimSettings { gravity: Vec3::ZERO, dt: t_c / 200.0, max_substeps_per_frame: 10_000 };
+        let a = ActiveParams::try_new(dem, TerrainContact::default(), settings, 157.0).unwrap();
+        assert!((clamped_restitution(dem.damping_ratio() as f64) - e as f64).abs() < 1e-5);
+        let v0 = 1.5;
+        let ps = [particle(Vec3::new(20.0, 20.0, 20.0), Vec3::X * v0), particle(Vec3::new(21.05, 20.0, 20.0), -Vec3::X * v0)];
+        let u = uniform(&a, &g, &planes, 2);
+        let cpu = cpu_steps(g, &planes, &u, &ps, 800);
+        let (p, q) = (cpu.particles[0], cpu.particles[1]);
+        assert!(p.position().distance(q.position()) > 1.0, "contact is over");
+        let measured = (p.velocity() - q.velocity()).length() / (2.0 * v0);
+        assert!((measured - e).abs() < 0.02 * e + 1e-3, "restitution {measured}, asked {e}");
+    }
+}
+
+#[test]
+fn paper_and_granular_laws_conserve_momentum() {
+    let planes = flat(64);
+    let g = grid(UVec3::splat(32));
+    let mut rng = Rng(11);
+    // Sparse enough that no particle has more contacts than it remembers (beyond them, the law
+    // is no longer pairwise symmetric).
+    let cloud: Vec<Particle> = (0..300)
+        .map(|_| particle(rng.vec3(Vec3::splat(20.0), Vec3::splat(30.0)), rng.vec3(Vec3::splat(-2.0), Vec3::splat(2.0))))
+        .collect();
+    let momentum = |ps: &[Particle]| ps.iter().map(|p| p.velocity().as_dvec3() * p.mass() as f64).sum::<bevy::math::DVec3>();
+    for model in [ContactModel::Paper, ContactModel::Granular] {
+        let dem = DemParams { model, attraction: 100.0, ..SnowPreset::DRY_ICY.dem };
+        let settings = SimSettings { gravity: Vec3::ZERO, ..Default::default() };
+        let a = ActiveParams::try_new(dem, TerrainContact::default(), settings, 157.0).unwrap();
+        let u = uniform(&a, &g, &planes, cloud.len() as u32);
+        let cpu = cpu_steps(g, &planes, &u, &cloud, 300);
+        let drift = (momentum(&cpu.particles) - momentum(&cloud)).length();
+        assert!(drift < 1e-3 * momentum(&cloud).length().max(157.0), "{model:?}: momentum drift {drift} kg·m/s");
+    }
+}
+
+/// Greatest speed of the live particles (m/s).
+fn max_speed(ps: &[Particle]) -> f32 {
+    ps.iter().filter(|p| p.is_alive()).map(|p| p.velocity().length()).fold(0.0, f32::max)
+}
+
+/// A 4 × 4 × 3 block of simple-cubic particles resting on a 128 m incline of `angle_deg`.
+fn block_on_incline(angle_deg: f32) -> (TerrainPlanes, Vec<Particle>) {
+    let planes = TerrainPlanes::from_heightmap(&Heightmap::inclined(128, 1.0, angle_deg.to_radians()), 1);
+    let n = planes.plane_at(60.0, 64.0).unwrap().truncate();
+    let along = Vec3::new(n.y, -n.x, 0.0);
+    let base = Vec3::new(60.0, planes.height_at(60.0, 64.0).unwrap(), 64.0);
+    let mut out = Vec::new();
+    for (i, j, k) in (0..4).flat_map(|i| (0..3).flat_map(move |j| (0..4).map(move |k| (i, j, k)))) {
+        let c = base + n * (0.5 + j as f32 * 0.995) + along * (i as f32 * 0.995) + Vec3::Z * (k as f32 * 0.995);
+        out.push(particle(c, Vec3::ZERO));
+    }
+    (planes, out)
+}
+
+#[test]
+fn block_below_its_friction_angle_stays_put_and_one_above_slides() {
+    let g = grid(UVec3::splat(64));
+    let a = granular(0.5, 0.5);
+    let (planes, block) = block_on_incline(20.0);
+    let u = uniform(&a, &g, &planes, block.len() as u32);
+    // One run throughout: the contacts' history is what holds the stack.
+    let mut cpu = CpuSim::new(g, block.len() as u32);
+    cpu.append(&block);
+    for _ in 0..(2.0 / u.dt) as u32 {
+        cpu.step(&u, &planes);
+    }
+    let settle = cpu.particles.clone();
+    for _ in 0..(20.0 / u.dt) as u32 {
+        cpu.step(&u, &planes);
+    }
+    let drift = |a: &[Particle], b: &[Particle]| {
+        let c = |ps: &[Particle]| ps.iter().map(|p| p.position()).sum::<Vec3>() / ps.len() as f32;
+        c(a).distance(c(b))
+    };
+    let moved = drift(&settle, &cpu.particles);
+    assert!(moved < 1e-3, "drift {moved} m over 20 s at 20° with μ 0.5");
+    assert!(max_speed(&cpu.particles) < 1e-3);
+    // Above the terrain's friction angle (26.6°) the same block slides away.
+    let (planes, block) = block_on_incline(32.0);
+    let u = uniform(&a, &g, &planes, block.len() as u32);
+    let slid = cpu_steps(g, &planes, &u, &block, (2.0 / u.dt) as u32).particles;
+    assert!(drift(&block, &slid) > 1.0, "slid {} m in 2 s at 32°", drift(&block, &slid));
+}
+
+/// A batch of 16 particles in a 4 × 4 patch (spacing 1.3 m, each moved up to 0.15 m) centred
+/// within 0.6 m of `at`, so successive batches do not land on top of each other.
+fn batch(at: Vec3, rng: &mut Rng) -> Vec<Particle> {
+    let centre = at + rng.vec3(Vec3::new(-0.6, 0.0, -0.6), Vec3::new(0.6, 0.0, 0.6));
+    (0..16)
+        .map(|i| {
+            let offset = Vec3::new((i % 4) as f32 - 1.5, 0.0, (i / 4) as f32 - 1.5) * 1.3;
+            particle(centre + offset + rng.vec3(Vec3::splat(-0.15), Vec3::splat(0.15)), Vec3::ZERO)
+        })
+        .collect()
+}
+
+/// Either path, as far as pouring needs.
+trait Pourer {
+    fn add(&mut self, new: &[Particle]);
+    fn run(&mut self, steps: u32);
+    fn particles(&mut self) -> Vec<Particle>;
+}
+
+struct CpuPour<'a>(CpuSim, bevy_avalanche::sim::layout::SimUniform, &'a TerrainPlanes);
+
+impl Pourer for CpuPour<'_> {
+    fn add(&mut self, new: &[Particle]) {
+        self.0.append(new);
+    }
+    fn run(&mut self, steps: u32) {
+        for _ in 0..steps {
+            self.0.step(&self.1, self.2);
+        }
+    }
+    fn particles(&mut self) -> Vec<Particle> {
+        self.0.particles.clone()
+    }
+}
+
+struct GpuPour(bevy_avalanche::sim::gpu::GpuSim, bevy_avalanche::sim::layout::SimUniform, u32);
+
+impl Pourer for GpuPour {
+    fn add(&mut self, new: &[Particle]) {
+        let g = gpu();
+        self.0.write_particles(&g.queue, self.2, new);
+        self.2 += new.len() as u32;
+        self.0.write_uniform(&g.queue, &self.1, self.2);
+    }
+    fn run(&mut self, steps: u32) {
+        let g = gpu();
+        let mut encoder = g.device.create_command_encoder(&Default::default());
+        self.0.encode_substeps(&mut encoder, steps);
+        g.queue.submit([encoder.finish()]);
+    }
+    fn particles(&mut self) -> Vec<Particle> {
+        let g = gpu();
+        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&g.device, &g.queue, &self.0.particles, self.2 as u64 * 32))
+    }
+}
+
+/// What a pour gives: the particles, the angle of the heap's flank, and how long after the last
+/// batch arrived every particle was under 1 mm/s (`None`: never within the run).
+pub struct Heap {
+    pub particles: Vec<Particle>,
+    pub angle_deg: f32,
+    pub rest_after_s: Option<f32>,
+}
+
+/// Pours `batches` batches of 16 particles, one every 0.6 s, onto the axis of a flat 64 m field
+/// (each 1.5 m above the highest particle near the axis), then lets it settle for `settle_s`.
+pub fn pour(a: &ActiveParams, batches: u32, settle_s: f32, on_gpu: bool) -> Heap {
+    let planes = flat(64);
+    let g = grid(UVec3::new(64, 32, 64));
+    let capacity = batches * 16;
+    let u = uniform(a, &g, &planes, capacity);
+    let mut path: Box<dyn Pourer> = if on_gpu {
+        let mut sim = bevy_avalanche::sim::gpu::GpuSim::new(&gpu().device, g, capacity).unwrap();
+        sim.upload_terrain(&gpu().device, &planes).unwrap();
+        Box::new(GpuPour(sim, u, 0))
+    } else {
+        Box::new(CpuPour(CpuSim::new(g, capacity), u, &planes))
+    };
+    let mut rng = Rng(7);
+    let axis = Vec3::new(32.0, 0.0, 32.0);
+    let chunk = (0.6 / u.dt).round() as u32;
+    let mut top = 0.0f32;
+    for _ in 0..batches {
+        path.add(&batch(axis + Vec3::Y * (top + 1.5), &mut rng));
+        path.run(chunk);
+        let near = |p: &&Particle| p.is_alive() && p.position().with_y(0.0).distance(axis) < 3.5;
+        top = path.particles().iter().filter(near).map(|p| p.position().y).fold(0.0, f32::max);
+    }
+    let (mut rest_after_s, mut t) = (None, 0.0);
+    let mut ps = path.particles();
+    let check = (0.1 / u.dt).round() as u32;
+    while t < settle_s {
+        path.run(check);
+        t += check as f32 * u.dt;
+        ps = path.particles();
+        if max_speed(&ps) < 1e-3 {
+            rest_after_s.get_or_insert(t);
+        } else {
+            rest_after_s = None;
+        }
+    }
+    Heap { angle_deg: repose_angle(&ps), particles: ps, rest_after_s }
+}
+
+/// Slope of the heap's flank (degrees): the least-squares slope of the highest particle top
+/// against distance from the axis, over radial bins between 20 % and 80 % of the heap's radius.
+pub fn repose_angle(ps: &[Particle]) -> f32 {
+    let live: Vec<Vec3> = ps.iter().filter(|p| p.is_alive()).map(|p| p.position()).collect();
+    let c = live.iter().copied().sum::<Vec3>() / live.len() as f32;
+    let radial = |p: &Vec3| (p.with_y(0.0) - c.with_y(0.0)).length();
+    let extent = live.iter().map(radial).fold(0.0, f32::max);
+    let bins = 10;
+    let mut top = vec![f32::NEG_INFINITY; bins];
+    for p in &live {
+        let b = (((radial(p) / extent) * bins as f32) as usize).min(bins - 1);
+        top[b] = top[b].max(p.y + 0.5);
+    }
+    let pts: Vec<(f32, f32)> = (2..8).filter(|&b| top[b].is_finite()).map(|b| ((b as f32 + 0.5) / bins as f32 * extent, top[b])).collect();
+    let n = pts.len() as f32;
+    let (sx, sy) = pts.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x, b + y));
+    let (sxx, sxy) = pts.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x * x, b + x * y));
+    let slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+    (-slope).atan().to_degrees()
+}
+
+/// The angle of repose the README documents for the dry preset's contacts (μ_p 0.3, e 0.2, no
+/// rotation) on ground of Coulomb μ 0.5, measured with `pour` (the README's table, `repose_table`).
+const DOCUMENTED_REPOSE_DEG: f32 = 40.7;
+
+#[test]
+fn poured_heap_comes_to_rest_at_its_angle_of_repose() {
+    let a = granular(0.3, 0.5);
+    let heap = pour(&a, 60, 8.0, false);
+    let rest = heap.rest_after_s.expect("every particle under 1 mm/s");
+    assert!(rest <= 7.0, "at rest {rest} s after the last batch");
+    assert!((heap.angle_deg - DOCUMENTED_REPOSE_DEG).abs() <= 3.0, "angle of repose {}°, documented {DOCUMENTED_REPOSE_DEG}°", heap.angle_deg);
+    // The paper's law lets the same heap creep on: no rest, a flatter pile.
+    let paper = ActiveParams { dem: DemParams { model: ContactModel::Paper, ..a.dem }, ..a };
+    let creeping = pour(&paper, 60, 8.0, false);
+    assert!(creeping.rest_after_s.is_none(), "the paper's law does not rest");
+    assert!(creeping.angle_deg < heap.angle_deg - 5.0, "paper heap {}° vs granular {}°", creeping.angle_deg, heap.angle_deg);
+}
+
+#[test]
+fn poured_heap_on_the_gpu_rests_like_the_cpu_one() {
+    let a = granular(0.3, 0.5);
+    let (cpu, gpu) = (pour(&a, 60, 8.0, false), pour(&a, 60, 8.0, true));
+    let rest = gpu.rest_after_s.expect("the GPU heap comes to rest");
+    assert!(rest <= 7.0, "at rest {rest} s after the last batch");
+    assert!((gpu.angle_deg - cpu.angle_deg).abs() <= 2.0, "GPU {}° vs CPU {}°", gpu.angle_deg, cpu.angle_deg);
+    assert_eq!(gpu.particles.iter().filter(|p| p.is_alive()).count(), cpu.particles.iter().filter(|p| p.is_alive()).count());
+}
+
+/// For each particle of `gpu`, the slot of the particle of `cpu` at (nearly) the same place.
+fn slot_map(gpu: &[Particle], cpu: &[Particle]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..cpu.len()).collect();
+    order.sort_by(|&a, &b| cpu[a].pos_radius.x.total_cmp(&cpu[b].pos_radius.x));
+    gpu.iter()
+        .map(|p| {
+            let x = p.pos_radius.x;
+            let start = order.partition_point(|&i| cpu[i].pos_radius.x < x - 0.3);
+            *order[start..]
+                .iter()
+                .take_while(|&&i| cpu[i].pos_radius.x <= x + 0.3)
+                .min_by(|&&a, &&b| cpu[a].position().distance(p.position()).total_cmp(&cpu[b].position().distance(p.position())))
+                .expect("a CPU particle near every GPU one")
+        })
+        .collect()
+}
+
+#[test]
+fn granular_substeps_and_history_match_the_cpu_oracle() {
+    let g_ = gpu();
+    let planes = flat(64);
+    let g = grid(UVec3::new(64, 32, 64));
+    let a = granular(0.5, 0.5);
+    // A collapsing pile: many lasting contacts, sticking and sliding.
+    let mut rng = Rng(3);
+    let pile: Vec<Particle> = (0..1600)
+        .map(|i| {
+            let (x, z, y) = ((i % 16) as f32, ((i / 16) % 10) as f32, (i / 160) as f32);
+            particle(Vec3::new(24.5 + x * 1.002, 0.52 + y * 1.002, 27.5 + z * 1.002) + rng.vec3(Vec3::splat(-0.03), Vec3::splat(0.03)), Vec3::ZERO)
+        })
+        .collect();
+    let u = uniform(&a, &g, &planes, pile.len() as u32);
+    let warm = cpu_steps(g, &planes, &u, &pile, 150).particles;
+    let n = warm.len() as u32;
+    let mut sim = bevy_avalanche::sim::gpu::GpuSim::new(&g_.device, g, n).unwrap();
+    sim.upload_terrain(&g_.device, &planes).unwrap();
+    sim.write_particles(&g_.queue, 0, &warm);
+    sim.write_uniform(&g_.queue, &u, n);
+    let mut cpu = CpuSim::new(g, n);
+    cpu.append(&warm);
+    // Two submissions, so the history's parity carries across them.
+    for k in [9, 15] {
+        let mut encoder = g_.device.create_command_encoder(&Default::default());
+        sim.encode_substeps(&mut encoder, k);
+        g_.queue.submit([encoder.finish()]);
+        for _ in 0..k {
+            cpu.step(&u, &planes);
+        }
+    }
+    let read = |b: &wgpu::Buffer, bytes: u64| bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, b, bytes);
+    let particles: Vec<Particle> = bytemuck::pod_collect_to_vec(&read(&sim.particles, n as u64 * 32));
+    let history: Vec<ContactSlot> = bytemuck::pod_collect_to_vec(&read(sim.history_buffer(), n as u64 * (CONTACT_SLOTS * 16) as u64));
+    let to_cpu = slot_map(&particles, &cpu.particles);
+    let (mut contacts, mut displaced) = (0, 0);
+    for (j, p) in particles.iter().enumerate() {
+        let q = &cpu.particles[to_cpu[j]];
+        assert!(p.position().distance(q.position()) < 1e-4, "slot {j}: {} vs {}", p.position(), q.position());
+        assert!(p.velocity().distance(q.velocity()) < 1e-3, "slot {j}: {} vs {}", p.velocity(), q.velocity());
+        let mine = &history[j * CONTACT_SLOTS..][..CONTACT_SLOTS];
+        let theirs = &cpu.history[to_cpu[j] * CONTACT_SLOTS..][..CONTACT_SLOTS];
+        let live = |h: &[ContactSlot]| h.iter().filter(|e| e.partner != 0).count();
+        assert_eq!(live(mine), live(theirs), "slot {j}: contacts remembered");
+        for e in mine.iter().filter(|e| e.partner != 0) {
+            let partner = to_cpu[e.partner as usize - 1] as u32 + 1;
+            let f = theirs.iter().find(|f| f.partner == partner).unwrap_or_else(|| panic!("slot {j}: the CPU lacks a contact"));
+            assert!(Vec3::from_array(e.xi).distance(Vec3::from_array(f.xi)) < 1e-6, "slot {j}: ξ {:?} vs {:?}", e.xi, f.xi);
+            contacts += 1;
+            displaced += (Vec3::from_array(e.xi).length() > 1e-5) as u32;
+        }
+    }
+    assert!(contacts > 2 * n, "{contacts} remembered contacts among {n} particles");
+    assert!(displaced > n / 2, "displacements accumulate: {displaced} of {contacts}");
+}
+
+/// The angle of repose and the time to rest for several μ_p and restitutions (the README's
+/// table): `cargo test -- --ignored repose_table --nocapture`.
+#[test]
+#[ignore = "prints a table; about 20 s"]
+fn repose_table() {
+    for (mu, e) in [(0.2f32, 0.2f32), (0.3, 0.2), (0.4, 0.2), (0.5, 0.3), (0.8, 0.3)] {
+        let a = ActiveParams { dem: DemParams { friction: mu, restitution: e, ..granular(mu, 0.5).dem }, ..granular(mu, 0.5) };
+        let heap = pour(&a, 60, 12.0, false);
+        println!("μ_p {mu}  e {e}  angle {:.1}°  at rest {:?} s after the last batch", heap.angle_deg, heap.rest_after_s);
+    }
+}
