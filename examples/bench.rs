@@ -5,6 +5,7 @@
 //! (the same as `cargo run --bin avalanche-run -- --bench`).
 
 use bevy_avalanche::bench::{run_bench, run_coupling_bench, table};
+use bevy_avalanche::params::SnowPreset;
 use clap::Parser;
 
 #[derive(Parser)]
@@ -24,16 +25,23 @@ struct Args {
     /// Also time the substep with this many ice slates lying on the bed (the coupling's cost).
     #[arg(long)]
     slates: Option<u32>,
+    /// The paper's contact law instead of the granular one.
+    #[arg(long)]
+    paper: bool,
 }
 
 fn main() {
     let args = Args::parse();
-    let rows = run_bench(&args.sizes, args.seconds, !args.no_cpu).expect("benchmark");
+    let preset = if args.paper { SnowPreset::PAPER } else { SnowPreset::DRY_ICY };
+    let rows = run_bench(&args.sizes, args.seconds, !args.no_cpu, preset).expect("benchmark");
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows).unwrap());
     } else {
         println!("{} · CPU oracle on {} threads · Mps/s = million particle-steps per second", rows[0].adapter, rayon::current_num_threads());
         print!("{}", table(&rows));
+        if !args.paper {
+            println!("granular contact history: {} B/particle more on the GPU", bevy_avalanche::sim::gpu::history_bytes_per_particle());
+        }
     }
     if let Some(slates) = args.slates {
         for &n in &args.sizes {

@@ -59,14 +59,16 @@ fn timing(n: u32, total: f64, grid: f64) -> PathTiming {
 }
 
 /// Measures each size for about `seconds` per path and phase.
-pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool) -> Result<Vec<BenchRow>, String> {
+/// The dense bed on `preset`'s contact law (the paper's or the granular one).
+pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: crate::params::SnowPreset) -> Result<Vec<BenchRow>, String> {
+    let active = ActiveParams { dem: preset.dem, terrain: preset.terrain, ..ActiveParams::default() };
     let (device, queue, info) = headless_device()?;
     let mut rows = Vec::new();
     for &n in sizes {
         let (map, particles) = dense_bed(n, 0.5, 20.0);
         let planes = TerrainPlanes::from_heightmap(&map, 1);
         let grid = grid_for(n);
-        let u = build_uniform(&ActiveParams::default(), &grid, &planes, n);
+        let u = build_uniform(&active, &grid, &planes, n);
         let mut sim = GpuSim::new(&device, grid, n).map_err(|e| e.to_string())?;
         sim.upload_terrain(&device, &planes).map_err(|e| e.to_string())?;
         sim.write_particles(&queue, 0, &particles);

@@ -37,7 +37,7 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     if args.bench {
-        return match bevy_avalanche::bench::run_bench(&args.sizes, 2.0, true) {
+        return match bevy_avalanche::bench::run_bench(&args.sizes, 2.0, true, bevy_avalanche::params::SnowPreset::DRY_ICY) {
             Ok(rows) => {
                 print!("{}", bevy_avalanche::bench::table(&rows));
                 let json = serde_json::to_string_pretty(&rows).expect("rows serialise");
