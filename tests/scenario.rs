@@ -30,7 +30,7 @@ fn bad_scenarios_name_the_file_and_field() {
     let err = load(s).unwrap_err();
     assert!(err.contains("releases[0].polygon") && err.contains("outside the terrain"), "{err}");
     let mut s = sample();
-    s.releases[0].depth = 0.2;
+    s.releases[0].depth = 0.0;
     assert!(load(s).unwrap_err().contains("releases[0].depth"));
     let mut s = sample();
     s.stop_speed = Some(-0.1);
@@ -75,7 +75,7 @@ fn incline_runout_matches_the_coulomb_block() {
     assert!((runout.travel_angle_deg - mu.atan().to_degrees()).abs() < 1.5, "α = {}°", runout.travel_angle_deg);
     // Deposit depth integrates to the settled volume.
     let volume: f32 = r.deposit.iter().sum::<f32>() * l.map.cell_size * l.map.cell_size;
-    assert!((volume - s.deposited as f32).abs() < 1e-3, "one m³ per settled particle of 1 m diameter");
+    assert!((volume - (s.mass_deposited_kg / 300.0) as f32).abs() < 1e-3 * volume, "deposit {volume} m³ vs the settled mass's volume");
 }
 
 /// Least-squares c2 of y = c0 + c1·t + c2·t².
@@ -97,6 +97,7 @@ fn quadratic_coefficient(pts: &[(f32, f32)]) -> f32 {
 fn sample_runs_on_both_paths_and_they_agree() {
     let mut s = sample();
     s.duration = 2.0;
+    s.stop_energy = 0.0;
     s.outputs.snapshots_every = Some(100);
     let l = load(s).unwrap();
     let cpu = run(&l, &opts(Backend::Cpu)).unwrap().summary;
@@ -133,6 +134,25 @@ fn sample_runs_on_both_paths_and_they_agree() {
 }
 
 #[test]
+fn a_thin_release_of_coarse_particles_balances_mass_and_volume() {
+    let mut s = sample();
+    // A 0.5 m slab over the 4 m × 6 m polygon, resolved by particles 1 m across.
+    s.releases[0].depth = 0.5;
+    s.stop_energy = 0.0;
+    s.duration = 0.2;
+    s.stop_speed = Some(100.0);
+    let l = load(s).unwrap();
+    let mass: f64 = l.particles.iter().map(|p| p.mass() as f64).sum();
+    let expected = 300.0 * 4.0 * 6.0 * 0.5;
+    assert!((mass - expected).abs() < 1e-5 * expected, "released mass {mass} kg is ρ·V = {expected} kg");
+    assert!(l.particles.len() >= 24 && l.particles.iter().all(|p| p.radius() == 0.5), "one layer of 1 m particles");
+    // The deposit gives the released volume back.
+    let r = run(&l, &opts(Backend::Cpu)).unwrap();
+    let volume: f64 = r.deposit.iter().map(|&d| d as f64).sum::<f64>() * (l.map.cell_size * l.map.cell_size) as f64;
+    assert!((volume - 12.0).abs() < 1e-4 * 12.0, "deposit {volume} m³ vs released 12 m³");
+}
+
+#[test]
 fn below_the_friction_angle_the_block_stays_put() {
     let mut s = sample();
     s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline { angle_deg: 15.0, length: 60.0, runout_angle_deg: 15.0, runout: 10.0, width: 24.0, cell_size: 1.0 };
@@ -143,6 +163,35 @@ fn below_the_friction_angle_the_block_stays_put() {
     let (first, last) = (&r.summary.time_series[0], r.summary.time_series.last().unwrap());
     let moved = (last.centroid[0] - first.centroid[0]).abs();
     assert!(moved < 0.02, "tan 15° < 0.35: moved {moved} m");
+}
+
+#[test]
+fn a_block_below_its_friction_angle_stays_put_at_any_elevation() {
+    use bevy_avalanche::terrain::asc::{AscHeader, write_asc};
+    let dir = std::env::temp_dir().join(format!("avalanche_elevation_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (base, easting, northing) in [(0.0, 0.0, 0.0), (5000.0, 1.0e6, 5.2e6)] {
+        // A 15° incline falling to the east, 60 m × 24 m, as a georeferenced grid.
+        let (w, d) = (61u32, 25u32);
+        let header = AscHeader { ncols: w, nrows: d, lower_left_center: bevy::math::DVec2::new(easting, northing), cellsize: 1.0, nodata: None };
+        let heights: Vec<f32> = (0..w * d).map(|i| base + (60 - i % w) as f32 * 15f32.to_radians().tan()).collect();
+        std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
+        let mut s = sample();
+        s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
+        let (x, y) = (easting + 20.0, northing + 8.0);
+        s.releases[0].polygon = vec![(x, y), (x + 4.0, y), (x + 4.0, y + 6.0), (x, y + 6.0)];
+        s.duration = 20.0;
+        s.stop_energy = 0.0;
+        let l = LoadedScenario::from_scenario(s, &dir.join("scenario.ron")).unwrap();
+        assert_eq!(l.elevation_origin, base as f64, "heights are taken relative to the lowest sample");
+        let r = run(&l, &opts(Backend::Cpu)).unwrap();
+        let series = &r.summary.time_series;
+        let at = |t: f32| series.iter().find(|p| p.t >= t).unwrap().centroid;
+        let (a, b) = (at(1.0), series.last().unwrap().centroid);
+        let drift = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f32>().sqrt();
+        assert!(drift < 1e-3, "at {base} m: drift {drift} m over 19 s (tan 15° < μ 0.35)");
+    }
+    let _ = std::fs::remove_dir_all(dir);
 }
 
 #[test]

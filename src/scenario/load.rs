@@ -28,6 +28,10 @@ pub struct LoadedScenario {
     pub params: ActiveParams,
     /// World position of the highest release point.
     pub release_top: bevy::math::Vec3,
+    /// Elevation (m) subtracted from the terrain's heights: its lowest sample.
+    pub elevation_origin: f64,
+    /// Released mass over released volume (kg/m³): turns deposited mass back into depth.
+    pub deposit_density: f32,
 }
 
 /// The analytic incline: +x falls at `angle`, then at `runout_angle`, across `width` in z.
@@ -83,6 +87,10 @@ impl LoadedScenario {
                 (map, None, Box::new(|p: DVec2| p.as_vec2()))
             }
         };
+        // Heights relative to the lowest sample (x and z already start at the terrain's corner).
+        let mut map = map;
+        let elevation_origin = map.height_range().0;
+        map.heights.iter_mut().for_each(|h| *h -= elevation_origin);
         let header = header.unwrap_or(AscHeader {
             ncols: map.width,
             nrows: map.depth,
@@ -131,6 +139,7 @@ impl LoadedScenario {
         }
 
         let mut particles = Vec::new();
+        let mut volume = 0.0f64;
         let mut release_top = bevy::math::Vec3::NEG_INFINITY;
         for (i, r) in s.releases.iter().enumerate() {
             let field = format!("releases[{i}]");
@@ -175,9 +184,12 @@ impl LoadedScenario {
                 ReleaseError::TooMany(..) => err(&field, format!("{e} (the limit is {MAX_PARTICLES})")),
                 other => err(&field, other.to_string()),
             })?;
+            volume += released.iter().map(|p| f64::from(p.mass() / r.density)).sum::<f64>();
             particles.extend(released);
         }
         params.min_mass = particles.iter().map(Particle::mass).fold(f32::INFINITY, f32::min);
-        Ok(Self { file: file.to_path_buf(), scenario: s, map, header, planes, particles, params, release_top })
+        let mass: f64 = particles.iter().map(|p| f64::from(p.mass())).sum();
+        let deposit_density = (mass / volume) as f32;
+        Ok(Self { file: file.to_path_buf(), scenario: s, map, header, planes, particles, params, release_top, elevation_origin: f64::from(elevation_origin), deposit_density })
     }
 }

@@ -76,6 +76,9 @@ pub struct Summary {
     pub removed_outside: u32,
     pub removed_non_finite: u32,
     pub in_domain: u32,
+    /// Heights in this summary are above this elevation (the terrain's lowest, m): the run works
+    /// relative to it so that f32 precision does not depend on where the mountain is.
+    pub elevation_origin_m: f64,
     /// Live particles in the deposit: every one after a stop by the energy rule (the avalanche has
     /// stopped, as operational models count it), else those slower than `settle_speed`.
     pub deposited: u32,
@@ -151,13 +154,27 @@ impl Stepper for Gpu {
     }
 }
 
-/// A wrapped grid covering the terrain with cells of one particle diameter (≤ 1024 a side).
-fn grid_for(l: &LoadedScenario) -> SimGrid {
+/// The neighbour grid of a scenario: cells of one particle diameter, wrapped (Eqs. 1–2), shaped
+/// like the terrain but with at most about four cells per particle, so its memory follows the
+/// particle count and not the terrain's extent (far-apart particles sharing a wrapped cell are
+/// told apart by the distance test).
+pub fn grid_for(l: &LoadedScenario) -> SimGrid {
     let cell = 2.0 * l.scenario.particle_radius;
     let size = l.planes.size();
     let axis = |extent: f32, max: u32| ((extent / cell).ceil() as u32).next_power_of_two().clamp(4, max);
     let (lo, hi) = l.planes.height_range;
-    SimGrid { dims: UVec3::new(axis(size.x, 1024), axis(hi - lo + 16.0, 64), axis(size.y, 1024)), cell_size: cell }
+    let mut dims = UVec3::new(axis(size.x, 1 << 20), axis(hi - lo + 16.0, 64), axis(size.y, 1 << 20));
+    let budget = (4 * l.particles.len() as u64).next_power_of_two().max(1 << 16);
+    while dims.x as u64 * dims.y as u64 * dims.z as u64 > budget {
+        if dims.x.max(dims.z) > 4 {
+            if dims.x >= dims.z { dims.x /= 2 } else { dims.z /= 2 }
+        } else if dims.y > 4 {
+            dims.y /= 2;
+        } else {
+            break;
+        }
+    }
+    SimGrid { dims, cell_size: cell }
 }
 
 /// The sample of the heightmap nearest (x, z).
@@ -276,7 +293,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
             deposited += 1;
             mass_dep += p.mass() as f64;
             if let Some(i) = nearest_sample(l, p.position()) {
-                deposit[i] += (2.0 * p.radius()).powi(3) / cell_area;
+                deposit[i] += p.mass() / l.deposit_density / cell_area;
             }
         } else {
             moving += 1;
@@ -289,6 +306,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         particles_released: n,
         removed_outside: counters.removed_outside,
         removed_non_finite: counters.removed_non_finite,
+        elevation_origin_m: l.elevation_origin,
         in_domain: deposited + moving,
         deposited,
         moving,

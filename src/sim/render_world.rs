@@ -16,7 +16,7 @@ use crate::compute::readback::StagedReadback;
 use crate::coupling::layout::BodyImpulse;
 use crate::coupling::scene::BodyScene;
 use crate::coupling::{FrameBodies, ImpulseChannel, ImpulseReadout};
-use super::spawn::{DEFAULT_DENSITY, particle_mass};
+use super::spawn::{DEFAULT_DENSITY, slab_particle_mass};
 use crate::mesher::MesherSettings;
 use crate::mesher::gpu::GpuMesher;
 use super::layout::{Particle, SimUniform, StepCounters};
@@ -230,7 +230,7 @@ fn prepare_mesher(state: &mut GpuSimState, settings: &MesherSettings, max_radius
         state.mesher = None;
         return;
     }
-    let uniform = settings.uniform(particle_mass(max_radius, DEFAULT_DENSITY), max_radius);
+    let uniform = settings.uniform(slab_particle_mass(max_radius, DEFAULT_DENSITY), max_radius);
     let sizes = (uniform.dims, uniform.max_triangles);
     match state.mesher.as_mut() {
         Some(m) if (m.uniform.dims, m.uniform.max_triangles) == sizes => {

@@ -14,6 +14,17 @@ pub fn particle_mass(radius: f32, density: f32) -> f32 {
     density * 4.0 / 3.0 * PI * radius.powi(3)
 }
 
+/// Spacing of a release lattice's columns and layers for particles of `radius` (m).
+pub fn release_spacing(radius: f32) -> f32 {
+    2.0 * radius * 1.001
+}
+
+/// Mass (kg) of a released particle of `radius` in a slab whose depth is a whole number of
+/// diameters: its share `spacing² · 2r` of the slab's volume times the density.
+pub fn slab_particle_mass(radius: f32, density: f32) -> f32 {
+    density * release_spacing(radius).powi(2) * 2.0 * radius
+}
+
 /// Outline of a release zone in world (x, z).
 #[derive(Reflect, Clone, Debug, PartialEq)]
 pub enum ReleaseShape {
@@ -32,6 +43,52 @@ impl ReleaseShape {
             Self::Mask { origin, cell, width, set } => {
                 let rows = set.len() as u32 / width.max(&1);
                 (*origin, *origin + Vec2::new((*width - 1) as f32, rows.saturating_sub(1) as f32) * *cell)
+            }
+        }
+    }
+
+    /// Area (m²) of the part of the shape inside the box `lo..hi`: a rectangle's intersection, a
+    /// polygon clipped to the box (Sutherland–Hodgman, exact for any simple polygon) by the shoelace
+    /// formula, or a mask's set samples inside the box, each standing for one cell².
+    pub fn area_within(&self, lo: Vec2, hi: Vec2) -> f32 {
+        match self {
+            Self::Rect { center, half_size } => {
+                let (a, b) = ((*center - half_size.abs()).max(lo), (*center + half_size.abs()).min(hi));
+                (b - a).max(Vec2::ZERO).element_product()
+            }
+            Self::Polygon(points) => {
+                let mut poly = points.clone();
+                // Keep the side of each box edge where `inside` holds; cut edges that cross it.
+                let sides: [fn(Vec2, Vec2, Vec2) -> f32; 4] =
+                    [|p, lo, _| p.x - lo.x, |p, _, hi| hi.x - p.x, |p, lo, _| p.y - lo.y, |p, _, hi| hi.y - p.y];
+                for side in sides {
+                    let f = |p: Vec2| side(p, lo, hi);
+                    let mut out = Vec::with_capacity(poly.len() + 4);
+                    for (i, &a) in poly.iter().enumerate() {
+                        let b = poly[(i + 1) % poly.len()];
+                        let (fa, fb) = (f(a), f(b));
+                        if fa >= 0.0 {
+                            out.push(a);
+                        }
+                        if (fa >= 0.0) != (fb >= 0.0) {
+                            out.push(a + (b - a) * (fa / (fa - fb)));
+                        }
+                    }
+                    poly = out;
+                    if poly.is_empty() {
+                        return 0.0;
+                    }
+                }
+                let twice: f32 = poly.iter().enumerate().map(|(i, a)| a.perp_dot(poly[(i + 1) % poly.len()])).sum();
+                0.5 * twice.abs()
+            }
+            Self::Mask { origin, cell, width, set } => {
+                let w = (*width).max(1);
+                let inside = set.iter().enumerate().filter(|(i, s)| {
+                    let p = *origin + Vec2::new((*i as u32 % w) as f32, (*i as u32 / w) as f32) * *cell;
+                    **s && p.cmpge(lo).all() && p.cmple(hi).all()
+                });
+                inside.count() as f32 * cell * cell
             }
         }
     }
@@ -98,7 +155,7 @@ pub enum ReleaseError {
     BadRadius(f32, f32),
     #[error("density {0} kg/m³ must be finite and > 0")]
     BadDensity(f32),
-    #[error("depth {0} m must be finite and at least one particle diameter")]
+    #[error("depth {0} m must be finite and > 0")]
     BadDepth(f32),
     #[error("the zone has zero area or lies entirely off the terrain")]
     Empty,
@@ -106,8 +163,11 @@ pub enum ReleaseError {
     TooMany(u64, u64),
 }
 
-/// Lays the zone's particles: columns 2r apart inside the shape, layers 2r apart above the
-/// surface, a small deterministic jitter breaking the lattice's symmetry.
+/// Lays the zone's particles: columns 2r apart inside the shape, `max(1, round(depth / 2r))`
+/// layers 2r apart, the lowest just touching the surface (so the slab does not drop on release), a small deterministic jitter breaking the lattice's
+/// symmetry. A particle stands for an equal share of the slab over the terrain, so its mass is
+/// `density · area · depth / count` (not a sphere's): the released mass is ρ·V exactly, and the
+/// radius is a resolution, independent of the depth.
 pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius: f32, limit: u64) -> Result<Vec<Particle>, ReleaseError> {
     let r = zone.radius;
     if !(r.is_finite() && r > 0.0 && r <= max_radius) {
@@ -116,20 +176,19 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
     if !(zone.density.is_finite() && zone.density > 0.0) {
         return Err(ReleaseError::BadDensity(zone.density));
     }
-    if !(zone.depth.is_finite() && zone.depth >= 2.0 * r) {
+    if !(zone.depth.is_finite() && zone.depth > 0.0) {
         return Err(ReleaseError::BadDepth(zone.depth));
     }
     // Only the part over the terrain can release, which also bounds the work for huge shapes.
     let (lo, hi) = zone.shape.bounds();
     let (lo, hi) = (lo.max(planes.origin), hi.min(planes.origin + planes.size()));
-    let spacing = 2.0 * r * 1.001;
+    let spacing = release_spacing(r);
     let cols = ((hi - lo) / spacing).floor();
     if !(cols.x >= 0.0 && cols.y >= 0.0) {
         return Err(ReleaseError::Empty);
     }
-    let layers = (zone.depth / (2.0 * r) + 1e-3).floor().max(1.0) as u64;
+    let layers = (zone.depth / (2.0 * r)).round().max(1.0) as u64;
     let upper_bound = (cols.x as u64 + 1) * (cols.y as u64 + 1) * layers;
-    let mass = particle_mass(r, zone.density);
     // Columns inside the shape and over the terrain, with their ground height and plane normal.
     let columns = (0..=cols.y as u32).flat_map(|iz| (0..=cols.x as u32).map(move |ix| lo + Vec2::new(ix as f32, iz as f32) * spacing)).filter_map(|p| {
         let plane = zone.shape.contains(p).then(|| planes.plane_at(p.x, p.y)).flatten()?;
@@ -147,12 +206,14 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
             let seed = (out.len() as u32).wrapping_mul(2654435761);
             let jitter = Vec2::new((seed & 0xff) as f32, ((seed >> 8) & 0xff) as f32) / 255.0 - 0.5;
             let xz = p + jitter * 0.02 * r;
-            let y = ground + r * 1.05 / ny + k as f32 * spacing;
-            out.push(Particle::new(Vec3::new(xz.x, y, xz.y), zone.velocity, r, mass));
+            let y = ground + r * 1.001 / ny + k as f32 * spacing;
+            out.push(Vec3::new(xz.x, y, xz.y));
         }
     }
     if out.is_empty() {
         return Err(ReleaseError::Empty);
     }
-    Ok(out)
+    let volume = zone.shape.area_within(planes.origin, planes.origin + planes.size()) as f64 * zone.depth as f64;
+    let mass = (zone.density as f64 * volume / out.len() as f64) as f32;
+    Ok(out.into_iter().map(|c| Particle::new(c, zone.velocity, r, mass)).collect())
 }
