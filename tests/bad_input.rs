@@ -78,9 +78,13 @@ fn valid_changes_are_taken_and_a_too_large_dt_is_lowered_to_the_contact_time() {
 fn empty_and_corrupt_heightmaps_are_errors() {
     assert!(matches!(Heightmap::new(1, 5, 1.0, Vec2::ZERO, vec![0.0; 5]), Err(HeightmapError::TooSmall { .. })));
     assert!(matches!(Heightmap::new(3, 3, 1.0, Vec2::ZERO, vec![0.0; 8]), Err(HeightmapError::WrongCount { .. })));
+    let mut inf = vec![0.0; 9];
+    inf[4] = f32::INFINITY;
+    assert!(matches!(Heightmap::new(3, 3, 1.0, Vec2::ZERO, inf), Err(HeightmapError::NonFinite { ix: 1, iz: 1, .. })));
     let mut nan = vec![0.0; 9];
     nan[4] = f32::NAN;
-    assert!(matches!(Heightmap::new(3, 3, 1.0, Vec2::ZERO, nan), Err(HeightmapError::NonFinite { ix: 1, iz: 1, .. })));
+    assert!(Heightmap::new(3, 3, 1.0, Vec2::ZERO, nan).unwrap().is_hole(1, 1), "NaN is a sample without data");
+    assert!(matches!(Heightmap::new(3, 3, 1.0, Vec2::ZERO, vec![f32::NAN; 9]), Err(HeightmapError::NoData)));
     assert!(matches!(Heightmap::new(3, 3, 0.0, Vec2::ZERO, vec![0.0; 9]), Err(HeightmapError::BadCellSize(_))));
     use bevy_avalanche::terrain::{asc::parse_asc, png::parse_png};
     assert!(matches!(parse_png(b"", 1.0, 0.0, 1.0), Err(HeightmapError::Png(_))));

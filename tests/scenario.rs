@@ -195,6 +195,55 @@ fn a_block_below_its_friction_angle_stays_put_at_any_elevation() {
 }
 
 #[test]
+fn a_dem_clipped_with_nodata_loads_and_snow_leaving_it_is_removed_and_counted() {
+    use bevy_avalanche::terrain::asc::{AscHeader, write_asc};
+    let dir = std::env::temp_dir().join(format!("avalanche_nodata_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A 30° incline falling to the east, clipped: NODATA beyond column 40 and in the two
+    // northernmost and southernmost rows, as a DEM cut to its area of interest is delivered.
+    let (w, d) = (61u32, 25u32);
+    let header = AscHeader { ncols: w, nrows: d, lower_left_center: bevy::math::DVec2::new(500.0, 800.0), cellsize: 1.0, nodata: Some(-9999.0) };
+    let heights: Vec<f32> = (0..w * d)
+        .map(|i| {
+            let (col, row) = (i % w, i / w);
+            if col > 40 || row < 2 || row > d - 3 { -9999.0 } else { 900.0 + (60 - col) as f32 * 30f32.to_radians().tan() }
+        })
+        .collect();
+    std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
+    let mut s = sample();
+    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
+    s.releases[0].polygon = vec![(505.0, 808.0), (515.0, 808.0), (515.0, 816.0), (505.0, 816.0)];
+    s.friction = Some(bevy_avalanche::scenario::file::FrictionSpec::Coulomb { mu: 0.2 });
+    s.duration = 6.0;
+    s.stop_energy = 0.0;
+    let l = LoadedScenario::from_scenario(s, &dir.join("scenario.ron")).unwrap();
+    assert!(l.map.is_hole(50, 10) && !l.map.is_hole(10, 10));
+    let n = l.particles.len() as u32;
+    let mut removed = Vec::new();
+    for backend in [Backend::Cpu, Backend::Gpu] {
+        let r = run(&l, &opts(backend)).unwrap();
+        let s = &r.summary;
+        assert!(s.removed_outside > n / 2, "{backend:?}: most of the {n} particles slid into the hole: {} removed", s.removed_outside);
+        assert!(r.particles.iter().filter(|p| p.is_alive()).all(|p| l.planes.contains(p.position().x, p.position().z)), "none left over the hole");
+        assert_eq!(s.deposited + s.moving + s.removed_outside + s.removed_non_finite, n, "every particle is accounted for");
+        removed.push(s.removed_outside);
+    }
+    assert_eq!(removed[0], removed[1], "CPU and GPU remove the same particles");
+    // The terrain mesh has no triangle over a hole.
+    let mesh = bevy_avalanche::terrain::mesh::terrain_mesh(&l.map);
+    let positions = mesh.attribute(bevy::mesh::Mesh::ATTRIBUTE_POSITION).unwrap().as_float3().unwrap();
+    let Some(bevy::mesh::Indices::U32(indices)) = mesh.indices() else { panic!("u32 indices") };
+    assert!(positions.iter().all(|p| p.iter().all(|v| v.is_finite())), "finite bounds");
+    let over_hole = indices.chunks(3).filter(|t| {
+        let c = t.iter().map(|&i| bevy::math::Vec3::from_array(positions[i as usize])).sum::<bevy::math::Vec3>() / 3.0;
+        !l.planes.contains(c.x, c.z)
+    });
+    assert_eq!(over_hole.count(), 0, "the mesh shows the hole");
+    assert!(indices.len() / 3 < 2 * 60 * 24, "and has fewer triangles than the full grid");
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
 fn an_interrupted_run_still_reports_what_it_simulated() {
     let l = load(sample()).unwrap();
     let o = opts(Backend::Cpu);

@@ -22,9 +22,13 @@ fn asc_corner_and_centre_origins() {
 fn asc_crlf_and_nodata_and_counts() {
     let (_, a) = parse_asc(&GRID.replace('\n', "\r\n")).unwrap();
     assert_eq!(a.heights.len(), 6);
-    let hole = GRID.replace("5 6", "-9999 6");
-    let err = parse_asc(&hole).unwrap_err().to_string();
-    assert!(err.contains("NODATA at row 1, column 1"), "{err}");
+    let (_, hole) = parse_asc(&GRID.replace("5 6", "-9999 6")).unwrap();
+    assert!(hole.is_hole(1, 1) && !hole.is_hole(0, 1), "NODATA is a hole");
+    assert_eq!(hole.height_range(), (1.0, 6.0), "holes have no height");
+    let planes = TerrainPlanes::from_heightmap(&hole, 1);
+    assert!(!planes.contains(5.0, 15.0) && planes.plane_at(5.0, 15.0).is_none(), "the cells touching it are no terrain");
+    let empty = GRID.replace("1 2 3\n4 5 6", "-9999 -9999 -9999\n-9999 -9999 -9999");
+    assert!(parse_asc(&empty).unwrap_err().to_string().contains("no data"));
     let short = GRID.replace("4 5 6", "4 5");
     assert!(parse_asc(&short).unwrap_err().to_string().contains("5 values"));
     let long = GRID.replace("4 5 6", "4 5 6 7");

@@ -19,7 +19,9 @@ pub fn heightfield(map: &Heightmap) -> (Collider, Transform) {
     let mut heights = Vec::with_capacity(w * d);
     for ix in 0..w {
         for iz in 0..d {
-            heights.push(map.heights[iz * w + ix]);
+            // Parry's heightfield has no holes: samples without data lie at the lowest height.
+            let h = map.heights[iz * w + ix];
+            heights.push(if h.is_nan() { map.height_range().0 } else { h });
         }
     }
     let size = map.size();

@@ -16,14 +16,20 @@ use super::run::RunResult;
 use crate::terrain::Heightmap;
 use crate::terrain::asc::write_asc;
 
-/// Lambertian shade of each sample, lit from the north-west at 45°.
+/// Lambertian shade of each sample, lit from the north-west at 45° (0 where there is no data; a
+/// sample beside a hole is shaded as flat towards it).
 pub fn hillshade(map: &Heightmap) -> Vec<f32> {
     let light = Vec3::new(-1.0, 1.4, -1.0).normalize();
     let (w, d) = (map.width as i64, map.depth as i64);
-    let h = |x: i64, z: i64| map.sample(x.clamp(0, w - 1) as u32, z.clamp(0, d - 1) as u32);
+    let raw = |x: i64, z: i64| map.sample(x.clamp(0, w - 1) as u32, z.clamp(0, d - 1) as u32);
     (0..w * d)
         .map(|i| {
             let (x, z) = (i % w, i / w);
+            let centre = raw(x, z);
+            if centre.is_nan() {
+                return 0.0; // no data: black
+            }
+            let h = |x, z| Some(raw(x, z)).filter(|v| !v.is_nan()).unwrap_or(centre);
             let dx = (h(x + 1, z) - h(x - 1, z)) / (2.0 * map.cell_size);
             let dz = (h(x, z + 1) - h(x, z - 1)) / (2.0 * map.cell_size);
             Vec3::new(-dx, 1.0, -dz).normalize().dot(light).clamp(0.1, 1.0)

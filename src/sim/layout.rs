@@ -137,7 +137,7 @@ pub struct SimUniform {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct StepCounters {
-    /// Particles removed because they left the terrain's extent.
+    /// Particles removed because they left the terrain: its extent, or onto a NODATA hole.
     pub removed_outside: u32,
     /// Particles removed because their state became NaN or infinite.
     pub removed_non_finite: u32,

@@ -25,7 +25,7 @@ pub struct SimStats {
     pub slots: u32,
     /// Live particles.
     pub live: u32,
-    /// Removed for leaving the terrain.
+    /// Removed for leaving the terrain (its extent, or onto a NODATA hole).
     pub removed_outside: u32,
     /// Removed for a NaN or infinite state.
     pub removed_non_finite: u32,

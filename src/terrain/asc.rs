@@ -24,7 +24,7 @@ fn err(line: usize, message: impl Into<String>) -> HeightmapError {
     HeightmapError::Asc { line, message: message.into() }
 }
 
-/// Parses an `.asc` file. NODATA samples are an error naming the first one.
+/// Parses an `.asc` file. NODATA samples become holes (NaN heights, see [`Heightmap`]).
 pub fn parse_asc(text: &str) -> Result<(AscHeader, Heightmap), HeightmapError> {
     let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()).peekable();
     let (mut ncols, mut nrows, mut cellsize, mut nodata) = (None, None, None, None);
@@ -79,14 +79,8 @@ pub fn parse_asc(text: &str) -> Result<(AscHeader, Heightmap), HeightmapError> {
             if heights.len() == expected {
                 return Err(err(no + 1, format!("more than ncols × nrows = {expected} values")));
             }
-            if nodata == Some(v) {
-                let i = heights.len();
-                return Err(err(
-                    no + 1,
-                    format!("NODATA at row {}, column {}: fill the hole before use", i / ncols as usize, i % ncols as usize),
-                ));
-            }
-            heights.push(v as f32);
+            // NODATA is no terrain: a hole (NaN) that particles leave the domain through.
+            heights.push(if nodata == Some(v) { f32::NAN } else { v as f32 });
         }
     }
     if heights.len() != expected {

@@ -7,7 +7,9 @@ use bevy::prelude::*;
 /// `(origin.x + ix·cell_size, heights[iz·width + ix], origin.y + iz·cell_size)`.
 ///
 /// Invariants (checked by [`Heightmap::new`]): `width, depth ≥ 2`, `heights.len() == width·depth`,
-/// every height finite, `cell_size > 0`.
+/// every height finite or NaN, at least one finite, `cell_size > 0`. A NaN sample has no data
+/// (an `.asc` file's NODATA): the triangles touching it are no terrain, particles that reach them
+/// leave the domain, and the mesh has a hole there.
 #[derive(Asset, TypePath, Clone, Debug, PartialEq)]
 pub struct Heightmap {
     pub width: u32,
@@ -27,6 +29,8 @@ pub enum HeightmapError {
     WrongCount { width: u32, depth: u32, got: usize },
     #[error("height at sample ({ix}, {iz}) is {value}, not a finite number")]
     NonFinite { ix: u32, iz: u32, value: f32 },
+    #[error("heightmap has no data: every sample is NODATA")]
+    NoData,
     #[error("cell size {0} must be finite and > 0")]
     BadCellSize(f32),
     #[error("ESRI ASCII grid, line {line}: {message}")]
@@ -54,7 +58,10 @@ impl Heightmap {
         if !(cell_size.is_finite() && cell_size > 0.0) {
             return Err(HeightmapError::BadCellSize(cell_size));
         }
-        if let Some(i) = heights.iter().position(|h| !h.is_finite()) {
+        if heights.iter().all(|h| h.is_nan()) {
+            return Err(HeightmapError::NoData);
+        }
+        if let Some(i) = heights.iter().position(|h| h.is_infinite()) {
             let (ix, iz) = (i as u32 % width, i as u32 / width);
             return Err(HeightmapError::NonFinite { ix, iz, value: heights[i] });
         }
@@ -87,7 +94,13 @@ impl Heightmap {
         Vec2::new((self.width - 1) as f32, (self.depth - 1) as f32) * self.cell_size
     }
 
-    /// Lowest and highest sample.
+    /// Whether sample (ix, iz) has no data.
+    #[inline]
+    pub fn is_hole(&self, ix: u32, iz: u32) -> bool {
+        self.sample(ix, iz).is_nan()
+    }
+
+    /// Lowest and highest sample with data.
     pub fn height_range(&self) -> (f32, f32) {
         self.heights.iter().fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), &h| (lo.min(h), hi.max(h)))
     }

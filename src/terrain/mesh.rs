@@ -27,11 +27,24 @@ impl Default for TerrainLod {
 
 /// The mesh of cells `[x0, x1) × [z0, z1)`, sampling every `step`-th height. Vertices sit on the
 /// heightmap's samples; smooth normals, UVs in texture repeats, analytic tangents. With `skirt`
-/// > 0 the border drops that far (m) to cover gaps against a coarser neighbour.
+/// > 0 the border drops that far (m) to cover gaps against a coarser neighbour. Triangles with a
+/// corner without data are left out (the mesh shows the hole); such vertices sit at the lowest
+/// height so the bounds stay finite, and normals beside a hole use the vertex's own height.
 pub fn chunk_mesh(map: &Heightmap, x0: u32, z0: u32, x1: u32, z1: u32, step: u32, skirt: f32) -> Mesh {
     let s = map.cell_size;
     let (w, d) = (map.width as i64, map.depth as i64);
-    let h = |ix: i64, iz: i64| map.sample(ix.clamp(0, w - 1) as u32, iz.clamp(0, d - 1) as u32);
+    let lowest = map.height_range().0;
+    let raw = |ix: i64, iz: i64| map.sample(ix.clamp(0, w - 1) as u32, iz.clamp(0, d - 1) as u32);
+    let hole = |ix: u32, iz: u32| map.is_hole(ix, iz);
+    let h = |ix: i64, iz: i64| {
+        let v = raw(ix, iz);
+        if v.is_nan() { lowest } else { v }
+    };
+    // A neighbour's height for the normal, or the centre's beside a hole.
+    let hn = |ix: i64, iz: i64, centre: f32| {
+        let v = raw(ix, iz);
+        if v.is_nan() { centre } else { v }
+    };
     let xs: Vec<u32> = (x0..x1).step_by(step as usize).chain([x1]).collect();
     let zs: Vec<u32> = (z0..z1).step_by(step as usize).chain([z1]).collect();
     let (nx, nz) = (xs.len() as u32, zs.len() as u32);
@@ -41,9 +54,10 @@ pub fn chunk_mesh(map: &Heightmap, x0: u32, z0: u32, x1: u32, z1: u32, step: u32
     let mut uvs = Vec::new();
     let mut push = |ix: u32, iz: u32, drop: f32| {
         let (ix, iz) = (ix as i64, iz as i64);
-        let p = Vec3::new(map.origin.x + ix as f32 * s, h(ix, iz) - drop, map.origin.y + iz as f32 * s);
-        let dx = (h(ix + 1, iz) - h(ix - 1, iz)) / (2.0 * s);
-        let dz = (h(ix, iz + 1) - h(ix, iz - 1)) / (2.0 * s);
+        let c = h(ix, iz);
+        let p = Vec3::new(map.origin.x + ix as f32 * s, c - drop, map.origin.y + iz as f32 * s);
+        let dx = (hn(ix + 1, iz, c) - hn(ix - 1, iz, c)) / (2.0 * s);
+        let dz = (hn(ix, iz + 1, c) - hn(ix, iz - 1, c)) / (2.0 * s);
         let n = Vec3::new(-dx, 1.0, -dz).normalize();
         let t = (Vec3::new(1.0, dx, 0.0) - n * n.dot(Vec3::new(1.0, dx, 0.0))).normalize();
         positions.push(p.to_array());
@@ -62,7 +76,14 @@ pub fn chunk_mesh(map: &Heightmap, x0: u32, z0: u32, x1: u32, z1: u32, step: u32
             let i00 = j * nx + i;
             let (i10, i01, i11) = (i00 + 1, i00 + nx, i00 + nx + 1);
             // Counter-clockwise seen from above; the diagonal runs from (0,0) to (1,1).
-            indices.extend_from_slice(&[i00, i11, i10, i00, i01, i11]);
+            let (a, b) = ((xs[i as usize], zs[j as usize]), (xs[i as usize + 1], zs[j as usize + 1]));
+            let (c00, c11) = (hole(a.0, a.1), hole(b.0, b.1));
+            if !(c00 || c11 || hole(b.0, a.1)) {
+                indices.extend_from_slice(&[i00, i11, i10]);
+            }
+            if !(c00 || c11 || hole(a.0, b.1)) {
+                indices.extend_from_slice(&[i00, i01, i11]);
+            }
         }
     }
     if skirt > 0.0 {
@@ -81,6 +102,11 @@ pub fn chunk_mesh(map: &Heightmap, x0: u32, z0: u32, x1: u32, z1: u32, step: u32
         for r in 0..k {
             let (a, b) = (ring[r as usize], ring[((r + 1) % k) as usize]);
             let (da, db) = (base + r, base + (r + 1) % k);
+            let at = |v: u32| (xs[(v % nx) as usize], zs[(v / nx) as usize]);
+            let (pa, pb) = (at(a), at(b));
+            if hole(pa.0, pa.1) || hole(pb.0, pb.1) {
+                continue;
+            }
             // Facing outwards, away from the chunk.
             indices.extend_from_slice(&[a, b, da, b, db, da]);
         }

@@ -131,7 +131,9 @@ fn rebuild_terrain(
                 let (lo, hi) = level.cells;
                 let chunk = mesh::chunk_mesh(map, lo.x, lo.y, hi.x, hi.y, level.step, if level.range.is_some() { skirt } else { 0.0 });
                 let mid = (lo + hi).as_vec2() * 0.5 * map.cell_size + map.origin;
-                let centre = Vec3::new(mid.x, map.sample(((lo.x + hi.x) / 2).min(map.width - 1), ((lo.y + hi.y) / 2).min(map.depth - 1)), mid.y);
+                let y = map.sample(((lo.x + hi.x) / 2).min(map.width - 1), ((lo.y + hi.y) / 2).min(map.depth - 1));
+                let y = if y.is_nan() { map.height_range().0 } else { y };
+                let centre = Vec3::new(mid.x, y, mid.y);
                 commands.spawn((
                     TerrainChunk { centre, range: level.range.unwrap_or((0.0, f32::INFINITY)) },
                     Mesh3d(meshes.add(chunk)),

@@ -13,6 +13,8 @@ use super::heightmap::Heightmap;
 /// corner (0, 0) to (1, 1); with local fractions `tx, tz` the triangle is `0` when `tx >= tz`,
 /// else `1`. `planes[2·(iz·cells.x + ix) + tri] = (n̂, d)`, unit normal `n̂` (y > 0) and
 /// `d = n̂·e` for a point `e` on the triangle, so the signed distance of `c` is `n̂·c − d` (Eq. 13).
+/// A triangle with a corner without data (NaN height) is a hole: its plane is all zeros (`n̂.y = 0`),
+/// and it is not terrain.
 #[derive(Resource, Clone, Debug)]
 pub struct TerrainPlanes {
     pub origin: Vec2,
@@ -27,7 +29,8 @@ pub struct TerrainPlanes {
 
 fn plane(normal_unnorm: Vec3, point: Vec3) -> Vec4 {
     let n = normal_unnorm.normalize();
-    n.extend(n.dot(point))
+    let p = n.extend(n.dot(point));
+    if p.is_finite() { p } else { Vec4::ZERO }
 }
 
 impl TerrainPlanes {
@@ -64,16 +67,22 @@ impl TerrainPlanes {
         self.cells.as_vec2() * self.cell_size
     }
 
-    /// Whether (x, z) lies over the terrain.
-    pub fn contains(&self, x: f32, z: f32) -> bool {
+    /// Whether (x, z) lies within the terrain's extent (holes included).
+    pub fn in_extent(&self, x: f32, z: f32) -> bool {
         let f = (Vec2::new(x, z) - self.origin) / self.cell_size;
         f.x >= 0.0 && f.y >= 0.0 && f.x < self.cells.x as f32 && f.y < self.cells.y as f32
     }
 
-    /// The collision plane under (x, z), or `None` off the terrain. Mirrors `terrain_plane` in
-    /// `terrain.wgsl` operation for operation.
+    /// Whether (x, z) lies over the terrain: within its extent and not over a hole (twin of
+    /// `on_terrain` in terrain.wgsl).
+    pub fn contains(&self, x: f32, z: f32) -> bool {
+        self.plane_at(x, z).is_some()
+    }
+
+    /// The collision plane under (x, z), or `None` off the terrain or over a hole. Mirrors
+    /// `terrain_plane` in `terrain.wgsl` operation for operation.
     pub fn plane_at(&self, x: f32, z: f32) -> Option<Vec4> {
-        if !self.contains(x, z) {
+        if !self.in_extent(x, z) {
             return None;
         }
         let fx = (x - self.origin.x) / self.cell_size;
@@ -81,7 +90,7 @@ impl TerrainPlanes {
         let ix = (fx.floor() as u32).min(self.cells.x - 1);
         let iz = (fz.floor() as u32).min(self.cells.y - 1);
         let tri = if fx - fx.floor() >= fz - fz.floor() { 0 } else { 1 };
-        Some(self.planes[(2 * (iz * self.cells.x + ix) + tri) as usize])
+        Some(self.planes[(2 * (iz * self.cells.x + ix) + tri) as usize]).filter(|p| p.y > 0.0)
     }
 
     /// Surface height under (x, z), or `None` off the terrain.

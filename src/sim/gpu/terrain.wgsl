@@ -7,12 +7,15 @@ const FRICTION_VOELLMY: u32 = 2u;
 
 @group(0) @binding(4) var<storage, read> planes: array<vec4<f32>>;
 
+// Within the terrain's extent and not over a hole (a triangle with a NODATA corner, whose plane
+// is all zeros). Twin of `TerrainPlanes::contains`.
 fn on_terrain(p: vec3<f32>) -> bool {
     let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
-    return f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y);
+    let inside = f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y);
+    return inside && terrain_plane(p).y > 0.0;
 }
 
-// The plane (n̂, d) under p; p must be on the terrain.
+// The plane (n̂, d) under p; p must be within the terrain's extent.
 fn terrain_plane(p: vec3<f32>) -> vec4<f32> {
     let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
     let cell = min(vec2<u32>(floor(f)), sim.terrain_dims - vec2<u32>(1u));
