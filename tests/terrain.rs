@@ -67,9 +67,9 @@ fn planes_reproduce_an_inclined_plane_exactly() {
     let angle = 30f32.to_radians();
     let map = Heightmap::inclined(16, 0.5, angle);
     let planes = TerrainPlanes::from_heightmap(&map, 1);
-    assert_eq!(planes.planes.len(), 2 * 16 * 16);
     let expected_n = Vec3::new(angle.sin(), angle.cos(), 0.0);
-    for p in planes.planes.iter() {
+    for (ix, iz, tri) in (0..16).flat_map(|x| (0..16).flat_map(move |z| [(x, z, 0), (x, z, 1)])) {
+        let p = planes.plane(ix, iz, tri);
         assert!(p.truncate().distance(expected_n) < 1e-5, "normal {p}");
     }
     for (x, z) in [(0.1, 0.1), (3.3, 7.9), (7.99, 0.01)] {
@@ -171,8 +171,8 @@ fn large_terrains_build_and_upload() {
     use bevy_avalanche::sim::gpu::GpuSim;
     let map = ProceduralMountain { cells: 1024, ..Default::default() }.build();
     let planes = TerrainPlanes::from_heightmap(&map, 1);
-    assert_eq!(planes.planes.len(), 2 * 1024 * 1024);
-    assert!(planes.planes.iter().all(|p| p.is_finite() && p.y > 0.0 && (p.truncate().length() - 1.0).abs() < 1e-5));
+    let all = (0..1024).flat_map(|x| (0..1024).flat_map(move |z| [(x, z, 0), (x, z, 1)]));
+    assert!(all.map(|(x, z, t)| planes.plane(x, z, t)).all(|p| p.is_finite() && p.y > 0.0 && (p.truncate().length() - 1.0).abs() < 1e-5));
     let g = crate::common::gpu();
     let mut sim = GpuSim::new(&g.device, crate::common::grid(bevy::math::UVec3::splat(16)), 16).unwrap();
     sim.upload_terrain(&g.device, &planes).expect("a 1024 × 1024 terrain fits");
@@ -209,4 +209,52 @@ fn terrain_lod_chunks_cover_the_map_at_every_level() {
     let skirted = chunk_mesh(&map, 0, 0, 64, 64, 2, 4.0);
     let Some(Indices::U32(idx)) = skirted.indices() else { panic!() };
     assert_eq!(idx.len(), 6 * 32 * 32 + 6 * 4 * 32);
+}
+
+/// A device with wgpu's default limits (the storage buffers per stage raised to what the step
+/// kernel binds, which the adapter must allow in any case).
+fn default_limits_device() -> (wgpu::Device, wgpu::Queue) {
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+    let adapter = bevy::tasks::block_on(instance.request_adapter(&Default::default())).expect("an adapter");
+    let limits = wgpu::Limits {
+        max_storage_buffers_per_shader_stage: bevy_avalanche::sim::gpu::STEP_STORAGE_BUFFERS,
+        ..wgpu::Limits::default()
+    };
+    bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor { required_limits: limits, ..Default::default() })).expect("a device")
+}
+
+#[test]
+fn a_4096_square_dem_with_a_million_particles_runs_within_default_limits() {
+    use bevy_avalanche::params::ActiveParams;
+    use bevy_avalanche::sim::build_uniform;
+    use bevy_avalanche::sim::gpu::GpuSim;
+    use bevy_avalanche::sim::grid::SimGrid;
+    use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
+    let map = ProceduralMountain { cells: 4095, cell_size: 5.0, height: 1500.0, seed: 3 }.build();
+    assert_eq!((map.width, map.depth), (4096, 4096));
+    let planes = TerrainPlanes::from_heightmap(&map, 1);
+    let zone = ReleaseZone::rect(bevy::math::Vec2::new(10_000.0, 10_000.0), bevy::math::Vec2::splat(250.0), 4.0);
+    let particles = release_particles(&zone, &planes, 0.5, u64::MAX).unwrap();
+    let n = particles.len() as u32;
+    assert!(n >= 1_000_000, "{n} particles");
+    let (lo, hi) = planes.height_range;
+    let extent = planes.size();
+    let grid = SimGrid::for_particles(Vec3::new(extent.x, hi - lo + 16.0, extent.y), 1.0, n as u64);
+    assert!(grid.num_cells() as u64 <= (4 * n as u64).next_power_of_two(), "the table follows the particles: {} cells", grid.num_cells());
+    let (device, queue) = default_limits_device();
+    let mut sim = GpuSim::new(&device, grid, n).expect("fits the default limits");
+    sim.upload_terrain(&device, &planes).expect("the heights fit one default binding");
+    sim.write_particles(&queue, 0, &particles);
+    let a = ActiveParams::try_new(Default::default(), Default::default(), Default::default(), particles[0].mass()).unwrap();
+    sim.write_uniform(&queue, &build_uniform(&a, &grid, &planes, n), n);
+    let mut encoder = device.create_command_encoder(&Default::default());
+    sim.encode_substeps(&mut encoder, 2);
+    queue.submit([encoder.finish()]);
+    let out: Vec<bevy_avalanche::sim::layout::Particle> =
+        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&device, &queue, &sim.particles, n as u64 * 32));
+    let live = out.iter().filter(|p| p.is_alive()).count();
+    assert_eq!(live, n as usize, "every particle still on the terrain");
+    assert!(out.iter().all(|p| p.position().is_finite() && p.velocity().is_finite()));
+    let moved = out.iter().filter(|p| p.velocity().length() > 0.0).count();
+    assert!(moved > live / 2, "they move under gravity: {moved}");
 }

@@ -5,7 +5,7 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
-use bevy::math::{UVec3, Vec2, Vec3};
+use bevy::math::{Vec2, Vec3};
 use serde::Serialize;
 
 use super::file::ScenarioError;
@@ -154,27 +154,12 @@ impl Stepper for Gpu {
     }
 }
 
-/// The neighbour grid of a scenario: cells of one particle diameter, wrapped (Eqs. 1–2), shaped
-/// like the terrain but with at most about four cells per particle, so its memory follows the
-/// particle count and not the terrain's extent (far-apart particles sharing a wrapped cell are
-/// told apart by the distance test).
+/// The neighbour grid of a scenario: cells of one particle diameter over the terrain, with a
+/// table sized from the particle count (see [`SimGrid::for_particles`]).
 pub fn grid_for(l: &LoadedScenario) -> SimGrid {
-    let cell = 2.0 * l.scenario.particle_radius;
-    let size = l.planes.size();
-    let axis = |extent: f32, max: u32| ((extent / cell).ceil() as u32).next_power_of_two().clamp(4, max);
     let (lo, hi) = l.planes.height_range;
-    let mut dims = UVec3::new(axis(size.x, 1 << 20), axis(hi - lo + 16.0, 64), axis(size.y, 1 << 20));
-    let budget = (4 * l.particles.len() as u64).next_power_of_two().max(1 << 16);
-    while dims.x as u64 * dims.y as u64 * dims.z as u64 > budget {
-        if dims.x.max(dims.z) > 4 {
-            if dims.x >= dims.z { dims.x /= 2 } else { dims.z /= 2 }
-        } else if dims.y > 4 {
-            dims.y /= 2;
-        } else {
-            break;
-        }
-    }
-    SimGrid { dims, cell_size: cell }
+    let size = l.planes.size();
+    SimGrid::for_particles(Vec3::new(size.x, hi - lo + 16.0, size.y), 2.0 * l.scenario.particle_radius, l.particles.len() as u64)
 }
 
 /// The sample of the heightmap nearest (x, z).

@@ -14,6 +14,26 @@ pub struct SimGrid {
 }
 
 impl SimGrid {
+    /// A grid of `cell_size` cells shaped like `extent` (x, height, z; m) but with at most about four
+    /// cells per particle (and at least 2^16), wrapped where the extent is larger (Eqs. 1–2), so its
+    /// memory follows the particle count and not the terrain's size; far-apart particles that share
+    /// a wrapped cell are told apart by the distance test. At most 64 cells high.
+    pub fn for_particles(extent: Vec3, cell_size: f32, particles: u64) -> Self {
+        let axis = |e: f32, max: u32| ((e / cell_size).ceil().min(max as f32) as u32).next_power_of_two().clamp(4, max);
+        let mut dims = UVec3::new(axis(extent.x, 1 << 20), axis(extent.y, 64), axis(extent.z, 1 << 20));
+        let budget = (4 * particles).next_power_of_two().max(1 << 16);
+        while dims.x as u64 * dims.y as u64 * dims.z as u64 > budget {
+            if dims.x.max(dims.z) > 4 {
+                if dims.x >= dims.z { dims.x /= 2 } else { dims.z /= 2 }
+            } else if dims.y > 4 {
+                dims.y /= 2;
+            } else {
+                break;
+            }
+        }
+        Self { dims, cell_size }
+    }
+
     /// Checks the grid invariants; `Err` names the offending value.
     pub fn validate(&self) -> Result<(), String> {
         for d in self.dims.to_array() {

@@ -3,60 +3,38 @@
 use std::sync::Arc;
 
 use bevy::prelude::*;
-use rayon::prelude::*;
 
 use super::heightmap::Heightmap;
 
-/// The terrain as collision planes, built once on the CPU and uploaded to the GPU.
+/// The terrain as collision planes, derived from the height samples on demand: both paths keep
+/// only the heights (4 bytes a sample, so a 4096² DEM fits one default 128 MiB binding), and the
+/// GPU's `terrain_plane` computes the same plane by the same operations.
 ///
 /// Cell `(ix, iz)` spans `origin + (ix, iz)·cell_size` to the next corner. Its diagonal runs from
 /// corner (0, 0) to (1, 1); with local fractions `tx, tz` the triangle is `0` when `tx >= tz`,
-/// else `1`. `planes[2·(iz·cells.x + ix) + tri] = (n̂, d)`, unit normal `n̂` (y > 0) and
-/// `d = n̂·e` for a point `e` on the triangle, so the signed distance of `c` is `n̂·c − d` (Eq. 13).
-/// A triangle with a corner without data (NaN height) is a hole: its plane is all zeros (`n̂.y = 0`),
-/// and it is not terrain.
+/// else `1`. Its plane is `(n̂, d)`, unit normal `n̂` (y > 0) and `d = n̂·e` for the cell's corner
+/// `e`, so the signed distance of `c` is `n̂·c − d` (Eq. 13). A triangle with a corner without data
+/// (NaN height) is a hole: no plane, not terrain.
 #[derive(Resource, Clone, Debug)]
 pub struct TerrainPlanes {
     pub origin: Vec2,
     pub cell_size: f32,
     pub cells: UVec2,
-    pub planes: Arc<Vec<Vec4>>,
+    /// The heightmap's samples, `(cells.x + 1) × (cells.y + 1)`, row-major (NaN: no data).
+    pub heights: Arc<Vec<f32>>,
     /// Lowest and highest terrain height (m).
     pub height_range: (f32, f32),
     /// Bumped on every rebuild so the GPU copy knows to re-upload.
     pub generation: u64,
 }
 
-fn plane(normal_unnorm: Vec3, point: Vec3) -> Vec4 {
-    let n = normal_unnorm.normalize();
-    let p = n.extend(n.dot(point));
-    if p.is_finite() { p } else { Vec4::ZERO }
-}
-
 impl TerrainPlanes {
-    /// Builds the planes of a heightmap, rows in parallel.
     pub fn from_heightmap(map: &Heightmap, generation: u64) -> Self {
-        let cells = UVec2::new(map.width - 1, map.depth - 1);
-        let s = map.cell_size;
-        let mut planes = vec![Vec4::ZERO; 2 * (cells.x * cells.y) as usize];
-        planes.par_chunks_mut(2 * cells.x as usize).enumerate().for_each(|(iz, row)| {
-            let iz = iz as u32;
-            for ix in 0..cells.x {
-                let h00 = map.sample(ix, iz);
-                let h10 = map.sample(ix + 1, iz);
-                let h01 = map.sample(ix, iz + 1);
-                let h11 = map.sample(ix + 1, iz + 1);
-                let corner = Vec3::new(map.origin.x + ix as f32 * s, h00, map.origin.y + iz as f32 * s);
-                let i = 2 * ix as usize;
-                row[i] = plane(Vec3::new(-(h10 - h00) / s, 1.0, -(h11 - h10) / s), corner);
-                row[i + 1] = plane(Vec3::new(-(h11 - h01) / s, 1.0, -(h01 - h00) / s), corner);
-            }
-        });
         Self {
             origin: map.origin,
-            cell_size: s,
-            cells,
-            planes: Arc::new(planes),
+            cell_size: map.cell_size,
+            cells: UVec2::new(map.width - 1, map.depth - 1),
+            heights: Arc::new(map.heights.clone()),
             height_range: map.height_range(),
             generation,
         }
@@ -79,6 +57,24 @@ impl TerrainPlanes {
         self.plane_at(x, z).is_some()
     }
 
+    /// The plane of triangle `tri` of cell `(ix, iz)`, or all zeros over a hole (twin of
+    /// `cell_plane` in terrain.wgsl).
+    pub fn plane(&self, ix: u32, iz: u32, tri: u32) -> Vec4 {
+        let w = self.cells.x + 1;
+        let h = |x: u32, z: u32| self.heights[(z * w + x) as usize];
+        let (h00, h10, h01, h11) = (h(ix, iz), h(ix + 1, iz), h(ix, iz + 1), h(ix + 1, iz + 1));
+        let s = self.cell_size;
+        let normal = if tri == 0 {
+            Vec3::new(-(h10 - h00) / s, 1.0, -(h11 - h10) / s)
+        } else {
+            Vec3::new(-(h11 - h01) / s, 1.0, -(h01 - h00) / s)
+        };
+        let corner = Vec3::new(self.origin.x + ix as f32 * s, h00, self.origin.y + iz as f32 * s);
+        let n = normal.normalize();
+        let p = n.extend(n.dot(corner));
+        if p.is_finite() { p } else { Vec4::ZERO }
+    }
+
     /// The collision plane under (x, z), or `None` off the terrain or over a hole. Mirrors
     /// `terrain_plane` in `terrain.wgsl` operation for operation.
     pub fn plane_at(&self, x: f32, z: f32) -> Option<Vec4> {
@@ -90,7 +86,7 @@ impl TerrainPlanes {
         let ix = (fx.floor() as u32).min(self.cells.x - 1);
         let iz = (fz.floor() as u32).min(self.cells.y - 1);
         let tri = if fx - fx.floor() >= fz - fz.floor() { 0 } else { 1 };
-        Some(self.planes[(2 * (iz * self.cells.x + ix) + tri) as usize]).filter(|p| p.y > 0.0)
+        Some(self.plane(ix, iz, tri)).filter(|p| p.y > 0.0)
     }
 
     /// Surface height under (x, z), or `None` off the terrain.

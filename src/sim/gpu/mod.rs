@@ -202,16 +202,17 @@ impl GpuSim {
         })
     }
 
-    /// Uploads the terrain's collision planes; `Err` (and the previous terrain kept) if too large.
+    /// Uploads the terrain's heights (the step derives its collision planes from them); `Err`
+    /// (and the previous terrain kept) if too large.
     pub fn upload_terrain(&mut self, device: &wgpu::Device, planes: &TerrainPlanes) -> Result<(), GpuSimError> {
-        let bytes = (planes.planes.len() * 16) as u64;
+        let bytes = (planes.heights.len() * 4) as u64;
         let max = max_binding(device);
         if bytes > max {
-            return Err(GpuSimError::BufferTooLarge { what: "the terrain planes", bytes, max });
+            return Err(GpuSimError::BufferTooLarge { what: "the terrain heights", bytes, max });
         }
         let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("avalanche terrain planes"),
-            contents: cast_slice(planes.planes.as_slice()),
+            label: Some("avalanche terrain heights"),
+            contents: cast_slice(planes.heights.as_slice()),
             usage: wgpu::BufferUsages::STORAGE,
         });
         self.planes = Some(buffer);

@@ -5,7 +5,8 @@ const FRICTION_VISCOUS: u32 = 0u;
 const FRICTION_COULOMB: u32 = 1u;
 const FRICTION_VOELLMY: u32 = 2u;
 
-@group(0) @binding(4) var<storage, read> planes: array<vec4<f32>>;
+// The heightmap's samples as f32 bits, (terrain_dims + 1) per row; NaN: no data.
+@group(0) @binding(4) var<storage, read> heights: array<u32>;
 
 // Within the terrain's extent and not over a hole (a triangle with a NODATA corner, whose plane
 // is all zeros). Twin of `TerrainPlanes::contains`.
@@ -13,6 +14,28 @@ fn on_terrain(p: vec3<f32>) -> bool {
     let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
     let inside = f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y);
     return inside && terrain_plane(p).y > 0.0;
+}
+
+// The plane of triangle `tri` of cell c from its corner heights, all zeros over a hole (a corner
+// without data). Twin of `TerrainPlanes::plane`; the NaN test is on the bits, since shaders may
+// assume floats are never NaN.
+fn cell_plane(c: vec2<u32>, tri: u32) -> vec4<f32> {
+    let w = sim.terrain_dims.x + 1u;
+    let i = c.y * w + c.x;
+    let bits = vec4<u32>(heights[i], heights[i + 1u], heights[i + w], heights[i + w + 1u]);
+    if any((bits & vec4<u32>(0x7f800000u)) == vec4<u32>(0x7f800000u)) {
+        return vec4<f32>(0.0);
+    }
+    // (h00, h10, h01, h11): the corners (0, 0), (1, 0), (0, 1), (1, 1) of the cell.
+    let h = bitcast<vec4<f32>>(bits);
+    let s = sim.terrain_cell;
+    var normal = vec3<f32>(-(h.y - h.x) / s, 1.0, -(h.w - h.y) / s);
+    if tri == 1u {
+        normal = vec3<f32>(-(h.w - h.z) / s, 1.0, -(h.z - h.x) / s);
+    }
+    let corner = vec3<f32>(sim.terrain_origin.x + f32(c.x) * s, h.x, sim.terrain_origin.y + f32(c.y) * s);
+    let n = normalize(normal);
+    return vec4<f32>(n, dot(n, corner));
 }
 
 // The plane (n̂, d) under p; p must be within the terrain's extent.
@@ -24,7 +47,7 @@ fn terrain_plane(p: vec3<f32>) -> vec4<f32> {
     if t.x >= t.y {
         tri = 0u;
     }
-    return planes[2u * (cell.y * sim.terrain_dims.x + cell.x) + tri];
+    return cell_plane(cell, tri);
 }
 
 // A particle is in contact when its centre is within r·CONTACT_SKIN of its plane, so one
