@@ -44,6 +44,7 @@ pub mod ranges {
     pub const VOELLMY_XI: ValidRange = r(1.0, 1e5, " m/s²");
     pub const TERRAIN_ATTRACTION: ValidRange = r(0.0, 1e3, " m/s²");
     pub const ATTRACTION_RANGE: ValidRange = r(0.0, 100.0, " m");
+    pub const FLOW_DENSITY: ValidRange = r(10.0, 1000.0, " kg/m³");
     pub const GRAVITY: ValidRange = r(-1000.0, 1000.0, " m/s²");
     pub const DT: ValidRange = r(1e-6, 0.1, " s");
 }
@@ -160,7 +161,8 @@ pub enum FrictionLaw {
     Viscous,
     /// Coulomb: tangential impulse up to `coulomb_mu` × normal impulse, sticking below it.
     Coulomb,
-    /// Voellmy: Coulomb plus a turbulent drag g·|v|²/(ξ·h), h the particle diameter.
+    /// Voellmy, depth-averaged: every particle within the flow depth h of the surface decelerates
+    /// by μ·g·cos θ + g·|v|²/(ξ·h), h from the flow depth field.
     Voellmy,
 }
 
@@ -189,6 +191,15 @@ pub struct TerrainContact {
     /// How far above contact the attraction reaches, in m; valid 0 ..= 100.
     #[cfg_attr(feature = "ui", inspector(min = ranges::ATTRACTION_RANGE.min, max = ranges::ATTRACTION_RANGE.max, suffix = ranges::ATTRACTION_RANGE.suffix))]
     pub attraction_range: f32,
+    /// Density of the flowing snow in kg/m³, which turns particle mass into flow depth (the
+    /// Voellmy law's h); valid 10 ..= 1000.
+    #[serde(default = "default_flow_density")]
+    #[cfg_attr(feature = "ui", inspector(min = ranges::FLOW_DENSITY.min, max = ranges::FLOW_DENSITY.max, suffix = ranges::FLOW_DENSITY.suffix))]
+    pub flow_density: f32,
+}
+
+fn default_flow_density() -> f32 {
+    crate::sim::spawn::DEFAULT_DENSITY
 }
 
 /// Integration settings (§4).
@@ -236,6 +247,7 @@ impl SnowPreset {
             voellmy_xi: 2000.0,
             attraction: 0.5,
             attraction_range: 0.25,
+            flow_density: 300.0,
         },
     };
     /// Wet, slushy snow on the granular law: soft, barely bouncing, cohesive, heaps at about 54°
@@ -259,6 +271,7 @@ impl SnowPreset {
             voellmy_xi: 500.0,
             attraction: 2.0,
             attraction_range: 0.5,
+            flow_density: 300.0,
         },
     };
     /// The paper's dry, icy snow: its contact law (viscous damping and shear) and viscous
@@ -326,7 +339,8 @@ impl TerrainContact {
         check("TerrainContact.coulomb_mu", self.coulomb_mu, ranges::COULOMB_MU)?;
         check("TerrainContact.voellmy_xi", self.voellmy_xi, ranges::VOELLMY_XI)?;
         check("TerrainContact.attraction", self.attraction, ranges::TERRAIN_ATTRACTION)?;
-        check("TerrainContact.attraction_range", self.attraction_range, ranges::ATTRACTION_RANGE)
+        check("TerrainContact.attraction_range", self.attraction_range, ranges::ATTRACTION_RANGE)?;
+        check("TerrainContact.flow_density", self.flow_density, ranges::FLOW_DENSITY)
     }
 }
 
@@ -418,6 +432,7 @@ impl ActiveParams {
         u.voellmy_xi = t.voellmy_xi;
         u.terrain_attraction = t.attraction;
         u.attraction_range = t.attraction_range;
+        u.flow_density = t.flow_density;
     }
 }
 

@@ -55,7 +55,7 @@ fn layouts_match_wgsl() {
         rust_layout!(SimUniform; spring, damping, shear, attraction, gravity, dt, grid_dims, num_cells,
             terrain_origin, terrain_cell, cell_size, terrain_dims, friction_law, num_particles,
             restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, contact_model,
-            damping_ratio, particle_friction, tangential_ratio, _pad)
+            damping_ratio, particle_friction, tangential_ratio, flow_density, _pad)
     );
     use bevy_avalanche::coupling::layout::{CouplingUniform, GpuBody};
     assert_eq!(
@@ -119,6 +119,9 @@ fn rust_constants_match_wgsl() {
     assert_eq!(consts(scan::MODULE.1)["BLOCK"], SCAN_BLOCK);
     let step = consts(MODULES[3].1);
     assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::cpu::CONTACT_SKIN.to_bits());
+    assert_eq!(step["DEPTH_QUANTUM"], bevy_avalanche::sim::layout::DEPTH_QUANTUM.to_bits());
+    use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, CONTACT_SLOTS};
+    assert_eq!([step["CONTACT_PAPER"], step["CONTACT_GRANULAR"], step["CONTACT_SLOTS"]], [CONTACT_PAPER, CONTACT_GRANULAR, CONTACT_SLOTS as u32]);
     use bevy_avalanche::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY};
     assert_eq!([step["FRICTION_VISCOUS"], step["FRICTION_COULOMB"], step["FRICTION_VOELLMY"]], [FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_VOELLMY]);
     use bevy_avalanche::coupling::layout as c;

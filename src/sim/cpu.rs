@@ -4,11 +4,14 @@
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use bevy::math::{IVec3, Vec3, Vec3A, Vec4Swizzles};
+use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4Swizzles};
 use rayon::prelude::*;
 
 use super::grid::SimGrid;
-use super::layout::{CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle, SimUniform, StepCounters};
+use super::layout::{
+    CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle, SimUniform,
+    StepCounters,
+};
 use crate::coupling::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use crate::coupling::layout::BodyImpulse;
 use crate::coupling::scene::BodyScene;
@@ -123,9 +126,59 @@ pub fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32, dt: f
     }
 }
 
+/// The flow depth field: counts of [`DEPTH_QUANTUM`] per terrain cell, cleared around every
+/// particle and summed, as the GPU's hash and cells passes do (twins of their depth parts).
+pub fn build_depth(u: &SimUniform, particles: &[Particle], depth: &mut Vec<u32>) {
+    let cells = (u.terrain_dims[0] * u.terrain_dims[1]) as usize;
+    if depth.len() != cells {
+        *depth = vec![0; cells];
+    }
+    let live = || particles.iter().filter(|p| in_grid(p));
+    for p in live() {
+        if let Some(c) = depth_cell(u, p.position()) {
+            for (dx, dz) in (-1..=1).flat_map(|dz| (-1..=1).map(move |dx| (dx, dz))) {
+                if let Some(k) = depth_index(u, c + IVec2::new(dx, dz)) {
+                    depth[k] = 0;
+                }
+            }
+        }
+    }
+    for p in live() {
+        if let Some(k) = depth_cell(u, p.position()).and_then(|c| depth_index(u, c)) {
+            depth[k] += (1.0 / (p.vel_inv_mass.w * u.flow_density * DEPTH_QUANTUM)).round() as u32;
+        }
+    }
+}
+
+/// The terrain cell under a position, if within the extent (twin of `depth_cell`).
+fn depth_cell(u: &SimUniform, p: Vec3) -> Option<IVec2> {
+    let f = ((Vec2::new(p.x, p.z) - Vec2::from_array(u.terrain_origin)) / u.terrain_cell).floor();
+    (f.x >= 0.0 && f.y >= 0.0 && f.x < u.terrain_dims[0] as f32 && f.y < u.terrain_dims[1] as f32).then(|| f.as_ivec2())
+}
+
+/// Index of a terrain cell, if on the terrain (twin of `depth_index`).
+fn depth_index(u: &SimUniform, c: IVec2) -> Option<usize> {
+    let (w, d) = (u.terrain_dims[0] as i32, u.terrain_dims[1] as i32);
+    (c.x >= 0 && c.y >= 0 && c.x < w && c.y < d).then(|| (c.y * w + c.x) as usize)
+}
+
+/// Slope-normal flow thickness (m) at `p` on a plane with `n_y` = cos θ (twin of `flow_depth`
+/// in terrain.wgsl).
+pub fn flow_depth(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> f32 {
+    let Some(c) = depth_cell(u, p) else { return 0.0 };
+    let mut volume = 0.0f32;
+    for (dx, dz) in (-1..=1).flat_map(|dz| (-1..=1).map(move |dx| (dx, dz))) {
+        if let Some(k) = depth_index(u, c + IVec2::new(dx, dz)) {
+            volume += depth[k] as f32;
+        }
+    }
+    volume * DEPTH_QUANTUM / (9.0 * u.terrain_cell * u.terrain_cell) * n_y
+}
+
 /// Terrain velocity response (Eqs. 14–15) at the particle's current position; `before` is the
-/// velocity at the start of the substep.
-pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
+/// velocity at the start of the substep. Voellmy acts on every particle within the flow depth
+/// (see `terrain_velocity` in terrain.wgsl).
+pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, depth: &[u32], pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
     let (n, dist) = signed_distance(planes, pos);
     let mut v = vel;
     if dist < r + u.attraction_range {
@@ -138,17 +191,29 @@ pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, pos: Vec3, vel: 
         let speed = vt.length();
         let loss = if u.friction_law == FRICTION_VISCOUS {
             speed * (1.0 - 1.0 / (1.0 + u.friction * u.dt))
+        } else if u.friction_law == FRICTION_COULOMB {
+            u.coulomb_mu * impulse
         } else {
-            let mut loss = u.coulomb_mu * impulse;
-            if u.friction_law == FRICTION_VOELLMY {
-                loss += u.gravity.length() * speed * speed / (u.voellmy_xi * 2.0 * r) * u.dt;
-            }
-            loss
+            0.0
         };
         if speed > 0.0 {
             vt *= (speed - loss).max(0.0) / speed;
         }
         v = vt + vn_out * n;
+    }
+    if u.friction_law == FRICTION_VOELLMY {
+        let h = flow_depth(u, depth, pos, n.y);
+        if dist < h + r {
+            let vn = v.dot(n);
+            let mut vt = v - vn * n;
+            let speed = vt.length();
+            let g_n = (-u.gravity.dot(n)).max(0.0);
+            let loss = (u.coulomb_mu * g_n + u.gravity.length() * speed * speed / (u.voellmy_xi * h.max(1e-3))) * u.dt;
+            if speed > 0.0 {
+                vt *= (speed - loss).max(0.0) / speed;
+            }
+            v = vt + vn * n;
+        }
     }
     v
 }
@@ -172,6 +237,8 @@ pub struct CpuSim {
     pub cell_start: Vec<u32>,
     pub cell_end: Vec<u32>,
     pub counters: StepCounters,
+    /// The flow depth field of the last substep (see [`build_depth`]).
+    pub depth: Vec<u32>,
     /// Contact history of the granular law, [`CONTACT_SLOTS`] entries per slot of `particles`.
     pub history: Vec<ContactSlot>,
     /// The contact law the history belongs to.
@@ -195,6 +262,7 @@ impl CpuSim {
             cell_start: vec![0; cells],
             cell_end: vec![0; cells],
             counters: StepCounters::default(),
+            depth: Vec::new(),
             history: Vec::new(),
             contact_model: 0,
             bodies: Default::default(),
@@ -329,6 +397,7 @@ impl CpuSim {
             self.history.fill(ContactSlot::default());
         }
         self.history.resize(self.particles.len() * CONTACT_SLOTS, ContactSlot::default());
+        build_depth(u, &self.particles, &mut self.depth);
         self.build_grid();
         let outside = AtomicU32::new(0);
         let non_finite = AtomicU32::new(0);
@@ -351,7 +420,7 @@ impl CpuSim {
                 let (force, contacts) = this.gather_force(u, j, &p);
                 let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
                 if planes.contains(p.position().x, p.position().z) {
-                    v = terrain_velocity(u, planes, p.position(), v, p.velocity(), r);
+                    v = terrain_velocity(u, planes, &this.depth, p.position(), v, p.velocity(), r);
                 }
                 v = bodies_velocity(&this.bodies, &sums, u.dt, p.position(), v, r, inv_mass);
                 let c = p.position() + v * u.dt;

@@ -53,6 +53,10 @@ pub const FRICTION_VISCOUS: u32 = 0;
 pub const FRICTION_COULOMB: u32 = 1;
 pub const FRICTION_VOELLMY: u32 = 2;
 
+/// Volume (m³) of one count of the flow depth field (`DEPTH_QUANTUM` in common.wgsl): a terrain
+/// cell holds up to 4.3·10⁵ m³.
+pub const DEPTH_QUANTUM: f32 = 1e-4;
+
 /// Contact law, as stored in [`SimUniform::contact_model`].
 pub const CONTACT_PAPER: u32 = 0;
 pub const CONTACT_GRANULAR: u32 = 1;
@@ -130,7 +134,10 @@ pub struct SimUniform {
     pub particle_friction: f32,
     /// Granular: tangential to normal stiffness ratio k_t/k.
     pub tangential_ratio: f32,
-    pub _pad: [u32; 2],
+    /// Density of the flowing snow (kg/m³): a particle's mass over it is its volume in the flow
+    /// depth field.
+    pub flow_density: f32,
+    pub _pad: u32,
 }
 
 /// Counters the step kernel increments atomically (one `array<atomic<u32>, 4>`).

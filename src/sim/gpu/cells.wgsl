@@ -1,5 +1,6 @@
 // Cell ranges and reorder: after the sort, cell_start[c]..cell_end[c] are the sorted slots of every
-// occupied cell c, and sorted[j] is the particle whose pair sorted to j. Entries of empty cells
+// occupied cell c, and sorted[j] is the particle whose pair sorted to j. Each particle's volume is
+// added to the flow depth field of its terrain cell. Entries of empty cells
 // are left stale rather than cleared (an O(cells) pass): readers accept a range only when
 // keys[cell_start[c]] == c, which no stale entry satisfies.
 
@@ -9,6 +10,8 @@
 @group(0) @binding(4) var<storage, read_write> sorted: array<Particle>;
 @group(0) @binding(5) var<storage, read_write> cell_start: array<u32>;
 @group(0) @binding(6) var<storage, read_write> cell_end: array<u32>;
+// The flow depth field, cleared around every particle by the hash pass.
+@group(0) @binding(7) var<storage, read_write> depth: array<atomic<u32>>;
 
 @compute @workgroup_size(256)
 fn find_cells(
@@ -21,7 +24,14 @@ fn find_cells(
     if j >= n {
         return;
     }
-    sorted[j] = particles[values[j]];
+    let p = particles[values[j]];
+    sorted[j] = p;
+    if in_grid(p) {
+        let k = depth_index(depth_cell(p.pos_radius.xz));
+        if k >= 0 {
+            atomicAdd(&depth[k], depth_counts(p));
+        }
+    }
     let c = keys[j];
     if c >= sim.num_cells {
         return;

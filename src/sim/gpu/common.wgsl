@@ -30,10 +30,36 @@ struct SimUniform {
     damping_ratio: f32,
     particle_friction: f32,
     tangential_ratio: f32,
-    _pad: vec2<u32>,
+    flow_density: f32,
+    _pad: u32,
 }
 
 @group(0) @binding(0) var<uniform> sim: SimUniform;
+
+// Volume (m³) of one count of the flow depth field; twin of `DEPTH_QUANTUM` in layout.rs.
+const DEPTH_QUANTUM: f32 = 1e-4;
+
+// The terrain cell (x, z) under horizontal position xz, or (-1, -1) off the terrain's extent.
+fn depth_cell(xz: vec2<f32>) -> vec2<i32> {
+    let f = floor((xz - sim.terrain_origin) / sim.terrain_cell);
+    if f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y) {
+        return vec2<i32>(f);
+    }
+    return vec2<i32>(-1);
+}
+
+// Index of terrain cell c, or -1 when c is off the terrain.
+fn depth_index(c: vec2<i32>) -> i32 {
+    if c.x < 0 || c.y < 0 || c.x >= i32(sim.terrain_dims.x) || c.y >= i32(sim.terrain_dims.y) {
+        return -1;
+    }
+    return c.y * i32(sim.terrain_dims.x) + c.x;
+}
+
+// A particle's volume in the flow depth field, in counts of DEPTH_QUANTUM.
+fn depth_counts(p: Particle) -> u32 {
+    return u32(round(1.0 / (p.vel_inv_mass.w * sim.flow_density * DEPTH_QUANTUM)));
+}
 
 fn is_alive(p: Particle) -> bool {
     return p.pos_radius.w > 0.0;

@@ -17,7 +17,7 @@ use crate::terrain::TerrainPlanes;
 use kernels::Kernels;
 
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
-pub const STEP_STORAGE_BUFFERS: u32 = 14;
+pub const STEP_STORAGE_BUFFERS: u32 = 15;
 
 /// Buckets per radix digit.
 pub const RADIX: u32 = 16;
@@ -70,6 +70,9 @@ pub struct GpuSim {
     histogram_scan: PrefixScan,
     sort_uniforms: Vec<wgpu::Buffer>,
     hash_group: wgpu::BindGroup,
+    /// The flow depth field (u32 counts of `DEPTH_QUANTUM` per terrain cell; a placeholder
+    /// until a terrain is uploaded).
+    pub depth: wgpu::Buffer,
     /// Per radix pass: (count, scatter).
     sort_groups: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
     cells_group: wgpu::BindGroup,
@@ -165,13 +168,9 @@ impl GpuSim {
                 (count, scatter)
             })
             .collect();
-        let hash_group = bind(device, &kernels.hash, &[(0, &uniform), (1, &particles), (2, &keys[0]), (3, &values[0])]);
+        let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
         let f = passes as usize % 2;
-        let cells_group = bind(
-            device,
-            &kernels.find_cells,
-            &[(0, &uniform), (1, &keys[f]), (2, &values[f]), (3, &particles), (4, &sorted), (5, &cell_start), (6, &cell_end)],
-        );
+        let (hash_group, cells_group) = Self::bind_grid(device, &kernels, &uniform, &particles, &sorted, &keys, &values, &cell_start, &cell_end, &depth, f);
         Ok(Self {
             grid,
             capacity,
@@ -189,6 +188,7 @@ impl GpuSim {
             histogram_scan,
             sort_uniforms,
             hash_group,
+            depth,
             sort_groups,
             cells_group,
             step_groups: None,
@@ -216,8 +216,47 @@ impl GpuSim {
             usage: wgpu::BufferUsages::STORAGE,
         });
         self.planes = Some(buffer);
+        let cells = planes.cells.x as u64 * planes.cells.y as u64;
+        self.depth = storage(device, "avalanche flow depth", cells * 4, wgpu::BufferUsages::empty());
+        (self.hash_group, self.cells_group) = Self::bind_grid(
+            device,
+            &self.kernels,
+            &self.uniform,
+            &self.particles,
+            &self.sorted,
+            &self.keys,
+            &self.values,
+            &self.cell_start,
+            &self.cell_end,
+            &self.depth,
+            self.sorted_pair(),
+        );
         self.rebind_step(device);
         Ok(())
+    }
+
+    /// The bind groups of the hash and cells passes; `f` is the sorted key/value pair.
+    #[allow(clippy::too_many_arguments)]
+    fn bind_grid(
+        device: &wgpu::Device,
+        kernels: &Kernels,
+        uniform: &wgpu::Buffer,
+        particles: &wgpu::Buffer,
+        sorted: &wgpu::Buffer,
+        keys: &[wgpu::Buffer; 2],
+        values: &[wgpu::Buffer; 2],
+        cell_start: &wgpu::Buffer,
+        cell_end: &wgpu::Buffer,
+        depth: &wgpu::Buffer,
+        f: usize,
+    ) -> (wgpu::BindGroup, wgpu::BindGroup) {
+        let hash = bind(device, &kernels.hash, &[(0, uniform), (1, particles), (2, &keys[0]), (3, &values[0]), (4, depth)]);
+        let cells = bind(
+            device,
+            &kernels.find_cells,
+            &[(0, uniform), (1, &keys[f]), (2, &values[f]), (3, particles), (4, sorted), (5, cell_start), (6, cell_end), (7, depth)],
+        );
+        (hash, cells)
     }
 
     /// Uploads this frame's bodies, growing their buffers (and keeping the impulse sums) as needed;
@@ -279,6 +318,7 @@ impl GpuSim {
                     (13, &self.values[f]),
                     (14, &self.history[p]),
                     (15, &self.history[1 - p]),
+                    (16, &self.depth),
                 ],
             )
         };

@@ -7,6 +7,27 @@ const FRICTION_VOELLMY: u32 = 2u;
 
 // The heightmap's samples as f32 bits, (terrain_dims + 1) per row; NaN: no data.
 @group(0) @binding(4) var<storage, read> heights: array<u32>;
+// The flow depth field of this substep (see hash.wgsl and cells.wgsl).
+@group(0) @binding(16) var<storage, read> depth_field: array<u32>;
+
+// Slope-normal flow thickness (m) at p: the snow volume in the 3 × 3 terrain cells around p over
+// their area, times cos θ = n_y of the plane under p. Twin of `flow_depth` in cpu.rs.
+fn flow_depth(p: vec3<f32>, n_y: f32) -> f32 {
+    let c = depth_cell(p.xz);
+    if c.x < 0 {
+        return 0.0;
+    }
+    var volume = 0.0;
+    for (var dz = -1; dz <= 1; dz++) {
+        for (var dx = -1; dx <= 1; dx++) {
+            let k = depth_index(c + vec2<i32>(dx, dz));
+            if k >= 0 {
+                volume += f32(depth_field[k]);
+            }
+        }
+    }
+    return volume * DEPTH_QUANTUM / (9.0 * sim.terrain_cell * sim.terrain_cell) * n_y;
+}
 
 // Within the terrain's extent and not over a hole (a triangle with a NODATA corner, whose plane
 // is all zeros). Twin of `TerrainPlanes::contains`.
@@ -73,7 +94,10 @@ fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32) -> vec2<f
 
 // Velocity response (Eqs. 14–15) against the plane under the particle's current position:
 // attraction towards the surface, removal of the inward normal velocity plus restitution, and
-// tangential friction by the chosen law. `before` is the velocity at the start of the substep.
+// tangential friction by the chosen law: at the contact (viscous, Coulomb), or, for Voellmy, as
+// depth-averaged models apply it: the basal shear τ_b = μ·ρgh·cos θ + ρg·u²/ξ spread over the
+// whole column, a deceleration μ·g·cos θ + g·u²/(ξ·h) of every particle within the flow depth h
+// of the surface. `before` is the velocity at the start of the substep.
 fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -> vec3<f32> {
     let plane = terrain_plane(pos);
     let n = plane.xyz;
@@ -92,16 +116,27 @@ fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -
         var loss = 0.0;
         if sim.friction_law == FRICTION_VISCOUS {
             loss = speed * (1.0 - 1.0 / (1.0 + sim.friction * sim.dt));
-        } else {
+        } else if sim.friction_law == FRICTION_COULOMB {
             loss = sim.coulomb_mu * impulse;
-            if sim.friction_law == FRICTION_VOELLMY {
-                loss += length(sim.gravity) * speed * speed / (sim.voellmy_xi * 2.0 * r) * sim.dt;
-            }
         }
         if speed > 0.0 {
             vt *= max(speed - loss, 0.0) / speed;
         }
         v = vt + vn_out * n;
+    }
+    if sim.friction_law == FRICTION_VOELLMY {
+        let h = flow_depth(pos, n.y);
+        if dist < h + r {
+            let vn = dot(v, n);
+            var vt = v - vn * n;
+            let speed = length(vt);
+            let g_n = max(-dot(sim.gravity, n), 0.0);
+            let loss = (sim.coulomb_mu * g_n + length(sim.gravity) * speed * speed / (sim.voellmy_xi * max(h, 1e-3))) * sim.dt;
+            if speed > 0.0 {
+                vt *= max(speed - loss, 0.0) / speed;
+            }
+            v = vt + vn * n;
+        }
     }
     return v;
 }
