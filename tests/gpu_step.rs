@@ -1,7 +1,7 @@
 //! A full GPU substep agrees with the CPU oracle.
 
 use bevy::math::UVec3;
-use bevy_avalanche::params::{ActiveParams, SnowPreset};
+use bevy_avalanche::params::{ActiveParams, FrictionLaw, SnowPreset, TerrainContact};
 use bevy_avalanche::sim::layout::Particle;
 use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
@@ -41,7 +41,8 @@ fn dense_flow(n_side: f32) -> (TerrainPlanes, Vec<Particle>) {
 
 #[test]
 fn substeps_match_the_cpu_oracle() {
-    for (half, preset) in [(12.0, SnowPreset::PAPER), (12.0, SnowPreset::DRY_ICY), (38.0, SnowPreset::PAPER), (38.0, SnowPreset::WET_SLUSHY)] {
+    let voellmy = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, voellmy_xi: 500.0, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
+    for (half, preset) in [(12.0, SnowPreset::PAPER), (12.0, SnowPreset::DRY_ICY), (12.0, voellmy), (38.0, SnowPreset::PAPER), (38.0, SnowPreset::WET_SLUSHY)] {
         let (planes, particles) = dense_flow(half);
         assert!((1000..12_000).contains(&particles.len()), "{} particles", particles.len());
         let g = grid(UVec3::new(64, 32, 64));
@@ -51,7 +52,7 @@ fn substeps_match_the_cpu_oracle() {
         let (gpu, gpu_counters) = gpu_steps(g, &planes, &u, &particles, steps);
         let cpu = cpu_steps(g, &planes, &u, &particles, steps);
         let err = max_position_error(&gpu, &cpu.particles);
-        assert!(err < 1e-4, "{} particles, {:?}: max position error {err} m", particles.len(), preset.dem.model);
+        assert!(err < 1e-4, "{} particles, {:?}, {:?}: max position error {err} m", particles.len(), preset.dem.model, preset.terrain.friction_law);
         assert_eq!(gpu_counters, cpu.counters);
         let moved = gpu.iter().zip(&particles).any(|(a, b)| a.position() != b.position());
         assert!(moved);

@@ -8,6 +8,7 @@ mod bad_input;
 mod coupling;
 mod gpu_grid;
 mod gpu_scan;
+mod flow_depth;
 mod gpu_step;
 mod granular;
 #[cfg(feature = "ice")]

@@ -1,0 +1,81 @@
+//! The flow depth field against the released slab and between the paths, and depth-averaged
+//! Voellmy friction against its steady-flow speed.
+
+use bevy::math::{UVec3, Vec2, Vec3};
+use bevy_avalanche::params::{ActiveParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
+use bevy_avalanche::sim::cpu::{CpuSim, flow_depth};
+use bevy_avalanche::sim::gpu::GpuSim;
+use bevy_avalanche::sim::layout::Particle;
+use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
+use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
+
+use crate::common::{gpu, grid, uniform};
+
+fn voellmy(mu: f32, xi: f32) -> ActiveParams {
+    let terrain = TerrainContact { friction_law: FrictionLaw::Voellmy, coulomb_mu: mu, voellmy_xi: xi, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    ActiveParams::try_new(SnowPreset::DRY_ICY.dem, terrain, SimSettings::default(), 100.0).unwrap()
+}
+
+/// A slab `depth` m deep (vertically) over `half` m either side of (x, 32) on a 35° incline.
+fn slab(length: u32, x: f32, half: Vec2, depth: f32) -> (TerrainPlanes, Vec<Particle>) {
+    let map = Heightmap::inclined(length, 1.0, 35f32.to_radians());
+    let planes = TerrainPlanes::from_heightmap(&Heightmap { depth: 65, heights: map.heights[..(length as usize + 1) * 65].to_vec(), ..map }, 1);
+    let zone = ReleaseZone::rect(Vec2::new(x, 32.0), half, depth);
+    let particles = release_particles(&zone, &planes, 0.5, u64::MAX).unwrap();
+    (planes, particles)
+}
+
+#[test]
+fn the_depth_field_measures_the_slab_and_the_gpu_sums_it_exactly() {
+    let (planes, particles) = slab(128, 40.0, Vec2::new(12.0, 10.0), 3.0);
+    let g = grid(UVec3::new(64, 64, 64));
+    let a = voellmy(0.155, 4000.0);
+    let u = uniform(&a, &g, &planes, particles.len() as u32);
+    let mut cpu = CpuSim::new(g, particles.len() as u32);
+    cpu.append(&particles);
+    cpu.step(&u, &planes);
+    // Slope-normal thickness of a 3 m vertical slab on 35°: 3·cos 35°, inside the slab.
+    let n_y = 35f32.to_radians().cos();
+    let h = flow_depth(&u, &cpu.depth, Vec3::new(40.0, 0.0, 32.0), n_y);
+    assert!((h - 3.0 * n_y).abs() < 0.03 * 3.0 * n_y, "flow depth {h} m, slab {} m", 3.0 * n_y);
+    let outside = flow_depth(&u, &cpu.depth, Vec3::new(80.0, 0.0, 32.0), n_y);
+    assert_eq!(outside, 0.0);
+    // The GPU's field after the same substeps, count for count.
+    let g_ = gpu();
+    let mut sim = GpuSim::new(&g_.device, g, particles.len() as u32).unwrap();
+    sim.upload_terrain(&g_.device, &planes).unwrap();
+    sim.write_particles(&g_.queue, 0, &particles);
+    sim.write_uniform(&g_.queue, &u, particles.len() as u32);
+    for _ in 0..4 {
+        cpu.step(&u, &planes);
+    }
+    let mut encoder = g_.device.create_command_encoder(&Default::default());
+    sim.encode_substeps(&mut encoder, 5);
+    g_.queue.submit([encoder.finish()]);
+    let field: Vec<u32> = bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, &sim.depth, cpu.depth.len() as u64 * 4));
+    let volume = |f: &[u32]| f.iter().map(|&c| c as f64).sum::<f64>() * 1e-4;
+    assert_eq!(field, cpu.depth, "the same counts in every cell");
+    let released: f64 = particles.iter().map(|p| p.mass() as f64 / 300.0).sum();
+    assert!((volume(&field) - released).abs() < 1e-3 * released, "the field holds the released volume");
+}
+
+#[test]
+fn voellmy_flow_reaches_its_steady_speed_for_the_measured_depth() {
+    let (theta, mu, xi) = (35f32.to_radians(), 0.155f32, 200.0f32);
+    let (planes, particles) = slab(640, 40.0, Vec2::new(10.0, 10.0), 2.0);
+    let g = grid(UVec3::new(256, 64, 64));
+    let a = voellmy(mu, xi);
+    let u = uniform(&a, &g, &planes, particles.len() as u32);
+    let mut cpu = CpuSim::new(g, particles.len() as u32);
+    cpu.append(&particles);
+    for _ in 0..(12.0 / u.dt) as u32 {
+        cpu.step(&u, &planes);
+    }
+    let live: Vec<&Particle> = cpu.particles.iter().filter(|p| p.is_alive()).collect();
+    assert_eq!(live.len(), particles.len(), "nothing left the slope");
+    let n_y = theta.cos();
+    let speed = live.iter().map(|p| p.velocity().length()).sum::<f32>() / live.len() as f32;
+    let depth = live.iter().map(|p| flow_depth(&u, &cpu.depth, p.position(), n_y)).sum::<f32>() / live.len() as f32;
+    let steady = (xi * depth * (theta.sin() - mu * theta.cos())).sqrt();
+    assert!((speed - steady).abs() < 0.1 * steady, "mean speed {speed} m/s, sqrt(ξ·h·(sin θ − μ cos θ)) = {steady} m/s at h = {depth} m");
+}
