@@ -115,7 +115,7 @@ fn sample_runs_on_both_paths_and_they_agree() {
     write_outputs(&dir, &l, &gpu).unwrap();
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["particles_released"], g.particles_released);
-    for (name, grid) in [("deposit", &gpu.deposit), ("peak_speed", &gpu.peak_speed)] {
+    for (name, grid) in [("deposit", &gpu.deposit), ("peak_speed", &gpu.peak_speed), ("peak_thickness", &gpu.peak_thickness)] {
         let (_, back) = parse_asc(&std::fs::read_to_string(dir.join(format!("{name}.asc"))).unwrap()).unwrap();
         assert_eq!(&back.heights, grid, "{name}.asc round trip");
         let png = image::open(dir.join(format!("{name}.png"))).unwrap();
@@ -150,6 +150,9 @@ fn a_thin_release_of_coarse_particles_balances_mass_and_volume() {
     let r = run(&l, &opts(Backend::Cpu)).unwrap();
     let volume: f64 = r.deposit.iter().map(|&d| d as f64).sum::<f64>() * (l.map.cell_size * l.map.cell_size) as f64;
     assert!((volume - 12.0).abs() < 1e-4 * 12.0, "deposit {volume} m³ vs released 12 m³");
+    // The peak flow thickness is the slab's, slope-normal, where it lay.
+    let slab = 0.5 * 22f32.to_radians().cos();
+    assert!((r.summary.max_flow_thickness_m - slab).abs() < 0.05 * slab, "peak thickness {} m, slab {slab} m", r.summary.max_flow_thickness_m);
 }
 
 #[test]

@@ -87,6 +87,9 @@ pub struct OutputSpec {
     /// Peak speed grid (`peak_speed.asc`, `peak_speed.png`).
     #[serde(default = "yes")]
     pub peak_speed: bool,
+    /// Peak slope-normal flow thickness grid (`peak_thickness.asc`, `peak_thickness.png`).
+    #[serde(default = "yes")]
+    pub peak_thickness: bool,
     /// Write every particle every K substeps to `snapshots.bin` (layout in `outputs.rs`).
     #[serde(default)]
     pub snapshots_every: Option<u32>,
@@ -98,7 +101,7 @@ fn yes() -> bool {
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        Self { deposit: true, peak_speed: true, snapshots_every: None }
+        Self { deposit: true, peak_speed: true, peak_thickness: true, snapshots_every: None }
     }
 }
 

@@ -64,7 +64,11 @@ pub fn write_outputs(dir: &Path, l: &LoadedScenario, result: &RunResult) -> Resu
     let json = serde_json::to_string_pretty(&result.summary).map_err(|e| io("summary.json", &e))?;
     std::fs::write(dir.join("summary.json"), json).map_err(|e| io("summary.json", &e))?;
     let outputs = &l.scenario.outputs;
-    for (on, name, grid) in [(outputs.deposit, "deposit", &result.deposit), (outputs.peak_speed, "peak_speed", &result.peak_speed)] {
+    for (on, name, grid) in [
+        (outputs.deposit, "deposit", &result.deposit),
+        (outputs.peak_speed, "peak_speed", &result.peak_speed),
+        (outputs.peak_thickness, "peak_thickness", &result.peak_thickness),
+    ] {
         if !on {
             continue;
         }

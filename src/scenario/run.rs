@@ -12,6 +12,7 @@ use super::file::ScenarioError;
 use super::load::LoadedScenario;
 use crate::compute::{headless_device, read_buffer_blocking};
 use crate::sim::build_uniform;
+use crate::sim::cpu::{build_depth, flow_depth};
 use crate::sim::cpu::CpuSim;
 use crate::sim::gpu::GpuSim;
 use crate::sim::grid::SimGrid;
@@ -100,6 +101,8 @@ pub struct Summary {
     pub peak_time_s: f32,
     pub stop_reason: String,
     pub max_speed_m_s: f32,
+    /// The largest slope-normal flow thickness (m) of the run.
+    pub max_flow_thickness_m: f32,
     pub runout: Option<Runout>,
     pub time_series: Vec<Sample>,
 }
@@ -107,10 +110,14 @@ pub struct Summary {
 /// A finished run: its summary and grids on the heightmap's samples (row-major, z rows).
 pub struct RunResult {
     pub summary: Summary,
-    /// Deposited snow depth (m): each settled particle stands for a cube of its diameter.
+    /// Deposited snow depth (m): each settled particle's volume (its mass over the released
+    /// density) over the cell area.
     pub deposit: Vec<f32>,
     /// Highest speed seen over each sample (m/s).
     pub peak_speed: Vec<f32>,
+    /// Highest slope-normal flow thickness seen over each sample (m), from the flow depth field
+    /// at the particles (every 0.05 s).
+    pub peak_thickness: Vec<f32>,
     pub particles: Vec<Particle>,
     /// (simulated time, substep, particles) every `snapshots_every` substeps, when asked for.
     pub snapshots: Vec<(f32, u64, Vec<Particle>)>,
@@ -206,6 +213,8 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     });
     let started = Instant::now();
     let mut peak_speed = vec![0.0f32; l.map.heights.len()];
+    let mut peak_thickness = vec![0.0f32; l.map.heights.len()];
+    let mut field = Vec::new();
     let mut series = Vec::new();
     let (mut t, mut steps, mut stop_time, mut reason) = (0.0f32, 0u64, None, "duration reached".to_string());
     let mut next_line = 0.1;
@@ -216,9 +225,12 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
             snapshots.push((t, steps, particles.clone()));
         }
         let sample = measure(&particles, t);
+        build_depth(&u, &particles, &mut field);
         for p in particles.iter().filter(|p| p.is_alive()) {
             if let Some(i) = nearest_sample(l, p.position()) {
                 peak_speed[i] = peak_speed[i].max(p.velocity().length());
+                let n_y = l.planes.plane_at(p.position().x, p.position().z).map_or(1.0, |n| n.y);
+                peak_thickness[i] = peak_thickness[i].max(flow_depth(&u, &field, p.position(), n_y));
             }
         }
         let energy = sample.kinetic_energy_j;
@@ -308,10 +320,11 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         peak_time_s: peak_time,
         stop_reason: reason,
         max_speed_m_s: series.iter().map(|s| s.max_speed).fold(0.0, f32::max),
+        max_flow_thickness_m: peak_thickness.iter().copied().fold(0.0, f32::max),
         runout: runout(l, &particles, deposit_speed),
         time_series: series,
     };
-    Ok(RunResult { summary, deposit, peak_speed, particles, snapshots })
+    Ok(RunResult { summary, deposit, peak_speed, peak_thickness, particles, snapshots })
 }
 
 fn measure(particles: &[Particle], t: f32) -> Sample {
