@@ -23,18 +23,28 @@ pub fn in_grid(p: &Particle) -> bool {
     p.is_alive() && p.position().is_finite() && p.velocity().is_finite()
 }
 
-/// Force on a particle at `pa` with velocity `va` and radius `ra` from `b` (Eqs. 3–11), in SIMD
-/// lanes (`Vec3A`); the same operations as `contact_force` in forces.wgsl.
+/// Where a particle at `pa` of radius `ra` touches `b`: the unit normal from `b` to it and the
+/// centre distance, or `None` when they do not touch or coincide (twin of `touching` in
+/// forces.wgsl).
 #[inline]
-pub fn contact_force(u: &SimUniform, pa: Vec3A, va: Vec3A, ra: f32, b: &Particle) -> Vec3A {
+fn touching(pa: Vec3A, ra: f32, b: &Particle) -> Option<(Vec3A, f32)> {
     let d = pa - Vec3A::from_vec4(b.pos_radius);
     let dist2 = d.dot(d);
     let reach = ra + b.pos_radius.w;
     if !(dist2 < reach * reach && dist2 > 1e-12) {
-        return Vec3A::ZERO;
+        return None;
     }
     let dist = dist2.sqrt();
-    let n = d / dist;
+    Some((d / dist, dist))
+}
+
+/// Force on a particle at `pa` with velocity `va` and radius `ra` from `b` (Eqs. 3–11), in SIMD
+/// lanes (`Vec3A`); the same operations as `contact_force` in forces.wgsl.
+#[inline]
+pub fn contact_force(u: &SimUniform, pa: Vec3A, va: Vec3A, ra: f32, b: &Particle) -> Vec3A {
+    let Some((n, dist)) = touching(pa, ra, b) else { return Vec3A::ZERO };
+    let d = pa - Vec3A::from_vec4(b.pos_radius);
+    let reach = ra + b.pos_radius.w;
     let dv = Vec3A::from_vec4(b.vel_inv_mass) - va;
     let dv_t = dv - dv.dot(n) * n;
     u.spring * (reach - dist) * n + u.damping * dv + u.shear * dv_t - u.attraction * d
@@ -54,14 +64,9 @@ pub fn granular_force(
     b: &Particle,
     xi_old: impl FnOnce() -> Vec3A,
 ) -> Option<(Vec3A, Vec3A)> {
+    let (n, dist) = touching(pa, ra, b)?;
     let d = pa - Vec3A::from_vec4(b.pos_radius);
-    let dist2 = d.dot(d);
     let reach = ra + b.pos_radius.w;
-    if !(dist2 < reach * reach && dist2 > 1e-12) {
-        return None;
-    }
-    let dist = dist2.sqrt();
-    let n = d / dist;
     let v = va - Vec3A::from_vec4(b.vel_inv_mass);
     let vn = v.dot(n);
     let vt = v - vn * n;

@@ -25,16 +25,29 @@ struct ContactSlot {
 var<private> remembered: array<ContactSlot, CONTACT_SLOTS>;
 var<private> kept: u32;
 
-// Force on a from b (N): spring k·δ·n, damping μ·Δv, shear α·Δv_t, attraction −β·d.
-fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, b: Particle) -> vec3<f32> {
+// Where a (centre pa, radius ra) touches b: (unit normal n from b to a, centre distance), or a
+// negative distance when they do not touch (or coincide). Twin of `touching` in cpu.rs.
+fn touching(pa: vec3<f32>, ra: f32, b: Particle) -> vec4<f32> {
     let d = pa - b.pos_radius.xyz;
     let dist2 = dot(d, d);
     let reach = ra + b.pos_radius.w;
     if !(dist2 < reach * reach && dist2 > 1e-12) {
-        return vec3<f32>(0.0);
+        return vec4<f32>(-1.0);
     }
     let dist = sqrt(dist2);
-    let n = d / dist;
+    return vec4<f32>(d / dist, dist);
+}
+
+// Force on a from b (N): spring k·δ·n, damping μ·Δv, shear α·Δv_t, attraction −β·d.
+fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, b: Particle) -> vec3<f32> {
+    let t = touching(pa, ra, b);
+    if t.w < 0.0 {
+        return vec3<f32>(0.0);
+    }
+    let n = t.xyz;
+    let dist = t.w;
+    let d = pa - b.pos_radius.xyz;
+    let reach = ra + b.pos_radius.w;
     let dv = b.vel_inv_mass.xyz - va;
     let dv_t = dv - dot(dv, n) * n;
     return sim.spring * (reach - dist) * n + sim.damping * dv + sim.shear * dv_t - sim.attraction * d;
@@ -44,14 +57,14 @@ fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, b: Particle) -> vec3<f32
 // zero, tangential spring on the contact's displacement ξ with a dashpot, capped at μ_p·F_n
 // (sliding rescales ξ to the cap), cohesion −β·d. Records ξ in a's new history at slot j.
 fn granular_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, b: Particle, k: u32) -> vec3<f32> {
-    let d = pa - b.pos_radius.xyz;
-    let dist2 = dot(d, d);
-    let reach = ra + b.pos_radius.w;
-    if !(dist2 < reach * reach && dist2 > 1e-12) {
+    let t = touching(pa, ra, b);
+    if t.w < 0.0 {
         return vec3<f32>(0.0);
     }
-    let dist = sqrt(dist2);
-    let n = d / dist;
+    let n = t.xyz;
+    let dist = t.w;
+    let d = pa - b.pos_radius.xyz;
+    let reach = ra + b.pos_radius.w;
     let v = va - b.vel_inv_mass.xyz;
     let vn = dot(v, n);
     let vt = v - vn * n;
