@@ -11,7 +11,7 @@ use bevy_inspector_egui::prelude::{InspectorOptions, ReflectInspectorOptions};
 use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
 
-use crate::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY, SimUniform};
+use crate::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, SimUniform};
 
 /// Substeps per contact time: Δt is kept at or below t_c / this.
 pub const STEPS_PER_CONTACT: f32 = 16.0;
@@ -164,6 +164,10 @@ pub enum FrictionLaw {
     /// Voellmy, depth-averaged: every particle within the flow depth h of the surface decelerates
     /// by μ·g·cos θ + g·|v|²/(ξ·h), h from the flow depth field.
     Voellmy,
+    /// samosAT (Sampl 2007; AvaFrame com1DFA's default), depth-averaged like `Voellmy`: per unit
+    /// mass tan δ·(1 + R_s⁰/(R_s⁰ + R_s))·g·cos θ + u²/(h·((1/κ)·ln(h/R) + B)²), R_s = u²/(g·h·cos θ),
+    /// tan δ = `coulomb_mu`, τ₀ = 0 and AvaFrame's R_s⁰ 0.222, κ 0.43, R 0.05 m, B 4.13; h ≥ R.
+    SamosAt,
 }
 
 /// Particle–terrain contact (Eqs. 13–15).
@@ -426,6 +430,7 @@ impl ActiveParams {
             FrictionLaw::Viscous => FRICTION_VISCOUS,
             FrictionLaw::Coulomb => FRICTION_COULOMB,
             FrictionLaw::Voellmy => FRICTION_VOELLMY,
+            FrictionLaw::SamosAt => FRICTION_SAMOSAT,
         };
         u.friction = t.friction;
         u.coulomb_mu = t.coulomb_mu;

@@ -79,3 +79,44 @@ fn voellmy_flow_reaches_its_steady_speed_for_the_measured_depth() {
     let steady = (xi * depth * (theta.sin() - mu * theta.cos())).sqrt();
     assert!((speed - steady).abs() < 0.1 * steady, "mean speed {speed} m/s, sqrt(ξ·h·(sin θ − μ cos θ)) = {steady} m/s at h = {depth} m");
 }
+
+/// The steady speed of samosAT on a slope θ for flow depth h (AvaFrame's constants, τ₀ = 0):
+/// the u where g·sin θ equals tan δ·(1 + R_s⁰/(R_s⁰ + R_s))·g·cos θ + u²/(h·((1/κ)·ln(h/R) + B)²).
+fn samosat_steady(theta: f64, tan_delta: f64, h: f64) -> f64 {
+    let (g, rs0, kappa, r, b) = (9.81, 0.222, 0.43, 0.05, 4.13);
+    let resist = |u: f64| {
+        let rs = u * u / (g * h * theta.cos());
+        tan_delta * (1.0 + rs0 / (rs0 + rs)) * g * theta.cos() + u * u / (h * ((h / r).ln() / kappa + b).powi(2))
+    };
+    let (mut lo, mut hi) = (0.0, 200.0);
+    for _ in 0..80 {
+        let mid = 0.5 * (lo + hi);
+        if resist(mid) < g * theta.sin() { lo = mid } else { hi = mid }
+    }
+    lo
+}
+
+#[test]
+fn samosat_flow_reaches_its_steady_speed_for_the_measured_depth() {
+    // samosAT's turbulent term is weak, so the flow relaxes slowly: a long slab whose middle keeps
+    // its depth while the speed settles (tan δ 0.3, steady near 26 m/s, relaxation ~4 s).
+    let (theta, mu) = (35f32.to_radians(), 0.3f32);
+    let (planes, particles) = slab(640, 60.0, Vec2::new(50.0, 10.0), 2.0);
+    let g = grid(UVec3::new(512, 64, 64));
+    let terrain = TerrainContact { friction_law: FrictionLaw::SamosAt, coulomb_mu: mu, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let a = ActiveParams::try_new(SnowPreset::DRY_ICY.dem, terrain, SimSettings::default(), 100.0).unwrap();
+    let u = uniform(&a, &g, &planes, particles.len() as u32);
+    let mut cpu = CpuSim::new(g, particles.len() as u32);
+    cpu.append(&particles);
+    for _ in 0..(20.0 / u.dt) as u32 {
+        cpu.step(&u, &planes);
+    }
+    let mut live: Vec<&Particle> = cpu.particles.iter().filter(|p| p.is_alive()).collect();
+    assert_eq!(live.len(), particles.len(), "nothing left the slope");
+    live.sort_by(|a, b| a.pos_radius.x.total_cmp(&b.pos_radius.x));
+    let middle = &live[live.len() / 3..2 * live.len() / 3];
+    let speed = middle.iter().map(|p| p.velocity().length()).sum::<f32>() / middle.len() as f32;
+    let depth = middle.iter().map(|p| flow_depth(&u, &cpu.depth, p.position(), theta.cos())).sum::<f32>() / middle.len() as f32;
+    let steady = samosat_steady(theta as f64, mu as f64, depth as f64) as f32;
+    assert!((speed - steady).abs() < 0.1 * steady, "mean speed {speed} m/s, samosAT steady {steady} m/s at h = {depth} m");
+}

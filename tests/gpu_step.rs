@@ -42,7 +42,8 @@ fn dense_flow(n_side: f32) -> (TerrainPlanes, Vec<Particle>) {
 #[test]
 fn substeps_match_the_cpu_oracle() {
     let voellmy = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, voellmy_xi: 500.0, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
-    for (half, preset) in [(12.0, SnowPreset::PAPER), (12.0, SnowPreset::DRY_ICY), (12.0, voellmy), (38.0, SnowPreset::PAPER), (38.0, SnowPreset::WET_SLUSHY)] {
+    let samosat = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::SamosAt, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
+    for (half, preset) in [(12.0, SnowPreset::PAPER), (12.0, SnowPreset::DRY_ICY), (12.0, voellmy), (12.0, samosat), (38.0, SnowPreset::PAPER), (38.0, SnowPreset::WET_SLUSHY)] {
         let (planes, particles) = dense_flow(half);
         assert!((1000..12_000).contains(&particles.len()), "{} particles", particles.len());
         let g = grid(UVec3::new(64, 32, 64));

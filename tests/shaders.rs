@@ -122,8 +122,16 @@ fn rust_constants_match_wgsl() {
     assert_eq!(step["DEPTH_QUANTUM"], bevy_avalanche::sim::layout::DEPTH_QUANTUM.to_bits());
     use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, CONTACT_SLOTS};
     assert_eq!([step["CONTACT_PAPER"], step["CONTACT_GRANULAR"], step["CONTACT_SLOTS"]], [CONTACT_PAPER, CONTACT_GRANULAR, CONTACT_SLOTS as u32]);
-    use bevy_avalanche::sim::layout::{FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY};
-    assert_eq!([step["FRICTION_VISCOUS"], step["FRICTION_COULOMB"], step["FRICTION_VOELLMY"]], [FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_VOELLMY]);
+    use bevy_avalanche::sim::layout::{FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY};
+    assert_eq!(
+        [step["FRICTION_VISCOUS"], step["FRICTION_COULOMB"], step["FRICTION_VOELLMY"], step["FRICTION_SAMOSAT"]],
+        [FRICTION_VISCOUS, FRICTION_COULOMB, FRICTION_VOELLMY, FRICTION_SAMOSAT]
+    );
+    use bevy_avalanche::sim::layout as l;
+    assert_eq!(
+        [step["SAMOSAT_RS0"], step["SAMOSAT_KAPPA"], step["SAMOSAT_R"], step["SAMOSAT_B"]],
+        [l::SAMOSAT_RS0.to_bits(), l::SAMOSAT_KAPPA.to_bits(), l::SAMOSAT_R.to_bits(), l::SAMOSAT_B.to_bits()]
+    );
     use bevy_avalanche::coupling::layout as c;
     assert_eq!(
         [step["SHAPE_SPHERE"], step["SHAPE_CAPSULE"], step["SHAPE_CONVEX"], step["BODY_DYNAMIC"]],

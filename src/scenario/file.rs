@@ -75,6 +75,8 @@ pub enum FrictionSpec {
     Coulomb { mu: f32 },
     /// Voellmy: Coulomb `mu` plus turbulence `xi` (m/s²).
     Voellmy { mu: f32, xi: f32 },
+    /// samosAT (AvaFrame com1DFA's default law) with tan δ = `mu` and AvaFrame's constants.
+    SamosAt { mu: f32 },
 }
 
 /// What to write besides `summary.json`.

@@ -113,6 +113,7 @@ impl LoadedScenario {
                 FrictionSpec::Viscous { rate } => (t.friction_law, t.friction) = (FrictionLaw::Viscous, rate),
                 FrictionSpec::Coulomb { mu } => (t.friction_law, t.coulomb_mu) = (FrictionLaw::Coulomb, mu),
                 FrictionSpec::Voellmy { mu, xi } => (t.friction_law, t.coulomb_mu, t.voellmy_xi) = (FrictionLaw::Voellmy, mu, xi),
+                FrictionSpec::SamosAt { mu } => (t.friction_law, t.coulomb_mu) = (FrictionLaw::SamosAt, mu),
             }
             t.validate().map_err(|e| err("friction", e.to_string()))?;
         }

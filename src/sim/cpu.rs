@@ -9,8 +9,8 @@ use rayon::prelude::*;
 
 use super::grid::SimGrid;
 use super::layout::{
-    CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle, SimUniform,
-    StepCounters,
+    CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
+    SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters,
 };
 use crate::coupling::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use crate::coupling::layout::BodyImpulse;
@@ -180,6 +180,18 @@ pub fn flow_depth(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> f32 {
     volume * DEPTH_QUANTUM / (9.0 * u.terrain_cell * u.terrain_cell) * n_y
 }
 
+/// Basal deceleration (m/s²) of the depth-averaged laws (Voellmy, samosAT) at speed `speed`,
+/// flow depth `h` and g·cos θ = `g_n` (twin of `basal_deceleration` in terrain.wgsl).
+pub fn basal_deceleration(u: &SimUniform, speed: f32, h: f32, g_n: f32) -> f32 {
+    if u.friction_law == FRICTION_VOELLMY {
+        return u.coulomb_mu * g_n + u.gravity.length() * speed * speed / (u.voellmy_xi * h.max(1e-3));
+    }
+    let hr = h.max(SAMOSAT_R);
+    let rs = speed * speed / (g_n * hr).max(1e-6);
+    let log_law = (hr / SAMOSAT_R).ln() / SAMOSAT_KAPPA + SAMOSAT_B;
+    u.coulomb_mu * (1.0 + SAMOSAT_RS0 / (SAMOSAT_RS0 + rs)) * g_n + speed * speed / (hr * log_law * log_law)
+}
+
 /// Terrain velocity response (Eqs. 14–15) at the particle's current position; `before` is the
 /// velocity at the start of the substep. Voellmy acts on every particle within the flow depth
 /// (see `terrain_velocity` in terrain.wgsl).
@@ -206,14 +218,14 @@ pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, depth: &[u32], p
         }
         v = vt + vn_out * n;
     }
-    if u.friction_law == FRICTION_VOELLMY {
+    if u.friction_law == FRICTION_VOELLMY || u.friction_law == FRICTION_SAMOSAT {
         let h = flow_depth(u, depth, pos, n.y);
         if dist < h + r {
             let vn = v.dot(n);
             let mut vt = v - vn * n;
             let speed = vt.length();
             let g_n = (-u.gravity.dot(n)).max(0.0);
-            let loss = (u.coulomb_mu * g_n + u.gravity.length() * speed * speed / (u.voellmy_xi * h.max(1e-3))) * u.dt;
+            let loss = basal_deceleration(u, speed, h, g_n) * u.dt;
             if speed > 0.0 {
                 vt *= (speed - loss).max(0.0) / speed;
             }

@@ -52,6 +52,14 @@ impl Particle {
 pub const FRICTION_VISCOUS: u32 = 0;
 pub const FRICTION_COULOMB: u32 = 1;
 pub const FRICTION_VOELLMY: u32 = 2;
+pub const FRICTION_SAMOSAT: u32 = 3;
+
+/// The samosAT law's constants (Sampl 2007, AvaFrame com1DFA's defaults): R_s⁰, κ, roughness R
+/// (m) and B; `SAMOSAT_*` in terrain.wgsl.
+pub const SAMOSAT_RS0: f32 = 0.222;
+pub const SAMOSAT_KAPPA: f32 = 0.43;
+pub const SAMOSAT_R: f32 = 0.05;
+pub const SAMOSAT_B: f32 = 4.13;
 
 /// Volume (m³) of one count of the flow depth field (`DEPTH_QUANTUM` in common.wgsl): a terrain
 /// cell holds up to 4.3·10⁵ m³.

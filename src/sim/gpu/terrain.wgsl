@@ -4,6 +4,23 @@
 const FRICTION_VISCOUS: u32 = 0u;
 const FRICTION_COULOMB: u32 = 1u;
 const FRICTION_VOELLMY: u32 = 2u;
+const FRICTION_SAMOSAT: u32 = 3u;
+const SAMOSAT_RS0: f32 = 0.222;
+const SAMOSAT_KAPPA: f32 = 0.43;
+const SAMOSAT_R: f32 = 0.05;
+const SAMOSAT_B: f32 = 4.13;
+
+// Basal deceleration (m/s²) of the depth-averaged laws at speed u, flow depth h and g·cos θ = g_n.
+// Twin of `basal_deceleration` in cpu.rs.
+fn basal_deceleration(u: f32, h: f32, g_n: f32) -> f32 {
+    if sim.friction_law == FRICTION_VOELLMY {
+        return sim.coulomb_mu * g_n + length(sim.gravity) * u * u / (sim.voellmy_xi * max(h, 1e-3));
+    }
+    let hr = max(h, SAMOSAT_R);
+    let rs = u * u / max(g_n * hr, 1e-6);
+    let log_law = log(hr / SAMOSAT_R) / SAMOSAT_KAPPA + SAMOSAT_B;
+    return sim.coulomb_mu * (1.0 + SAMOSAT_RS0 / (SAMOSAT_RS0 + rs)) * g_n + u * u / (hr * log_law * log_law);
+}
 
 // The heightmap's samples as f32 bits, (terrain_dims + 1) per row; NaN: no data.
 @group(0) @binding(4) var<storage, read> heights: array<u32>;
@@ -94,10 +111,10 @@ fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32) -> vec2<f
 
 // Velocity response (Eqs. 14–15) against the plane under the particle's current position:
 // attraction towards the surface, removal of the inward normal velocity plus restitution, and
-// tangential friction by the chosen law: at the contact (viscous, Coulomb), or, for Voellmy, as
-// depth-averaged models apply it: the basal shear τ_b = μ·ρgh·cos θ + ρg·u²/ξ spread over the
-// whole column, a deceleration μ·g·cos θ + g·u²/(ξ·h) of every particle within the flow depth h
-// of the surface. `before` is the velocity at the start of the substep.
+// tangential friction by the chosen law: at the contact (viscous, Coulomb), or, for Voellmy and
+// samosAT, as depth-averaged models apply it: the basal shear (for Voellmy τ_b = μ·ρgh·cos θ +
+// ρg·u²/ξ) spread over the whole column, a deceleration τ_b/(ρh) of every particle within the
+// flow depth h of the surface. `before` is the velocity at the start of the substep.
 fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -> vec3<f32> {
     let plane = terrain_plane(pos);
     let n = plane.xyz;
@@ -124,14 +141,14 @@ fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -
         }
         v = vt + vn_out * n;
     }
-    if sim.friction_law == FRICTION_VOELLMY {
+    if sim.friction_law == FRICTION_VOELLMY || sim.friction_law == FRICTION_SAMOSAT {
         let h = flow_depth(pos, n.y);
         if dist < h + r {
             let vn = dot(v, n);
             var vt = v - vn * n;
             let speed = length(vt);
             let g_n = max(-dot(sim.gravity, n), 0.0);
-            let loss = (sim.coulomb_mu * g_n + length(sim.gravity) * speed * speed / (sim.voellmy_xi * max(h, 1e-3))) * sim.dt;
+            let loss = basal_deceleration(speed, h, g_n) * sim.dt;
             if speed > 0.0 {
                 vt *= max(speed - loss, 0.0) / speed;
             }
