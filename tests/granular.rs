@@ -385,3 +385,99 @@ fn repose_table() {
         println!("μ_p {mu}  e {e}  angle {:.1}°  at rest {:?} s after the last batch", heap.angle_deg, heap.rest_after_s);
     }
 }
+
+/// A quasi-two-dimensional column collapse: a column `l0` m long (x) behind a gate, in a channel
+/// 4 m wide (z) between smooth walls, on flat ground of Coulomb μ 0.5. The column is laid loose
+/// (a lattice 1.3 m apart across, 1.05 m up, jittered, about `a`·`l0` high once settled) and
+/// settles behind the gate until under 1 cm/s (10 s at most); the gate is then removed. Returns the settled aspect ratio H0/L0 and the
+/// normalised runout (L∞ − L0)/L0, measured once every particle is under 1 mm/s (or after 20 s).
+fn column_collapse(dem: DemParams, a: f32, l0: f32) -> (f32, f32) {
+    use bevy_avalanche::coupling::SnowShape;
+    use bevy_avalanche::coupling::scene::BodyScene;
+    let planes = flat(128);
+    let g = grid(UVec3::new(128, 64, 16));
+    let (x0, z0, width) = (10.0f32, 60.0f32, 4.0f32);
+    let h_rain = 1.25 * a * l0;
+    let walls = |gate: bool| {
+        let mut shape_planes = Vec::new();
+        let mut wall = |centre: Vec3, half: Vec3| {
+            let mut b = SnowShape::Cuboid { half_extents: half }.gpu_body(&mut shape_planes);
+            b.position = centre;
+            b.rotation = bevy::math::Quat::IDENTITY.into();
+            (b.friction, b.restitution) = (0.0, 0.0);
+            b
+        };
+        let mut bodies = vec![
+            wall(Vec3::new(x0 - 1.0, h_rain, z0 + 0.5 * width), Vec3::new(1.0, h_rain + 2.0, 0.5 * width + 2.0)),
+            wall(Vec3::new(64.0, h_rain, z0 - 1.0), Vec3::new(60.0, h_rain + 2.0, 1.0)),
+            wall(Vec3::new(64.0, h_rain, z0 + width + 1.0), Vec3::new(60.0, h_rain + 2.0, 1.0)),
+        ];
+        if gate {
+            bodies.push(wall(Vec3::new(x0 + l0 + 1.0, h_rain, z0 + 0.5 * width), Vec3::new(1.0, h_rain + 2.0, 0.5 * width + 2.0)));
+        }
+        std::sync::Arc::new(BodyScene::build(bodies, shape_planes, 0.5, 1.0, 1e-3))
+    };
+    let mut rng = Rng(17);
+    let (s, sy) = (1.3, 1.05);
+    let (nx, nz) = ((l0 / s) as u32, (width / s) as u32);
+    let ny = (h_rain / sy).ceil() as u32;
+    let column: Vec<Particle> = (0..nx * ny * nz)
+        .map(|i| {
+            let (ix, iy, iz) = (i % nx, (i / nx) % ny, i / (nx * ny));
+            let c = Vec3::new(x0 + 0.65 + ix as f32 * s, 0.55 + iy as f32 * sy, z0 + 0.65 + iz as f32 * s);
+            particle(c + rng.vec3(Vec3::new(-0.14, 0.0, -0.14), Vec3::new(0.14, 0.02, 0.14)), Vec3::ZERO)
+        })
+        .collect();
+    let terrain = TerrainContact { friction_law: FrictionLaw::Coulomb, coulomb_mu: 0.5, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let active = ActiveParams::try_new(dem, terrain, SimSettings::default(), 157.0).unwrap();
+    let u = uniform(&active, &g, &planes, column.len() as u32);
+    let mut cpu = CpuSim::new(g, column.len() as u32);
+    cpu.append(&column);
+    cpu.bodies = walls(true);
+    let chunk = (0.2 / u.dt) as u32;
+    for _ in 0..50 {
+        for _ in 0..chunk {
+            cpu.step(&u, &planes);
+        }
+        if max_speed(&cpu.particles) < 0.01 {
+            break;
+        }
+    }
+    let top = |ps: &[Particle]| {
+        let mut ys: Vec<f32> = ps.iter().filter(|p| p.is_alive()).map(|p| p.position().y + 0.5).collect();
+        ys.sort_by(f32::total_cmp);
+        ys[((ys.len() as f32 * 0.98) as usize).min(ys.len() - 1)]
+    };
+    let h0 = top(&cpu.particles);
+    cpu.bodies = walls(false);
+    for _ in 0..100 {
+        for _ in 0..chunk {
+            cpu.step(&u, &planes);
+        }
+        if max_speed(&cpu.particles) < 1e-3 {
+            break;
+        }
+    }
+    // The front: the farthest particle's leading edge (the 0.5 % farthest are outliers).
+    let mut xs: Vec<f32> = cpu.particles.iter().filter(|p| p.is_alive()).map(|p| p.position().x + 0.5).collect();
+    xs.sort_by(f32::total_cmp);
+    let front = xs[((xs.len() as f32 * 0.995) as usize).min(xs.len() - 1)];
+    (h0 / l0, (front - x0 - l0) / l0)
+}
+
+/// The column collapse against Lube et al. (2005) and Lajeunesse et al. (2005):
+/// `cargo test -- --ignored column_collapse_table --nocapture`.
+#[test]
+#[ignore = "prints a table; about a minute"]
+fn column_collapse_table() {
+    let lube = |a: f32| if a < 2.3 { 1.2 * a } else { 1.9 * a.powf(2.0 / 3.0) };
+    let lajeunesse = |a: f32| if a < 3.0 { 1.8 * a } else { 2.3 * a.powf(2.0 / 3.0) };
+    println!("| μ_p | a = H0/L0 | (L∞ − L0)/L0 | Lube et al. 2005 | Lajeunesse et al. 2005 |");
+    println!("|---|---|---|---|---|");
+    for mu in [0.3f32, 0.15] {
+        for a in [0.5f32, 1.0, 2.0, 4.0, 8.0] {
+            let (a, runout) = column_collapse(DemParams { friction: mu, ..SnowPreset::DRY_ICY.dem }, a, 6.0);
+            println!("| {mu} | {a:.2} | {runout:.2} | {:.2} | {:.2} |", lube(a), lajeunesse(a));
+        }
+    }
+}
