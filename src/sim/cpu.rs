@@ -4,7 +4,7 @@
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
-use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4Swizzles};
+use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4, Vec4Swizzles};
 use rayon::prelude::*;
 
 use super::grid::SimGrid;
@@ -109,8 +109,8 @@ pub fn cell_range(keys: &[u32], cell_start: &[u32], cell_end: &[u32], c: u32) ->
 /// Contact tolerance of the terrain (`CONTACT_SKIN` in terrain.wgsl).
 pub const CONTACT_SKIN: f32 = 1.02;
 
-fn signed_distance(planes: &TerrainPlanes, pos: Vec3) -> (Vec3, f32) {
-    let plane = planes.plane_at(pos.x, pos.z).unwrap_or(Vec3::Y.extend(f32::NEG_INFINITY));
+/// The unit normal of `plane` and the signed distance of `pos` from it (Eq. 13).
+fn signed_distance(plane: Vec4, pos: Vec3) -> (Vec3, f32) {
     let n = plane.xyz();
     (n, n.dot(pos) - plane.w)
 }
@@ -192,11 +192,12 @@ pub fn basal_deceleration(u: &SimUniform, speed: f32, h: f32, g_n: f32) -> f32 {
     u.coulomb_mu * (1.0 + SAMOSAT_RS0 / (SAMOSAT_RS0 + rs)) * g_n + speed * speed / (hr * log_law * log_law)
 }
 
-/// Terrain velocity response (Eqs. 14–15) at the particle's current position; `before` is the
-/// velocity at the start of the substep. Voellmy acts on every particle within the flow depth
-/// (see `terrain_velocity` in terrain.wgsl).
-pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, depth: &[u32], pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
-    let (n, dist) = signed_distance(planes, pos);
+/// Terrain velocity response (Eqs. 14–15) against `plane`, the terrain's plane under the
+/// particle's current position; `before` is the velocity at the start of the substep. Voellmy
+/// and samosAT act on every particle within the flow depth (see `terrain_velocity` in
+/// terrain.wgsl).
+pub fn terrain_velocity(u: &SimUniform, plane: Vec4, depth: &[u32], pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
+    let (n, dist) = signed_distance(plane, pos);
     let mut v = vel;
     if dist < r + u.attraction_range {
         v -= u.terrain_attraction * u.dt * n;
@@ -235,9 +236,9 @@ pub fn terrain_velocity(u: &SimUniform, planes: &TerrainPlanes, depth: &[u32], p
     v
 }
 
-/// Penetration resolution (Eq. 13): moves the particle out along n̂ by r − Δc.
-pub fn terrain_project(planes: &TerrainPlanes, pos: Vec3, r: f32) -> Vec3 {
-    let (n, dist) = signed_distance(planes, pos);
+/// Penetration resolution (Eq. 13): moves the particle out of `plane` along n̂ by r − Δc.
+pub fn terrain_project(plane: Vec4, pos: Vec3, r: f32) -> Vec3 {
+    let (n, dist) = signed_distance(plane, pos);
     if dist < r { pos + (r - dist) * n } else { pos }
 }
 
@@ -436,8 +437,8 @@ impl CpuSim {
                 }
                 let (force, contacts) = this.gather_force(u, j, &p);
                 let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
-                if planes.contains(p.position().x, p.position().z) {
-                    v = terrain_velocity(u, planes, &this.depth, p.position(), v, p.velocity(), r);
+                if let Some(here) = planes.plane_at(p.position().x, p.position().z) {
+                    v = terrain_velocity(u, here, &this.depth, p.position(), v, p.velocity(), r);
                 }
                 v = bodies_velocity(&this.bodies, &sums, u.dt, p.position(), v, r, inv_mass);
                 let c = p.position() + v * u.dt;
@@ -445,11 +446,11 @@ impl CpuSim {
                     non_finite.fetch_add(1, Ordering::Relaxed);
                     return (removed(Vec3::ZERO, Vec3::ZERO), contacts);
                 }
-                if !planes.contains(c.x, c.z) {
+                let Some(there) = planes.plane_at(c.x, c.z) else {
                     outside.fetch_add(1, Ordering::Relaxed);
                     return (removed(c, v), contacts);
-                }
-                let c = bodies_project(&this.bodies, terrain_project(planes, c, r), r);
+                };
+                let c = bodies_project(&this.bodies, terrain_project(there, c, r), r);
                 (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, contacts)
             })
             .unzip();

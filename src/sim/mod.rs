@@ -39,7 +39,8 @@ pub enum BackendChoice {
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq)]
 #[reflect(Resource)]
 pub struct SimConfig {
-    /// Particle slots (GPU memory: about 80 bytes each).
+    /// Particle slots (GPU memory: about 80 bytes each, plus 256 for the granular law's contact
+    /// history).
     pub capacity: u32,
     /// Wrapped grid cells per axis; powers of two ≥ 4.
     pub grid_dims: UVec3,

@@ -21,10 +21,6 @@ struct ContactSlot {
 @group(0) @binding(14) var<storage, read> history_in: array<ContactSlot>;
 @group(0) @binding(15) var<storage, read_write> history_out: array<ContactSlot>;
 
-// The history of the particle being stepped, and how many entries of its new history are written.
-var<private> remembered: array<ContactSlot, CONTACT_SLOTS>;
-var<private> kept: u32;
-
 // Where a (centre pa, radius ra) touches b: (unit normal n from b to a, centre distance), or a
 // negative distance when they do not touch (or coincide). Twin of `touching` in cpu.rs.
 fn touching(pa: vec3<f32>, ra: f32, b: Particle) -> vec4<f32> {
@@ -56,7 +52,18 @@ fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, b: Particle) -> vec3<f32
 // Granular force on a from the particle b at sorted slot k (N): normal spring–dashpot clamped at
 // zero, tangential spring on the contact's displacement ξ with a dashpot, capped at μ_p·F_n
 // (sliding rescales ξ to the cap), cohesion −β·d. Records ξ in a's new history at slot j.
-fn granular_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, b: Particle, k: u32) -> vec3<f32> {
+// `remembered` is a's history from the last substep, `kept` how many new entries are written.
+fn granular_force(
+    j: u32,
+    pa: vec3<f32>,
+    va: vec3<f32>,
+    ra: f32,
+    inv_ma: f32,
+    b: Particle,
+    k: u32,
+    remembered: ptr<function, array<ContactSlot, CONTACT_SLOTS>>,
+    kept: ptr<function, u32>,
+) -> vec3<f32> {
     let t = touching(pa, ra, b);
     if t.w < 0.0 {
         return vec3<f32>(0.0);
@@ -74,8 +81,8 @@ fn granular_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, b:
     let partner = sorted_values[k] + 1u;
     var xi = vec3<f32>(0.0);
     for (var e = 0u; e < CONTACT_SLOTS; e++) {
-        if remembered[e].partner == partner {
-            xi = vec3<f32>(remembered[e].xi[0], remembered[e].xi[1], remembered[e].xi[2]);
+        if (*remembered)[e].partner == partner {
+            xi = vec3<f32>((*remembered)[e].xi[0], (*remembered)[e].xi[1], (*remembered)[e].xi[2]);
             break;
         }
     }
@@ -95,23 +102,20 @@ fn granular_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, b:
         f_t *= cap / f_t_len;
         xi = -(f_t + eta_t * vt) / k_t;
     }
-    if kept < CONTACT_SLOTS {
-        history_out[j * CONTACT_SLOTS + kept] = ContactSlot(k + 1u, array<f32, 3>(xi.x, xi.y, xi.z));
-        kept++;
+    if *kept < CONTACT_SLOTS {
+        history_out[j * CONTACT_SLOTS + *kept] = ContactSlot(k + 1u, array<f32, 3>(xi.x, xi.y, xi.z));
+        *kept += 1u;
     }
     return f_n * n + f_t - sim.attraction * d;
 }
 
-// Total contact force on the particle at sorted slot j. With the granular law, also writes its
-// new history (entries for up to CONTACT_SLOTS contacts, the rest cleared).
+// Total contact force on the particle at sorted slot j, over the 27 cells around it (z, then y,
+// then x; within a cell by sorted slot). With the granular law, also writes its new history
+// (entries for up to CONTACT_SLOTS contacts, the rest cleared). The two laws have a loop each so
+// that the paper's pays nothing for the granular one's state.
 fn gather_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> vec3<f32> {
-    let granular = sim.contact_model == CONTACT_GRANULAR;
-    if granular {
-        let old = sorted_values[j] * CONTACT_SLOTS;
-        for (var e = 0u; e < CONTACT_SLOTS; e++) {
-            remembered[e] = history_in[old + e];
-        }
-        kept = 0u;
+    if sim.contact_model == CONTACT_GRANULAR {
+        return gather_granular(j, pa, va, ra, inv_ma);
     }
     let home = cell_coord(pa);
     var force = vec3<f32>(0.0);
@@ -121,19 +125,35 @@ fn gather_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> v
                 let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
                 for (var k = range.x; k < range.y; k++) {
                     // The particle itself is among the candidates and adds exactly zero.
-                    if granular {
-                        force += granular_force(j, pa, va, ra, inv_ma, sorted[k], k);
-                    } else {
-                        force += contact_force(pa, va, ra, sorted[k]);
-                    }
+                    force += contact_force(pa, va, ra, sorted[k]);
                 }
             }
         }
     }
-    if granular {
-        for (var e = kept; e < CONTACT_SLOTS; e++) {
-            history_out[j * CONTACT_SLOTS + e] = ContactSlot(0u, array<f32, 3>(0.0, 0.0, 0.0));
+    return force;
+}
+
+fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> vec3<f32> {
+    var remembered: array<ContactSlot, CONTACT_SLOTS>;
+    let old = sorted_values[j] * CONTACT_SLOTS;
+    for (var e = 0u; e < CONTACT_SLOTS; e++) {
+        remembered[e] = history_in[old + e];
+    }
+    var kept = 0u;
+    let home = cell_coord(pa);
+    var force = vec3<f32>(0.0);
+    for (var dz = -1; dz <= 1; dz++) {
+        for (var dy = -1; dy <= 1; dy++) {
+            for (var dx = -1; dx <= 1; dx++) {
+                let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
+                for (var k = range.x; k < range.y; k++) {
+                    force += granular_force(j, pa, va, ra, inv_ma, sorted[k], k, &remembered, &kept);
+                }
+            }
         }
+    }
+    for (var e = kept; e < CONTACT_SLOTS; e++) {
+        history_out[j * CONTACT_SLOTS + e] = ContactSlot(0u, array<f32, 3>(0.0, 0.0, 0.0));
     }
     return force;
 }

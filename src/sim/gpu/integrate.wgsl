@@ -37,8 +37,9 @@ fn step(
     }
     let force = gather_force(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
     var v = p.vel_inv_mass.xyz + (force * inv_mass + sim.gravity) * sim.dt;
-    if on_terrain(p.pos_radius.xyz) {
-        v = terrain_velocity(p.pos_radius.xyz, v, p.vel_inv_mass.xyz, r);
+    let here = plane_under(p.pos_radius.xyz);
+    if is_terrain(here) {
+        v = terrain_velocity(here, p.pos_radius.xyz, v, p.vel_inv_mass.xyz, r);
     }
     v = bodies_velocity(p.pos_radius.xyz, v, r, inv_mass);
     let c = p.pos_radius.xyz + v * sim.dt;
@@ -47,10 +48,11 @@ fn step(
         particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
         return;
     }
-    if !on_terrain(c) {
+    let there = plane_under(c);
+    if !is_terrain(there) {
         atomicAdd(&counters[0], 1u);
         particles[j] = removed(c, r, v, inv_mass);
         return;
     }
-    particles[j] = Particle(vec4<f32>(bodies_project(terrain_project(c, r), r), r), vec4<f32>(v, inv_mass));
+    particles[j] = Particle(vec4<f32>(bodies_project(terrain_project(there, c, r), r), r), vec4<f32>(v, inv_mass));
 }

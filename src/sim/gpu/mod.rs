@@ -78,7 +78,8 @@ pub struct GpuSim {
     cells_group: wgpu::BindGroup,
     /// The step's bind groups by history parity: `[p]` reads `history[p]`, writes `history[1 − p]`.
     step_groups: Option<[wgpu::BindGroup; 2]>,
-    planes: Option<wgpu::Buffer>,
+    /// The terrain's height samples (f32 bits), once uploaded.
+    heights: Option<wgpu::Buffer>,
     /// Contact history ([`CONTACT_SLOTS`] per slot), ping-ponged by the step.
     pub history: [wgpu::Buffer; 2],
     /// Which of `history` holds the latest history.
@@ -192,7 +193,7 @@ impl GpuSim {
             sort_groups,
             cells_group,
             step_groups: None,
-            planes: None,
+            heights: None,
             history,
             parity: 0,
             stale_history: None,
@@ -215,7 +216,7 @@ impl GpuSim {
             contents: cast_slice(planes.heights.as_slice()),
             usage: wgpu::BufferUsages::STORAGE,
         });
-        self.planes = Some(buffer);
+        self.heights = Some(buffer);
         let cells = planes.cells.x as u64 * planes.cells.y as u64;
         self.depth = storage(device, "avalanche flow depth", cells * 4, wgpu::BufferUsages::empty());
         (self.hash_group, self.cells_group) = Self::bind_grid(
@@ -294,7 +295,7 @@ impl GpuSim {
     }
 
     fn rebind_step(&mut self, device: &wgpu::Device) {
-        let Some(planes) = &self.planes else { return };
+        let Some(heights) = &self.heights else { return };
         let b = &self.bodies;
         let f = self.sorted_pair();
         let group = |p: usize| {
@@ -306,7 +307,7 @@ impl GpuSim {
                     (1, &self.sorted),
                     (2, &self.cell_start),
                     (3, &self.cell_end),
-                    (4, planes),
+                    (4, heights),
                     (5, &self.particles),
                     (6, &self.counters),
                     (7, &self.keys[f]),

@@ -46,12 +46,20 @@ fn flow_depth(p: vec3<f32>, n_y: f32) -> f32 {
     return volume * DEPTH_QUANTUM / (9.0 * sim.terrain_cell * sim.terrain_cell) * n_y;
 }
 
-// Within the terrain's extent and not over a hole (a triangle with a NODATA corner, whose plane
-// is all zeros). Twin of `TerrainPlanes::contains`.
-fn on_terrain(p: vec3<f32>) -> bool {
+// The plane (n̂, d) under p, or all zeros off the terrain: outside its extent or over a hole (a
+// triangle with a NODATA corner). Twin of `TerrainPlanes::plane_at`; each position's plane is
+// found once and handed to the responses below.
+fn plane_under(p: vec3<f32>) -> vec4<f32> {
     let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
-    let inside = f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y);
-    return inside && terrain_plane(p).y > 0.0;
+    if f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y) {
+        return terrain_plane(p);
+    }
+    return vec4<f32>(0.0);
+}
+
+// Whether a plane from `plane_under` is terrain.
+fn is_terrain(plane: vec4<f32>) -> bool {
+    return plane.y > 0.0;
 }
 
 // The plane of triangle `tri` of cell c from its corner heights, all zeros over a hole (a corner
@@ -115,8 +123,7 @@ fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32) -> vec2<f
 // samosAT, as depth-averaged models apply it: the basal shear (for Voellmy τ_b = μ·ρgh·cos θ +
 // ρg·u²/ξ) spread over the whole column, a deceleration τ_b/(ρh) of every particle within the
 // flow depth h of the surface. `before` is the velocity at the start of the substep.
-fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -> vec3<f32> {
-    let plane = terrain_plane(pos);
+fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -> vec3<f32> {
     let n = plane.xyz;
     let dist = dot(n, pos) - plane.w;
     var v = vel;
@@ -159,8 +166,7 @@ fn terrain_velocity(pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -
 }
 
 // Penetration resolution (Eq. 13): move the particle out along n̂ by r − Δc.
-fn terrain_project(pos: vec3<f32>, r: f32) -> vec3<f32> {
-    let plane = terrain_plane(pos);
+fn terrain_project(plane: vec4<f32>, pos: vec3<f32>, r: f32) -> vec3<f32> {
     let dist = dot(plane.xyz, pos) - plane.w;
     if dist < r {
         return pos + (r - dist) * plane.xyz;
