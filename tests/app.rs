@@ -125,3 +125,34 @@ fn real_time_clock_runs_fixed_substeps_paused_faster_and_capped() {
     let substeps = warm_up + steps + fast + 10;
     assert!((elapsed - substeps as f32 * dt).abs() < 1e-3, "sim time {elapsed} for {substeps} substeps");
 }
+
+/// The avalanche example's terrain and release (examples/avalanche.rs), on the CPU path with the
+/// default (granular, dry) coefficients: the snow flows down and comes to rest on the mountain —
+/// mean speed under 1 mm/s and every particle under 1 cm/s within 45 s (a few particles on
+/// near-flat ground keep about 3 mm/s; see the README).
+#[test]
+fn the_avalanche_scene_comes_to_rest() {
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default(), AvalanchePlugins));
+    let mountain = ProceduralMountain::default();
+    let size = mountain.cells as f32 * mountain.cell_size;
+    let handle = app.world_mut().resource_mut::<Assets<Heightmap>>().add(mountain.build());
+    app.world_mut().spawn(AvalancheTerrain::new(handle));
+    app.world_mut().spawn(ReleaseZone::rect(Vec2::new(0.5 * size, 0.12 * size + 12.0), Vec2::new(30.0, 12.0), 3.0));
+    app.insert_resource(SimReadback { enabled: true, interval: 1 });
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(40);
+    let (mut rest, mut fastest) = (None, 0.0f32);
+    for _ in 0..320 {
+        app.update();
+        let stats = app.world().resource::<SimStats>();
+        fastest = fastest.max(stats.max_speed);
+        if stats.live > 0 && stats.mean_speed < 1e-3 && stats.max_speed < 1e-2 {
+            rest = Some(stats.sim_time);
+            break;
+        }
+    }
+    let stats = app.world().resource::<SimStats>().clone();
+    assert!(stats.live > 1000, "most of the snow stays on the mountain: {stats:?}");
+    let rest = rest.unwrap_or_else(|| panic!("the snow comes to rest: {stats:?}"));
+    assert!(rest > 10.0 && fastest > 10.0, "it flowed first (up to {fastest} m/s; at rest after {rest} s)");
+}

@@ -481,3 +481,4 @@ fn column_collapse_table() {
         }
     }
 }
+
