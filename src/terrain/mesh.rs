@@ -26,8 +26,8 @@ impl Default for TerrainLod {
 }
 
 /// The mesh of cells `[x0, x1) × [z0, z1)`, sampling every `step`-th height. Vertices sit on the
-/// heightmap's samples; smooth normals, UVs in texture repeats, analytic tangents. With `skirt`
-/// > 0 the border drops that far (m) to cover gaps against a coarser neighbour. Triangles with a
+/// heightmap's samples; smooth normals, UVs in texture repeats, analytic tangents. A positive
+/// `skirt` drops the border that far (m) to cover gaps against a coarser neighbour. Triangles with a
 /// corner without data are left out (the mesh shows the hole); such vertices sit at the lowest
 /// height so the bounds stay finite, and normals beside a hole use the vertex's own height.
 pub fn chunk_mesh(map: &Heightmap, x0: u32, z0: u32, x1: u32, z1: u32, step: u32, skirt: f32) -> Mesh {
