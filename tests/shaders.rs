@@ -57,6 +57,8 @@ fn layouts_match_wgsl() {
             restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, contact_model,
             damping_ratio, particle_friction, tangential_ratio, flow_density, _pad)
     );
+    use bevy_avalanche::sim::layout::ContactSlot;
+    assert_eq!(wgsl_layout(&step, "ContactSlot"), rust_layout!(ContactSlot; partner, xi));
     use bevy_avalanche::coupling::layout::{CouplingUniform, GpuBody};
     assert_eq!(
         wgsl_layout(&step, "Body"),
