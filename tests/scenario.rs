@@ -156,6 +156,25 @@ fn a_thin_release_of_coarse_particles_balances_mass_and_volume() {
 }
 
 #[test]
+fn a_release_partly_off_the_terrain_carries_the_mass_of_the_part_on_it() {
+    use bevy::math::Vec2;
+    use bevy_avalanche::sim::spawn::{ReleaseShape, ReleaseZone, release_particles};
+    let planes = bevy_avalanche::terrain::TerrainPlanes::from_heightmap(&bevy_avalanche::terrain::Heightmap::flat(32, 1.0, 0.0), 1);
+    // A 10 m × 8 m rectangle and a triangle, each half over the 32 m × 32 m terrain.
+    let rect = ReleaseZone::rect(Vec2::new(32.0, 10.0), Vec2::new(5.0, 4.0), 1.0);
+    let triangle = ReleaseZone { shape: ReleaseShape::Polygon(vec![Vec2::new(28.0, 2.0), Vec2::new(36.0, 2.0), Vec2::new(28.0, 10.0)]), ..rect.clone() };
+    // On the terrain: 5 m × 8 m of the rectangle; of the triangle, the 4 m wide strip x 28..32
+    // (8·8/2 minus the 4·4/2 corner beyond x = 32).
+    for (zone, area) in [(rect, 40.0f64), (triangle, 32.0 - 8.0)] {
+        let ps = release_particles(&zone, &planes, 0.5, u64::MAX).unwrap();
+        let mass: f64 = ps.iter().map(|p| p.mass() as f64).sum();
+        let expected = 300.0 * area * 1.0;
+        assert!((mass - expected).abs() < 1e-5 * expected, "{:?}: {mass} kg, ρ·A·D = {expected} kg", zone.shape);
+        assert!(ps.iter().all(|p| p.position().x < 32.0), "only the part over the terrain releases");
+    }
+}
+
+#[test]
 fn below_the_friction_angle_the_block_stays_put() {
     let mut s = sample();
     s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline { angle_deg: 15.0, length: 60.0, runout_angle_deg: 15.0, runout: 10.0, width: 24.0, cell_size: 1.0 };

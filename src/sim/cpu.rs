@@ -131,6 +131,12 @@ pub fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32, dt: f
     }
 }
 
+/// Whether the friction law is depth-averaged (Voellmy, samosAT), so the step reads the flow
+/// depth field (twin of `depth_averaged` in common.wgsl).
+pub fn depth_averaged(u: &SimUniform) -> bool {
+    u.friction_law == FRICTION_VOELLMY || u.friction_law == FRICTION_SAMOSAT
+}
+
 /// The flow depth field: counts of [`DEPTH_QUANTUM`] per terrain cell, cleared around every
 /// particle and summed, as the GPU's hash and cells passes do (twins of their depth parts).
 pub fn build_depth(u: &SimUniform, particles: &[Particle], depth: &mut Vec<u32>) {
@@ -219,7 +225,7 @@ pub fn terrain_velocity(u: &SimUniform, plane: Vec4, depth: &[u32], pos: Vec3, v
         }
         v = vt + vn_out * n;
     }
-    if u.friction_law == FRICTION_VOELLMY || u.friction_law == FRICTION_SAMOSAT {
+    if depth_averaged(u) {
         let h = flow_depth(u, depth, pos, n.y);
         if dist < h + r {
             let vn = v.dot(n);
@@ -255,7 +261,7 @@ pub struct CpuSim {
     pub cell_start: Vec<u32>,
     pub cell_end: Vec<u32>,
     pub counters: StepCounters,
-    /// The flow depth field of the last substep (see [`build_depth`]).
+    /// The flow depth field of the last substep with a depth-averaged law (see [`build_depth`]).
     pub depth: Vec<u32>,
     /// Contact history of the granular law, [`CONTACT_SLOTS`] entries per slot of `particles`.
     pub history: Vec<ContactSlot>,
@@ -415,7 +421,9 @@ impl CpuSim {
             self.history.fill(ContactSlot::default());
         }
         self.history.resize(self.particles.len() * CONTACT_SLOTS, ContactSlot::default());
-        build_depth(u, &self.particles, &mut self.depth);
+        if depth_averaged(u) {
+            build_depth(u, &self.particles, &mut self.depth);
+        }
         self.build_grid();
         let outside = AtomicU32::new(0);
         let non_finite = AtomicU32::new(0);

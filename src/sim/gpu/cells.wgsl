@@ -26,7 +26,7 @@ fn find_cells(
     }
     let p = particles[values[j]];
     sorted[j] = p;
-    if in_grid(p) {
+    if in_grid(p) && depth_averaged() {
         let k = depth_index(depth_cell(p.pos_radius.xz));
         if k >= 0 {
             atomicAdd(&depth[k], depth_counts(p));

@@ -5,9 +5,9 @@
 @group(0) @binding(1) var<storage, read> particles: array<Particle>;
 @group(0) @binding(2) var<storage, read_write> keys: array<u32>;
 @group(0) @binding(3) var<storage, read_write> values: array<u32>;
-// The flow depth field (counts of DEPTH_QUANTUM per terrain cell): zeroed here around every
-// particle, summed in cells.wgsl, read by the step. Cells no particle is near keep stale counts
-// that nothing reads.
+// The flow depth field (counts of DEPTH_QUANTUM per terrain cell), built only for the
+// depth-averaged laws: zeroed here around every particle, summed in cells.wgsl, read by the step.
+// Cells no particle is near keep stale counts that nothing reads.
 @group(0) @binding(4) var<storage, read_write> depth: array<atomic<u32>>;
 
 @compute @workgroup_size(256)
@@ -24,6 +24,8 @@ fn hash(
     var key = sim.num_cells;
     if in_grid(p) {
         key = cell_id(cell_coord(p.pos_radius.xyz));
+    }
+    if in_grid(p) && depth_averaged() {
         let c = depth_cell(p.pos_radius.xz);
         for (var dz = -1; dz <= 1; dz++) {
             for (var dx = -1; dx <= 1; dx++) {

@@ -70,8 +70,8 @@ pub struct GpuSim {
     histogram_scan: PrefixScan,
     sort_uniforms: Vec<wgpu::Buffer>,
     hash_group: wgpu::BindGroup,
-    /// The flow depth field (u32 counts of `DEPTH_QUANTUM` per terrain cell; a placeholder
-    /// until a terrain is uploaded).
+    /// The flow depth field (u32 counts of `DEPTH_QUANTUM` per terrain cell, built while the
+    /// friction law is depth-averaged; a placeholder until a terrain is uploaded).
     pub depth: wgpu::Buffer,
     /// Per radix pass: (count, scatter).
     sort_groups: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,

@@ -1,10 +1,6 @@
 // Terrain collision (Eqs. 13–15) against the plane of the triangle under the particle.
 // Twins of `terrain_velocity` and `terrain_project` in cpu.rs.
 
-const FRICTION_VISCOUS: u32 = 0u;
-const FRICTION_COULOMB: u32 = 1u;
-const FRICTION_VOELLMY: u32 = 2u;
-const FRICTION_SAMOSAT: u32 = 3u;
 const SAMOSAT_RS0: f32 = 0.222;
 const SAMOSAT_KAPPA: f32 = 0.43;
 const SAMOSAT_R: f32 = 0.05;
@@ -148,7 +144,7 @@ fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: ve
         }
         v = vt + vn_out * n;
     }
-    if sim.friction_law == FRICTION_VOELLMY || sim.friction_law == FRICTION_SAMOSAT {
+    if depth_averaged() {
         let h = flow_depth(pos, n.y);
         if dist < h + r {
             let vn = dot(v, n);
