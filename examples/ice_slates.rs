@@ -79,12 +79,8 @@ fn setup(
             ..default()
         });
         // The slab overhangs the cliff by two thirds of its depth, held until the sequence lets go.
-        let shelf = IceShelf {
-            centre: Vec3::new(mid, cliff.ledge_y() + 0.02, edge + 3.0),
-            slates: args.slates,
-            hold_behind_z: Some(f32::INFINITY),
-            ..default()
-        };
+        let shelf =
+            IceShelf { centre: Vec3::new(mid, cliff.ledge_y() + 0.02, edge + 3.0), slates: args.slates, hold_behind_z: Some(f32::INFINITY), ..default() };
         shelf.spawn(&mut commands, |slate| Some((meshes.add(slate_mesh(slate)), ice.clone())));
     }
     // Snow depth for about the requested number of particles over a 56 m × 20 m zone.
@@ -126,7 +122,9 @@ fn place_obstacles(
             commands.spawn((Mesh3d(crown.clone()), MeshMaterial3d(needles.clone()), Transform::from_xyz(0.0, 2.2, 0.0), ChildOf(trunk)));
         }
     }
-    for (k, at) in [(0, Vec2::new(mid - 12.0, cliff.ledge.y + 12.0)), (1, Vec2::new(mid + 16.0, cliff.ledge.y + 26.0)), (2, Vec2::new(mid + 4.0, cliff.ledge.y + 44.0))] {
+    for (k, at) in
+        [(0, Vec2::new(mid - 12.0, cliff.ledge.y + 12.0)), (1, Vec2::new(mid + 16.0, cliff.ledge.y + 26.0)), (2, Vec2::new(mid + 4.0, cliff.ledge.y + 44.0))]
+    {
         let rock = if k == 1 { Obstacle::Block { half_extents: Vec3::new(2.5, 1.5, 2.0), yaw: 0.6 } } else { Obstacle::Rock { radius: 2.2 } };
         rock.spawn(&mut commands, &planes, at, Some((meshes.add(rock.mesh()), stone.clone())));
     }

@@ -23,18 +23,13 @@ fn main() {
 
 fn setup(mut commands: Commands, mut maps: ResMut<Assets<Heightmap>>) {
     spawn_demo_slope(&mut commands, &mut maps, ProceduralMountain::default(), Vec2::new(30.0, 10.0), 3.0);
-    commands.spawn((
-        Camera3d::default(),
-        Transform::from_xyz(128.0, 70.0, 290.0).looking_at(Vec3::new(128.0, 25.0, 90.0), Vec3::Y),
-    ));
+    commands.spawn((Camera3d::default(), Transform::from_xyz(128.0, 70.0, 290.0).looking_at(Vec3::new(128.0, 25.0, 90.0), Vec3::Y)));
     commands.spawn((
         DirectionalLight { illuminance: 12_000.0, shadow_maps_enabled: true, ..default() },
         Transform::from_xyz(0.0, 200.0, 100.0).looking_at(Vec3::new(128.0, 0.0, 128.0), Vec3::Y),
     ));
-    commands.spawn((
-        Text::new("Space: pause · S: single step · R: reset"),
-        Node { position_type: PositionType::Absolute, top: px(8), left: px(8), ..default() },
-    ));
+    commands
+        .spawn((Text::new("Space: pause · S: single step · R: reset"), Node { position_type: PositionType::Absolute, top: px(8), left: px(8), ..default() }));
 }
 
 fn draw_particles(mut gizmos: Gizmos, snapshot: Res<ParticleSnapshot>) {

@@ -55,7 +55,12 @@ fn time_per_step(seconds: f64, mut step: impl FnMut(u32)) -> f64 {
 }
 
 fn timing(n: u32, total: f64, grid: f64) -> PathTiming {
-    PathTiming { mparticle_steps_per_s: n as f64 / total / 1e6, ms_per_step: total * 1e3, grid_ms: grid * 1e3, forces_integrate_ms: (total - grid).max(0.0) * 1e3 }
+    PathTiming {
+        mparticle_steps_per_s: n as f64 / total / 1e6,
+        ms_per_step: total * 1e3,
+        grid_ms: grid * 1e3,
+        forces_integrate_ms: (total - grid).max(0.0) * 1e3,
+    }
 }
 
 /// Measures each size for about `seconds` per path and phase.
@@ -139,14 +144,19 @@ pub struct CouplingRow {
 }
 
 /// Hexagonal slates on the bed's top surface, tilted with the slope.
-pub fn slates_on_bed(particles: &[crate::sim::layout::Particle], slope_deg: f32, slates: u32) -> (Vec<crate::coupling::layout::GpuBody>, Vec<bevy::math::Vec4>) {
+pub fn slates_on_bed(
+    particles: &[crate::sim::layout::Particle],
+    slope_deg: f32,
+    slates: u32,
+) -> (Vec<crate::coupling::layout::GpuBody>, Vec<bevy::math::Vec4>) {
     use crate::coupling::SnowShape;
     use crate::coupling::layout::BODY_DYNAMIC;
     use bevy::math::{Quat, Vec2, Vec3, Vec4};
     let theta = slope_deg.to_radians();
     let normal = Vec3::new(theta.sin(), theta.cos(), 0.0);
     let rotation = Quat::from_rotation_arc(Vec3::Y, normal);
-    let (lo, hi) = particles.iter().fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), p| (lo.min(p.position()), hi.max(p.position())));
+    let (lo, hi) =
+        particles.iter().fold((Vec3::splat(f32::INFINITY), Vec3::splat(f32::NEG_INFINITY)), |(lo, hi), p| (lo.min(p.position()), hi.max(p.position())));
     let centre = (lo + hi) * 0.5;
     let top = particles.iter().map(|p| p.position().dot(normal)).fold(f32::NEG_INFINITY, f32::max) + 0.5;
     let outline: Vec<Vec2> = (0..6).map(|k| Vec2::from_angle(-(k as f32) * std::f32::consts::FRAC_PI_3) * 1.2).collect();

@@ -35,16 +35,7 @@ pub struct AvalancheSim {
 
 impl Default for AvalancheSim {
     fn default() -> Self {
-        Self {
-            mode: ClockMode::RealTime,
-            speed: 1.0,
-            paused: false,
-            pending_steps: 0,
-            accumulator: 0.0,
-            substeps: 0,
-            dt: 0.0,
-            capped_frames: 0,
-        }
+        Self { mode: ClockMode::RealTime, speed: 1.0, paused: false, pending_steps: 0, accumulator: 0.0, substeps: 0, dt: 0.0, capped_frames: 0 }
     }
 }
 
@@ -64,11 +55,7 @@ impl AvalancheSim {
 }
 
 /// Advances `Time<AvalancheSim>` and decides this frame's substeps.
-pub fn advance_sim_clock(
-    real: Res<Time<Virtual>>,
-    active: Res<ActiveParams>,
-    mut sim: ResMut<Time<AvalancheSim>>,
-) {
+pub fn advance_sim_clock(real: Res<Time<Virtual>>, active: Res<ActiveParams>, mut sim: ResMut<Time<AvalancheSim>>) {
     let dt = active.stable_dt();
     let max = active.settings.max_substeps_per_frame;
     let ctx = sim.context_mut();

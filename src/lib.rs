@@ -74,13 +74,7 @@ impl Plugin for AvalancheCorePlugin {
         .register_type::<DemParams>()
         .register_type::<TerrainContact>()
         .register_type::<SimSettings>()
-        .add_systems(
-            PostUpdate,
-            (
-                validate_params.in_set(AvalancheSystems::Params),
-                advance_sim_clock.in_set(AvalancheSystems::Clock),
-            ),
-        );
+        .add_systems(PostUpdate, (validate_params.in_set(AvalancheSystems::Params), advance_sim_clock.in_set(AvalancheSystems::Clock)));
     }
 }
 
@@ -104,6 +98,8 @@ impl PluginGroup for AvalanchePlugins {
 pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
     pub use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowCoupling, SnowImpulse, SnowShape};
+    #[cfg(feature = "ice")]
+    pub use crate::ice::{BreakableJoint, IcePlugin, IceSequence, IceShelf, IceSlate, JointBroken};
     pub use crate::mesher::{MesherSettings, MesherWindow};
     pub use crate::params::{ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
     pub use crate::presets::{LoadPreset, PresetFailed, SavePreset};
@@ -112,8 +108,6 @@ pub mod prelude {
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
     pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};
     pub use crate::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain, TerrainPlanes};
-    #[cfg(feature = "ice")]
-    pub use crate::ice::{BreakableJoint, IcePlugin, IceSequence, IceShelf, IceSlate, JointBroken};
     #[cfg(feature = "ui")]
     pub use crate::ui::AvalancheUiPlugin;
     pub use crate::{AvalanchePlugins, AvalancheSystems};

@@ -38,6 +38,7 @@ pub mod ranges {
     pub const PARTICLE_RESTITUTION: ValidRange = r(0.02, 1.0, "");
     pub const PARTICLE_FRICTION: ValidRange = r(0.0, 10.0, "");
     pub const TANGENTIAL_RATIO: ValidRange = r(0.01, 1.0, "");
+    pub const ROLLING_FRICTION: ValidRange = r(0.0, 10.0, "");
     pub const RESTITUTION: ValidRange = r(0.0, 0.999, "");
     pub const FRICTION: ValidRange = r(0.0, 1e4, " 1/s");
     pub const COULOMB_MU: ValidRange = r(0.0, 10.0, "");
@@ -59,7 +60,9 @@ pub enum ContactModel {
     /// the pair restitution, a tangential spring k_t = `tangential_ratio`·k on the accumulated
     /// sliding displacement of each contact, capped at the Coulomb limit `friction`·F_n, plus the
     /// attraction β as cohesion. Contacts stick below the limit, so piles come to rest. Particles
-    /// do not rotate (rolling is fully resisted): the angle of repose is set by `friction` alone.
+    /// spin under the tangential forces; rolling resistance `rolling_friction` (a torque of at
+    /// most μ_r·r_eff·F_n per contact) stands for the grains' irregular shape, so heaps hold
+    /// slopes that smooth spheres cannot.
     Granular,
 }
 
@@ -74,6 +77,9 @@ fn default_friction() -> f32 {
 }
 fn default_tangential_ratio() -> f32 {
     SnowPreset::DRY_ICY.dem.tangential_ratio
+}
+fn default_rolling_friction() -> f32 {
+    SnowPreset::DRY_ICY.dem.rolling_friction
 }
 
 /// Particle–particle contact coefficients (Eqs. 3–11, or the granular law of `granular.md` §1).
@@ -111,6 +117,12 @@ pub struct DemParams {
     #[serde(default = "default_tangential_ratio")]
     #[cfg_attr(feature = "ui", inspector(min = ranges::TANGENTIAL_RATIO.min, max = ranges::TANGENTIAL_RATIO.max))]
     pub tangential_ratio: f32,
+    /// Granular: rolling resistance μ_r: each contact resists the particles' relative rolling
+    /// with a torque of at most μ_r·r_eff·F_n (r_eff = r_a·r_b/(r_a + r_b)); the ground bears the
+    /// weight likewise. 0 rolls freely; ≥ 2·`friction` never rolls. Valid 0 ..= 10.
+    #[serde(default = "default_rolling_friction")]
+    #[cfg_attr(feature = "ui", inspector(min = ranges::ROLLING_FRICTION.min, max = ranges::ROLLING_FRICTION.max))]
+    pub rolling_friction: f32,
 }
 
 impl DemParams {
@@ -230,8 +242,8 @@ pub struct SnowPreset {
 }
 
 impl SnowPreset {
-    /// Dry, icy snow on the granular law: stiff, no cohesion, heaps stand at about 41° (μ_p 0.3),
-    /// slides on the terrain above 17° (Coulomb 0.3).
+    /// Dry, icy snow on the granular law: stiff, no cohesion, heaps stand at about 39° (μ_p 0.5,
+    /// μ_r 0.4), slides on the terrain above 17° (Coulomb 0.3).
     pub const DRY_ICY: Self = Self {
         dem: DemParams {
             model: ContactModel::Granular,
@@ -240,8 +252,9 @@ impl SnowPreset {
             shear: 5.0e2,
             attraction: 0.0,
             restitution: 0.2,
-            friction: 0.3,
+            friction: 0.5,
             tangential_ratio: 2.0 / 7.0,
+            rolling_friction: 0.4,
         },
         terrain: TerrainContact {
             restitution: 0.2,
@@ -254,8 +267,8 @@ impl SnowPreset {
             flow_density: 300.0,
         },
     };
-    /// Wet, slushy snow on the granular law: soft, barely bouncing, cohesive, heaps at about 54°
-    /// (μ_p 0.5).
+    /// Wet, slushy snow on the granular law: soft, barely bouncing, cohesive; without the cohesion
+    /// its contacts heap at about 40° (μ_p 0.6, μ_r 0.5), steeper with it.
     pub const WET_SLUSHY: Self = Self {
         dem: DemParams {
             model: ContactModel::Granular,
@@ -264,8 +277,9 @@ impl SnowPreset {
             shear: 1.5e3,
             attraction: 2.0e3,
             restitution: 0.05,
-            friction: 0.5,
+            friction: 0.6,
             tangential_ratio: 2.0 / 7.0,
+            rolling_friction: 0.5,
         },
         terrain: TerrainContact {
             restitution: 0.05,
@@ -327,7 +341,8 @@ impl DemParams {
         check("DemParams.attraction", self.attraction, ranges::ATTRACTION)?;
         check("DemParams.restitution", self.restitution, ranges::PARTICLE_RESTITUTION)?;
         check("DemParams.friction", self.friction, ranges::PARTICLE_FRICTION)?;
-        check("DemParams.tangential_ratio", self.tangential_ratio, ranges::TANGENTIAL_RATIO)
+        check("DemParams.tangential_ratio", self.tangential_ratio, ranges::TANGENTIAL_RATIO)?;
+        check("DemParams.rolling_friction", self.rolling_friction, ranges::ROLLING_FRICTION)
     }
 
     /// Contact time t_c = π·sqrt(m_eff/k) of two particles of mass `mass` (s).
@@ -350,11 +365,7 @@ impl TerrainContact {
 
 impl SimSettings {
     pub fn validate(&self) -> Result<(), InvalidParam> {
-        for (field, g) in [
-            ("SimSettings.gravity.x", self.gravity.x),
-            ("SimSettings.gravity.y", self.gravity.y),
-            ("SimSettings.gravity.z", self.gravity.z),
-        ] {
+        for (field, g) in [("SimSettings.gravity.x", self.gravity.x), ("SimSettings.gravity.y", self.gravity.y), ("SimSettings.gravity.z", self.gravity.z)] {
             check(field, g, ranges::GRAVITY)?;
         }
         check("SimSettings.dt", self.dt, ranges::DT)?;
@@ -392,12 +403,7 @@ impl Default for ActiveParams {
 
 impl ActiveParams {
     /// Validates a candidate set as a whole.
-    pub fn try_new(
-        dem: DemParams,
-        terrain: TerrainContact,
-        settings: SimSettings,
-        min_mass: f32,
-    ) -> Result<Self, InvalidParam> {
+    pub fn try_new(dem: DemParams, terrain: TerrainContact, settings: SimSettings, min_mass: f32) -> Result<Self, InvalidParam> {
         dem.validate()?;
         terrain.validate()?;
         settings.validate()?;
@@ -405,8 +411,15 @@ impl ActiveParams {
     }
 
     /// The substep actually used: the requested Δt, lowered to t_c/16 when the spring is stiffer.
+    /// With the granular law a spinning sphere's contact point is lighter (1/m + r²/I = 3.5/m),
+    /// so the tangential spring oscillates sqrt(3.5·k_t/k) times as fast as the normal one; the
+    /// bound follows the faster of the two.
     pub fn stable_dt(&self) -> f32 {
-        self.settings.dt.min(self.dem.contact_time(self.min_mass) / STEPS_PER_CONTACT)
+        let faster = match self.dem.model {
+            ContactModel::Paper => 1.0,
+            ContactModel::Granular => (3.5 * self.dem.tangential_ratio).max(1.0).sqrt(),
+        };
+        self.settings.dt.min(self.dem.contact_time(self.min_mass) / (STEPS_PER_CONTACT * faster))
     }
 
     /// Fills the coefficient part of the GPU uniform (grid, terrain and count are set by the caller).
@@ -422,6 +435,7 @@ impl ActiveParams {
         u.damping_ratio = self.dem.damping_ratio();
         u.particle_friction = self.dem.friction;
         u.tangential_ratio = self.dem.tangential_ratio;
+        u.rolling_friction = self.dem.rolling_friction;
         u.gravity = self.settings.gravity;
         u.dt = self.stable_dt();
         let t = &self.terrain;
@@ -459,12 +473,7 @@ pub fn validate_params(
     match ActiveParams::try_new(*dem, *terrain, *settings, active.min_mass) {
         Ok(next) => {
             if next.stable_dt() < next.settings.dt {
-                warn!(
-                    "Δt {} s exceeds t_c/{STEPS_PER_CONTACT} for k = {} N/m; using {} s",
-                    next.settings.dt,
-                    next.dem.spring,
-                    next.stable_dt()
-                );
+                warn!("Δt {} s exceeds t_c/{STEPS_PER_CONTACT} for k = {} N/m; using {} s", next.settings.dt, next.dem.spring, next.stable_dt());
             }
             if *active != next {
                 *active = next;

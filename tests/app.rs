@@ -128,8 +128,7 @@ fn real_time_clock_runs_fixed_substeps_paused_faster_and_capped() {
 
 /// The avalanche example's terrain and release (examples/avalanche.rs), on the CPU path with the
 /// default (granular, dry) coefficients: the snow flows down and comes to rest on the mountain —
-/// mean speed under 1 mm/s and every particle under 1 cm/s within 45 s (a few particles on
-/// near-flat ground keep about 3 mm/s; see the README).
+/// mean speed under 1 mm/s and every particle under 1 cm/s within 45 s.
 #[test]
 fn the_avalanche_scene_comes_to_rest() {
     let mut app = App::new();
@@ -155,4 +154,5 @@ fn the_avalanche_scene_comes_to_rest() {
     assert!(stats.live > 1000, "most of the snow stays on the mountain: {stats:?}");
     let rest = rest.unwrap_or_else(|| panic!("the snow comes to rest: {stats:?}"));
     assert!(rest > 10.0 && fastest > 10.0, "it flowed first (up to {fastest} m/s; at rest after {rest} s)");
+    println!("the avalanche scene: up to {fastest:.1} m/s, at rest after {rest:.1} s");
 }

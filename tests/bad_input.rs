@@ -24,7 +24,7 @@ fn rejected(app: &mut App) -> usize {
 #[test]
 fn each_invalid_coefficient_is_rejected_and_the_last_valid_set_kept() {
     type Edit = fn(&mut DemParams, &mut TerrainContact, &mut SimSettings);
-    let edits: [(&str, Edit); 18] = [
+    let edits: [(&str, Edit); 19] = [
         ("spring NaN", |d, _, _| d.spring = f32::NAN),
         ("spring 0", |d, _, _| d.spring = 0.0),
         ("damping < 0", |d, _, _| d.damping = -1.0),
@@ -34,6 +34,7 @@ fn each_invalid_coefficient_is_rejected_and_the_last_valid_set_kept() {
         ("pair restitution > 1", |d, _, _| d.restitution = 1.5),
         ("particle friction NaN", |d, _, _| d.friction = f32::NAN),
         ("tangential ratio 0", |d, _, _| d.tangential_ratio = 0.0),
+        ("rolling friction < 0", |d, _, _| d.rolling_friction = -0.1),
         ("restitution 1", |_, t, _| t.restitution = 1.0),
         ("friction < 0", |_, t, _| t.friction = -0.1),
         ("coulomb NaN", |_, t, _| t.coulomb_mu = f32::NAN),

@@ -3,10 +3,10 @@
 use std::sync::OnceLock;
 
 use bevy::math::{UVec3, Vec3};
+use bevy_avalanche::compute::{headless_device, read_buffer_blocking};
 use bevy_avalanche::params::ActiveParams;
 use bevy_avalanche::sim::build_uniform;
 use bevy_avalanche::sim::cpu::CpuSim;
-use bevy_avalanche::compute::{headless_device, read_buffer_blocking};
 use bevy_avalanche::sim::gpu::GpuSim;
 use bevy_avalanche::sim::grid::SimGrid;
 use bevy_avalanche::sim::layout::{Particle, SimUniform, StepCounters};

@@ -49,7 +49,13 @@ fn weightless(planes: &TerrainPlanes, n: usize) -> SimUniform {
 }
 
 /// Runs `chunks × per_chunk` substeps on the CPU, calling `check` after every substep.
-fn cpu_run(planes: &TerrainPlanes, scene: &BodyScene, particles: &[Particle], steps: u32, mut check: impl FnMut(&[Particle])) -> (Vec<Particle>, Vec<BodyImpulse>) {
+fn cpu_run(
+    planes: &TerrainPlanes,
+    scene: &BodyScene,
+    particles: &[Particle],
+    steps: u32,
+    mut check: impl FnMut(&[Particle]),
+) -> (Vec<Particle>, Vec<BodyImpulse>) {
     let u = weightless(planes, particles.len());
     let mut cpu = CpuSim::new(grid(UVec3::new(64, 16, 64)), particles.len() as u32);
     cpu.append(particles);
@@ -63,7 +69,14 @@ fn cpu_run(planes: &TerrainPlanes, scene: &BodyScene, particles: &[Particle], st
 }
 
 /// Runs `steps` substeps on the GPU in chunks of `chunk`, calling `check` after every chunk.
-fn gpu_run(planes: &TerrainPlanes, scene: &BodyScene, particles: &[Particle], steps: u32, chunk: u32, mut check: impl FnMut(&[Particle])) -> (Vec<Particle>, Vec<BodyImpulse>) {
+fn gpu_run(
+    planes: &TerrainPlanes,
+    scene: &BodyScene,
+    particles: &[Particle],
+    steps: u32,
+    chunk: u32,
+    mut check: impl FnMut(&[Particle]),
+) -> (Vec<Particle>, Vec<BodyImpulse>) {
     let g = gpu();
     let n = particles.len() as u32;
     let u = weightless(planes, particles.len());
@@ -133,9 +146,7 @@ fn a_stream_is_deflected_by_a_fixed_box_and_never_ends_inside_it() {
 /// Grid order differs between the paths: the largest distance from a GPU particle to the nearest
 /// CPU one.
 fn max_distance(gpu: &[Particle], cpu: &[Particle]) -> f32 {
-    gpu.iter()
-        .map(|p| cpu.iter().map(|q| q.position().distance(p.position())).fold(f32::INFINITY, f32::min))
-        .fold(0.0, f32::max)
+    gpu.iter().map(|p| cpu.iter().map(|q| q.position().distance(p.position())).fold(f32::INFINITY, f32::min)).fold(0.0, f32::max)
 }
 
 fn momentum(particles: &[Particle]) -> Vec3 {
@@ -192,7 +203,11 @@ fn shapes_report_signed_distances() {
     capsule.rotation = Vec4::W;
     assert!((body_distance(&capsule, &planes, Vec3::new(1.5, 1.0, 0.0)).1 - 1.0).abs() < 1e-6);
     assert!((body_distance(&capsule, &planes, Vec3::new(0.0, 3.5, 0.0)).1 - 1.0).abs() < 1e-6);
-    let prism = SnowShape::prism(&[bevy::math::Vec2::new(-1.0, -1.0), bevy::math::Vec2::new(-1.0, 1.0), bevy::math::Vec2::new(1.0, 1.0), bevy::math::Vec2::new(1.0, -1.0)], 0.5).expect("a square is convex");
+    let prism = SnowShape::prism(
+        &[bevy::math::Vec2::new(-1.0, -1.0), bevy::math::Vec2::new(-1.0, 1.0), bevy::math::Vec2::new(1.0, 1.0), bevy::math::Vec2::new(1.0, -1.0)],
+        0.5,
+    )
+    .expect("a square is convex");
     let mut prism_body = prism.gpu_body(&mut planes);
     prism_body.rotation = Vec4::W;
     let (n, d) = body_distance(&prism_body, &planes, Vec3::new(0.0, 0.0, 3.0));

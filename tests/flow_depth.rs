@@ -16,7 +16,8 @@ fn voellmy(mu: f32, xi: f32) -> ActiveParams {
     ActiveParams::try_new(SnowPreset::DRY_ICY.dem, terrain, SimSettings::default(), 100.0).unwrap()
 }
 
-/// A slab `depth` m deep (vertically) over `half` m either side of (x, 32) on a 35° incline.
+/// A slab `depth` m thick (normal to the slope) over `half` m either side of (x, 32) on a 35°
+/// incline.
 fn slab(length: u32, x: f32, half: Vec2, depth: f32) -> (TerrainPlanes, Vec<Particle>) {
     let map = Heightmap::inclined(length, 1.0, 35f32.to_radians());
     let planes = TerrainPlanes::from_heightmap(&Heightmap { depth: 65, heights: map.heights[..(length as usize + 1) * 65].to_vec(), ..map }, 1);
@@ -34,10 +35,10 @@ fn the_depth_field_measures_the_slab_and_the_gpu_sums_it_exactly() {
     let mut cpu = CpuSim::new(g, particles.len() as u32);
     cpu.append(&particles);
     cpu.step(&u, &planes);
-    // Slope-normal thickness of a 3 m vertical slab on 35°: 3·cos 35°, inside the slab.
+    // The slope-normal thickness of the 3 m slab, inside it.
     let n_y = 35f32.to_radians().cos();
     let h = flow_depth(&u, &cpu.depth, Vec3::new(40.0, 0.0, 32.0), n_y);
-    assert!((h - 3.0 * n_y).abs() < 0.03 * 3.0 * n_y, "flow depth {h} m, slab {} m", 3.0 * n_y);
+    assert!((h - 3.0).abs() < 0.03 * 3.0, "flow depth {h} m, slab 3 m");
     let outside = flow_depth(&u, &cpu.depth, Vec3::new(80.0, 0.0, 32.0), n_y);
     assert_eq!(outside, 0.0);
     // The GPU's field after the same substeps, count for count.
@@ -52,7 +53,8 @@ fn the_depth_field_measures_the_slab_and_the_gpu_sums_it_exactly() {
     let mut encoder = g_.device.create_command_encoder(&Default::default());
     sim.encode_substeps(&mut encoder, 5);
     g_.queue.submit([encoder.finish()]);
-    let field: Vec<u32> = bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, &sim.depth, cpu.depth.len() as u64 * 4));
+    let field: Vec<u32> =
+        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, &sim.depth, cpu.depth.len() as u64 * 4));
     let volume = |f: &[u32]| f.iter().map(|&c| c as f64).sum::<f64>() * 1e-4;
     assert_eq!(field, cpu.depth, "the same counts in every cell");
     let released: f64 = particles.iter().map(|p| p.mass() as f64 / 300.0).sum();

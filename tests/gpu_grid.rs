@@ -87,10 +87,10 @@ fn dispatches_fold_into_two_dimensions() {
 
 #[test]
 fn stale_ranges_of_emptied_cells_are_rejected() {
-    use bevy_avalanche::params::ActiveParams;
-    use bevy_avalanche::compute::read_buffer_blocking;
-    use bevy_avalanche::sim::gpu::GpuSim;
     use crate::common::{flat, gpu, uniform};
+    use bevy_avalanche::compute::read_buffer_blocking;
+    use bevy_avalanche::params::ActiveParams;
+    use bevy_avalanche::sim::gpu::GpuSim;
     let g = gpu();
     let dims = UVec3::splat(8);
     let grid = grid(dims);
@@ -118,5 +118,8 @@ fn stale_ranges_of_emptied_cells_are_rejected() {
             assert_eq!(fs, fe, "cell {c} is occupied but its range was rejected");
         }
     }
-    assert!(start.iter().zip(&end).filter(|(s, e)| e > s).count() > fresh.cell_start.iter().zip(&fresh.cell_end).filter(|(s, e)| e > s).count(), "stale entries exist");
+    assert!(
+        start.iter().zip(&end).filter(|(s, e)| e > s).count() > fresh.cell_start.iter().zip(&fresh.cell_end).filter(|(s, e)| e > s).count(),
+        "stale entries exist"
+    );
 }

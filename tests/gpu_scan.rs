@@ -1,7 +1,7 @@
 //! The multi-level prefix scan against a CPU exclusive scan.
 
-use bevy_avalanche::compute::scan::PrefixScan;
 use bevy_avalanche::compute::read_buffer_blocking;
+use bevy_avalanche::compute::scan::PrefixScan;
 use wgpu::util::DeviceExt;
 
 use crate::common::{Rng, gpu};

@@ -19,11 +19,7 @@ fn max_position_error(gpu: &[Particle], cpu: &[Particle]) -> f32 {
     for p in live {
         let x = p.pos_radius.x;
         let start = cpu.partition_point(|q| q.pos_radius.x < x - 0.3);
-        let best = cpu[start..]
-            .iter()
-            .take_while(|q| q.pos_radius.x <= x + 0.3)
-            .map(|q| q.position().distance(p.position()))
-            .fold(f32::INFINITY, f32::min);
+        let best = cpu[start..].iter().take_while(|q| q.pos_radius.x <= x + 0.3).map(|q| q.position().distance(p.position())).fold(f32::INFINITY, f32::min);
         worst = worst.max(best);
     }
     worst
@@ -41,9 +37,12 @@ fn dense_flow(n_side: f32) -> (TerrainPlanes, Vec<Particle>) {
 
 #[test]
 fn substeps_match_the_cpu_oracle() {
-    let voellmy = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, voellmy_xi: 500.0, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
+    let voellmy =
+        SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, voellmy_xi: 500.0, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
     let samosat = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::SamosAt, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
-    for (half, preset) in [(12.0, SnowPreset::PAPER), (12.0, SnowPreset::DRY_ICY), (12.0, voellmy), (12.0, samosat), (38.0, SnowPreset::PAPER), (38.0, SnowPreset::WET_SLUSHY)] {
+    for (half, preset) in
+        [(12.0, SnowPreset::PAPER), (12.0, SnowPreset::DRY_ICY), (12.0, voellmy), (12.0, samosat), (38.0, SnowPreset::PAPER), (38.0, SnowPreset::WET_SLUSHY)]
+    {
         let (planes, particles) = dense_flow(half);
         assert!((1000..12_000).contains(&particles.len()), "{} particles", particles.len());
         let g = grid(UVec3::new(64, 32, 64));

@@ -4,8 +4,8 @@
 
 use bevy::math::{UVec3, Vec3, Vec3A};
 use bevy_avalanche::params::{ActiveParams, ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact, clamped_restitution};
-use bevy_avalanche::sim::cpu::{CpuSim, granular_force};
-use bevy_avalanche::sim::layout::{CONTACT_SLOTS, ContactSlot, Particle};
+use bevy_avalanche::sim::cpu::{CpuSim, RollingSums, granular_force, spin_response};
+use bevy_avalanche::sim::layout::{ContactSlot, Particle, ParticleHistory, SimUniform};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
 use crate::common::{Rng, cpu_steps, flat, gpu, grid, particle, uniform};
@@ -15,6 +15,12 @@ fn granular(friction: f32, terrain_mu: f32) -> ActiveParams {
     let dem = DemParams { friction, ..SnowPreset::DRY_ICY.dem };
     let terrain = TerrainContact { friction_law: FrictionLaw::Coulomb, coulomb_mu: terrain_mu, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
     ActiveParams::try_new(dem, terrain, SimSettings::default(), 157.0).unwrap()
+}
+
+/// A non-spinning contact of a particle of radius 0.5 m: (force, new ξ).
+fn contact(u: &SimUniform, pa: Vec3A, va: Vec3A, inv_m: f32, b: &Particle, xi: impl FnOnce() -> Vec3A) -> (Vec3A, Vec3A) {
+    let c = granular_force(u, pa, va, Vec3A::ZERO, 0.5, inv_m, b, Vec3A::ZERO, xi).expect("touching");
+    (c.force, c.xi)
 }
 
 #[test]
@@ -27,18 +33,18 @@ fn contact_sticks_below_the_coulomb_limit_and_slides_at_it() {
     let eta_n = 2.0 * u.damping_ratio * (u.spring / (2.0 * inv_m)).sqrt();
     // Resting overlap of 1 cm along +y, no relative motion: F_n = k·δ, no tangential force.
     let pa = Vec3A::new(0.0, 0.99, 0.0);
-    let (f, xi) = granular_force(&u, pa, Vec3A::ZERO, 0.5, inv_m, &b, || Vec3A::ZERO).unwrap();
+    let (f, xi) = contact(&u, pa, Vec3A::ZERO, inv_m, &b, || Vec3A::ZERO);
     assert!((f - Vec3A::Y * k * 0.01).length() < 1e-3 * k * 0.01, "normal force {f}");
     assert_eq!(xi, Vec3A::ZERO);
     // A small remembered displacement sticks: F_t = −k_t·ξ, ξ kept.
     let xi0 = Vec3A::new(1e-4, 0.0, 0.0);
-    let (f, xi) = granular_force(&u, pa, Vec3A::ZERO, 0.5, inv_m, &b, || xi0).unwrap();
+    let (f, xi) = contact(&u, pa, Vec3A::ZERO, inv_m, &b, || xi0);
     assert!((f.x + k_t * 1e-4).abs() < 1e-3 * k_t * 1e-4, "sticking force {f}");
     assert!((xi - xi0).length() < 1e-9);
     // Sliding at v_t = 0.2 m/s with a large displacement: |F_t| = μ_p·F_n and ξ is cut back so
     // that −k_t·ξ − η_t·v_t equals the capped force.
     let vt = Vec3A::new(0.0, 0.0, 0.2);
-    let (f, xi) = granular_force(&u, pa, vt, 0.5, inv_m, &b, || Vec3A::new(0.0, 0.0, 0.05)).unwrap();
+    let (f, xi) = contact(&u, pa, vt, inv_m, &b, || Vec3A::new(0.0, 0.0, 0.05));
     let f_n = k * 0.01;
     let f_t = f - Vec3A::Y * f.y;
     assert!((f.y - f_n).abs() < 1e-3 * f_n);
@@ -47,12 +53,103 @@ fn contact_sticks_below_the_coulomb_limit_and_slides_at_it() {
     let rebuilt = -k_t * xi - 0.5 * eta_n * vt;
     assert!((rebuilt - f_t).length() < 1e-3 * f_n, "ξ matches the cap: {rebuilt} vs {f_t}");
     // A remembered displacement out of the tangent plane is turned into it, keeping its length.
-    let (_, xi) = granular_force(&u, pa, Vec3A::ZERO, 0.5, inv_m, &b, || Vec3A::new(3e-5, 4e-5, 0.0)).unwrap();
+    let (_, xi) = contact(&u, pa, Vec3A::ZERO, inv_m, &b, || Vec3A::new(3e-5, 4e-5, 0.0));
     assert!(xi.y.abs() < 1e-9 && (xi.length() - 5e-5).abs() < 1e-9, "turned ξ {xi}");
     // Separating fast: the dashpot would pull; the normal force is clamped at zero.
-    let (f, _) = granular_force(&u, pa, Vec3A::Y * 5.0, 0.5, inv_m, &b, || Vec3A::ZERO).unwrap();
+    let (f, _) = contact(&u, pa, Vec3A::Y * 5.0, inv_m, &b, || Vec3A::ZERO);
     assert!(f.y.abs() < 1e-6, "no pull: {f}");
-    assert!(granular_force(&u, Vec3A::new(0.0, 1.01, 0.0), Vec3A::ZERO, 0.5, inv_m, &b, || Vec3A::ZERO).is_none());
+    assert!(granular_force(&u, Vec3A::new(0.0, 1.01, 0.0), Vec3A::ZERO, Vec3A::ZERO, 0.5, inv_m, &b, Vec3A::ZERO, || Vec3A::ZERO).is_none());
+}
+
+#[test]
+fn a_rolling_contact_has_no_friction_and_a_slipping_one_turns_the_particle() {
+    let u = uniform(&granular(0.5, 0.3), &grid(UVec3::splat(16)), &flat(16), 2);
+    let b = particle(Vec3::ZERO, Vec3::ZERO);
+    let inv_m = b.vel_inv_mass.w;
+    let pa = Vec3A::new(0.0, 0.99, 0.0);
+    let va = Vec3A::new(0.3, 0.0, 0.0);
+    let tangential = |f: Vec3A| f - Vec3A::Y * f.y;
+    let touch = |va: Vec3A, wa: Vec3A, wb: Vec3A| granular_force(&u, pa, va, wa, 0.5, inv_m, &b, wb, || Vec3A::ZERO).unwrap();
+    // Rolling without slip over a still partner (v = ω × r): the contact point is at rest.
+    let rolling = Vec3A::new(0.0, 0.0, -0.3 / 0.5);
+    let c = touch(va, rolling, Vec3A::ZERO);
+    assert!(c.xi.length() < 1e-9 && tangential(c.force).length() < 1e-3, "rolling: ξ {} F_t {}", c.xi, c.force);
+    // Slipping without spin: friction opposes the slip, and its torque r·|F_t| turns the
+    // particle towards rolling.
+    let c = touch(va, Vec3A::ZERO, Vec3A::ZERO);
+    let f_t = tangential(c.force);
+    assert!(f_t.x < 0.0 && f_t.length() > 1.0, "friction {f_t}");
+    assert!((c.torque.length() - 0.5 * f_t.length()).abs() < 1e-4 * f_t.length(), "torque {}", c.torque);
+    assert!(c.torque.dot(rolling) > 0.0, "the torque spins the particle the rolling way");
+    assert!((c.normal - u.spring * 0.01).abs() < 1e-3 * c.normal);
+    // A still particle on a partner whose surface turns under it towards −x is dragged along.
+    let c = touch(Vec3A::ZERO, Vec3A::ZERO, Vec3A::Z * 2.0);
+    assert!(tangential(c.force).x < -1.0, "dragged by the partner's spin: {}", c.force);
+}
+
+#[test]
+fn rolling_resistance_holds_torques_within_its_budget_and_brakes_beyond_it() {
+    let a = granular(0.5, 0.3);
+    let u = uniform(&a, &grid(UVec3::splat(16)), &flat(16), 2);
+    let (m, r) = (157.0f32, 0.5f32);
+    let inertia = 0.4 * m * r * r;
+    let mut sums = RollingSums::default();
+    sums.add(&u, 1000.0, Vec3A::ZERO, r, r);
+    let budget = a.dem.rolling_friction * 0.25 * 1000.0;
+    assert!((sums.budget - budget).abs() < 1e-3);
+    // Within the budget the particle does not roll at all (no creep).
+    assert_eq!(spin_response(&u, Vec3A::ZERO, Vec3A::Z * 0.9 * budget, &sums, 1.0 / m, r), Vec3A::ZERO);
+    // Beyond it the excess torque spins it up: Δω = (T − budget)·Δt/I.
+    let w = spin_response(&u, Vec3A::ZERO, Vec3A::Z * 3.0 * budget, &sums, 1.0 / m, r);
+    assert!((w.z - 2.0 * budget * u.dt / inertia).abs() < 1e-3 * w.z, "Δω {w}");
+    // A spin is braked by at most budget·Δt/I per substep.
+    let w = spin_response(&u, Vec3A::X * 3.0, Vec3A::ZERO, &sums, 1.0 / m, r);
+    assert!((w.x - (3.0 - budget * u.dt / inertia)).abs() < 1e-4, "braked to {w}");
+    // Two touching particles spinning against each other meet at their mean (0), not swap.
+    let mut against = RollingSums::default();
+    against.add(&u, 1e6, -Vec3A::X * 0.01, r, r);
+    assert_eq!(spin_response(&u, Vec3A::X * 0.01, Vec3A::ZERO, &against, 1.0 / m, r), Vec3A::ZERO);
+    // Relative to partners turning with it, nothing resists: a rigid cluster is not braked.
+    let mut turning = RollingSums::default();
+    turning.add(&u, 1000.0, Vec3A::X * 3.0, r, r);
+    assert_eq!(spin_response(&u, Vec3A::X * 3.0, Vec3A::ZERO, &turning, 1.0 / m, r), Vec3A::X * 3.0);
+    // In flight nothing resists either.
+    assert_eq!(spin_response(&u, Vec3A::X * 3.0, Vec3A::ZERO, &RollingSums::default(), 1.0 / m, r), Vec3A::X * 3.0);
+}
+
+#[test]
+fn a_glancing_collision_spins_both_and_conserves_angular_momentum() {
+    let planes = flat(64);
+    let g = grid(UVec3::splat(32));
+    let ps = [particle(Vec3::new(20.0, 20.3, 20.0), Vec3::X * 2.0), particle(Vec3::new(21.2, 20.0, 20.0), -Vec3::X * 2.0)];
+    let angular_momentum = |sim: &CpuSim| {
+        let c = sim.particles.iter().map(|p| p.position()).sum::<Vec3>() / 2.0;
+        let orbital: Vec3 = sim.particles.iter().map(|p| (p.position() - c).cross(p.velocity()) * p.mass()).sum();
+        let spin: Vec3 = sim.particles.iter().zip(&sim.history).map(|(p, h)| Vec3::from_array(h.spin) * 0.4 * p.mass() * p.radius().powi(2)).sum();
+        (orbital, spin)
+    };
+    for rolling_friction in [0.0f32, 1.0] {
+        let dem = DemParams { friction: 0.5, rolling_friction, ..SnowPreset::DRY_ICY.dem };
+        let settings = SimSettings { gravity: Vec3::ZERO, ..Default::default() };
+        let a = ActiveParams::try_new(dem, TerrainContact::default(), settings, 157.0).unwrap();
+        let u = uniform(&a, &g, &planes, 2);
+        let mut cpu = CpuSim::new(g, 2);
+        cpu.append(&ps);
+        let (before, _) = angular_momentum(&cpu);
+        for _ in 0..(1.0 / u.dt) as u32 {
+            cpu.step(&u, &planes);
+        }
+        assert!(cpu.particles[0].position().distance(cpu.particles[1].position()) > 1.0, "contact is over");
+        let (orbital, spin) = angular_momentum(&cpu);
+        if rolling_friction == 0.0 {
+            assert!(spin.length() > 0.05 * before.length(), "friction spins them: {spin} of {before}");
+            let error = (orbital + spin - before).length();
+            assert!(error < 0.02 * before.length(), "L {} → {} + {}", before, orbital, spin);
+        } else {
+            // μ_r ≥ 2·μ_p resists any torque a contact can exert: the particles never turn.
+            assert_eq!(spin, Vec3::ZERO);
+        }
+    }
 }
 
 #[test]
@@ -83,9 +180,8 @@ fn paper_and_granular_laws_conserve_momentum() {
     let mut rng = Rng(11);
     // Sparse enough that no particle has more contacts than it remembers (beyond them, the law
     // is no longer pairwise symmetric).
-    let cloud: Vec<Particle> = (0..300)
-        .map(|_| particle(rng.vec3(Vec3::splat(20.0), Vec3::splat(30.0)), rng.vec3(Vec3::splat(-2.0), Vec3::splat(2.0))))
-        .collect();
+    let cloud: Vec<Particle> =
+        (0..300).map(|_| particle(rng.vec3(Vec3::splat(20.0), Vec3::splat(30.0)), rng.vec3(Vec3::splat(-2.0), Vec3::splat(2.0)))).collect();
     let momentum = |ps: &[Particle]| ps.iter().map(|p| p.velocity().as_dvec3() * p.mass() as f64).sum::<bevy::math::DVec3>();
     for model in [ContactModel::Paper, ContactModel::Granular] {
         let dem = DemParams { model, attraction: 100.0, ..SnowPreset::DRY_ICY.dem };
@@ -120,7 +216,10 @@ fn block_on_incline(angle_deg: f32) -> (TerrainPlanes, Vec<Particle>) {
 #[test]
 fn block_below_its_friction_angle_stays_put_and_one_above_slides() {
     let g = grid(UVec3::splat(64));
-    let a = granular(0.5, 0.5);
+    // A block of bonded snow: its grains do not roll over each other (μ_r ≥ 2·μ_p locks them);
+    // a simple-cubic stack of free spheres would topple, which is not what this measures.
+    let loose = granular(0.5, 0.5);
+    let a = ActiveParams { dem: DemParams { rolling_friction: 10.0, ..loose.dem }, ..loose };
     let (planes, block) = block_on_incline(20.0);
     let u = uniform(&a, &g, &planes, block.len() as u32);
     // One run throughout: the contacts' history is what holds the stack.
@@ -272,30 +371,30 @@ pub fn repose_angle(ps: &[Particle]) -> f32 {
     (-slope).atan().to_degrees()
 }
 
-/// The angle of repose the README documents for the dry preset's contacts (μ_p 0.3, e 0.2, no
-/// rotation) on ground of Coulomb μ 0.5, measured with `pour` (the README's table, `repose_table`).
-const DOCUMENTED_REPOSE_DEG: f32 = 40.7;
+/// The angle of repose the README documents for the dry preset's contacts (μ_p 0.5, μ_r 0.4,
+/// e 0.2) on ground of Coulomb μ 0.5, measured with `pour` (the README's table, `repose_table`).
+const DOCUMENTED_REPOSE_DEG: f32 = 39.2;
 
 #[test]
 fn poured_heap_comes_to_rest_at_its_angle_of_repose() {
-    let a = granular(0.3, 0.5);
-    let heap = pour(&a, 60, 8.0, false);
+    let a = granular(SnowPreset::DRY_ICY.dem.friction, 0.5);
+    let heap = pour(&a, 60, 10.0, false);
     let rest = heap.rest_after_s.expect("every particle under 1 mm/s");
-    assert!(rest <= 7.0, "at rest {rest} s after the last batch");
+    assert!(rest <= 9.0, "at rest {rest} s after the last batch");
     assert!((heap.angle_deg - DOCUMENTED_REPOSE_DEG).abs() <= 3.0, "angle of repose {}°, documented {DOCUMENTED_REPOSE_DEG}°", heap.angle_deg);
     // The paper's law lets the same heap creep on: no rest, a flatter pile.
     let paper = ActiveParams { dem: DemParams { model: ContactModel::Paper, ..a.dem }, ..a };
-    let creeping = pour(&paper, 60, 8.0, false);
+    let creeping = pour(&paper, 60, 10.0, false);
     assert!(creeping.rest_after_s.is_none(), "the paper's law does not rest");
     assert!(creeping.angle_deg < heap.angle_deg - 5.0, "paper heap {}° vs granular {}°", creeping.angle_deg, heap.angle_deg);
 }
 
 #[test]
 fn poured_heap_on_the_gpu_rests_like_the_cpu_one() {
-    let a = granular(0.3, 0.5);
-    let (cpu, gpu) = (pour(&a, 60, 8.0, false), pour(&a, 60, 8.0, true));
+    let a = granular(SnowPreset::DRY_ICY.dem.friction, 0.5);
+    let (cpu, gpu) = (pour(&a, 60, 10.0, false), pour(&a, 60, 10.0, true));
     let rest = gpu.rest_after_s.expect("the GPU heap comes to rest");
-    assert!(rest <= 7.0, "at rest {rest} s after the last batch");
+    assert!(rest <= 9.0, "at rest {rest} s after the last batch");
     assert!((gpu.angle_deg - cpu.angle_deg).abs() <= 2.0, "GPU {}° vs CPU {}°", gpu.angle_deg, cpu.angle_deg);
     assert_eq!(gpu.particles.iter().filter(|p| p.is_alive()).count(), cpu.particles.iter().filter(|p| p.is_alive()).count());
 }
@@ -322,7 +421,9 @@ fn granular_substeps_and_history_match_the_cpu_oracle() {
     let g_ = gpu();
     let planes = flat(64);
     let g = grid(UVec3::new(64, 32, 64));
-    let a = granular(0.5, 0.5);
+    // Weak rolling resistance, so that many particles roll as well as stick and slide.
+    let loose = granular(0.5, 0.5);
+    let a = ActiveParams { dem: DemParams { rolling_friction: 0.05, ..loose.dem }, ..loose };
     // A collapsing pile: many lasting contacts, sticking and sliding.
     let mut rng = Rng(3);
     let pile: Vec<Particle> = (0..1600)
@@ -351,15 +452,18 @@ fn granular_substeps_and_history_match_the_cpu_oracle() {
     }
     let read = |b: &wgpu::Buffer, bytes: u64| bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, b, bytes);
     let particles: Vec<Particle> = bytemuck::pod_collect_to_vec(&read(&sim.particles, n as u64 * 32));
-    let history: Vec<ContactSlot> = bytemuck::pod_collect_to_vec(&read(sim.history_buffer(), n as u64 * (CONTACT_SLOTS * 16) as u64));
+    let history: Vec<ParticleHistory> = bytemuck::pod_collect_to_vec(&read(sim.history_buffer(), n as u64 * size_of::<ParticleHistory>() as u64));
     let to_cpu = slot_map(&particles, &cpu.particles);
-    let (mut contacts, mut displaced) = (0, 0);
+    let (mut contacts, mut displaced, mut spinning) = (0, 0, 0);
     for (j, p) in particles.iter().enumerate() {
         let q = &cpu.particles[to_cpu[j]];
         assert!(p.position().distance(q.position()) < 1e-4, "slot {j}: {} vs {}", p.position(), q.position());
         assert!(p.velocity().distance(q.velocity()) < 1e-3, "slot {j}: {} vs {}", p.velocity(), q.velocity());
-        let mine = &history[j * CONTACT_SLOTS..][..CONTACT_SLOTS];
-        let theirs = &cpu.history[to_cpu[j] * CONTACT_SLOTS..][..CONTACT_SLOTS];
+        let (mine, theirs) = (&history[j], &cpu.history[to_cpu[j]]);
+        let spin = |h: &ParticleHistory| Vec3::from_array(h.spin);
+        assert!(spin(mine).distance(spin(theirs)) < 1e-3, "slot {j}: spin {} vs {}", spin(mine), spin(theirs));
+        spinning += (spin(mine).length() > 1e-3) as u32;
+        let (mine, theirs) = (&mine.contacts, &theirs.contacts);
         let live = |h: &[ContactSlot]| h.iter().filter(|e| e.partner != 0).count();
         assert_eq!(live(mine), live(theirs), "slot {j}: contacts remembered");
         for e in mine.iter().filter(|e| e.partner != 0) {
@@ -372,22 +476,26 @@ fn granular_substeps_and_history_match_the_cpu_oracle() {
     }
     assert!(contacts > 2 * n, "{contacts} remembered contacts among {n} particles");
     assert!(displaced > n / 2, "displacements accumulate: {displaced} of {contacts}");
+    assert!(spinning > n / 20, "particles roll: {spinning} of {n} spin");
 }
 
 /// The angle of repose and the time to rest for several μ_p and restitutions (the README's
 /// table): `cargo test -- --ignored repose_table --nocapture`.
 #[test]
-#[ignore = "prints a table; about 20 s"]
+#[ignore = "prints a table; about 4 minutes"]
 fn repose_table() {
-    for (mu, e) in [(0.2f32, 0.2f32), (0.3, 0.2), (0.4, 0.2), (0.5, 0.3), (0.8, 0.3)] {
-        let a = ActiveParams { dem: DemParams { friction: mu, restitution: e, ..granular(mu, 0.5).dem }, ..granular(mu, 0.5) };
+    println!("| μ_p | μ_r | angle of repose | every particle < 1 mm/s after the last batch |");
+    println!("|---|---|---|---|");
+    for (mu, mr) in [(0.3f32, 0.0f32), (0.3, 0.1), (0.3, 0.2), (0.3, 10.0), (0.5, 0.2), (0.5, 0.4), (0.5, 10.0), (0.6, 0.5)] {
+        let a = ActiveParams { dem: DemParams { rolling_friction: mr, ..granular(mu, 0.5).dem }, ..granular(mu, 0.5) };
         let heap = pour(&a, 60, 12.0, false);
-        println!("μ_p {mu}  e {e}  angle {:.1}°  at rest {:?} s after the last batch", heap.angle_deg, heap.rest_after_s);
+        let rest = heap.rest_after_s.map_or("not within 12 s".into(), |t| format!("{t:.1} s"));
+        println!("| {mu} | {mr} | {:.1}° | {rest} |", heap.angle_deg);
     }
 }
 
 /// A quasi-two-dimensional column collapse: a column `l0` m long (x) behind a gate, in a channel
-/// 4 m wide (z) between smooth walls, on flat ground of Coulomb μ 0.5. The column is laid loose
+/// 4 m wide (z) between smooth walls, on flat ground of Coulomb μ 0.3. The column is laid loose
 /// (a lattice 1.3 m apart across, 1.05 m up, jittered, about `a`·`l0` high once settled) and
 /// settles behind the gate until under 1 cm/s (10 s at most); the gate is then removed. Returns the settled aspect ratio H0/L0 and the
 /// normalised runout (L∞ − L0)/L0, measured once every particle is under 1 mm/s (or after 20 s).
@@ -428,7 +536,7 @@ fn column_collapse(dem: DemParams, a: f32, l0: f32) -> (f32, f32) {
             particle(c + rng.vec3(Vec3::new(-0.14, 0.0, -0.14), Vec3::new(0.14, 0.02, 0.14)), Vec3::ZERO)
         })
         .collect();
-    let terrain = TerrainContact { friction_law: FrictionLaw::Coulomb, coulomb_mu: 0.5, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let terrain = TerrainContact { friction_law: FrictionLaw::Coulomb, coulomb_mu: 0.3, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
     let active = ActiveParams::try_new(dem, terrain, SimSettings::default(), 157.0).unwrap();
     let u = uniform(&active, &g, &planes, column.len() as u32);
     let mut cpu = CpuSim::new(g, column.len() as u32);
@@ -468,17 +576,20 @@ fn column_collapse(dem: DemParams, a: f32, l0: f32) -> (f32, f32) {
 /// The column collapse against Lube et al. (2005) and Lajeunesse et al. (2005):
 /// `cargo test -- --ignored column_collapse_table --nocapture`.
 #[test]
-#[ignore = "prints a table; about a minute"]
+#[ignore = "prints a table; about 3 minutes"]
 fn column_collapse_table() {
-    let lube = |a: f32| if a < 2.3 { 1.2 * a } else { 1.9 * a.powf(2.0 / 3.0) };
-    let lajeunesse = |a: f32| if a < 3.0 { 1.8 * a } else { 2.3 * a.powf(2.0 / 3.0) };
-    println!("| μ_p | a = H0/L0 | (L∞ − L0)/L0 | Lube et al. 2005 | Lajeunesse et al. 2005 |");
-    println!("|---|---|---|---|---|");
-    for mu in [0.3f32, 0.15] {
-        for a in [0.5f32, 1.0, 2.0, 4.0, 8.0] {
-            let (a, runout) = column_collapse(DemParams { friction: mu, ..SnowPreset::DRY_ICY.dem }, a, 6.0);
-            println!("| {mu} | {a:.2} | {runout:.2} | {:.2} | {:.2} |", lube(a), lajeunesse(a));
-        }
+    let lube = |a: f32| {
+        if a < 2.3 { 1.2 * a } else { 1.9 * a.powf(2.0 / 3.0) }
+    };
+    let lajeunesse = |a: f32| {
+        if a < 3.0 { 1.8 * a } else { 2.3 * a.powf(2.0 / 3.0) }
+    };
+    println!("| μ_p | μ_r | a = H0/L0 | (L∞ − L0)/L0 | Lube et al. 2005 | Lajeunesse et al. 2005 |");
+    println!("|---|---|---|---|---|---|");
+    let dem = SnowPreset::DRY_ICY.dem;
+    for a in [0.5f32, 1.0, 2.0, 4.0, 8.0] {
+        // At least 6 m long and 8 particles high, so squat columns are resolved too.
+        let (a, runout) = column_collapse(dem, a, (8.0 / a).max(6.0));
+        println!("| {} | {} | {a:.2} | {runout:.2} | {:.2} | {:.2} |", dem.friction, dem.rolling_friction, lube(a), lajeunesse(a));
     }
 }
-

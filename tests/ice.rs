@@ -28,9 +28,8 @@ fn the_fracture_tiles_the_slab_into_connected_convex_slates() {
     for e in &edges {
         let other = &cells[e.b];
         let n = other.corners.len();
-        let found = (0..n).any(|k| {
-            other.neighbours[k] == Some(e.a) && other.corners[k].distance(e.to) < 1e-3 && other.corners[(k + 1) % n].distance(e.from) < 1e-3
-        });
+        let found =
+            (0..n).any(|k| other.neighbours[k] == Some(e.a) && other.corners[k].distance(e.to) < 1e-3 && other.corners[(k + 1) % n].distance(e.from) < 1e-3);
         assert!(found, "edge {e:?} not mirrored");
     }
     // The joints connect every slate.
@@ -144,10 +143,7 @@ fn a_joint_carries_the_weight_it_holds() {
         .spawn((RigidBody::Dynamic, Collider::cuboid(0.5, 0.25, 0.5), ColliderMassProperties::Density(ICE_DENSITY), Transform::from_xyz(10.0, 19.0, 10.0)))
         .id();
     let joint = FixedJointBuilder::new().local_anchor1(Vec3::new(0.0, -0.5, 0.0)).local_anchor2(Vec3::new(0.0, 0.5, 0.0));
-    let j = app
-        .world_mut()
-        .spawn((ImpulseJoint::new(anchor, joint), BreakableJoint { max_force: 1e9, max_torque: 1e9 }, ChildOf(slate)))
-        .id();
+    let j = app.world_mut().spawn((ImpulseJoint::new(anchor, joint), BreakableJoint { max_force: 1e9, max_torque: 1e9 }, ChildOf(slate))).id();
     for _ in 0..90 {
         app.update();
     }

@@ -6,9 +6,9 @@ mod common;
 mod app;
 mod bad_input;
 mod coupling;
+mod flow_depth;
 mod gpu_grid;
 mod gpu_scan;
-mod flow_depth;
 mod gpu_step;
 mod granular;
 #[cfg(feature = "ice")]

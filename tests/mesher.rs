@@ -100,10 +100,12 @@ fn case_tables_cut_exactly_the_crossing_edges() {
     assert_eq!(t.offsets.len(), 257);
     assert!(t.triangles(0).is_empty() && t.triangles(255).is_empty());
     for case in 0..=255u8 {
-        let crossing: Vec<u32> = (0..12).filter(|&e| {
-            let (a, b) = EDGES[e as usize];
-            (case >> a & 1) != (case >> b & 1)
-        }).collect();
+        let crossing: Vec<u32> = (0..12)
+            .filter(|&e| {
+                let (a, b) = EDGES[e as usize];
+                (case >> a & 1) != (case >> b & 1)
+            })
+            .collect();
         let mut used: Vec<u32> = t.triangles(case).to_vec();
         used.sort();
         used.dedup();
@@ -119,7 +121,8 @@ fn gpu_mesher_matches_the_cpu_reference() {
     assert!(v.len() > 300);
     // A slab, fixed window.
     let mut rng = Rng(4);
-    let slab: Vec<Particle> = (0..600).map(|i| particle(Vec3::new((i % 30) as f32 * 0.98 + 2.0, 10.0 + rng.range(0.0, 0.02), (i / 30) as f32 * 0.98 + 2.0), Vec3::ZERO)).collect();
+    let slab: Vec<Particle> =
+        (0..600).map(|i| particle(Vec3::new((i % 30) as f32 * 0.98 + 2.0, 10.0 + rng.range(0.0, 0.02), (i / 30) as f32 * 0.98 + 2.0), Vec3::ZERO)).collect();
     assert!(!assert_matches(&slab, mesher_uniform(20, 1.0, Some(Vec3::new(0.0, 4.0, 0.0)), 1 << 16)).is_empty());
     // Nothing in the window.
     assert!(assert_matches(&slab, mesher_uniform(8, 1.0, Some(Vec3::splat(100.0)), 1 << 10)).is_empty());

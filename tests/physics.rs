@@ -45,10 +45,7 @@ fn head_on_restitution_matches_the_spring_dashpot() {
     let settings = SimSettings { gravity: Vec3::ZERO, dt: t_c / 200.0, max_substeps_per_frame: 10_000 };
     let a = active(dem, TerrainContact::default(), settings);
     let v0 = 1.5;
-    let ps = [
-        Particle::new(Vec3::new(20.0, 20.0, 20.0), Vec3::X * v0, 0.5, m),
-        Particle::new(Vec3::new(21.05, 20.0, 20.0), -Vec3::X * v0, 0.5, m),
-    ];
+    let ps = [Particle::new(Vec3::new(20.0, 20.0, 20.0), Vec3::X * v0, 0.5, m), Particle::new(Vec3::new(21.05, 20.0, 20.0), -Vec3::X * v0, 0.5, m)];
     let u = uniform(&a, &g, &planes, 2);
     let cpu = cpu_steps(g, &planes, &u, &ps, 600);
     let (p, q) = (cpu.particles[0], cpu.particles[1]);

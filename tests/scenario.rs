@@ -85,7 +85,10 @@ fn quadratic_coefficient(pts: &[(f32, f32)]) -> f32 {
     let (s1, s2, s3, s4) = (s(&|t, _| t), s(&|t, _| t * t), s(&|t, _| t * t * t), s(&|t, _| t.powi(4)));
     let (y0, y1, y2) = (s(&|_, y| y), s(&|t, y| t * y), s(&|t, y| t * t * y));
     let m = [[n, s1, s2], [s1, s2, s3], [s2, s3, s4]];
-    let det = |m: [[f64; 3]; 3]| m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0]) + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    let det = |m: [[f64; 3]; 3]| {
+        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
+    };
     let mut m2 = m;
     for (row, y) in m2.iter_mut().zip([y0, y1, y2]) {
         row[2] = y;
@@ -136,22 +139,24 @@ fn sample_runs_on_both_paths_and_they_agree() {
 #[test]
 fn a_thin_release_of_coarse_particles_balances_mass_and_volume() {
     let mut s = sample();
-    // A 0.5 m slab over the 4 m × 6 m polygon, resolved by particles 1 m across.
+    // A slab 0.5 m thick (normal to the 22° slope) over the 4 m × 6 m polygon, resolved by
+    // particles 1 m across: V = 0.5 m × 24 m² / cos 22° (the slope's true area).
     s.releases[0].depth = 0.5;
     s.stop_energy = 0.0;
     s.duration = 0.2;
     s.stop_speed = Some(100.0);
     let l = load(s).unwrap();
     let mass: f64 = l.particles.iter().map(|p| p.mass() as f64).sum();
-    let expected = 300.0 * 4.0 * 6.0 * 0.5;
+    let released = 12.0 / 22f64.to_radians().cos();
+    let expected = 300.0 * released;
     assert!((mass - expected).abs() < 1e-5 * expected, "released mass {mass} kg is ρ·V = {expected} kg");
     assert!(l.particles.len() >= 24 && l.particles.iter().all(|p| p.radius() == 0.5), "one layer of 1 m particles");
     // The deposit gives the released volume back.
     let r = run(&l, &opts(Backend::Cpu)).unwrap();
     let volume: f64 = r.deposit.iter().map(|&d| d as f64).sum::<f64>() * (l.map.cell_size * l.map.cell_size) as f64;
-    assert!((volume - 12.0).abs() < 1e-4 * 12.0, "deposit {volume} m³ vs released 12 m³");
-    // The peak flow thickness is the slab's, slope-normal, where it lay.
-    let slab = 0.5 * 22f32.to_radians().cos();
+    assert!((volume - released).abs() < 1e-4 * released, "deposit {volume} m³ vs released {released} m³");
+    // The peak flow thickness is the slab's, where it lay.
+    let slab = 0.5;
     assert!((r.summary.max_flow_thickness_m - slab).abs() < 0.05 * slab, "peak thickness {} m, slab {slab} m", r.summary.max_flow_thickness_m);
 }
 
@@ -177,7 +182,14 @@ fn a_release_partly_off_the_terrain_carries_the_mass_of_the_part_on_it() {
 #[test]
 fn below_the_friction_angle_the_block_stays_put() {
     let mut s = sample();
-    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline { angle_deg: 15.0, length: 60.0, runout_angle_deg: 15.0, runout: 10.0, width: 24.0, cell_size: 1.0 };
+    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline {
+        angle_deg: 15.0,
+        length: 60.0,
+        runout_angle_deg: 15.0,
+        runout: 10.0,
+        width: 24.0,
+        cell_size: 1.0,
+    };
     s.duration = 4.0;
     s.stop_energy = 0.0;
     let l = load(s).unwrap();
@@ -303,9 +315,29 @@ fn a_mask_grid_releases_over_its_set_samples() {
 #[test]
 fn a_release_of_too_many_particles_is_refused_before_allocating() {
     let mut s = sample();
-    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline { angle_deg: 22.0, length: 4000.0, runout_angle_deg: 0.0, runout: 0.0, width: 4000.0, cell_size: 4.0 };
+    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline {
+        angle_deg: 22.0,
+        length: 4000.0,
+        runout_angle_deg: 0.0,
+        runout: 0.0,
+        width: 4000.0,
+        cell_size: 4.0,
+    };
     s.releases[0].polygon = vec![(1.0, 1.0), (3999.0, 1.0), (3999.0, 3999.0), (1.0, 3999.0)];
     s.releases[0].depth = 3.0;
     let err = load(s).unwrap_err();
     assert!(err.contains("releases[0]") && err.contains("only 16777216 fit"), "{err}");
+}
+
+/// The AvaFrame comparison's scenarios (run by `assets/scenarios/validation/run.sh`, whose
+/// terrains that script generates) stay readable, with com1DFA's friction, density and release.
+#[test]
+fn the_avaframe_validation_scenarios_parse() {
+    use bevy_avalanche::scenario::file::FrictionSpec;
+    for name in ["parabola", "helix"] {
+        let s = Scenario::read(Path::new(&format!("assets/scenarios/validation/{name}.ron"))).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(s.friction, Some(FrictionSpec::SamosAt { mu: 0.155 }), "{name}");
+        assert!(!s.cohesion && s.stop_energy == 0.01, "{name}");
+        assert_eq!((s.releases.len(), s.releases[0].depth, s.releases[0].density, s.releases[0].polygon.len()), (1, 1.0, 200.0, 4), "{name}");
+    }
 }

@@ -55,20 +55,18 @@ fn layouts_match_wgsl() {
         rust_layout!(SimUniform; spring, damping, shear, attraction, gravity, dt, grid_dims, num_cells,
             terrain_origin, terrain_cell, cell_size, terrain_dims, friction_law, num_particles,
             restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, contact_model,
-            damping_ratio, particle_friction, tangential_ratio, flow_density, _pad)
+            damping_ratio, particle_friction, tangential_ratio, flow_density, rolling_friction)
     );
-    use bevy_avalanche::sim::layout::ContactSlot;
+    use bevy_avalanche::sim::layout::{ContactSlot, ParticleHistory};
     assert_eq!(wgsl_layout(&step, "ContactSlot"), rust_layout!(ContactSlot; partner, xi));
+    assert_eq!(wgsl_layout(&step, "ParticleHistory"), rust_layout!(ParticleHistory; spin, _pad, contacts));
     use bevy_avalanche::coupling::layout::{CouplingUniform, GpuBody};
     assert_eq!(
         wgsl_layout(&step, "Body"),
         rust_layout!(GpuBody; position, shape, rotation, linvel, bound, angvel, radius, half_height, first_plane,
             num_planes, flags, friction, restitution, _pad)
     );
-    assert_eq!(
-        wgsl_layout(&step, "CouplingUniform"),
-        rust_layout!(CouplingUniform; broad_origin, broad_cell, num_bodies, broad_dims, impulse_quantum, _pad)
-    );
+    assert_eq!(wgsl_layout(&step, "CouplingUniform"), rust_layout!(CouplingUniform; broad_origin, broad_cell, num_bodies, broad_dims, impulse_quantum, _pad));
     let sort = parse(MODULES[1].1);
     assert_eq!(wgsl_layout(&sort, "SortUniform"), rust_layout!(SortUniform; num_keys, num_tiles, shift, _pad));
     let scan = parse(scan::MODULE.1);

@@ -131,7 +131,12 @@ fn heightmap_files_load_through_the_asset_server() {
     img.save(dir.join("ramp.png")).unwrap();
 
     let mut app = App::new();
-    app.add_plugins((MinimalPlugins, AssetPlugin { file_path: dir.to_string_lossy().into(), ..default() }, ImagePlugin::default(), bevy_avalanche::AvalanchePlugins));
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin { file_path: dir.to_string_lossy().into(), ..default() },
+        ImagePlugin::default(),
+        bevy_avalanche::AvalanchePlugins,
+    ));
     let server = app.world().resource::<AssetServer>().clone();
     let asc: Handle<Heightmap> = server.load("grid.asc");
     let png: Handle<Heightmap> = server
@@ -216,10 +221,7 @@ fn terrain_lod_chunks_cover_the_map_at_every_level() {
 fn default_limits_device() -> (wgpu::Device, wgpu::Queue) {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let adapter = bevy::tasks::block_on(instance.request_adapter(&Default::default())).expect("an adapter");
-    let limits = wgpu::Limits {
-        max_storage_buffers_per_shader_stage: bevy_avalanche::sim::gpu::STEP_STORAGE_BUFFERS,
-        ..wgpu::Limits::default()
-    };
+    let limits = wgpu::Limits { max_storage_buffers_per_shader_stage: bevy_avalanche::sim::gpu::STEP_STORAGE_BUFFERS, ..wgpu::Limits::default() };
     bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor { required_limits: limits, ..Default::default() })).expect("a device")
 }
 

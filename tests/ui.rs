@@ -110,7 +110,10 @@ mod ordering {
         world.spawn(AvalancheTerrain::new(handle));
         // A wide slab straight below the camera fills the picture with snow.
         world.spawn(ReleaseZone::rect(Vec2::new(32.0, 32.0), Vec2::new(30.0, 14.0), 1.0));
-        world.spawn((DirectionalLight { illuminance: 8000.0, ..default() }, Transform::from_xyz(20.0, 50.0, 60.0).looking_at(Vec3::new(32.0, 0.0, 32.0), Vec3::Y)));
+        world.spawn((
+            DirectionalLight { illuminance: 8000.0, ..default() },
+            Transform::from_xyz(20.0, 50.0, 60.0).looking_at(Vec3::new(32.0, 0.0, 32.0), Vec3::Y),
+        ));
         let target = world.resource_mut::<Assets<Image>>().add(Image::new_target_texture(W, H, TextureFormat::Rgba8UnormSrgb, None));
         let camera = world
             .spawn((

@@ -18,21 +18,11 @@ pub const DISPATCH_WGSL: &str = include_str!("dispatch.wgsl");
 
 /// Splits `groups` workgroups over x and y so neither exceeds `max_per_dim`.
 pub fn dispatch_dims(groups: u32, max_per_dim: u32) -> (u32, u32) {
-    if groups <= max_per_dim {
-        (groups.max(1), 1)
-    } else {
-        (max_per_dim, groups.div_ceil(max_per_dim))
-    }
+    if groups <= max_per_dim { (groups.max(1), 1) } else { (max_per_dim, groups.div_ceil(max_per_dim)) }
 }
 
 /// Records one dispatch of `groups` workgroups (at least one), folded past `max_per_dim`.
-pub fn dispatch(
-    pass: &mut wgpu::ComputePass,
-    pipeline: &wgpu::ComputePipeline,
-    group: &wgpu::BindGroup,
-    groups: u32,
-    max_per_dim: u32,
-) {
+pub fn dispatch(pass: &mut wgpu::ComputePass, pipeline: &wgpu::ComputePipeline, group: &wgpu::BindGroup, groups: u32, max_per_dim: u32) {
     let (x, y) = dispatch_dims(groups, max_per_dim);
     pass.set_pipeline(pipeline);
     pass.set_bind_group(0, group, &[]);
@@ -42,10 +32,8 @@ pub fn dispatch(
 /// Compiles one WGSL module (its `parts` joined) and a pipeline per entry point, layouts derived
 /// from the shader.
 pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&str]) -> Vec<wgpu::ComputePipeline> {
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some(label),
-        source: wgpu::ShaderSource::Wgsl(Cow::Owned(parts.join("\n"))),
-    });
+    let module =
+        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(Cow::Owned(parts.join("\n"))) });
     entries
         .iter()
         .map(|entry| {
@@ -82,15 +70,9 @@ pub fn uniform_buffer<T: bytemuck::Pod>(device: &wgpu::Device, label: &str, valu
 
 /// A bind group for group 0 of `pipeline`, each buffer bound whole at its binding.
 pub fn bind(device: &wgpu::Device, pipeline: &wgpu::ComputePipeline, buffers: &[(u32, &wgpu::Buffer)]) -> wgpu::BindGroup {
-    let entries: Vec<wgpu::BindGroupEntry> = buffers
-        .iter()
-        .map(|&(binding, buffer)| wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() })
-        .collect();
-    device.create_bind_group(&wgpu::BindGroupDescriptor {
-        label: None,
-        layout: &pipeline.get_bind_group_layout(0),
-        entries: &entries,
-    })
+    let entries: Vec<wgpu::BindGroupEntry> =
+        buffers.iter().map(|&(binding, buffer)| wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() }).collect();
+    device.create_bind_group(&wgpu::BindGroupDescriptor { label: None, layout: &pipeline.get_bind_group_layout(0), entries: &entries })
 }
 
 /// The smaller of the device's largest storage binding and largest buffer (bytes).

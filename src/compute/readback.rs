@@ -6,9 +6,16 @@ use std::sync::atomic::{AtomicU8, Ordering};
 
 enum Stage<M> {
     Idle,
-    Copied { bytes: u64, meta: M },
+    Copied {
+        bytes: u64,
+        meta: M,
+    },
     /// `status`: 0 while mapping, 1 when mapped, 2 when mapping failed.
-    Mapping { bytes: u64, meta: M, status: Arc<AtomicU8> },
+    Mapping {
+        bytes: u64,
+        meta: M,
+        status: Arc<AtomicU8>,
+    },
 }
 
 /// A staging buffer and where its copy stands. `M` travels with the copy (what it holds).

@@ -50,12 +50,9 @@ impl PrefixScan {
         let mut pipelines = compile(device, label, parts, entries).into_iter();
         let (scan_blocks, add_block_sums) = (pipelines.next().unwrap(), pipelines.next().unwrap());
         let levels = scan_levels(capacity);
-        let sums: Vec<wgpu::Buffer> = levels
-            .iter()
-            .map(|&len| storage(device, "avalanche scan block sums", len.div_ceil(SCAN_BLOCK) as u64 * 4, wgpu::BufferUsages::empty()))
-            .collect();
-        let uniforms: Vec<wgpu::Buffer> =
-            levels.iter().map(|_| uniform_buffer(device, "avalanche scan uniform", &ScanUniform::default())).collect();
+        let sums: Vec<wgpu::Buffer> =
+            levels.iter().map(|&len| storage(device, "avalanche scan block sums", len.div_ceil(SCAN_BLOCK) as u64 * 4, wgpu::BufferUsages::empty())).collect();
+        let uniforms: Vec<wgpu::Buffer> = levels.iter().map(|_| uniform_buffer(device, "avalanche scan uniform", &ScanUniform::default())).collect();
         let groups = (0..levels.len())
             .map(|k| {
                 let input = if k == 0 { data } else { &sums[k - 1] };

@@ -73,7 +73,11 @@ impl ImpulseSums {
 
 /// The bodies in the broad-phase column of `p` whose bounding sphere reaches within `r` of `p`.
 fn near<'a>(scene: &'a BodyScene, p: Vec3, r: f32) -> impl Iterator<Item = (usize, &'a GpuBody)> {
-    scene.candidates(p).iter().map(|&i| (i as usize, &scene.bodies[i as usize])).filter(move |(_, b)| p.distance_squared(b.position) < (b.bound + r) * (b.bound + r))
+    scene
+        .candidates(p)
+        .iter()
+        .map(|&i| (i as usize, &scene.bodies[i as usize]))
+        .filter(move |(_, b)| p.distance_squared(b.position) < (b.bound + r) * (b.bound + r))
 }
 
 /// Velocity response of a particle to every body it touches, in broad-phase order, adding each

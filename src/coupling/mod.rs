@@ -162,13 +162,7 @@ impl Plugin for SnowCouplingPlugin {
     }
 }
 
-type BodyQuery<'a> = (
-    Entity,
-    &'a SnowCollider,
-    &'a GlobalTransform,
-    Option<&'a SnowBodyVelocity>,
-    Has<SnowImpulse>,
-);
+type BodyQuery<'a> = (Entity, &'a SnowCollider, &'a GlobalTransform, Option<&'a SnowBodyVelocity>, Has<SnowImpulse>);
 
 pub fn build_bodies(
     colliders: Query<BodyQuery>,

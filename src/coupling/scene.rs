@@ -32,10 +32,7 @@ impl BodyScene {
     /// Bins `bodies` into columns of about `cell` metres over the region they can reach (at most
     /// [`MAX_BROAD_DIMS`] per axis: the columns grow for a wider region).
     pub fn build(bodies: Vec<GpuBody>, planes: Vec<Vec4>, max_radius: f32, cell: f32, quantum: f32) -> Self {
-        let (lo, hi) = bodies
-            .iter()
-            .filter_map(|b| reach(b, max_radius))
-            .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), (a, b)| (lo.min(a), hi.max(b)));
+        let (lo, hi) = bodies.iter().filter_map(|b| reach(b, max_radius)).fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), (a, b)| (lo.min(a), hi.max(b)));
         let (origin, cell, dims) = if lo.x <= hi.x {
             let extent = hi - lo;
             let cell = cell.max(extent.max_element() / MAX_BROAD_DIMS as f32).max(1e-3);

@@ -7,13 +7,23 @@ use super::layout::{GpuBody, SHAPE_CAPSULE, SHAPE_CONVEX, SHAPE_SPHERE};
 /// A body's shape in its local frame (metres), origin at the centre of mass.
 #[derive(Reflect, Clone, Debug, PartialEq)]
 pub enum SnowShape {
-    Sphere { radius: f32 },
+    Sphere {
+        radius: f32,
+    },
     /// Along the local y axis: a segment of `2·half_height` swept by `radius` (a tree trunk).
-    Capsule { half_height: f32, radius: f32 },
-    Cuboid { half_extents: Vec3 },
+    Capsule {
+        half_height: f32,
+        radius: f32,
+    },
+    Cuboid {
+        half_extents: Vec3,
+    },
     /// The intersection of half-spaces `n̂·x ≤ d`, given as `(n̂, d)` with unit `n̂`, holding the
     /// points `corners` (which set the bounding sphere).
-    Convex { planes: Vec<Vec4>, corners: Vec<Vec3> },
+    Convex {
+        planes: Vec<Vec4>,
+        corners: Vec<Vec3>,
+    },
 }
 
 impl SnowShape {
@@ -46,10 +56,7 @@ impl SnowShape {
             }
             planes.push(normal.extend(d));
         }
-        let corners = outline
-            .iter()
-            .flat_map(|p| [Vec3::new(p.x, -half_thickness, p.y), Vec3::new(p.x, half_thickness, p.y)])
-            .collect();
+        let corners = outline.iter().flat_map(|p| [Vec3::new(p.x, -half_thickness, p.y), Vec3::new(p.x, half_thickness, p.y)]).collect();
         Some(Self::Convex { planes, corners })
     }
 
@@ -61,9 +68,7 @@ impl SnowShape {
             Self::Capsule { half_height, radius } => size(*half_height) && size(*radius),
             Self::Cuboid { half_extents } => half_extents.to_array().into_iter().all(size),
             Self::Convex { planes, corners } => {
-                !planes.is_empty()
-                    && planes.iter().all(|p| p.is_finite() && p.truncate().length_squared() > 0.0)
-                    && corners.iter().all(|c| c.is_finite())
+                !planes.is_empty() && planes.iter().all(|p| p.is_finite() && p.truncate().length_squared() > 0.0) && corners.iter().all(|c| c.is_finite())
             }
         }
     }

@@ -7,13 +7,7 @@ use crate::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain};
 
 /// Spawns the mountain and a release zone of `half_size` (m, x and z) and `depth` (m) in the
 /// valley below the summit; returns the terrain entity.
-pub fn spawn_demo_slope(
-    commands: &mut Commands,
-    maps: &mut Assets<Heightmap>,
-    mountain: ProceduralMountain,
-    half_size: Vec2,
-    depth: f32,
-) -> Entity {
+pub fn spawn_demo_slope(commands: &mut Commands, maps: &mut Assets<Heightmap>, mountain: ProceduralMountain, half_size: Vec2, depth: f32) -> Entity {
     let size = mountain.cells as f32 * mountain.cell_size;
     let terrain = commands.spawn(AvalancheTerrain::new(maps.add(mountain.build()))).id();
     let centre = Vec2::new(0.5 * size, 0.12 * size + half_size.y);

@@ -67,10 +67,7 @@ pub fn break_joints(
     for (entity, handle, strength, joint, parent, stored) in &mut joints {
         let Some(j) = set.impulse_joints.get(handle.0) else { continue };
         let i = j.impulses;
-        let load = JointLoad {
-            force: Vec3::new(i[0], i[1], i[2]).length() / dt,
-            torque: Vec3::new(i[3], i[4], i[5]).length() / dt,
-        };
+        let load = JointLoad { force: Vec3::new(i[0], i[1], i[2]).length() / dt, torque: Vec3::new(i[3], i[4], i[5]).length() / dt };
         match stored {
             Some(mut stored) => *stored = load,
             None => {

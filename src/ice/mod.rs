@@ -41,14 +41,8 @@ impl Plugin for IcePlugin {
             .register_type::<IceSlate>()
             .register_type::<IceSequence>()
             .insert_resource(TimestepMode::Fixed { dt: 1.0 / 60.0, substeps: 1 })
-            .configure_sets(
-                PostUpdate,
-                AvalancheSystems::Bodies.after(PhysicsSet::Writeback).after(TransformSystems::Propagate),
-            )
-            .add_systems(
-                PostUpdate,
-                (follow_sim_clock, impulses_to_rapier).before(PhysicsSet::SyncBackend),
-            )
+            .configure_sets(PostUpdate, AvalancheSystems::Bodies.after(PhysicsSet::Writeback).after(TransformSystems::Propagate))
+            .add_systems(PostUpdate, (follow_sim_clock, impulses_to_rapier).before(PhysicsSet::SyncBackend))
             .add_systems(PostUpdate, joints::break_joints.after(PhysicsSet::StepSimulation).before(PhysicsSet::Writeback))
             .add_systems(PostUpdate, velocities_to_snow.in_set(AvalancheSystems::Bodies).before(crate::coupling::build_bodies))
             .add_systems(Update, (terrain::sync_heightfield, sequence::run_sequence));
@@ -56,11 +50,7 @@ impl Plugin for IcePlugin {
 }
 
 /// Rapier advances by the avalanche clock's last step (paused with it).
-fn follow_sim_clock(
-    clock: Res<Time<AvalancheSim>>,
-    mut mode: ResMut<TimestepMode>,
-    mut configs: Query<&mut RapierConfiguration>,
-) {
+fn follow_sim_clock(clock: Res<Time<AvalancheSim>>, mut mode: ResMut<TimestepMode>, mut configs: Query<&mut RapierConfiguration>) {
     let dt = clock.delta_secs();
     for mut config in &mut configs {
         config.physics_pipeline_active = dt > 0.0;

@@ -27,12 +27,9 @@ impl Obstacle {
                 (Collider::capsule_y(half, radius), SnowShape::Capsule { half_height: half, radius }, Vec3::Y * 0.5 * height, Quat::IDENTITY)
             }
             Obstacle::Rock { radius } => (Collider::ball(radius), SnowShape::Sphere { radius }, Vec3::Y * radius / 3.0, Quat::IDENTITY),
-            Obstacle::Block { half_extents: h, yaw } => (
-                Collider::cuboid(h.x, h.y, h.z),
-                SnowShape::Cuboid { half_extents: h },
-                Vec3::Y * h.y * 0.9,
-                Quat::from_rotation_y(yaw),
-            ),
+            Obstacle::Block { half_extents: h, yaw } => {
+                (Collider::cuboid(h.x, h.y, h.z), SnowShape::Cuboid { half_extents: h }, Vec3::Y * h.y * 0.9, Quat::from_rotation_y(yaw))
+            }
         }
     }
 

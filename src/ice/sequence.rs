@@ -25,12 +25,7 @@ pub struct IceSequence {
     pub released: bool,
 }
 
-pub fn run_sequence(
-    mut commands: Commands,
-    sequence: Option<ResMut<IceSequence>>,
-    clock: Res<Time<AvalancheSim>>,
-    held: Query<Entity, With<HeldSlate>>,
-) {
+pub fn run_sequence(mut commands: Commands, sequence: Option<ResMut<IceSequence>>, clock: Res<Time<AvalancheSim>>, held: Query<Entity, With<HeldSlate>>) {
     let Some(mut seq) = sequence else { return };
     let t = clock.elapsed_secs();
     if !seq.broken && t >= seq.break_at {

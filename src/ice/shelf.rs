@@ -161,7 +161,8 @@ pub fn slate_collider(slate: &IceSlate) -> Collider {
     let h = slate.half_thickness;
     let reach = slate.outline.iter().map(|p| p.length()).fold(0.0, f32::max).max(1e-3);
     let inset = (1.0 - 0.5 * SLATE_GAP / reach).max(0.5);
-    let points: Vec<Vec3> = slate.outline.iter().flat_map(|p| [Vec3::new(p.x, -h, p.y), Vec3::new(p.x, h, p.y)] .map(|v| v * Vec3::new(inset, 1.0, inset))).collect();
+    let points: Vec<Vec3> =
+        slate.outline.iter().flat_map(|p| [Vec3::new(p.x, -h, p.y), Vec3::new(p.x, h, p.y)].map(|v| v * Vec3::new(inset, 1.0, inset))).collect();
     Collider::convex_hull(&points).unwrap_or_else(|| Collider::cuboid(0.5, h, 0.5))
 }
 

@@ -44,14 +44,7 @@ pub struct MesherSettings {
 
 impl Default for MesherSettings {
     fn default() -> Self {
-        Self {
-            enabled: true,
-            dims: UVec3::splat(128),
-            voxel_size: 1.0,
-            iso: 0.5,
-            window: MesherWindow::Follow,
-            max_triangles: 1 << 20,
-        }
+        Self { enabled: true, dims: UVec3::splat(128), voxel_size: 1.0, iso: 0.5, window: MesherWindow::Follow, max_triangles: 1 << 20 }
     }
 }
 

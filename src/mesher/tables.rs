@@ -10,11 +10,7 @@
 use std::sync::OnceLock;
 
 /// The twelve cube edges as (lower corner, upper corner), grouped by axis x, y, z.
-pub const EDGES: [(u8, u8); 12] = [
-    (0, 1), (2, 3), (4, 5), (6, 7),
-    (0, 2), (1, 3), (4, 6), (5, 7),
-    (0, 4), (1, 5), (2, 6), (3, 7),
-];
+pub const EDGES: [(u8, u8); 12] = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7)];
 
 /// The six faces, corners in cyclic order.
 const FACES: [[u8; 4]; 6] = [[0, 2, 6, 4], [1, 3, 7, 5], [0, 1, 5, 4], [2, 3, 7, 6], [0, 1, 3, 2], [4, 5, 7, 6]];
@@ -72,10 +68,7 @@ fn case_triangles(case: u8) -> Vec<[u8; 3]> {
         links[b as usize].push(a);
     };
     for face in FACES {
-        let crossing: Vec<u8> = (0..4)
-            .filter(|&i| inside(face[i]) != inside(face[(i + 1) % 4]))
-            .map(|i| edge_between(face[i], face[(i + 1) % 4]))
-            .collect();
+        let crossing: Vec<u8> = (0..4).filter(|&i| inside(face[i]) != inside(face[(i + 1) % 4])).map(|i| edge_between(face[i], face[(i + 1) % 4])).collect();
         match crossing.len() {
             2 => link(crossing[0], crossing[1]),
             4 => {

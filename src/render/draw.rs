@@ -73,11 +73,16 @@ impl SnowDrawState {
     }
 }
 
-fn pipeline(device: &wgpu::Device, label: &str, parts: &[&str], format: wgpu::TextureFormat, samples: u32, buffers: &[wgpu::VertexBufferLayout], cull: Option<wgpu::Face>) -> wgpu::RenderPipeline {
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some(label),
-        source: wgpu::ShaderSource::Wgsl(parts.join("\n").into()),
-    });
+fn pipeline(
+    device: &wgpu::Device,
+    label: &str,
+    parts: &[&str],
+    format: wgpu::TextureFormat,
+    samples: u32,
+    buffers: &[wgpu::VertexBufferLayout],
+    cull: Option<wgpu::Face>,
+) -> wgpu::RenderPipeline {
+    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(parts.join("\n").into()) });
     let targets = [
         Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }),
         Some(wgpu::ColorTargetState { format: SNOW_MASK_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),
@@ -133,7 +138,16 @@ fn mask(device: &wgpu::Device, size: UVec2, samples: u32) -> SnowMask {
 
 #[allow(clippy::too_many_arguments)]
 pub fn draw_snow(
-    view: ViewQuery<(&ExtractedView, &ExtractedCamera, &ViewTarget, &ViewDepthTexture, &Msaa, &SnowRendering, Option<&DistanceFog>, Option<&super::SnowGlitter>)>,
+    view: ViewQuery<(
+        &ExtractedView,
+        &ExtractedCamera,
+        &ViewTarget,
+        &ViewDepthTexture,
+        &Msaa,
+        &SnowRendering,
+        Option<&DistanceFog>,
+        Option<&super::SnowGlitter>,
+    )>,
     sim: Res<GpuSimState>,
     lighting: Res<SnowLighting>,
     mut state: ResMut<SnowDrawState>,

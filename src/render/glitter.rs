@@ -77,10 +77,8 @@ impl GlitterState {
 }
 
 fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderPipeline {
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-        label: Some("snow glitter"),
-        source: wgpu::ShaderSource::Wgsl(GLITTER_WGSL.into()),
-    });
+    let module =
+        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("snow glitter"), source: wgpu::ShaderSource::Wgsl(GLITTER_WGSL.into()) });
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("snow glitter"),
         layout: None,

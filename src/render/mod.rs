@@ -102,11 +102,8 @@ fn extract_lighting(
     lights: Extract<Query<(&DirectionalLight, &GlobalTransform)>>,
     ambient: Extract<Option<Res<GlobalAmbientLight>>>,
 ) {
-    let (direction, color) = lights
-        .iter()
-        .next()
-        .map(|(l, t)| (t.back().as_vec3(), LinearRgba::from(l.color).to_vec3() * l.illuminance))
-        .unwrap_or((Vec3::Y, Vec3::ZERO));
+    let (direction, color) =
+        lights.iter().next().map(|(l, t)| (t.back().as_vec3(), LinearRgba::from(l.color).to_vec3() * l.illuminance)).unwrap_or((Vec3::Y, Vec3::ZERO));
     let ambient = ambient.as_ref().map_or(Vec3::ZERO, |a| LinearRgba::from(a.color).to_vec3() * a.brightness);
     *lighting = SnowLighting { direction, color, ambient };
 }

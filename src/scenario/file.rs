@@ -33,9 +33,9 @@ pub struct ReleaseSpec {
     /// whose value is above zero.
     #[serde(default)]
     pub mask: Option<PathBuf>,
-    /// Release depth (m).
+    /// Release thickness (m), measured normal to the slope (AvaFrame's `relTh`).
     pub depth: f32,
-    /// Snow density (kg/m³).
+    /// Snow density (kg/m³); the flow depth field counts the released snow at this density.
     #[serde(default = "default_density")]
     pub density: f32,
 }

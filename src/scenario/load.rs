@@ -79,7 +79,12 @@ impl LoadedScenario {
                 (map, None, Box::new(|p: DVec2| p.as_vec2()))
             }
             TerrainSpec::Incline { angle_deg, length, runout_angle_deg, runout, width, cell_size } => {
-                let ok = (0.0..89.0).contains(angle_deg) && (0.0..89.0).contains(runout_angle_deg) && *length > 0.0 && *runout >= 0.0 && *width > 0.0 && *cell_size > 0.0;
+                let ok = (0.0..89.0).contains(angle_deg)
+                    && (0.0..89.0).contains(runout_angle_deg)
+                    && *length > 0.0
+                    && *runout >= 0.0
+                    && *width > 0.0
+                    && *cell_size > 0.0;
                 if !ok || (length + runout) / cell_size > 16384.0 || width / cell_size > 16384.0 {
                     return Err(err("terrain", "incline angles must be in 0..89°, lengths and cell size positive, at most 16384 cells a side".into()));
                 }
@@ -175,8 +180,12 @@ impl LoadedScenario {
                     }
                     ReleaseShape::Polygon(polygon)
                 }
-                (Some(_), _) => return Err(err(&field, "give a polygon or a mask, not both".into())),
-                (None, _) => return Err(err(&format!("{field}.polygon"), "a polygon needs at least 3 corners".into())),
+                (Some(_), _) => {
+                    return Err(err(&field, "give a polygon or a mask, not both".into()));
+                }
+                (None, _) => {
+                    return Err(err(&format!("{field}.polygon"), "a polygon needs at least 3 corners".into()));
+                }
             };
             let zone = ReleaseZone { shape, depth: r.depth, radius: s.particle_radius, density: r.density, velocity: Default::default() };
             let room = MAX_PARTICLES - particles.len() as u64;
@@ -191,6 +200,19 @@ impl LoadedScenario {
         params.min_mass = particles.iter().map(Particle::mass).fold(f32::INFINITY, f32::min);
         let mass: f64 = particles.iter().map(|p| f64::from(p.mass())).sum();
         let deposit_density = (mass / volume) as f32;
-        Ok(Self { file: file.to_path_buf(), scenario: s, map, header, planes, particles, params, release_top, elevation_origin: f64::from(elevation_origin), deposit_density })
+        // The flow depth field counts the released snow's own volume.
+        params.terrain.flow_density = deposit_density.clamp(crate::params::ranges::FLOW_DENSITY.min, crate::params::ranges::FLOW_DENSITY.max);
+        Ok(Self {
+            file: file.to_path_buf(),
+            scenario: s,
+            map,
+            header,
+            planes,
+            particles,
+            params,
+            release_top,
+            elevation_origin: f64::from(elevation_origin),
+            deposit_density,
+        })
     }
 }

@@ -10,7 +10,7 @@ use rayon::prelude::*;
 use super::grid::SimGrid;
 use super::layout::{
     CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
-    SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters,
+    ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters,
 };
 use crate::coupling::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use crate::coupling::layout::BodyImpulse;
@@ -42,7 +42,9 @@ fn touching(pa: Vec3A, ra: f32, b: &Particle) -> Option<(Vec3A, f32)> {
 /// lanes (`Vec3A`); the same operations as `contact_force` in forces.wgsl.
 #[inline]
 pub fn contact_force(u: &SimUniform, pa: Vec3A, va: Vec3A, ra: f32, b: &Particle) -> Vec3A {
-    let Some((n, dist)) = touching(pa, ra, b) else { return Vec3A::ZERO };
+    let Some((n, dist)) = touching(pa, ra, b) else {
+        return Vec3A::ZERO;
+    };
     let d = pa - Vec3A::from_vec4(b.pos_radius);
     let reach = ra + b.pos_radius.w;
     let dv = Vec3A::from_vec4(b.vel_inv_mass) - va;
@@ -50,24 +52,41 @@ pub fn contact_force(u: &SimUniform, pa: Vec3A, va: Vec3A, ra: f32, b: &Particle
     u.spring * (reach - dist) * n + u.damping * dv + u.shear * dv_t - u.attraction * d
 }
 
-/// Granular force on a particle at `pa` (velocity `va`, radius `ra`, inverse mass `inv_ma`) from
-/// `b`, and the contact's new tangential displacement ξ; `None` when they do not touch. `xi_old`
-/// looks up ξ of the last substep (zero for a new contact). The same operations as
-/// `granular_force` in forces.wgsl.
+/// One granular contact's effect on a particle (see [`granular_force`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GranularContact {
+    /// Force on the particle (N).
+    pub force: Vec3A,
+    /// Torque of the tangential force about the particle's centre (N·m).
+    pub torque: Vec3A,
+    /// The contact's new tangential displacement ξ (m).
+    pub xi: Vec3A,
+    /// Normal force F_n ≥ 0 (N), which bounds the rolling resistance.
+    pub normal: f32,
+}
+
+/// Granular contact of a particle at `pa` (velocity `va`, spin `wa`, radius `ra`, inverse mass
+/// `inv_ma`) with `b` (spin `wb`); `None` when they do not touch. The tangential velocity is
+/// that of the contact point, spins included. `xi_old` looks up ξ of the last substep (zero for
+/// a new contact). The same operations as `granular_force` in forces.wgsl.
+#[allow(clippy::too_many_arguments)]
 #[inline]
 pub fn granular_force(
     u: &SimUniform,
     pa: Vec3A,
     va: Vec3A,
+    wa: Vec3A,
     ra: f32,
     inv_ma: f32,
     b: &Particle,
+    wb: Vec3A,
     xi_old: impl FnOnce() -> Vec3A,
-) -> Option<(Vec3A, Vec3A)> {
+) -> Option<GranularContact> {
     let (n, dist) = touching(pa, ra, b)?;
     let d = pa - Vec3A::from_vec4(b.pos_radius);
-    let reach = ra + b.pos_radius.w;
-    let v = va - Vec3A::from_vec4(b.vel_inv_mass);
+    let rb = b.pos_radius.w;
+    let reach = ra + rb;
+    let v = va - Vec3A::from_vec4(b.vel_inv_mass) - (ra * wa + rb * wb).cross(n);
     let vn = v.dot(n);
     let vt = v - vn * n;
     let eta_n = 2.0 * u.damping_ratio * (u.spring / (inv_ma + b.vel_inv_mass.w)).sqrt();
@@ -89,7 +108,62 @@ pub fn granular_force(
         f_t *= cap / f_t_len;
         xi = -(f_t + eta_t * vt) / k_t;
     }
-    Some((f_n * n + f_t - u.attraction * d, xi))
+    Some(GranularContact { force: f_n * n + f_t - u.attraction * d, torque: -ra * n.cross(f_t), xi, normal: f_n })
+}
+
+/// What resists a particle's rolling this substep, summed over its contacts (and the ground).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RollingSums {
+    /// Largest resisting torque, Σ μ_r·r_eff·F_n (N·m).
+    pub budget: f32,
+    /// Σ F_n·ω_partner (N·rad/s).
+    pub weighted_spin: Vec3A,
+    /// Σ F_n (N).
+    pub weight: f32,
+}
+
+impl RollingSums {
+    /// Adds a contact with normal force `normal` against a partner of spin `spin`, radii `ra`, `rb`.
+    #[inline]
+    pub fn add(&mut self, u: &SimUniform, normal: f32, spin: Vec3A, ra: f32, rb: f32) {
+        self.budget += u.rolling_friction * ra * rb / (ra + rb) * normal;
+        self.weighted_spin += normal * spin;
+        self.weight += normal;
+    }
+
+    /// Adds the ground under a particle of radius `r` bearing `support` N (its spin is zero).
+    #[inline]
+    pub fn add_ground(&mut self, u: &SimUniform, support: f32, r: f32) {
+        self.budget += u.rolling_friction * r * support;
+        self.weight += support;
+    }
+}
+
+/// The weight (N) a particle of inverse mass `inv_mass` rests on `plane` with, when it touches it
+/// (within r·CONTACT_SKIN); 0 otherwise (twin of `ground_support` in terrain.wgsl).
+pub fn ground_support(u: &SimUniform, plane: Vec4, pos: Vec3, r: f32, inv_mass: f32) -> f32 {
+    let (n, dist) = signed_distance(plane, pos);
+    if dist < r * CONTACT_SKIN { (-u.gravity.dot(n)).max(0.0) / inv_mass } else { 0.0 }
+}
+
+/// The spin after this substep (twin of `spin_response` in forces.wgsl): the torque's angular
+/// acceleration (I = 2/5·m·r², a solid sphere), then rolling resistance as a Coulomb slider that
+/// takes up to budget·Δt/I off the spin relative to a reference: the mean of the particle's own
+/// spin and its partners' F_n-weighted mean spin (the ground's is zero), all from the last
+/// substep. So a particle whose torques stay within the budget does not roll at all (no creep),
+/// a rigidly turning cluster is not braked, and two touching particles meet at their mean spin
+/// instead of swapping spins every substep (which a partners-only reference would do).
+pub fn spin_response(u: &SimUniform, spin: Vec3A, torque: Vec3A, rolling: &RollingSums, inv_mass: f32, r: f32) -> Vec3A {
+    let inv_inertia = 2.5 * inv_mass / (r * r);
+    let trial = spin + torque * (inv_inertia * u.dt);
+    if rolling.weight <= 0.0 {
+        return trial;
+    }
+    let reference = 0.5 * (spin + rolling.weighted_spin / rolling.weight);
+    let relative = trial - reference;
+    let len = relative.length();
+    let stop = rolling.budget * inv_inertia * u.dt;
+    if len <= stop { reference } else { reference + relative * ((len - stop) / len) }
 }
 
 /// ξ of the entry for `partner` (slot + 1) among `remembered`, or zero.
@@ -176,7 +250,9 @@ fn depth_index(u: &SimUniform, c: IVec2) -> Option<usize> {
 /// Slope-normal flow thickness (m) at `p` on a plane with `n_y` = cos θ (twin of `flow_depth`
 /// in terrain.wgsl).
 pub fn flow_depth(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> f32 {
-    let Some(c) = depth_cell(u, p) else { return 0.0 };
+    let Some(c) = depth_cell(u, p) else {
+        return 0.0;
+    };
     let mut volume = 0.0f32;
     for (dx, dz) in (-1..=1).flat_map(|dz| (-1..=1).map(move |dx| (dx, dz))) {
         if let Some(k) = depth_index(u, c + IVec2::new(dx, dz)) {
@@ -263,8 +339,8 @@ pub struct CpuSim {
     pub counters: StepCounters,
     /// The flow depth field of the last substep with a depth-averaged law (see [`build_depth`]).
     pub depth: Vec<u32>,
-    /// Contact history of the granular law, [`CONTACT_SLOTS`] entries per slot of `particles`.
-    pub history: Vec<ContactSlot>,
+    /// The granular law's history (spin and contacts), one per slot of `particles`.
+    pub history: Vec<ParticleHistory>,
     /// The contact law the history belongs to.
     contact_model: u32,
     /// The rigid bodies of this frame (empty: none).
@@ -305,7 +381,7 @@ impl CpuSim {
         let room = (self.capacity as usize).saturating_sub(self.particles.len());
         let taken = room.min(new.len());
         self.particles.extend_from_slice(&new[..taken]);
-        self.history.resize(self.particles.len() * CONTACT_SLOTS, ContactSlot::default());
+        self.history.resize(self.particles.len(), ParticleHistory::default());
         taken
     }
 
@@ -356,7 +432,7 @@ impl CpuSim {
     }
 
     /// Calls `visit` with the sorted slot of every candidate neighbour of a particle at `pa`, over
-    /// the 27 surrounding cells in the order of `gather_force` in forces.wgsl (z, then y, then x;
+    /// the 27 surrounding cells in the order of the gathers in forces.wgsl (z, then y, then x;
     /// within a cell by sorted slot). Cells x−1, x, x+1 of a row have consecutive ids unless the
     /// row wraps, so their slots form one contiguous run.
     #[inline]
@@ -387,30 +463,37 @@ impl CpuSim {
     }
 
     /// Sum of contact forces on the particle at sorted slot `j`; the particle itself adds exactly
-    /// zero, as on the GPU. With the granular law, also its new contact history.
-    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle) -> (Vec3, [ContactSlot; CONTACT_SLOTS]) {
+    /// zero, as on the GPU. With the granular law, also the torque, what resists rolling and the
+    /// new contact history (its spin is set by the step).
+    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle) -> (Vec3, Vec3A, RollingSums, ParticleHistory) {
         let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
         let mut force = Vec3A::ZERO;
-        let mut next = [ContactSlot::default(); CONTACT_SLOTS];
+        let mut torque = Vec3A::ZERO;
+        let mut rolling = RollingSums::default();
+        let mut next = ParticleHistory::default();
         if u.contact_model == CONTACT_GRANULAR {
-            let old = self.values[j] as usize * CONTACT_SLOTS;
-            let remembered = &self.history[old..old + CONTACT_SLOTS];
+            let mine = &self.history[self.values[j] as usize];
+            let wa = Vec3A::from_array(mine.spin);
             let mut kept = 0;
             self.for_each_candidate(p.position(), |k| {
                 let partner = self.values[k] + 1;
                 let b = &self.sorted[k];
-                if let Some((f, xi)) = granular_force(u, pa, va, ra, p.vel_inv_mass.w, b, || remembered_xi(remembered, partner)) {
-                    force += f;
-                    if kept < CONTACT_SLOTS {
-                        next[kept] = ContactSlot { partner: k as u32 + 1, xi: xi.to_array() };
-                        kept += 1;
-                    }
+                let wb = Vec3A::from_array(self.history[self.values[k] as usize].spin);
+                let Some(c) = granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, b, wb, || remembered_xi(&mine.contacts, partner)) else {
+                    return;
+                };
+                force += c.force;
+                torque += c.torque;
+                rolling.add(u, c.normal, wb, ra, b.radius());
+                if kept < CONTACT_SLOTS {
+                    next.contacts[kept] = ContactSlot { partner: k as u32 + 1, xi: c.xi.to_array() };
+                    kept += 1;
                 }
             });
         } else {
             self.for_each_candidate(p.position(), |k| force += contact_force(u, pa, va, ra, &self.sorted[k]));
         }
-        (force.into(), next)
+        (force.into(), torque, rolling, next)
     }
 
     /// One substep (`u.num_particles` is ignored: every stored particle is stepped).
@@ -418,9 +501,9 @@ impl CpuSim {
         if u.contact_model != self.contact_model {
             // Another law's entries (or none) are no history for this one.
             self.contact_model = u.contact_model;
-            self.history.fill(ContactSlot::default());
+            self.history.fill(ParticleHistory::default());
         }
-        self.history.resize(self.particles.len() * CONTACT_SLOTS, ContactSlot::default());
+        self.history.resize(self.particles.len(), ParticleHistory::default());
         if depth_averaged(u) {
             build_depth(u, &self.particles, &mut self.depth);
         }
@@ -429,8 +512,8 @@ impl CpuSim {
         let non_finite = AtomicU32::new(0);
         let sums = ImpulseSums::new(self.bodies.bodies.len());
         let this = &*self;
-        let none = [ContactSlot::default(); CONTACT_SLOTS];
-        let (next, history): (Vec<Particle>, Vec<[ContactSlot; CONTACT_SLOTS]>) = (0..this.sorted.len())
+        let none = ParticleHistory::default();
+        let (next, history): (Vec<Particle>, Vec<ParticleHistory>) = (0..this.sorted.len())
             .into_par_iter()
             .map(|j| {
                 let p = this.sorted[j];
@@ -443,28 +526,36 @@ impl CpuSim {
                     non_finite.fetch_add(1, Ordering::Relaxed);
                     return (removed(Vec3::ZERO, Vec3::ZERO), none);
                 }
-                let (force, contacts) = this.gather_force(u, j, &p);
+                let (force, torque, mut rolling, mut history) = this.gather_force(u, j, &p);
                 let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
-                if let Some(here) = planes.plane_at(p.position().x, p.position().z) {
+                let here = planes.plane_at(p.position().x, p.position().z);
+                if let Some(here) = here {
                     v = terrain_velocity(u, here, &this.depth, p.position(), v, p.velocity(), r);
+                }
+                if u.contact_model == CONTACT_GRANULAR {
+                    if let Some(here) = here {
+                        rolling.add_ground(u, ground_support(u, here, p.position(), r, inv_mass), r);
+                    }
+                    let spin = Vec3A::from_array(this.history[this.values[j] as usize].spin);
+                    history.spin = spin_response(u, spin, torque, &rolling, inv_mass, r).to_array();
                 }
                 v = bodies_velocity(&this.bodies, &sums, u.dt, p.position(), v, r, inv_mass);
                 let c = p.position() + v * u.dt;
                 if !(c.is_finite() && v.is_finite()) {
                     non_finite.fetch_add(1, Ordering::Relaxed);
-                    return (removed(Vec3::ZERO, Vec3::ZERO), contacts);
+                    return (removed(Vec3::ZERO, Vec3::ZERO), history);
                 }
                 let Some(there) = planes.plane_at(c.x, c.z) else {
                     outside.fetch_add(1, Ordering::Relaxed);
-                    return (removed(c, v), contacts);
+                    return (removed(c, v), history);
                 };
                 let c = bodies_project(&this.bodies, terrain_project(there, c, r), r);
-                (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, contacts)
+                (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, history)
             })
             .unzip();
         self.particles = next;
         if u.contact_model == CONTACT_GRANULAR {
-            self.history = history.into_flattened();
+            self.history = history;
         }
         self.counters.removed_outside += outside.into_inner();
         self.counters.removed_non_finite += non_finite.into_inner();

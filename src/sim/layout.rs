@@ -21,10 +21,7 @@ pub struct Particle {
 
 impl Particle {
     pub fn new(position: Vec3, velocity: Vec3, radius: f32, mass: f32) -> Self {
-        Self {
-            pos_radius: position.extend(radius),
-            vel_inv_mass: velocity.extend(1.0 / mass),
-        }
+        Self { pos_radius: position.extend(radius), vel_inv_mass: velocity.extend(1.0 / mass) }
     }
     #[inline]
     pub fn position(&self) -> Vec3 {
@@ -69,13 +66,14 @@ pub const DEPTH_QUANTUM: f32 = 1e-4;
 pub const CONTACT_PAPER: u32 = 0;
 pub const CONTACT_GRANULAR: u32 = 1;
 
-/// Contacts whose history a particle keeps (the granular law). Eight covers the 4–6 contacts of a
-/// settled random packing and the 6 of the release lattice with room to spare, and keeps a
-/// million particles' history within one 128 MiB buffer. Contacts beyond the eighth (in the
-/// gather's visiting order) start from no displacement each substep.
-pub const CONTACT_SLOTS: usize = 8;
+/// Contacts whose history a particle keeps (the granular law). Seven covers the 4–6 contacts of a
+/// settled random packing and the 6 of the release lattice, and keeps a particle's whole
+/// [`ParticleHistory`] at 128 bytes, so a million particles' history fits one 128 MiB buffer.
+/// Contacts beyond the seventh (in the gather's visiting order) start from no displacement each
+/// substep.
+pub const CONTACT_SLOTS: usize = 7;
 
-/// One remembered contact of the granular law: 16 bytes, [`CONTACT_SLOTS`] per particle slot.
+/// One remembered contact of the granular law: 16 bytes, [`CONTACT_SLOTS`] per particle.
 ///
 /// Invariant: `partner == 0` marks an empty entry; otherwise `partner − 1` is the partner's slot
 /// in the particle order the entry was written in (the order of the substep that wrote it).
@@ -87,6 +85,18 @@ pub struct ContactSlot {
     /// Accumulated tangential displacement ξ of this particle relative to the partner (m),
     /// in the tangent plane of the contact.
     pub xi: [f32; 3],
+}
+
+/// What the granular law carries from one substep to the next for one particle slot: its spin
+/// and its contacts (128 bytes). The paper's law keeps none of it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ParticleHistory {
+    /// Angular velocity ω (rad/s).
+    pub spin: [f32; 3],
+    pub _pad: u32,
+    /// The remembered contacts, filled from the front.
+    pub contacts: [ContactSlot; CONTACT_SLOTS],
 }
 
 /// Per-frame simulation constants (one uniform buffer, 128 bytes). Built from the validated
@@ -145,7 +155,9 @@ pub struct SimUniform {
     /// Density of the flowing snow (kg/m³): a particle's mass over it is its volume in the flow
     /// depth field.
     pub flow_density: f32,
-    pub _pad: u32,
+    /// Granular: rolling resistance μ_r (dimensionless); the torque resisting rolling is at most
+    /// μ_r·r_eff·F_n per contact.
+    pub rolling_friction: f32,
 }
 
 /// Counters the step kernel increments atomically (one `array<atomic<u32>, 4>`).

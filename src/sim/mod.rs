@@ -121,13 +121,7 @@ impl Plugin for ParticleSimPlugin {
             .register_type::<SimStats>()
             .register_type::<SimReadback>()
             .register_type::<ReleaseZone>()
-            .add_systems(
-                PostUpdate,
-                (
-                    (choose_backend, release_zones).chain().in_set(AvalancheSystems::Spawn),
-                    step_cpu.in_set(AvalancheSystems::Step),
-                ),
-            );
+            .add_systems(PostUpdate, ((choose_backend, release_zones).chain().in_set(AvalancheSystems::Spawn), step_cpu.in_set(AvalancheSystems::Step)));
         render_world::build(app);
     }
 }
@@ -143,9 +137,7 @@ fn choose_backend(
         return;
     }
     let compute = device.is_some_and(|d| d.limits().max_compute_workgroups_per_dimension > 0)
-        && adapter.is_none_or(|a| {
-            a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS)
-        });
+        && adapter.is_none_or(|a| a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS));
     stats.backend = match config.backend {
         BackendChoice::Cpu => SimBackend::Cpu,
         BackendChoice::Auto if compute => SimBackend::Gpu,

@@ -12,18 +12,18 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
 
 use super::gpu::GpuSim;
-use crate::compute::readback::StagedReadback;
-use crate::coupling::layout::BodyImpulse;
-use crate::coupling::scene::BodyScene;
-use crate::coupling::{FrameBodies, ImpulseChannel, ImpulseReadout};
-use super::spawn::{DEFAULT_DENSITY, slab_particle_mass};
-use crate::mesher::MesherSettings;
-use crate::mesher::gpu::GpuMesher;
 use super::layout::{Particle, SimUniform, StepCounters};
+use super::spawn::{DEFAULT_DENSITY, slab_particle_mass};
 use super::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
 use super::{FrameSpawns, SimConfig, build_uniform};
 use crate::AvalancheSystems;
 use crate::clock::AvalancheSim;
+use crate::compute::readback::StagedReadback;
+use crate::coupling::layout::BodyImpulse;
+use crate::coupling::scene::BodyScene;
+use crate::coupling::{FrameBodies, ImpulseChannel, ImpulseReadout};
+use crate::mesher::MesherSettings;
+use crate::mesher::gpu::GpuMesher;
 use crate::params::ActiveParams;
 use crate::terrain::TerrainPlanes;
 
@@ -94,9 +94,7 @@ impl GpuSimState {
 pub(super) fn build(app: &mut App) {
     let channel = ReadbackChannel::default();
     let impulses = ImpulseChannel::default();
-    app.insert_resource(channel.clone())
-        .insert_resource(impulses.clone())
-        .add_systems(PostUpdate, collect_readback.in_set(AvalancheSystems::Readback));
+    app.insert_resource(channel.clone()).insert_resource(impulses.clone()).add_systems(PostUpdate, collect_readback.in_set(AvalancheSystems::Readback));
     let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
     render_app
         .insert_resource(channel)
@@ -138,10 +136,7 @@ fn extract_sim(
         commands.remove_resource::<ExtractedSim>();
         return;
     }
-    let uniform = planes
-        .as_ref()
-        .map(|p| build_uniform(&active, &config.grid(), p, 0))
-        .unwrap_or_default();
+    let uniform = planes.as_ref().map(|p| build_uniform(&active, &config.grid(), p, 0)).unwrap_or_default();
     commands.insert_resource(ExtractedSim {
         config: **config,
         uniform,
@@ -151,22 +146,13 @@ fn extract_sim(
         planes: planes.as_ref().map(|p| (**p).clone()),
         readback: readback.enabled && frame.0 % readback.interval.max(1) == 0,
         // The surface is meshed only while some camera draws it.
-        mesher: mesher
-            .as_deref()
-            .copied()
-            .filter(|_| viewers.iter().any(|v| v.surface))
-            .unwrap_or(MesherSettings { enabled: false, ..default() }),
+        mesher: mesher.as_deref().copied().filter(|_| viewers.iter().any(|v| v.surface)).unwrap_or(MesherSettings { enabled: false, ..default() }),
         bodies: bodies.0.clone(),
         frame: frame.0,
     });
 }
 
-fn prepare_sim(
-    ext: Option<Res<ExtractedSim>>,
-    mut state: ResMut<GpuSimState>,
-    device: Res<RenderDevice>,
-    queue: Res<RenderQueue>,
-) {
+fn prepare_sim(ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, queue: Res<RenderQueue>) {
     let Some(ext) = ext else { return };
     let device = device.wgpu_device();
     let state = &mut *state;
@@ -297,12 +283,7 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
 }
 
 /// After the frame's submit: start mapping fresh copies, or hand mapped ones to the main world.
-fn map_readback(
-    mut state: ResMut<GpuSimState>,
-    device: Res<RenderDevice>,
-    channel: Res<ReadbackChannel>,
-    impulses: Res<ImpulseChannel>,
-) {
+fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, channel: Res<ReadbackChannel>, impulses: Res<ImpulseChannel>) {
     let _ = device.poll(wgpu::PollType::Poll);
     let readout = state.particle_readback.poll(|data, copy| GpuReadout {
         counters: pod_read_unaligned(&data[..16]),
@@ -312,10 +293,7 @@ fn map_readback(
     if let Some(readout) = readout {
         *channel.0.lock().unwrap() = Some(readout);
     }
-    let readout = state.impulse_readback.poll(|data, frame| ImpulseReadout {
-        impulses: pod_collect_to_vec::<u8, BodyImpulse>(data),
-        frame,
-    });
+    let readout = state.impulse_readback.poll(|data, frame| ImpulseReadout { impulses: pod_collect_to_vec::<u8, BodyImpulse>(data), frame });
     if let Some(readout) = readout {
         impulses.deliver(readout);
     }

@@ -28,11 +28,19 @@ pub fn slab_particle_mass(radius: f32, density: f32) -> f32 {
 /// Outline of a release zone in world (x, z).
 #[derive(Reflect, Clone, Debug, PartialEq)]
 pub enum ReleaseShape {
-    Rect { center: Vec2, half_size: Vec2 },
+    Rect {
+        center: Vec2,
+        half_size: Vec2,
+    },
     /// A simple polygon (either winding).
     Polygon(Vec<Vec2>),
     /// The samples of a grid that are set: sample (ix, iz) at `origin + (ix, iz)·cell`, row-major.
-    Mask { origin: Vec2, cell: f32, width: u32, set: std::sync::Arc<Vec<bool>> },
+    Mask {
+        origin: Vec2,
+        cell: f32,
+        width: u32,
+        set: std::sync::Arc<Vec<bool>>,
+    },
 }
 
 impl ReleaseShape {
@@ -59,8 +67,7 @@ impl ReleaseShape {
             Self::Polygon(points) => {
                 let mut poly = points.clone();
                 // Keep the side of each box edge where `inside` holds; cut edges that cross it.
-                let sides: [fn(Vec2, Vec2, Vec2) -> f32; 4] =
-                    [|p, lo, _| p.x - lo.x, |p, _, hi| hi.x - p.x, |p, lo, _| p.y - lo.y, |p, _, hi| hi.y - p.y];
+                let sides: [fn(Vec2, Vec2, Vec2) -> f32; 4] = [|p, lo, _| p.x - lo.x, |p, _, hi| hi.x - p.x, |p, lo, _| p.y - lo.y, |p, _, hi| hi.y - p.y];
                 for side in sides {
                     let f = |p: Vec2| side(p, lo, hi);
                     let mut out = Vec::with_capacity(poly.len() + 4);
@@ -120,7 +127,8 @@ impl ReleaseShape {
 #[derive(Component, Reflect, Clone, Debug)]
 pub struct ReleaseZone {
     pub shape: ReleaseShape,
-    /// Slab depth (m), measured vertically.
+    /// Slab thickness (m), measured normal to the slope (as avalanche work and AvaFrame's
+    /// `relTh` measure it): over ground of slope θ the snow stands depth/cos θ high.
     pub depth: f32,
     /// Particle radius (m); at most `SimConfig::max_radius`.
     pub radius: f32,
@@ -132,13 +140,7 @@ pub struct ReleaseZone {
 
 impl ReleaseZone {
     pub fn rect(center: Vec2, half_size: Vec2, depth: f32) -> Self {
-        Self {
-            shape: ReleaseShape::Rect { center, half_size },
-            depth,
-            radius: 0.5,
-            density: DEFAULT_DENSITY,
-            velocity: Vec3::ZERO,
-        }
+        Self { shape: ReleaseShape::Rect { center, half_size }, depth, radius: 0.5, density: DEFAULT_DENSITY, velocity: Vec3::ZERO }
     }
 }
 
@@ -163,11 +165,14 @@ pub enum ReleaseError {
     TooMany(u64, u64),
 }
 
-/// Lays the zone's particles: columns 2r apart inside the shape, `max(1, round(depth / 2r))`
-/// layers 2r apart, the lowest just touching the surface (so the slab does not drop on release), a small deterministic jitter breaking the lattice's
-/// symmetry. A particle stands for an equal share of the slab over the terrain, so its mass is
-/// `density · area · depth / count` (not a sphere's): the released mass is ρ·V exactly, and the
-/// radius is a resolution, independent of the depth.
+/// Lays the zone's particles: columns 2r apart inside the shape, each `max(1, round(h / 2r))`
+/// layers 2r apart where h = depth/cos θ is the slab's vertical height there, the lowest just
+/// touching the surface (so the slab does not drop on release), a small deterministic jitter
+/// breaking the lattice's symmetry. A column stands for an equal share of the shape's area over
+/// the terrain, and its particles share that column's volume (area share × h), so masses are
+/// `density · volume` (not a sphere's): the released mass is ρ·V exactly, with V the slab's
+/// slope-normal thickness over the terrain's true (inclined) area, and the radius is a
+/// resolution, independent of the depth.
 pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius: f32, limit: u64) -> Result<Vec<Particle>, ReleaseError> {
     let r = zone.radius;
     if !(r.is_finite() && r > 0.0 && r <= max_radius) {
@@ -187,33 +192,39 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
     if !(cols.x >= 0.0 && cols.y >= 0.0) {
         return Err(ReleaseError::Empty);
     }
-    let layers = (zone.depth / (2.0 * r)).round().max(1.0) as u64;
-    let upper_bound = (cols.x as u64 + 1) * (cols.y as u64 + 1) * layers;
+    let layers = |ny: f32| (zone.depth / ny / (2.0 * r)).round().max(1.0) as u64;
     // Columns inside the shape and over the terrain, with their ground height and plane normal.
     let columns = (0..=cols.y as u32).flat_map(|iz| (0..=cols.x as u32).map(move |ix| lo + Vec2::new(ix as f32, iz as f32) * spacing)).filter_map(|p| {
         let plane = zone.shape.contains(p).then(|| planes.plane_at(p.x, p.y)).flatten()?;
         Some((p, (plane.w - plane.x * p.x - plane.z * p.y) / plane.y, plane.y))
     });
-    if upper_bound > limit {
-        let count = columns.clone().count() as u64 * layers;
+    if (cols.x as u64 + 1) * (cols.y as u64 + 1) > limit {
+        // Counted without keeping the columns, which may be far too many to hold.
+        let count: u64 = columns.clone().map(|(_, _, ny)| layers(ny)).sum();
         if count > limit {
             return Err(ReleaseError::TooMany(count, limit));
         }
     }
+    let columns: Vec<(Vec2, f32, f32)> = columns.collect();
+    let count: u64 = columns.iter().map(|&(_, _, ny)| layers(ny)).sum();
+    if count > limit {
+        return Err(ReleaseError::TooMany(count, limit));
+    }
+    if columns.is_empty() {
+        return Err(ReleaseError::Empty);
+    }
+    let column_area = zone.shape.area_within(planes.origin, planes.origin + planes.size()) as f64 / columns.len() as f64;
     let mut out = Vec::new();
     for (p, ground, ny) in columns {
-        for k in 0..layers {
+        let n = layers(ny);
+        let mass = (zone.density as f64 * column_area * (zone.depth / ny) as f64 / n as f64) as f32;
+        for k in 0..n {
             let seed = (out.len() as u32).wrapping_mul(2654435761);
             let jitter = Vec2::new((seed & 0xff) as f32, ((seed >> 8) & 0xff) as f32) / 255.0 - 0.5;
             let xz = p + jitter * 0.02 * r;
             let y = ground + r * 1.001 / ny + k as f32 * spacing;
-            out.push(Vec3::new(xz.x, y, xz.y));
+            out.push(Particle::new(Vec3::new(xz.x, y, xz.y), zone.velocity, r, mass));
         }
     }
-    if out.is_empty() {
-        return Err(ReleaseError::Empty);
-    }
-    let volume = zone.shape.area_within(planes.origin, planes.origin + planes.size()) as f64 * zone.depth as f64;
-    let mass = (zone.density as f64 * volume / out.len() as f64) as f32;
-    Ok(out.into_iter().map(|c| Particle::new(c, zone.velocity, r, mass)).collect())
+    Ok(out)
 }

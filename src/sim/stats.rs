@@ -49,8 +49,7 @@ impl SimStats {
         self.slots = particles.len() as u32;
         self.removed_outside = counters.removed_outside;
         self.removed_non_finite = counters.removed_non_finite;
-        let (mut live, mut mass, mut moment, mut speed_sum, mut max_speed, mut ke) =
-            (0u32, 0.0f64, DVec3::ZERO, 0.0f64, 0.0f32, 0.0f64);
+        let (mut live, mut mass, mut moment, mut speed_sum, mut max_speed, mut ke) = (0u32, 0.0f64, DVec3::ZERO, 0.0f64, 0.0f32, 0.0f64);
         for p in particles.iter().filter(|p| p.is_alive()) {
             let (m, s) = (p.mass() as f64, p.velocity().length());
             live += 1;

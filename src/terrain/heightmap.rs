@@ -42,13 +42,7 @@ pub enum HeightmapError {
 }
 
 impl Heightmap {
-    pub fn new(
-        width: u32,
-        depth: u32,
-        cell_size: f32,
-        origin: Vec2,
-        heights: Vec<f32>,
-    ) -> Result<Self, HeightmapError> {
+    pub fn new(width: u32, depth: u32, cell_size: f32, origin: Vec2, heights: Vec<f32>) -> Result<Self, HeightmapError> {
         if width < 2 || depth < 2 {
             return Err(HeightmapError::TooSmall { width, depth });
         }
@@ -78,9 +72,7 @@ impl Heightmap {
     pub fn inclined(cells: u32, cell_size: f32, angle: f32) -> Self {
         let n = cells + 1;
         let top = cells as f32 * cell_size * angle.tan();
-        let heights = (0..n * n)
-            .map(|i| top - (i % n) as f32 * cell_size * angle.tan())
-            .collect();
+        let heights = (0..n * n).map(|i| top - (i % n) as f32 * cell_size * angle.tan()).collect();
         Self::new(n, n, cell_size, Vec2::ZERO, heights).expect("valid inclined map")
     }
 

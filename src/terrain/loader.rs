@@ -38,22 +38,12 @@ impl AssetLoader for HeightmapLoader {
     type Settings = HeightmapSettings;
     type Error = HeightmapError;
 
-    async fn load(
-        &self,
-        reader: &mut dyn Reader,
-        settings: &HeightmapSettings,
-        load_context: &mut LoadContext<'_>,
-    ) -> Result<Heightmap, HeightmapError> {
+    async fn load(&self, reader: &mut dyn Reader, settings: &HeightmapSettings, load_context: &mut LoadContext<'_>) -> Result<Heightmap, HeightmapError> {
         let mut bytes = Vec::new();
         reader.read_to_end(&mut bytes).await?;
-        let is_asc = load_context
-            .path()
-            .path()
-            .extension()
-            .is_some_and(|e| e.eq_ignore_ascii_case("asc"));
+        let is_asc = load_context.path().path().extension().is_some_and(|e| e.eq_ignore_ascii_case("asc"));
         let mut map = if is_asc {
-            let text = std::str::from_utf8(&bytes)
-                .map_err(|e| HeightmapError::Asc { line: 0, message: format!("not text: {e}") })?;
+            let text = std::str::from_utf8(&bytes).map_err(|e| HeightmapError::Asc { line: 0, message: format!("not text: {e}") })?;
             parse_asc(text)?.1
         } else {
             parse_png(&bytes, settings.cell_size, settings.min_height, settings.max_height)?

@@ -51,18 +51,12 @@ impl Plugin for TerrainPlugin {
             .register_type::<TerrainLod>()
             .init_asset_loader::<loader::HeightmapLoader>()
             .add_message::<TerrainLoadFailed>()
-            .add_systems(
-                PostUpdate,
-                (report_failed_loads, rebuild_terrain).chain().in_set(AvalancheSystems::Terrain),
-            )
+            .add_systems(PostUpdate, (report_failed_loads, rebuild_terrain).chain().in_set(AvalancheSystems::Terrain))
             .add_systems(PostUpdate, select_lod.before(bevy::camera::visibility::VisibilitySystems::VisibilityPropagate));
     }
 }
 
-fn report_failed_loads(
-    mut failed: MessageReader<AssetLoadFailedEvent<Heightmap>>,
-    mut out: MessageWriter<TerrainLoadFailed>,
-) {
+fn report_failed_loads(mut failed: MessageReader<AssetLoadFailedEvent<Heightmap>>, mut out: MessageWriter<TerrainLoadFailed>) {
     for e in failed.read() {
         error!("terrain heightmap `{}` failed to load: {}; keeping the previous terrain", e.path, e.error);
         out.write(TerrainLoadFailed { path: e.path.to_string(), error: e.error.to_string() });

@@ -64,11 +64,7 @@ impl TerrainPlanes {
         let h = |x: u32, z: u32| self.heights[(z * w + x) as usize];
         let (h00, h10, h01, h11) = (h(ix, iz), h(ix + 1, iz), h(ix, iz + 1), h(ix + 1, iz + 1));
         let s = self.cell_size;
-        let normal = if tri == 0 {
-            Vec3::new(-(h10 - h00) / s, 1.0, -(h11 - h10) / s)
-        } else {
-            Vec3::new(-(h11 - h01) / s, 1.0, -(h01 - h00) / s)
-        };
+        let normal = if tri == 0 { Vec3::new(-(h10 - h00) / s, 1.0, -(h11 - h10) / s) } else { Vec3::new(-(h11 - h01) / s, 1.0, -(h01 - h00) / s) };
         let corner = Vec3::new(self.origin.x + ix as f32 * s, h00, self.origin.y + iz as f32 * s);
         let n = normal.normalize();
         let p = n.extend(n.dot(corner));

@@ -92,10 +92,8 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
     let diagnostics = world.get_resource::<DiagnosticsStore>();
     let avg = |path: String| diagnostics?.get(&DiagnosticPath::new(path)).and_then(|d| d.smoothed());
     let frame = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str().to_string());
-    let passes: Vec<(&str, Option<f64>)> = ["simulation", "mesher", "surface", "sprites", "glitter"]
-        .into_iter()
-        .map(|p| (p, avg(format!("render/avalanche_{p}/elapsed_gpu"))))
-        .collect();
+    let passes: Vec<(&str, Option<f64>)> =
+        ["simulation", "mesher", "surface", "sprites", "glitter"].into_iter().map(|p| (p, avg(format!("render/avalanche_{p}/elapsed_gpu")))).collect();
     ui.separator();
     egui::Grid::new("avalanche stats").num_columns(2).show(ui, |ui| {
         let mut row = |k: &str, v: String| {

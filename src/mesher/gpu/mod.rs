@@ -99,8 +99,7 @@ impl GpuMesher {
             usage: wgpu::BufferUsages::STORAGE,
         });
         let uniform_buffer = uniform_buffer(device, "mesher uniform", &uniform);
-        let pipelines: Vec<wgpu::ComputePipeline> =
-            MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries)).collect();
+        let pipelines: Vec<wgpu::ComputePipeline> = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries)).collect();
         let simu = sim.uniform_buffer();
         let keys = &sim.keys[sim.sorted_pair()];
         let (u, m) = (simu, &uniform_buffer);
@@ -114,7 +113,11 @@ impl GpuMesher {
             bind(device, &pipelines[4], &pick(&[1, 2, 3, 4, 5, 6])),
             bind(device, &pipelines[5], &pick(&[1, 3, 4, 6, 7])),
             bind(device, &pipelines[6], &pick(&[1, 3, 4, 5, 6, 8])),
-            bind(device, &pipelines[7], &[(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (7, &active), (8, &state), (9, &vertices)]),
+            bind(
+                device,
+                &pipelines[7],
+                &[(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (7, &active), (8, &state), (9, &vertices)],
+            ),
         ];
         let mut triangle_scan = PrefixScan::new(device, &voxel_triangles, voxels);
         let mut active_scan = PrefixScan::new(device, &voxel_active, voxels);

@@ -31,7 +31,7 @@ struct SimUniform {
     particle_friction: f32,
     tangential_ratio: f32,
     flow_density: f32,
-    _pad: u32,
+    rolling_friction: f32,
 }
 
 @group(0) @binding(0) var<uniform> sim: SimUniform;

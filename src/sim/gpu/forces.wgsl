@@ -1,11 +1,11 @@
 // Contact forces, gathered over the 27 cells around a particle: the paper's law (Eqs. 3–11) or the
-// granular law (granular.md §1) with per-contact history. Each particle sums its own force and
-// writes its own history, so no atomics are needed. Twin of `contact_force`, `granular_force` and
-// `gather_force` in cpu.rs.
+// granular law (granular.md §1) with spin, rolling resistance and per-contact history. Each
+// particle sums its own force and writes its own history, so no atomics are needed. Twin of
+// `contact_force`, `granular_force`, `RollingSums`, `spin_response` and `gather_force` in cpu.rs.
 
 const CONTACT_PAPER: u32 = 0u;
 const CONTACT_GRANULAR: u32 = 1u;
-const CONTACT_SLOTS: u32 = 8u;
+const CONTACT_SLOTS: u32 = 7u;
 
 struct ContactSlot {
     // The partner's slot + 1 in the order the entry was written in; 0: empty.
@@ -14,12 +14,20 @@ struct ContactSlot {
     xi: array<f32, 3>,
 }
 
+// What the granular law carries over for one particle slot (128 bytes).
+struct ParticleHistory {
+    // Angular velocity ω (rad/s).
+    spin: vec3<f32>,
+    _pad: u32,
+    contacts: array<ContactSlot, CONTACT_SLOTS>,
+}
+
 @group(0) @binding(1) var<storage, read> sorted: array<Particle>;
 // The sorted values: sorted_values[k] is the slot particle k had in the previous substep's order.
 @group(0) @binding(13) var<storage, read> sorted_values: array<u32>;
-// Contact history in the previous substep's order (read) and in this one's (written).
-@group(0) @binding(14) var<storage, read> history_in: array<ContactSlot>;
-@group(0) @binding(15) var<storage, read_write> history_out: array<ContactSlot>;
+// The granular history in the previous substep's order (read) and in this one's (written).
+@group(0) @binding(14) var<storage, read> history_in: array<ParticleHistory>;
+@group(0) @binding(15) var<storage, read_write> history_out: array<ParticleHistory>;
 
 // Where a (centre pa, radius ra) touches b: (unit normal n from b to a, centre distance), or a
 // negative distance when they do not touch (or coincide). Twin of `touching` in cpu.rs.
@@ -49,30 +57,46 @@ fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, b: Particle) -> vec3<f32
     return sim.spring * (reach - dist) * n + sim.damping * dv + sim.shear * dv_t - sim.attraction * d;
 }
 
-// Granular force on a from the particle b at sorted slot k (N): normal spring–dashpot clamped at
-// zero, tangential spring on the contact's displacement ξ with a dashpot, capped at μ_p·F_n
-// (sliding rescales ξ to the cap), cohesion −β·d. Records ξ in a's new history at slot j.
-// `remembered` is a's history from the last substep, `kept` how many new entries are written.
+// What a particle's granular contacts add up to: force (N), torque (N·m), and what resists its
+// rolling: the budget Σ μ_r·r_eff·F_n (N·m), Σ F_n·ω_partner and Σ F_n (N). Twin of the gather's
+// sums and `RollingSums` in cpu.rs.
+struct GranularSums {
+    force: vec3<f32>,
+    torque: vec3<f32>,
+    budget: f32,
+    weighted_spin: vec3<f32>,
+    weight: f32,
+}
+
+// Granular contact of a (spin wa) with the particle b at sorted slot k: normal spring–dashpot
+// clamped at zero, tangential spring on the contact's displacement ξ with a dashpot, on the
+// contact point's velocity (spins included), capped at μ_p·F_n (sliding rescales ξ to the cap),
+// cohesion −β·d. Adds to `sums`; records ξ in a's new history at slot j. `remembered` is a's
+// history from the last substep, `kept` how many new entries are written.
 fn granular_force(
     j: u32,
     pa: vec3<f32>,
     va: vec3<f32>,
+    wa: vec3<f32>,
     ra: f32,
     inv_ma: f32,
     b: Particle,
     k: u32,
-    remembered: ptr<function, array<ContactSlot, CONTACT_SLOTS>>,
+    remembered: ptr<function, ParticleHistory>,
     kept: ptr<function, u32>,
-) -> vec3<f32> {
+    sums: ptr<function, GranularSums>,
+) {
     let t = touching(pa, ra, b);
     if t.w < 0.0 {
-        return vec3<f32>(0.0);
+        return;
     }
     let n = t.xyz;
     let dist = t.w;
     let d = pa - b.pos_radius.xyz;
-    let reach = ra + b.pos_radius.w;
-    let v = va - b.vel_inv_mass.xyz;
+    let rb = b.pos_radius.w;
+    let reach = ra + rb;
+    let wb = history_in[sorted_values[k]].spin;
+    let v = va - b.vel_inv_mass.xyz - cross(ra * wa + rb * wb, n);
     let vn = dot(v, n);
     let vt = v - vn * n;
     let eta_n = 2.0 * sim.damping_ratio * sqrt(sim.spring / (inv_ma + b.vel_inv_mass.w));
@@ -81,8 +105,9 @@ fn granular_force(
     let partner = sorted_values[k] + 1u;
     var xi = vec3<f32>(0.0);
     for (var e = 0u; e < CONTACT_SLOTS; e++) {
-        if (*remembered)[e].partner == partner {
-            xi = vec3<f32>((*remembered)[e].xi[0], (*remembered)[e].xi[1], (*remembered)[e].xi[2]);
+        if (*remembered).contacts[e].partner == partner {
+            let x = (*remembered).contacts[e].xi;
+            xi = vec3<f32>(x[0], x[1], x[2]);
             break;
         }
     }
@@ -103,20 +128,38 @@ fn granular_force(
         xi = -(f_t + eta_t * vt) / k_t;
     }
     if *kept < CONTACT_SLOTS {
-        history_out[j * CONTACT_SLOTS + *kept] = ContactSlot(k + 1u, array<f32, 3>(xi.x, xi.y, xi.z));
+        history_out[j].contacts[*kept] = ContactSlot(k + 1u, array<f32, 3>(xi.x, xi.y, xi.z));
         *kept += 1u;
     }
-    return f_n * n + f_t - sim.attraction * d;
+    (*sums).force += f_n * n + f_t - sim.attraction * d;
+    (*sums).torque += -ra * cross(n, f_t);
+    (*sums).budget += sim.rolling_friction * ra * rb / (ra + rb) * f_n;
+    (*sums).weighted_spin += f_n * wb;
+    (*sums).weight += f_n;
 }
 
-// Total contact force on the particle at sorted slot j, over the 27 cells around it (z, then y,
-// then x; within a cell by sorted slot). With the granular law, also writes its new history
-// (entries for up to CONTACT_SLOTS contacts, the rest cleared). The two laws have a loop each so
-// that the paper's pays nothing for the granular one's state.
-fn gather_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> vec3<f32> {
-    if sim.contact_model == CONTACT_GRANULAR {
-        return gather_granular(j, pa, va, ra, inv_ma);
+// The spin after this substep (twin of `spin_response` in cpu.rs): the torque's angular
+// acceleration (I = 2/5·m·r²), then rolling resistance as a Coulomb slider taking up to
+// budget·Δt/I off the spin relative to the mean of the particle's own spin and its partners'
+// F_n-weighted mean spin (the ground's is zero), all from the last substep.
+fn spin_response(spin: vec3<f32>, sums: GranularSums, inv_mass: f32, r: f32) -> vec3<f32> {
+    let inv_inertia = 2.5 * inv_mass / (r * r);
+    let trial = spin + sums.torque * (inv_inertia * sim.dt);
+    if sums.weight <= 0.0 {
+        return trial;
     }
+    let reference = 0.5 * (spin + sums.weighted_spin / sums.weight);
+    let relative = trial - reference;
+    let len = length(relative);
+    let stop = sums.budget * inv_inertia * sim.dt;
+    if len <= stop {
+        return reference;
+    }
+    return reference + relative * ((len - stop) / len);
+}
+
+// Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y, then x; within a cell by sorted slot).
+fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
     let home = cell_coord(pa);
     var force = vec3<f32>(0.0);
     for (var dz = -1; dz <= 1; dz++) {
@@ -133,27 +176,27 @@ fn gather_force(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> v
     return force;
 }
 
-fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> vec3<f32> {
-    var remembered: array<ContactSlot, CONTACT_SLOTS>;
-    let old = sorted_values[j] * CONTACT_SLOTS;
-    for (var e = 0u; e < CONTACT_SLOTS; e++) {
-        remembered[e] = history_in[old + e];
-    }
+// The granular sums of the particle at sorted slot j over the same cells in the same order, and
+// its new history's contacts (up to CONTACT_SLOTS, the rest cleared; the step writes its spin).
+// The two laws have a loop each so that the paper's pays nothing for the granular one's state.
+fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> GranularSums {
+    var remembered = history_in[sorted_values[j]];
+    let wa = remembered.spin;
     var kept = 0u;
+    var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0);
     let home = cell_coord(pa);
-    var force = vec3<f32>(0.0);
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
             for (var dx = -1; dx <= 1; dx++) {
                 let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
                 for (var k = range.x; k < range.y; k++) {
-                    force += granular_force(j, pa, va, ra, inv_ma, sorted[k], k, &remembered, &kept);
+                    granular_force(j, pa, va, wa, ra, inv_ma, sorted[k], k, &remembered, &kept, &sums);
                 }
             }
         }
     }
     for (var e = kept; e < CONTACT_SLOTS; e++) {
-        history_out[j * CONTACT_SLOTS + e] = ContactSlot(0u, array<f32, 3>(0.0, 0.0, 0.0));
+        history_out[j].contacts[e] = ContactSlot(0u, array<f32, 3>(0.0, 0.0, 0.0));
     }
-    return force;
+    return sums;
 }

@@ -35,9 +35,21 @@ fn step(
         particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
         return;
     }
-    let force = gather_force(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
-    var v = p.vel_inv_mass.xyz + (force * inv_mass + sim.gravity) * sim.dt;
     let here = plane_under(p.pos_radius.xyz);
+    var force: vec3<f32>;
+    if sim.contact_model == CONTACT_GRANULAR {
+        var sums = gather_granular(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
+        force = sums.force;
+        if is_terrain(here) {
+            let support = ground_support(here, p.pos_radius.xyz, r, inv_mass);
+            sums.budget += sim.rolling_friction * r * support;
+            sums.weight += support;
+        }
+        history_out[j].spin = spin_response(history_in[sorted_values[j]].spin, sums, inv_mass, r);
+    } else {
+        force = gather_paper(p.pos_radius.xyz, p.vel_inv_mass.xyz, r);
+    }
+    var v = p.vel_inv_mass.xyz + (force * inv_mass + sim.gravity) * sim.dt;
     if is_terrain(here) {
         v = terrain_velocity(here, p.pos_radius.xyz, v, p.vel_inv_mass.xyz, r);
     }

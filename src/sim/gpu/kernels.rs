@@ -18,11 +18,7 @@ pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
     ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["hash"]),
     ("avalanche sort", &[DISPATCH_WGSL, SORT_WGSL], &["count", "scatter"]),
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["find_cells"]),
-    (
-        "avalanche step",
-        &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL],
-        &["step"],
-    ),
+    ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
 ];
 
 /// Every compute pipeline of the simulation, with layouts derived from the shaders.

@@ -8,7 +8,7 @@ use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
-use super::layout::{CONTACT_SLOTS, ContactSlot, Particle, SimUniform, SortUniform, StepCounters};
+use super::layout::{Particle, ParticleHistory, SimUniform, SortUniform, StepCounters};
 use crate::compute::scan::PrefixScan;
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::coupling::layout::{BodyImpulse, CouplingUniform, GpuBody};
@@ -41,15 +41,15 @@ pub const fn bytes_per_particle() -> u64 {
     2 * particle + 4 * 4
 }
 
-/// Bytes of GPU memory per particle slot for the granular law's contact history (two orders).
+/// Bytes of GPU memory per particle slot for the granular law's history (two orders).
 pub const fn history_bytes_per_particle() -> u64 {
-    2 * (CONTACT_SLOTS * std::mem::size_of::<ContactSlot>()) as u64
+    2 * std::mem::size_of::<ParticleHistory>() as u64
 }
 
 /// GPU buffers, pipelines and bind groups of the simulation for a fixed capacity and grid.
 ///
 /// Invariants: after each substep `particles` holds every slot in grid order, removed ones last,
-/// and `history[parity]` the contact history of the live slots in that order.
+/// and `history[parity]` the granular history (spin, contacts) of the live slots in that order.
 pub struct GpuSim {
     pub grid: SimGrid,
     pub capacity: u32,
@@ -80,7 +80,7 @@ pub struct GpuSim {
     step_groups: Option<[wgpu::BindGroup; 2]>,
     /// The terrain's height samples (f32 bits), once uploaded.
     heights: Option<wgpu::Buffer>,
-    /// Contact history ([`CONTACT_SLOTS`] per slot), ping-ponged by the step.
+    /// The granular history (a [`ParticleHistory`] per slot), ping-ponged by the step.
     pub history: [wgpu::Buffer; 2],
     /// Which of `history` holds the latest history.
     parity: usize,
@@ -102,32 +102,21 @@ impl GpuSim {
 
     /// As [`GpuSim::new`], folding dispatches past `max_groups` workgroups per dimension (also
     /// capped by the device limit); tests use a small value to exercise the 2-D fold.
-    pub fn with_dispatch_limit(
-        device: &wgpu::Device,
-        grid: SimGrid,
-        capacity: u32,
-        max_groups: u32,
-    ) -> Result<Self, GpuSimError> {
+    pub fn with_dispatch_limit(device: &wgpu::Device, grid: SimGrid, capacity: u32, max_groups: u32) -> Result<Self, GpuSimError> {
         grid.validate().map_err(GpuSimError::Grid)?;
         let limits = device.limits();
         if limits.max_compute_workgroups_per_dimension == 0 {
             return Err(GpuSimError::NoCompute);
         }
         if limits.max_storage_buffers_per_shader_stage < STEP_STORAGE_BUFFERS {
-            return Err(GpuSimError::TooFewStorageBuffers {
-                needed: STEP_STORAGE_BUFFERS,
-                max: limits.max_storage_buffers_per_shader_stage,
-            });
+            return Err(GpuSimError::TooFewStorageBuffers { needed: STEP_STORAGE_BUFFERS, max: limits.max_storage_buffers_per_shader_stage });
         }
         let max_binding = max_binding(device);
         let capacity = capacity.max(1);
         let particle_bytes = capacity as u64 * std::mem::size_of::<Particle>() as u64;
-        let history_bytes = capacity as u64 * (CONTACT_SLOTS * std::mem::size_of::<ContactSlot>()) as u64;
-        for (what, bytes) in [
-            ("the particle array", particle_bytes),
-            ("the contact history", history_bytes),
-            ("the cell ranges", grid.num_cells() as u64 * 4),
-        ] {
+        let history_bytes = capacity as u64 * std::mem::size_of::<ParticleHistory>() as u64;
+        for (what, bytes) in [("the particle array", particle_bytes), ("the granular history", history_bytes), ("the cell ranges", grid.num_cells() as u64 * 4)]
+        {
             if bytes > max_binding {
                 return Err(GpuSimError::BufferTooLarge { what, bytes, max: max_binding });
             }
@@ -145,8 +134,8 @@ impl GpuSim {
         let cell_end = storage(device, "avalanche cell end", cell_bytes, wgpu::BufferUsages::empty());
         let counters = storage(device, "avalanche counters", 16, wgpu::BufferUsages::empty());
         let history = [
-            storage(device, "avalanche contact history a", history_bytes, wgpu::BufferUsages::empty()),
-            storage(device, "avalanche contact history b", history_bytes, wgpu::BufferUsages::empty()),
+            storage(device, "avalanche granular history a", history_bytes, wgpu::BufferUsages::empty()),
+            storage(device, "avalanche granular history b", history_bytes, wgpu::BufferUsages::empty()),
         ];
 
         let histogram_len = RADIX * capacity.div_ceil(WORKGROUP_SIZE);
@@ -154,18 +143,14 @@ impl GpuSim {
         let histogram_scan = PrefixScan::new(device, &histogram, histogram_len);
 
         let passes = grid.radix_passes();
-        let sort_uniforms: Vec<wgpu::Buffer> =
-            (0..passes).map(|_| uniform_buffer(device, "avalanche sort uniform", &SortUniform::default())).collect();
+        let sort_uniforms: Vec<wgpu::Buffer> = (0..passes).map(|_| uniform_buffer(device, "avalanche sort uniform", &SortUniform::default())).collect();
         let hist = &histogram;
         let sort_groups = (0..passes as usize)
             .map(|p| {
                 let (i, o) = (p % 2, 1 - p % 2);
                 let count = bind(device, &kernels.count, &[(0, &sort_uniforms[p]), (1, &keys[i]), (5, hist)]);
-                let scatter = bind(
-                    device,
-                    &kernels.scatter,
-                    &[(0, &sort_uniforms[p]), (1, &keys[i]), (2, &values[i]), (3, &keys[o]), (4, &values[o]), (5, hist)],
-                );
+                let scatter =
+                    bind(device, &kernels.scatter, &[(0, &sort_uniforms[p]), (1, &keys[i]), (2, &values[i]), (3, &keys[o]), (4, &values[o]), (5, hist)]);
                 (count, scatter)
             })
             .collect();
@@ -274,9 +259,7 @@ impl GpuSim {
             }
         }
         let b = &self.bodies;
-        let fits = scene.bodies.len() <= b.body_capacity
-            && scene.planes.len() <= b.plane_capacity
-            && scene.broad.len() <= b.broad_capacity;
+        let fits = scene.bodies.len() <= b.body_capacity && scene.planes.len() <= b.plane_capacity && scene.broad.len() <= b.broad_capacity;
         if !fits {
             let grown = GpuBodies::new(
                 device,
@@ -326,8 +309,8 @@ impl GpuSim {
         self.step_groups = Some([group(0), group(1)]);
     }
 
-    /// The buffer holding the latest contact history (`array<ContactSlot>`, [`CONTACT_SLOTS`] per
-    /// slot in the particles' order; meaningful with the granular law).
+    /// The buffer holding the latest granular history (`array<ParticleHistory>`, one per slot in
+    /// the particles' order; meaningful with the granular law).
     pub fn history_buffer(&self) -> &wgpu::Buffer {
         &self.history[self.parity]
     }
@@ -353,7 +336,7 @@ impl GpuSim {
     }
 
     /// Writes particles into slots `first..first + len` (caller keeps within capacity), with no
-    /// contact history.
+    /// granular history.
     pub fn write_particles(&mut self, queue: &wgpu::Queue, first: u32, particles: &[Particle]) {
         debug_assert!(first as usize + particles.len() <= self.capacity as usize);
         if !particles.is_empty() {
@@ -418,17 +401,16 @@ impl GpuSim {
             return;
         }
         if let Some(stale) = self.stale_history.take() {
-            let entry = (CONTACT_SLOTS * std::mem::size_of::<ContactSlot>()) as u64;
+            let entry = std::mem::size_of::<ParticleHistory>() as u64;
             let end = stale.end.min(self.capacity) as u64;
             if (stale.start as u64) < end {
                 encoder.clear_buffer(&self.history[self.parity], stale.start as u64 * entry, Some((end - stale.start as u64) * entry));
             }
         }
-        let Some(step_groups) = &self.step_groups else { return };
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("avalanche substeps"),
-            timestamp_writes: None,
-        });
+        let Some(step_groups) = &self.step_groups else {
+            return;
+        };
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche substeps"), timestamp_writes: None });
         let mut parity = self.parity;
         for _ in 0..substeps {
             self.encode_grid(&mut pass);
@@ -444,7 +426,6 @@ impl GpuSim {
         self.grid.radix_passes() as usize % 2
     }
 }
-
 
 /// The bodies' GPU buffers; `impulses` holds the sums since they were last taken.
 pub struct GpuBodies {
@@ -480,11 +461,9 @@ impl GpuBodies {
 
     fn write(&mut self, queue: &wgpu::Queue, scene: &BodyScene) {
         queue.write_buffer(&self.uniform, 0, bytes_of(&scene.uniform));
-        for (buffer, bytes) in [
-            (&self.bodies, cast_slice::<GpuBody, u8>(&scene.bodies)),
-            (&self.planes, cast_slice(&scene.planes)),
-            (&self.broad, cast_slice(&scene.broad)),
-        ] {
+        for (buffer, bytes) in
+            [(&self.bodies, cast_slice::<GpuBody, u8>(&scene.bodies)), (&self.planes, cast_slice(&scene.planes)), (&self.broad, cast_slice(&scene.broad))]
+        {
             if !bytes.is_empty() {
                 queue.write_buffer(buffer, 0, bytes);
             }

@@ -161,6 +161,16 @@ fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: ve
     return v;
 }
 
+// The weight (N) a particle rests on `plane` with when it touches it, else 0; twin of
+// `ground_support` in cpu.rs.
+fn ground_support(plane: vec4<f32>, pos: vec3<f32>, r: f32, inv_mass: f32) -> f32 {
+    let dist = dot(plane.xyz, pos) - plane.w;
+    if dist < r * CONTACT_SKIN {
+        return max(-dot(sim.gravity, plane.xyz), 0.0) / inv_mass;
+    }
+    return 0.0;
+}
+
 // Penetration resolution (Eq. 13): move the particle out along n̂ by r − Δc.
 fn terrain_project(plane: vec4<f32>, pos: vec3<f32>, r: f32) -> vec3<f32> {
     let dist = dot(plane.xyz, pos) - plane.w;
