@@ -341,3 +341,27 @@ fn the_avaframe_validation_scenarios_parse() {
         assert_eq!((s.releases.len(), s.releases[0].depth, s.releases[0].density, s.releases[0].polygon.len()), (1, 1.0, 200.0, 4), "{name}");
     }
 }
+
+/// A release over a NODATA hole carries the mass of the snow over terrain only: the hole's share
+/// of the area is not released (nor piled onto the rest).
+#[test]
+fn a_release_over_a_nodata_hole_leaves_out_the_hole() {
+    use bevy::math::Vec2;
+    use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
+    use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
+    let mut map = Heightmap::flat(32, 1.0, 0.0);
+    // A hole of 4 × 4 cells (samples 10..=14 in x and z void every triangle touching them).
+    for z in 10..=14 {
+        for x in 10..=14 {
+            map.heights[z * 33 + x] = f32::NAN;
+        }
+    }
+    let planes = TerrainPlanes::from_heightmap(&map, 1);
+    // A 16 m × 16 m release around it: the hole voids cells 9..15, 6 m × 6 m of it.
+    let zone = ReleaseZone::rect(Vec2::new(12.0, 12.0), Vec2::new(8.0, 8.0), 1.0);
+    let ps = release_particles(&zone, &planes, 0.5, u64::MAX).unwrap();
+    assert!(ps.iter().all(|p| planes.contains(p.position().x, p.position().z)), "none over the hole");
+    let mass: f64 = ps.iter().map(|p| p.mass() as f64).sum();
+    let expected = 300.0 * (256.0 - 36.0);
+    assert!((mass - expected).abs() < 0.05 * expected, "{mass} kg, ρ·(A − hole) = {expected} kg");
+}

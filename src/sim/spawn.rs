@@ -168,8 +168,9 @@ pub enum ReleaseError {
 /// Lays the zone's particles: columns 2r apart inside the shape, each `max(1, round(h / 2r))`
 /// layers 2r apart where h = depth/cos θ is the slab's vertical height there, the lowest just
 /// touching the surface (so the slab does not drop on release), a small deterministic jitter
-/// breaking the lattice's symmetry. A column stands for an equal share of the shape's area over
-/// the terrain, and its particles share that column's volume (area share × h), so masses are
+/// breaking the lattice's symmetry. A lattice site stands for an equal share of the shape's area
+/// within the terrain's extent (none is released over NODATA holes), and a column's particles
+/// share its volume (area share × h), so masses are
 /// `density · volume` (not a sphere's): the released mass is ρ·V exactly, with V the slab's
 /// slope-normal thickness over the terrain's true (inclined) area, and the radius is a
 /// resolution, independent of the depth.
@@ -193,9 +194,14 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
         return Err(ReleaseError::Empty);
     }
     let layers = |ny: f32| (zone.depth / ny / (2.0 * r)).round().max(1.0) as u64;
-    // Columns inside the shape and over the terrain, with their ground height and plane normal.
-    let columns = (0..=cols.y as u32).flat_map(|iz| (0..=cols.x as u32).map(move |ix| lo + Vec2::new(ix as f32, iz as f32) * spacing)).filter_map(|p| {
-        let plane = zone.shape.contains(p).then(|| planes.plane_at(p.x, p.y)).flatten()?;
+    // Lattice sites inside the shape and the terrain's extent; each stands for an equal share of
+    // the area. Columns rise from the sites over terrain (not over NODATA holes, whose share of
+    // the area is not released), with their ground height and plane normal.
+    let sites = (0..=cols.y as u32)
+        .flat_map(|iz| (0..=cols.x as u32).map(move |ix| lo + Vec2::new(ix as f32, iz as f32) * spacing))
+        .filter(|&p| zone.shape.contains(p) && planes.in_extent(p.x, p.y));
+    let columns = sites.clone().filter_map(|p| {
+        let plane = planes.plane_at(p.x, p.y)?;
         Some((p, (plane.w - plane.x * p.x - plane.z * p.y) / plane.y, plane.y))
     });
     if (cols.x as u64 + 1) * (cols.y as u64 + 1) > limit {
@@ -213,7 +219,7 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
     if columns.is_empty() {
         return Err(ReleaseError::Empty);
     }
-    let column_area = zone.shape.area_within(planes.origin, planes.origin + planes.size()) as f64 / columns.len() as f64;
+    let column_area = zone.shape.area_within(planes.origin, planes.origin + planes.size()) as f64 / sites.count() as f64;
     let mut out = Vec::new();
     for (p, ground, ny) in columns {
         let n = layers(ny);
