@@ -78,7 +78,7 @@ pub fn bind(device: &wgpu::Device, pipeline: &wgpu::ComputePipeline, buffers: &[
 /// The smaller of the device's largest storage binding and largest buffer (bytes).
 pub fn max_binding(device: &wgpu::Device) -> u64 {
     let limits = device.limits();
-    (limits.max_storage_buffer_binding_size as u64).min(limits.max_buffer_size)
+    limits.max_storage_buffer_binding_size.min(limits.max_buffer_size)
 }
 
 /// Copies `bytes` of `buffer` to the CPU, waiting for the GPU (tests, benchmarks, `--headless`).

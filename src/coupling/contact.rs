@@ -72,7 +72,7 @@ impl ImpulseSums {
 }
 
 /// The bodies in the broad-phase column of `p` whose bounding sphere reaches within `r` of `p`.
-fn near<'a>(scene: &'a BodyScene, p: Vec3, r: f32) -> impl Iterator<Item = (usize, &'a GpuBody)> {
+fn near(scene: &BodyScene, p: Vec3, r: f32) -> impl Iterator<Item = (usize, &GpuBody)> {
     scene
         .candidates(p)
         .iter()

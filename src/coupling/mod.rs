@@ -164,6 +164,7 @@ impl Plugin for SnowCouplingPlugin {
 
 type BodyQuery<'a> = (Entity, &'a SnowCollider, &'a GlobalTransform, Option<&'a SnowBodyVelocity>, Has<SnowImpulse>);
 
+#[allow(clippy::too_many_arguments)]
 pub fn build_bodies(
     colliders: Query<BodyQuery>,
     mut removed: RemovedComponents<SnowCollider>,

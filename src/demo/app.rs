@@ -189,13 +189,16 @@ fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &SceneArg
 #[derive(Component)]
 struct Hud;
 
+/// What the toggles change on a camera.
+type CameraToggles<'a> = (&'a mut SnowRendering, Has<DistanceFog>, Has<SnowGlitter>, Entity);
+
 /// Space pause · N step · R reset · E release · 1 sprites · 2 surface · 3 glitter · 4 fog.
 #[allow(clippy::too_many_arguments)]
 fn keys(
     input: Res<ButtonInput<KeyCode>>,
     mut clock: ResMut<Time<AvalancheSim>>,
     mut reset: MessageWriter<ResetAvalanche>,
-    mut cameras: Query<(&mut SnowRendering, Has<DistanceFog>, Has<SnowGlitter>, Entity), With<Camera3d>>,
+    mut cameras: Query<CameraToggles, With<Camera3d>>,
     mut commands: Commands,
     mut fog_store: Local<Option<DistanceFog>>,
     fogs: Query<&DistanceFog>,

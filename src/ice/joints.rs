@@ -40,12 +40,15 @@ pub struct IceStats {
     pub joints_broken: u32,
 }
 
+/// A breakable joint as `break_joints` reads it.
+type JointState<'a> = (Entity, &'a RapierImpulseJointHandle, &'a BreakableJoint, &'a ImpulseJoint, &'a ChildOf, Option<&'a mut JointLoad>);
+
 /// Measures every breakable joint's load from rapier's solver impulses and breaks the overloaded
 /// (after the physics step, before the writeback).
 pub fn break_joints(
     mut commands: Commands,
     contexts: Query<(&RapierContextJoints, &RapierContextSimulation)>,
-    mut joints: Query<(Entity, &RapierImpulseJointHandle, &BreakableJoint, &ImpulseJoint, &ChildOf, Option<&mut JointLoad>)>,
+    mut joints: Query<JointState>,
     mut broken: MessageWriter<JointBroken>,
     mode: Res<TimestepMode>,
     mut stats: ResMut<IceStats>,

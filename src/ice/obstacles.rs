@@ -37,7 +37,7 @@ impl Obstacle {
     pub fn mesh(&self) -> Mesh {
         match *self {
             Obstacle::Tree { height, radius } => Capsule3d::new(radius, (height - 2.0 * radius).max(0.0)).mesh().build(),
-            Obstacle::Rock { radius } => Sphere::new(radius).mesh().ico(2).map(Mesh::from).unwrap_or_else(|_| Sphere::new(radius).mesh().build()),
+            Obstacle::Rock { radius } => Sphere::new(radius).mesh().ico(2).unwrap_or_else(|_| Sphere::new(radius).mesh().build()),
             Obstacle::Block { half_extents, .. } => Cuboid::from_size(half_extents * 2.0).mesh().build(),
         }
     }

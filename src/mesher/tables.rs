@@ -126,8 +126,8 @@ fn orient_outward(lp: &mut [u8], inside: &impl Fn(u8) -> bool) {
         normal[2] += (p[0] - q[0]) * (p[1] + q[1]);
         let (a, b) = EDGES[e as usize];
         let (inner, outer) = if inside(a) { (a, b) } else { (b, a) };
-        for k in 0..3 {
-            outward[k] += corner(outer)[k] - corner(inner)[k];
+        for (k, o) in outward.iter_mut().enumerate() {
+            *o += corner(outer)[k] - corner(inner)[k];
         }
     }
     if normal[0] * outward[0] + normal[1] * outward[1] + normal[2] * outward[2] < 0.0 {

@@ -136,18 +136,21 @@ fn mask(device: &wgpu::Device, size: UVec2, samples: u32) -> SnowMask {
     SnowMask { size, samples, view: texture(samples), resolve: (samples > 1).then(|| texture(1)) }
 }
 
+/// What `draw_snow` reads of a view.
+type DrawnView<'a> = (
+    &'a ExtractedView,
+    &'a ExtractedCamera,
+    &'a ViewTarget,
+    &'a ViewDepthTexture,
+    &'a Msaa,
+    &'a SnowRendering,
+    Option<&'a DistanceFog>,
+    Option<&'a super::SnowGlitter>,
+);
+
 #[allow(clippy::too_many_arguments)]
 pub fn draw_snow(
-    view: ViewQuery<(
-        &ExtractedView,
-        &ExtractedCamera,
-        &ViewTarget,
-        &ViewDepthTexture,
-        &Msaa,
-        &SnowRendering,
-        Option<&DistanceFog>,
-        Option<&super::SnowGlitter>,
-    )>,
+    view: ViewQuery<DrawnView>,
     sim: Res<GpuSimState>,
     lighting: Res<SnowLighting>,
     mut state: ResMut<SnowDrawState>,

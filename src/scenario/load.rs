@@ -48,6 +48,9 @@ pub fn incline_heightmap(angle_deg: f32, length: f32, runout_angle_deg: f32, run
     Heightmap::new(nx, nz, cell, Vec2::ZERO, heights).expect("valid incline")
 }
 
+/// Maps terrain coordinates (easting, northing) to world (x, z).
+type ToWorld = Box<dyn Fn(DVec2) -> Vec2>;
+
 impl LoadedScenario {
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
         Self::from_scenario(Scenario::read(path)?, path)
@@ -59,7 +62,7 @@ impl LoadedScenario {
         let base = file.parent().unwrap_or(Path::new("."));
         let read = |p: &Path| std::fs::read(base.join(p)).map_err(|e| err("terrain.path", format!("{}: {e}", base.join(p).display())));
         // `to_world` maps terrain coordinates to world (x, z).
-        let (map, header, to_world): (Heightmap, Option<AscHeader>, Box<dyn Fn(DVec2) -> Vec2>) = match &s.terrain {
+        let (map, header, to_world): (Heightmap, Option<AscHeader>, ToWorld) = match &s.terrain {
             TerrainSpec::Asc { path } => {
                 let text = String::from_utf8(read(path)?).map_err(|e| err("terrain.path", e.to_string()))?;
                 let (h, map) = parse_asc(&text).map_err(|e| err("terrain", e.to_string()))?;

@@ -144,7 +144,7 @@ fn extract_sim(
         substeps_total: stats.substeps,
         spawns: spawns.clone(),
         planes: planes.as_ref().map(|p| (**p).clone()),
-        readback: readback.enabled && frame.0 % readback.interval.max(1) == 0,
+        readback: readback.enabled && frame.0.is_multiple_of(readback.interval.max(1)),
         // The surface is meshed only while some camera draws it.
         mesher: mesher.as_deref().copied().filter(|_| viewers.iter().any(|v| v.surface)).unwrap_or(MesherSettings { enabled: false, ..default() }),
         bodies: bodies.0.clone(),
