@@ -29,8 +29,8 @@ use params::{ActiveParams, DemParams, ParamsRejected, SimSettings, TerrainContac
 /// 1. `Params`: validate changed coefficients into [`params::ActiveParams`];
 /// 2. `Terrain`: build collision planes and the mesh for a (re)loaded heightmap;
 /// 3. `Spawn`: resets and release zones turn into particles;
-/// 4. `Bodies`: rigid bodies with a [`coupling::SnowCollider`] become this frame's colliders (the
-///    `ice` plugin orders this after rapier's writeback);
+/// 4. `Bodies`: rigid bodies with a [`coupling::SnowCollider`] become this frame's colliders, after
+///    transform propagation (and, with the `ice` plugin, after rapier's writeback);
 /// 5. `Clock`: advance `Time<AvalancheSim>` and decide this frame's substeps;
 /// 6. `Step`: the CPU path simulates (the GPU path runs later, in the render world);
 /// 7. `Readback`: statistics and body impulses from the CPU path or the latest GPU readback.
@@ -65,6 +65,10 @@ impl Plugin for AvalancheCorePlugin {
             )
                 .chain(),
         )
+        // A reloaded heightmap is rebuilt in the frame its asset event is sent; colliders are read
+        // where this frame's transforms have been propagated.
+        .configure_sets(PostUpdate, AvalancheSystems::Terrain.after(bevy::asset::AssetEventSystems))
+        .configure_sets(PostUpdate, AvalancheSystems::Bodies.after(bevy::transform::TransformSystems::Propagate))
         .init_resource::<DemParams>()
         .init_resource::<TerrainContact>()
         .init_resource::<SimSettings>()

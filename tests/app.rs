@@ -156,3 +156,41 @@ fn the_avalanche_scene_comes_to_rest() {
     assert!(rest > 10.0 && fastest > 10.0, "it flowed first (up to {fastest} m/s; at rest after {rest} s)");
     println!("the avalanche scene: up to {fastest:.1} m/s, at rest after {rest:.1} s");
 }
+
+/// With every plugin (the ice one included), no system of this crate in `PostUpdate` has an
+/// unresolved order against another that conflicts with it, and `AvalancheSystems::Bodies` reads
+/// the transforms propagated this frame (as bevy_rapier's CI checks its own schedule).
+#[test]
+fn this_crates_post_update_systems_have_no_ambiguous_order() {
+    for ice in [true, false] {
+        let mut app = App::new();
+        app.add_plugins((MinimalPlugins, AssetPlugin::default(), TransformPlugin, AvalanchePlugins));
+        if ice {
+            app.add_plugins(IcePlugin);
+        }
+        let ours = ambiguous_pairs_of_this_crate(&mut app);
+        assert!(ours.is_empty(), "ice plugin {ice}: ambiguous pairs:\n{}", ours.join("\n"));
+    }
+}
+
+/// The pairs of conflicting `PostUpdate` systems with no order between them that involve a
+/// system of this crate.
+fn ambiguous_pairs_of_this_crate(app: &mut App) -> Vec<String> {
+    use bevy::ecs::schedule::{LogLevel, ScheduleBuildSettings};
+    app.finish();
+    app.cleanup();
+    let mut schedule = app.world_mut().resource_mut::<Schedules>().remove(PostUpdate).expect("PostUpdate");
+    schedule.set_build_settings(ScheduleBuildSettings { ambiguity_detection: LogLevel::Warn, ..default() });
+    schedule.initialize(app.world_mut()).expect("PostUpdate builds");
+    let names: std::collections::HashMap<_, _> = schedule.systems().expect("built").map(|(key, system)| (key, system.name().to_string())).collect();
+    let components = app.world().components();
+    schedule
+        .graph()
+        .conflicting_systems()
+        .0
+        .iter()
+        .map(|(a, b, on)| (&names[a], &names[b], on.iter().map(|&c| components.get_name(c).map(|n| n.to_string())).collect::<Vec<_>>()))
+        .filter(|(a, b, _)| a.contains("bevy_avalanche") || b.contains("bevy_avalanche"))
+        .map(|(a, b, on)| format!("{a} / {b} on {on:?}"))
+        .collect()
+}

@@ -15,7 +15,6 @@ pub mod shelf;
 pub mod terrain;
 
 use bevy::prelude::*;
-use bevy::transform::TransformSystems;
 use bevy_rapier3d::prelude::*;
 
 use crate::AvalancheSystems;
@@ -41,7 +40,7 @@ impl Plugin for IcePlugin {
             .register_type::<IceSlate>()
             .register_type::<IceSequence>()
             .insert_resource(TimestepMode::Fixed { dt: 1.0 / 60.0, substeps: 1 })
-            .configure_sets(PostUpdate, AvalancheSystems::Bodies.after(PhysicsSet::Writeback).after(TransformSystems::Propagate))
+            .configure_sets(PostUpdate, AvalancheSystems::Bodies.after(PhysicsSet::Writeback))
             .add_systems(PostUpdate, (follow_sim_clock, impulses_to_rapier).before(PhysicsSet::SyncBackend))
             .add_systems(PostUpdate, joints::break_joints.after(PhysicsSet::StepSimulation).before(PhysicsSet::Writeback))
             .add_systems(PostUpdate, velocities_to_snow.in_set(AvalancheSystems::Bodies).before(crate::coupling::build_bodies))

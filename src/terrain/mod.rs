@@ -52,7 +52,10 @@ impl Plugin for TerrainPlugin {
             .init_asset_loader::<loader::HeightmapLoader>()
             .add_message::<TerrainLoadFailed>()
             .add_systems(PostUpdate, (report_failed_loads, rebuild_terrain).chain().in_set(AvalancheSystems::Terrain))
-            .add_systems(PostUpdate, select_lod.before(bevy::camera::visibility::VisibilitySystems::VisibilityPropagate));
+            .add_systems(
+                PostUpdate,
+                select_lod.after(bevy::transform::TransformSystems::Propagate).before(bevy::camera::visibility::VisibilitySystems::VisibilityPropagate),
+            );
     }
 }
 
