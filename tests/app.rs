@@ -194,3 +194,10 @@ fn ambiguous_pairs_of_this_crate(app: &mut App) -> Vec<String> {
         .map(|(a, b, on)| format!("{a} / {b} on {on:?}"))
         .collect()
 }
+
+#[test]
+fn a_pushed_body_comes_with_its_velocity() {
+    let mut world = World::new();
+    let body = world.spawn(SnowImpulse::default()).id();
+    assert_eq!(world.get::<SnowBodyVelocity>(body), Some(&SnowBodyVelocity::default()));
+}

@@ -60,9 +60,11 @@ pub struct SnowBodyVelocity {
 /// Marks a body the snow pushes, and receives what it pushed.
 ///
 /// `linear`/`angular` accumulate until a consumer takes them ([`SnowImpulse::take`]); the totals
-/// never reset. Angular impulses are about the body's origin (its centre of mass).
+/// never reset. Angular impulses are about the body's origin (its centre of mass). A pushed body
+/// moves, so it comes with a [`SnowBodyVelocity`] (zero until its physics writes it).
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq)]
 #[reflect(Component)]
+#[require(SnowBodyVelocity)]
 pub struct SnowImpulse {
     /// Linear impulse not yet taken (N·s).
     pub linear: Vec3,

@@ -155,7 +155,7 @@ impl Stepper for Gpu {
         self.queue.submit([encoder.finish()]);
     }
     fn read(&mut self) -> (Vec<Particle>, StepCounters) {
-        let p = read_buffer_blocking(&self.device, &self.queue, &self.sim.particles, self.n as u64 * 32);
+        let p = read_buffer_blocking(&self.device, &self.queue, &self.sim.particles, self.n as u64 * std::mem::size_of::<Particle>() as u64);
         let c = read_buffer_blocking(&self.device, &self.queue, &self.sim.counters, 16);
         (bytemuck::pod_collect_to_vec(&p), bytemuck::pod_read_unaligned(&c))
     }

@@ -100,7 +100,7 @@ pub struct ParticleHistory {
 }
 
 /// Per-frame simulation constants (one uniform buffer, 128 bytes). Built from the validated
-/// authoring resources by [`crate::params::ActiveParams::uniform`]; never edited by hand.
+/// authoring resources by [`crate::params::ActiveParams::write_uniform`]; never edited by hand.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct SimUniform {

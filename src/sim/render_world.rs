@@ -266,10 +266,10 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     let device = ctx.render_device().wgpu_device().clone();
     let encoder = ctx.command_encoder();
     if ext.readback && state.slots > 0 {
-        let bytes = 16 + state.slots as u64 * 32;
-        if let Some(staging) = state.particle_readback.begin(&device, bytes, 16 + sim.capacity as u64 * 32) {
-            encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, 16);
-            encoder.copy_buffer_to_buffer(&sim.particles, 0, staging, 16, bytes - 16);
+        let bytes = COUNTERS + state.slots as u64 * PARTICLE;
+        if let Some(staging) = state.particle_readback.begin(&device, bytes, COUNTERS + sim.capacity as u64 * PARTICLE) {
+            encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, COUNTERS);
+            encoder.copy_buffer_to_buffer(&sim.particles, 0, staging, COUNTERS, bytes - COUNTERS);
             state.particle_readback.copied(bytes, ParticleCopy { slots: state.slots, substeps: ext.substeps_total });
         }
     }
@@ -282,12 +282,16 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     }
 }
 
+/// Bytes of the step counters and of one particle in the readback copy (counters first).
+const COUNTERS: u64 = std::mem::size_of::<StepCounters>() as u64;
+const PARTICLE: u64 = std::mem::size_of::<Particle>() as u64;
+
 /// After the frame's submit: start mapping fresh copies, or hand mapped ones to the main world.
 fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, channel: Res<ReadbackChannel>, impulses: Res<ImpulseChannel>) {
     let _ = device.poll(wgpu::PollType::Poll);
     let readout = state.particle_readback.poll(|data, copy| GpuReadout {
-        counters: pod_read_unaligned(&data[..16]),
-        particles: pod_collect_to_vec::<u8, Particle>(&data[16..16 + copy.slots as usize * 32]),
+        counters: pod_read_unaligned(&data[..COUNTERS as usize]),
+        particles: pod_collect_to_vec::<u8, Particle>(&data[COUNTERS as usize..(COUNTERS + copy.slots as u64 * PARTICLE) as usize]),
         substeps: copy.substeps,
     });
     if let Some(readout) = readout {

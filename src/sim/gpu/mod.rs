@@ -251,7 +251,7 @@ impl GpuSim {
         let max = max_binding(device);
         for (what, bytes) in [
             ("the bodies", (scene.bodies.len() * std::mem::size_of::<GpuBody>()) as u64),
-            ("the body planes", scene.planes.len() as u64 * 16),
+            ("the body planes", std::mem::size_of_val(scene.planes.as_slice()) as u64),
             ("the body broad phase", scene.broad.len() as u64 * 4),
         ] {
             if bytes > max {
@@ -340,7 +340,7 @@ impl GpuSim {
     pub fn write_particles(&mut self, queue: &wgpu::Queue, first: u32, particles: &[Particle]) {
         debug_assert!(first as usize + particles.len() <= self.capacity as usize);
         if !particles.is_empty() {
-            queue.write_buffer(&self.particles, first as u64 * 32, cast_slice(particles));
+            queue.write_buffer(&self.particles, first as u64 * std::mem::size_of::<Particle>() as u64, cast_slice(particles));
             self.mark_stale(first..first + particles.len() as u32);
         }
     }
@@ -449,7 +449,7 @@ impl GpuBodies {
         Self {
             uniform: uniform_buffer(device, "avalanche coupling uniform", &CouplingUniform::default()),
             bodies: storage(device, "avalanche bodies", bodies as u64 * body_bytes, none),
-            planes: storage(device, "avalanche body planes", planes as u64 * 16, none),
+            planes: storage(device, "avalanche body planes", planes as u64 * std::mem::size_of::<bevy::math::Vec4>() as u64, none),
             broad: storage(device, "avalanche body broad phase", broad as u64 * 4, none),
             impulses: storage(device, "avalanche body impulses", bodies as u64 * std::mem::size_of::<BodyImpulse>() as u64, none),
             body_capacity: bodies,
