@@ -138,6 +138,13 @@ fn granular_force(
     (*sums).weight += f_n;
 }
 
+// Adds the ground under a particle of radius r bearing `support` N (its spin is zero); twin of
+// `RollingSums::add_ground` in cpu.rs.
+fn add_ground(sums: ptr<function, GranularSums>, support: f32, r: f32) {
+    (*sums).budget += sim.rolling_friction * r * support;
+    (*sums).weight += support;
+}
+
 // The spin after this substep (twin of `spin_response` in cpu.rs): the torque's angular
 // acceleration (I = 2/5·m·r²), then rolling resistance as a Coulomb slider taking up to
 // budget·Δt/I off the spin relative to the mean of the particle's own spin and its partners'
@@ -158,7 +165,8 @@ fn spin_response(spin: vec3<f32>, sums: GranularSums, inv_mass: f32, r: f32) -> 
     return reference + relative * ((len - stop) / len);
 }
 
-// Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y, then x; within a cell by sorted slot).
+// Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y,
+// then x; within a cell by sorted slot).
 fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
     let home = cell_coord(pa);
     var force = vec3<f32>(0.0);

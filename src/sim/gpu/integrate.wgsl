@@ -41,9 +41,7 @@ fn step(
         var sums = gather_granular(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
         force = sums.force;
         if is_terrain(here) {
-            let support = ground_support(here, p.pos_radius.xyz, r, inv_mass);
-            sums.budget += sim.rolling_friction * r * support;
-            sums.weight += support;
+            add_ground(&sums, ground_support(here, p.pos_radius.xyz, r, inv_mass), r);
         }
         history_out[j].spin = spin_response(history_in[sorted_values[j]].spin, sums, inv_mass, r);
     } else {
