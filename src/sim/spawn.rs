@@ -170,10 +170,9 @@ pub enum ReleaseError {
 /// touching the surface (so the slab does not drop on release), a small deterministic jitter
 /// breaking the lattice's symmetry. A lattice site stands for an equal share of the shape's area
 /// within the terrain's extent (none is released over NODATA holes), and a column's particles
-/// share its volume (area share × h), so masses are
-/// `density · volume` (not a sphere's): the released mass is ρ·V exactly, with V the slab's
-/// slope-normal thickness over the terrain's true (inclined) area, and the radius is a
-/// resolution, independent of the depth.
+/// share its volume (area share × h), so masses are `density · volume` (not a sphere's): the
+/// released mass is ρ·V exactly, with V the slab's slope-normal thickness over the terrain's
+/// true (inclined) area, and the radius is a resolution, independent of the depth.
 pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius: f32, limit: u64) -> Result<Vec<Particle>, ReleaseError> {
     let r = zone.radius;
     if !(r.is_finite() && r > 0.0 && r <= max_radius) {

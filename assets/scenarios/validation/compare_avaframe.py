@@ -94,13 +94,12 @@ def scenario_release(case):
 def metrics(case, peak_thickness, peak_speed, dem):
     header, h = read_asc(peak_thickness)
     _, v = read_asc(peak_speed)
-    _, z = read_asc(dem)
+    dem_header, z = read_asc(dem)
     x, y = cell_centres(header, h.shape)
     s = path_coordinate(case, x, y)
     reached = np.nan_to_num(h) >= THRESHOLD_M
     tip = np.unravel_index(np.argmax(np.where(reached, s, -np.inf)), s.shape)
     points, _ = scenario_release(case)
-    dem_header, _ = read_asc(dem)
     dx, dy = cell_centres(dem_header, z.shape)
     inside = points_in_polygon(dx, dy, points)
     top = np.unravel_index(np.argmax(np.where(inside, z, -np.inf)), z.shape)
@@ -127,8 +126,6 @@ def points_in_polygon(x, y, polygon):
 
 
 def reference(case):
-    import configparser
-
     import shapefile
     from avaframe.com1DFA import com1DFA
     from avaframe.in3Utils import cfgUtils, generateTopo, initializeProject
