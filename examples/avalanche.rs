@@ -6,8 +6,8 @@
 
 use std::path::PathBuf;
 
+use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
-use bevy_avalanche::demo::app::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy_avalanche::prelude::*;
 use bevy_avalanche::sim::spawn::ReleaseZone;
 use clap::Parser;

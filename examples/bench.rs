@@ -2,9 +2,9 @@
 //! slope (12 contacts per particle at the start), for several particle counts.
 //!
 //! `cargo run --example bench -- --sizes 16384,131072,524288 [--json] [--slates 232]`
-//! (the same as `cargo run --bin avalanche-run -- --bench`).
+//! (the same as `cargo run -p avalanche-run -- --bench`).
 
-use bevy_avalanche::bench::{run_bench, run_coupling_bench, table};
+use avalanche_run::bench::{run_bench, run_coupling_bench, table};
 use bevy_avalanche::params::SnowPreset;
 use clap::Parser;
 

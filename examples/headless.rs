@@ -5,9 +5,9 @@
 
 use std::time::Instant;
 
+use avalanche_examples::headless::{finish_for_manual_updates, headless_plugins};
+use avalanche_examples::spawn_demo_slope;
 use bevy::prelude::*;
-use bevy_avalanche::demo::spawn_demo_slope;
-use bevy_avalanche::headless::{finish_for_manual_updates, headless_plugins};
 use bevy_avalanche::prelude::*;
 use clap::Parser;
 

@@ -7,8 +7,8 @@
 //! `cargo run --example ice_slates -- --headless --frames 240 --screenshot ice.png`
 //! `cargo run --example ice_slates -- --bench --particles 131072 --frames 60` (and `--slates 0`)
 
+use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
-use bevy_avalanche::demo::app::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy_avalanche::ice::cliff::IceCliff;
 use bevy_avalanche::ice::obstacles::Obstacle;
 use bevy_avalanche::ice::shelf::slate_mesh;

@@ -3,8 +3,8 @@
 //!
 //! `cargo run --example minimal` (with no display it says so and points to `headless`).
 
+use avalanche_examples::spawn_demo_slope;
 use bevy::prelude::*;
-use bevy_avalanche::demo::spawn_demo_slope;
 use bevy_avalanche::prelude::*;
 
 fn main() {

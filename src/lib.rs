@@ -1,18 +1,14 @@
 #![doc = include_str!("../README.md")]
 
-pub mod bench;
 pub mod clock;
 pub mod compute;
 pub mod coupling;
-pub mod demo;
-pub mod headless;
-#[cfg(feature = "ice")]
+#[cfg(feature = "rapier")]
 pub mod ice;
 pub mod mesher;
 pub mod params;
 pub mod presets;
 pub mod render;
-pub mod scenario;
 pub mod sim;
 pub mod terrain;
 #[cfg(feature = "ui")]
@@ -102,7 +98,7 @@ impl PluginGroup for AvalanchePlugins {
 pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
     pub use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowCoupling, SnowImpulse, SnowShape};
-    #[cfg(feature = "ice")]
+    #[cfg(feature = "rapier")]
     pub use crate::ice::{BreakableJoint, IcePlugin, IceSequence, IceShelf, IceSlate, JointBroken};
     pub use crate::mesher::{MesherSettings, MesherWindow};
     pub use crate::params::{ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};

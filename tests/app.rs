@@ -1,7 +1,7 @@
 //! The plugin in real apps: the CPU fallback without a renderer, and the GPU path on lavapipe.
 
+use avalanche_examples::headless::{finish_for_manual_updates, headless_plugins};
 use bevy::prelude::*;
-use bevy_avalanche::headless::{finish_for_manual_updates, headless_plugins};
 use bevy_avalanche::params::ActiveParams;
 use bevy_avalanche::prelude::*;
 use bevy_avalanche::sim::build_uniform;

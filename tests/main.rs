@@ -11,7 +11,7 @@ mod gpu_grid;
 mod gpu_scan;
 mod gpu_step;
 mod granular;
-#[cfg(feature = "ice")]
+#[cfg(feature = "rapier")]
 mod ice;
 mod mesher;
 mod physics;

@@ -2,12 +2,12 @@
 
 use std::sync::{Arc, Mutex};
 
+use avalanche_examples::headless::{finish_for_manual_updates, headless_plugins};
 use bevy::camera::RenderTarget;
 use bevy::pbr::{DistanceFog, FogFalloff};
 use bevy::prelude::*;
 use bevy::render::render_resource::TextureFormat;
 use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
-use bevy_avalanche::headless::{finish_for_manual_updates, headless_plugins};
 use bevy_avalanche::prelude::*;
 
 const W: u32 = 160;

@@ -3,7 +3,7 @@
 use std::path::Path;
 use std::sync::Arc;
 
-use bevy_avalanche::scenario::{Backend, LoadedScenario, Progress, RunOptions, Scenario, run, write_outputs};
+use avalanche_run::scenario::{Backend, LoadedScenario, Progress, RunOptions, Scenario, run, write_outputs};
 use bevy_avalanche::terrain::asc::parse_asc;
 
 const SAMPLE: &str = "assets/scenarios/incline.ron";
@@ -42,10 +42,10 @@ fn bad_scenarios_name_the_file_and_field() {
     s.duration = -1.0;
     assert!(load(s).unwrap_err().contains("duration"));
     let mut s = sample();
-    s.friction = Some(bevy_avalanche::scenario::file::FrictionSpec::Coulomb { mu: f32::NAN });
+    s.friction = Some(avalanche_run::scenario::file::FrictionSpec::Coulomb { mu: f32::NAN });
     assert!(load(s).unwrap_err().contains("friction"));
     let mut s = sample();
-    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Asc { path: "missing.asc".into() };
+    s.terrain = avalanche_run::scenario::file::TerrainSpec::Asc { path: "missing.asc".into() };
     let err = load(s).unwrap_err();
     assert!(err.contains("terrain.path") && err.contains("missing.asc"), "{err}");
 }
@@ -182,7 +182,7 @@ fn a_release_partly_off_the_terrain_carries_the_mass_of_the_part_on_it() {
 #[test]
 fn below_the_friction_angle_the_block_stays_put() {
     let mut s = sample();
-    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline {
+    s.terrain = avalanche_run::scenario::file::TerrainSpec::Incline {
         angle_deg: 15.0,
         length: 60.0,
         runout_angle_deg: 15.0,
@@ -211,7 +211,7 @@ fn a_block_below_its_friction_angle_stays_put_at_any_elevation() {
         let heights: Vec<f32> = (0..w * d).map(|i| base + (60 - i % w) as f32 * 15f32.to_radians().tan()).collect();
         std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
         let mut s = sample();
-        s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
+        s.terrain = avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
         let (x, y) = (easting + 20.0, northing + 8.0);
         s.releases[0].polygon = vec![(x, y), (x + 4.0, y), (x + 4.0, y + 6.0), (x, y + 6.0)];
         s.duration = 20.0;
@@ -245,9 +245,9 @@ fn a_dem_clipped_with_nodata_loads_and_snow_leaving_it_is_removed_and_counted() 
         .collect();
     std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
     let mut s = sample();
-    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
+    s.terrain = avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
     s.releases[0].polygon = vec![(505.0, 808.0), (515.0, 808.0), (515.0, 816.0), (505.0, 816.0)];
-    s.friction = Some(bevy_avalanche::scenario::file::FrictionSpec::Coulomb { mu: 0.2 });
+    s.friction = Some(avalanche_run::scenario::file::FrictionSpec::Coulomb { mu: 0.2 });
     s.duration = 6.0;
     s.stop_energy = 0.0;
     let l = LoadedScenario::from_scenario(s, &dir.join("scenario.ron")).unwrap();
@@ -315,7 +315,7 @@ fn a_mask_grid_releases_over_its_set_samples() {
 #[test]
 fn a_release_of_too_many_particles_is_refused_before_allocating() {
     let mut s = sample();
-    s.terrain = bevy_avalanche::scenario::file::TerrainSpec::Incline {
+    s.terrain = avalanche_run::scenario::file::TerrainSpec::Incline {
         angle_deg: 22.0,
         length: 4000.0,
         runout_angle_deg: 0.0,
@@ -333,7 +333,7 @@ fn a_release_of_too_many_particles_is_refused_before_allocating() {
 /// terrains that script generates) stay readable, with com1DFA's friction, density and release.
 #[test]
 fn the_avaframe_validation_scenarios_parse() {
-    use bevy_avalanche::scenario::file::FrictionSpec;
+    use avalanche_run::scenario::file::FrictionSpec;
     for name in ["parabola", "helix"] {
         let s = Scenario::read(Path::new(&format!("assets/scenarios/validation/{name}.ron"))).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.friction, Some(FrictionSpec::SamosAt { mu: 0.155 }), "{name}");

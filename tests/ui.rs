@@ -1,9 +1,9 @@
 //! The parameter panel in a headless app on lavapipe.
 
+use avalanche_examples::headless::{finish_for_manual_updates, headless_plugins};
 use bevy::camera::RenderTarget;
 use bevy::prelude::*;
 use bevy::render::render_resource::TextureFormat;
-use bevy_avalanche::headless::{finish_for_manual_updates, headless_plugins};
 use bevy_avalanche::prelude::*;
 use bevy_avalanche::ui::AvalancheUi;
 use bevy_egui::{EguiContext, PrimaryEguiContext, egui};
@@ -63,11 +63,11 @@ fn the_panel_runs_headless_edits_nothing_by_itself_and_reports_bad_presets() {
 mod ordering {
     use std::sync::{Arc, Mutex};
 
+    use avalanche_examples::headless::{finish_for_manual_updates, headless_plugins};
     use bevy::camera::RenderTarget;
     use bevy::prelude::*;
     use bevy::render::render_resource::TextureFormat;
     use bevy::render::view::screenshot::{Screenshot, ScreenshotCaptured};
-    use bevy_avalanche::headless::{finish_for_manual_updates, headless_plugins};
     use bevy_avalanche::prelude::*;
     use bevy_avalanche::ui::AvalancheUi;
     use bevy_egui::{EguiContext, PrimaryEguiContext, egui};

@@ -87,7 +87,7 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
     let stats = world.resource::<SimStats>().clone();
     let rate = world.resource::<StepRate>().substeps_per_second;
     let readback = world.resource::<SimReadback>().enabled;
-    #[cfg(feature = "ice")]
+    #[cfg(feature = "rapier")]
     let ice = world.get_resource::<crate::ice::IceStats>().copied();
     let diagnostics = world.get_resource::<DiagnosticsStore>();
     let avg = |path: String| diagnostics?.get(&DiagnosticPath::new(path)).and_then(|d| d.smoothed());
@@ -113,7 +113,7 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
         };
         row("kinetic energy", ke);
         row("frame", frame.map_or("n/a".into(), |v| format!("{v:.2} ms")));
-        #[cfg(feature = "ice")]
+        #[cfg(feature = "rapier")]
         if let Some(ice) = ice {
             row("ice slates", format!("{} slates, {} joints intact, {} broken", ice.slates, ice.joints_intact, ice.joints_broken));
         }

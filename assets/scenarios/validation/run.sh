@@ -15,7 +15,7 @@ if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
     "$venv/bin/pip" install --quiet avaframe==2.1
 fi
-cargo build --quiet --bin avalanche-run
+cargo build --quiet -p avalanche-run
 runs=()
 for case in "${cases[@]}"; do
     [ -f "avaframe/$case/reference.json" ] || "$venv/bin/python" compare_avaframe.py reference "$case"

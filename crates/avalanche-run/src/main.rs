@@ -1,13 +1,13 @@
 //! Runs an avalanche scenario without a window and writes its figures and maps.
 //!
-//! `cargo run --bin avalanche-run -- assets/scenarios/incline.ron --out out/ [--cpu]`
+//! `cargo run -p avalanche-run -- assets/scenarios/incline.ron --out out/ [--cpu]`
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use bevy_avalanche::scenario::{Backend, LoadedScenario, Progress, RunOptions, run, write_outputs};
+use avalanche_run::scenario::{Backend, LoadedScenario, Progress, RunOptions, run, write_outputs};
 use clap::Parser;
 
 #[derive(Parser)]
@@ -37,9 +37,9 @@ struct Args {
 fn main() -> ExitCode {
     let args = Args::parse();
     if args.bench {
-        return match bevy_avalanche::bench::run_bench(&args.sizes, 2.0, true, bevy_avalanche::params::SnowPreset::DRY_ICY) {
+        return match avalanche_run::bench::run_bench(&args.sizes, 2.0, true, bevy_avalanche::params::SnowPreset::DRY_ICY) {
             Ok(rows) => {
-                print!("{}", bevy_avalanche::bench::table(&rows));
+                print!("{}", avalanche_run::bench::table(&rows));
                 let json = serde_json::to_string_pretty(&rows).expect("rows serialise");
                 match std::fs::create_dir_all(&args.out).and_then(|_| std::fs::write(args.out.join("bench.json"), json)) {
                     Ok(()) => ExitCode::SUCCESS,

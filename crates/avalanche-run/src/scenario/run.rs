@@ -10,13 +10,13 @@ use serde::Serialize;
 
 use super::file::ScenarioError;
 use super::load::LoadedScenario;
-use crate::compute::{headless_device, read_buffer_blocking};
-use crate::sim::build_uniform;
-use crate::sim::cpu::CpuSim;
-use crate::sim::cpu::{build_depth, flow_depth};
-use crate::sim::gpu::GpuSim;
-use crate::sim::grid::SimGrid;
-use crate::sim::layout::{Particle, SimUniform, StepCounters};
+use bevy_avalanche::compute::{headless_device, read_buffer_blocking};
+use bevy_avalanche::sim::build_uniform;
+use bevy_avalanche::sim::cpu::CpuSim;
+use bevy_avalanche::sim::cpu::{build_depth, flow_depth};
+use bevy_avalanche::sim::gpu::GpuSim;
+use bevy_avalanche::sim::grid::SimGrid;
+use bevy_avalanche::sim::layout::{Particle, SimUniform, StepCounters};
 
 /// Which path simulates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -128,7 +128,7 @@ trait Stepper {
     fn read(&mut self) -> (Vec<Particle>, StepCounters);
 }
 
-struct Cpu<'a>(CpuSim, SimUniform, &'a crate::terrain::TerrainPlanes);
+struct Cpu<'a>(CpuSim, SimUniform, &'a bevy_avalanche::terrain::TerrainPlanes);
 
 impl Stepper for Cpu<'_> {
     fn step(&mut self, n: u32) {
@@ -328,7 +328,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
 }
 
 fn measure(particles: &[Particle], t: f32) -> Sample {
-    let mut stats = crate::sim::stats::SimStats::default();
+    let mut stats = bevy_avalanche::sim::stats::SimStats::default();
     stats.measure(particles, StepCounters::default());
     Sample { t, kinetic_energy_j: stats.kinetic_energy as f64, centroid: stats.centroid.to_array(), mean_speed: stats.mean_speed, max_speed: stats.max_speed }
 }

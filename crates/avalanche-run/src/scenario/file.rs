@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::params::{DemParams, SnowPreset};
+use bevy_avalanche::params::{DemParams, SnowPreset};
 
 /// Where the terrain comes from; paths are relative to the scenario file.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -41,7 +41,7 @@ pub struct ReleaseSpec {
 }
 
 fn default_density() -> f32 {
-    crate::sim::spawn::DEFAULT_DENSITY
+    bevy_avalanche::sim::spawn::DEFAULT_DENSITY
 }
 
 /// The coefficient preset the scenario starts from.

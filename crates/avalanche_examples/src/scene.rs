@@ -10,13 +10,13 @@ use bevy::prelude::*;
 use bevy::render::view::screenshot::{Screenshot, save_to_disk};
 use bevy::window::ExitCondition;
 
-use crate::AvalanchePlugins;
-use crate::clock::{AvalancheSim, ClockMode};
 use crate::headless::headless_plugins;
-use crate::render::{SnowGlitter, SnowRendering};
-use crate::sim::ResetAvalanche;
-use crate::sim::spawn::ReleaseZone;
-use crate::sim::stats::{SimReadback, SimStats};
+use bevy_avalanche::AvalanchePlugins;
+use bevy_avalanche::clock::{AvalancheSim, ClockMode};
+use bevy_avalanche::render::{SnowGlitter, SnowRendering};
+use bevy_avalanche::sim::ResetAvalanche;
+use bevy_avalanche::sim::spawn::ReleaseZone;
+use bevy_avalanche::sim::stats::{SimReadback, SimStats};
 
 /// Options every example scene takes.
 #[derive(clap::Args, Resource, Clone, Debug)]

@@ -13,8 +13,8 @@ use bevy::math::Vec3;
 use super::file::ScenarioError;
 use super::load::LoadedScenario;
 use super::run::RunResult;
-use crate::terrain::Heightmap;
-use crate::terrain::asc::write_asc;
+use bevy_avalanche::terrain::Heightmap;
+use bevy_avalanche::terrain::asc::write_asc;
 
 /// Lambertian shade of each sample, lit from the north-west at 45° (0 where there is no data; a
 /// sample beside a hole is shaded as flat towards it).
@@ -82,7 +82,7 @@ pub fn write_outputs(dir: &Path, l: &LoadedScenario, result: &RunResult) -> Resu
 }
 
 /// The `snapshots.bin` layout described above.
-pub fn snapshot_bytes(frames: &[(f32, u64, Vec<crate::sim::layout::Particle>)]) -> Vec<u8> {
+pub fn snapshot_bytes(frames: &[(f32, u64, Vec<bevy_avalanche::sim::layout::Particle>)]) -> Vec<u8> {
     let n = frames.first().map_or(0, |f| f.2.len());
     let mut out = b"AVSNAP01".to_vec();
     out.extend((n as u32).to_le_bytes());

@@ -3,17 +3,18 @@
 
 use std::time::Instant;
 
-use bevy::math::UVec3;
+use bevy::math::{UVec3, Vec3};
 use serde::Serialize;
 
-use crate::compute::headless_device;
-use crate::demo::dense_bed;
-use crate::params::ActiveParams;
-use crate::sim::build_uniform;
-use crate::sim::cpu::CpuSim;
-use crate::sim::gpu::{GpuSim, bytes_per_particle};
-use crate::sim::grid::SimGrid;
-use crate::terrain::TerrainPlanes;
+use bevy_avalanche::compute::headless_device;
+use bevy_avalanche::params::ActiveParams;
+use bevy_avalanche::sim::build_uniform;
+use bevy_avalanche::sim::cpu::CpuSim;
+use bevy_avalanche::sim::gpu::{GpuSim, bytes_per_particle};
+use bevy_avalanche::sim::grid::SimGrid;
+use bevy_avalanche::sim::layout::Particle;
+use bevy_avalanche::sim::spawn::{DEFAULT_DENSITY, particle_mass};
+use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
 /// One path at one size.
 #[derive(Debug, Clone, Serialize)]
@@ -65,7 +66,7 @@ fn timing(n: u32, total: f64, grid: f64) -> PathTiming {
 
 /// Measures each size for about `seconds` per path and phase.
 /// The dense bed on `preset`'s contact law (the paper's or the granular one).
-pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: crate::params::SnowPreset) -> Result<Vec<BenchRow>, String> {
+pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: bevy_avalanche::params::SnowPreset) -> Result<Vec<BenchRow>, String> {
     let active = ActiveParams { dem: preset.dem, terrain: preset.terrain, ..ActiveParams::default() };
     let (device, queue, info) = headless_device()?;
     let mut rows = Vec::new();
@@ -145,13 +146,13 @@ pub struct CouplingRow {
 
 /// Hexagonal slates on the bed's top surface, tilted with the slope.
 pub fn slates_on_bed(
-    particles: &[crate::sim::layout::Particle],
+    particles: &[bevy_avalanche::sim::layout::Particle],
     slope_deg: f32,
     slates: u32,
-) -> (Vec<crate::coupling::layout::GpuBody>, Vec<bevy::math::Vec4>) {
-    use crate::coupling::SnowShape;
-    use crate::coupling::layout::BODY_DYNAMIC;
+) -> (Vec<bevy_avalanche::coupling::layout::GpuBody>, Vec<bevy::math::Vec4>) {
     use bevy::math::{Quat, Vec2, Vec3, Vec4};
+    use bevy_avalanche::coupling::SnowShape;
+    use bevy_avalanche::coupling::layout::BODY_DYNAMIC;
     let theta = slope_deg.to_radians();
     let normal = Vec3::new(theta.sin(), theta.cos(), 0.0);
     let rotation = Quat::from_rotation_arc(Vec3::Y, normal);
@@ -179,14 +180,14 @@ pub fn slates_on_bed(
 
 /// Times the GPU substep of the dense bed of `n` particles without and with `slates` slates.
 pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingRow, String> {
-    use crate::coupling::scene::BodyScene;
+    use bevy_avalanche::coupling::scene::BodyScene;
     let (device, queue, _) = headless_device()?;
     let (map, particles) = dense_bed(n, 0.5, 20.0);
     let planes = TerrainPlanes::from_heightmap(&map, 1);
     let grid = grid_for(n);
     let u = build_uniform(&ActiveParams::default(), &grid, &planes, n);
     let (bodies, body_planes) = slates_on_bed(&particles, 20.0, slates);
-    let coupling = crate::coupling::SnowCoupling::default();
+    let coupling = bevy_avalanche::coupling::SnowCoupling::default();
     let scene = BodyScene::build(bodies, body_planes, 0.5, coupling.broad_cell, coupling.impulse_quantum);
     let near = particles.iter().filter(|p| !scene.candidates(p.position()).is_empty()).count() as u32;
     let time = |scene: &BodyScene| -> Result<PathTiming, String> {
@@ -206,4 +207,39 @@ pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingR
     let without = time(&BodyScene::default())?;
     let with = time(&scene)?;
     Ok(CouplingRow { particles: n, slates, particles_near_slates: near, without, with })
+}
+
+/// A dense, touching bed for benchmarks: about `n` particles of radius `r` packed face-centred
+/// cubic (12 contacts each, overlap 0.5 % of the diameter) on a plane inclined by `slope_deg`
+/// falling along +x, with room below to flow. Returns the terrain and the particles.
+pub fn dense_bed(n: u32, r: f32, slope_deg: f32) -> (Heightmap, Vec<Particle>) {
+    use Particle;
+    let d = 2.0 * r * 0.995;
+    let a = d * std::f32::consts::SQRT_2;
+    let layers = 4u32;
+    let side = ((n as f32 / (4.0 * layers as f32)).sqrt().ceil() as u32).max(1);
+    let extent = side as f32 * a;
+    let cells = ((extent * 1.6 + 24.0) as u32).max(32);
+    let theta = slope_deg.to_radians();
+    let map = Heightmap::inclined(cells, 1.0, theta);
+    let top = cells as f32 * theta.tan();
+    let (u, normal) = (Vec3::new(theta.cos(), -theta.sin(), 0.0), Vec3::new(theta.sin(), theta.cos(), 0.0));
+    let origin = Vec3::new(6.0, top - 6.0 * theta.tan(), 0.5 * (cells as f32 - extent)) + normal * r * 1.01;
+    let basis = [Vec3::ZERO, Vec3::new(0.5, 0.5, 0.0), Vec3::new(0.5, 0.0, 0.5), Vec3::new(0.0, 0.5, 0.5)];
+    let mass = particle_mass(r, DEFAULT_DENSITY);
+    let mut out = Vec::with_capacity(n as usize);
+    'fill: for k in 0..layers {
+        for j in 0..side {
+            for i in 0..side {
+                for b in basis {
+                    if out.len() as u32 == n {
+                        break 'fill;
+                    }
+                    let l = (Vec3::new(i as f32, k as f32, j as f32) + b) * a;
+                    out.push(Particle::new(origin + u * l.x + normal * l.y + Vec3::Z * l.z, Vec3::ZERO, r, mass));
+                }
+            }
+        }
+    }
+    (map, out)
 }

@@ -5,12 +5,12 @@ use std::path::{Path, PathBuf};
 use bevy::math::{DVec2, Vec2};
 
 use super::file::{FrictionSpec, Scenario, ScenarioError, TerrainSpec};
-use crate::params::{ActiveParams, FrictionLaw, SimSettings};
-use crate::sim::layout::Particle;
-use crate::sim::spawn::{ReleaseError, ReleaseShape, ReleaseZone, release_particles};
-use crate::terrain::asc::{AscHeader, parse_asc};
-use crate::terrain::png::parse_png;
-use crate::terrain::{Heightmap, ProceduralMountain, TerrainPlanes};
+use bevy_avalanche::params::{ActiveParams, FrictionLaw, SimSettings};
+use bevy_avalanche::sim::layout::Particle;
+use bevy_avalanche::sim::spawn::{ReleaseError, ReleaseShape, ReleaseZone, release_particles};
+use bevy_avalanche::terrain::asc::{AscHeader, parse_asc};
+use bevy_avalanche::terrain::png::parse_png;
+use bevy_avalanche::terrain::{Heightmap, ProceduralMountain, TerrainPlanes};
 
 /// Most particles a scenario may release.
 pub const MAX_PARTICLES: u64 = 1 << 24;
@@ -204,7 +204,7 @@ impl LoadedScenario {
         let mass: f64 = particles.iter().map(|p| f64::from(p.mass())).sum();
         let deposit_density = (mass / volume) as f32;
         // The flow depth field counts the released snow's own volume.
-        params.terrain.flow_density = deposit_density.clamp(crate::params::ranges::FLOW_DENSITY.min, crate::params::ranges::FLOW_DENSITY.max);
+        params.terrain.flow_density = deposit_density.clamp(bevy_avalanche::params::ranges::FLOW_DENSITY.min, bevy_avalanche::params::ranges::FLOW_DENSITY.max);
         Ok(Self {
             file: file.to_path_buf(),
             scenario: s,
