@@ -43,6 +43,44 @@ pub enum AvalancheSystems {
     Readback,
 }
 
+/// The crate's render-world systems, for ordering your own around them:
+///
+/// - in `Render`, within `RenderSystems::PrepareResources`: `PrepareSimulation` (the
+///   simulation's buffers, uploads and uniforms), then `PrepareSurface` (the mesher's buffers,
+///   bound to the simulation's);
+/// - in `RenderGraph`, within `RenderGraphSystems::Render` and before the cameras draw:
+///   `Simulate` (this frame's substeps), then `Surface` (marching cubes over the particles).
+///
+/// `Draw` holds the drawing (sprites and surface in `Core3dSystems::MainPass`, the glitter in
+/// `Core3dSystems::EarlyPostProcess`) in each camera's `Core3d` schedule, which runs after both.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum AvalancheRenderSystems {
+    PrepareSimulation,
+    PrepareSurface,
+    Simulate,
+    Surface,
+    Draw,
+}
+
+/// Orders [`AvalancheRenderSystems`] in the render app; each plugin with render-world systems
+/// calls it (configuring twice is harmless).
+pub(crate) fn configure_render_sets(render_app: &mut SubApp) {
+    use bevy::render::renderer::{RenderGraph, RenderGraphSystems};
+    use bevy::render::{Render, RenderSystems};
+    render_app
+        .configure_sets(
+            Render,
+            (AvalancheRenderSystems::PrepareSimulation, AvalancheRenderSystems::PrepareSurface).chain().in_set(RenderSystems::PrepareResources),
+        )
+        .configure_sets(
+            RenderGraph,
+            (AvalancheRenderSystems::Simulate, AvalancheRenderSystems::Surface)
+                .chain()
+                .in_set(RenderGraphSystems::Render)
+                .before(bevy::core_pipeline::schedule::camera_driver),
+        );
+}
+
 /// Coefficient resources, validation, the simulation clock and the system-set order.
 pub struct AvalancheCorePlugin;
 
@@ -110,5 +148,5 @@ pub mod prelude {
     pub use crate::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain, TerrainPlanes};
     #[cfg(feature = "ui")]
     pub use crate::ui::AvalancheUiPlugin;
-    pub use crate::{AvalanchePlugins, AvalancheSystems};
+    pub use crate::{AvalanchePlugins, AvalancheRenderSystems, AvalancheSystems};
 }

@@ -50,6 +50,28 @@ fn gpu_path_runs_in_a_headless_app_and_matches_the_oracle() {
     let mut app = App::new();
     app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins));
     scene(&mut app, 4);
+    gpu_matches_the_oracle(app);
+}
+
+/// The simulation alone, without terrain meshing, coupling, surface or drawing: the terrain's
+/// collision planes are given as a resource.
+#[test]
+fn the_core_and_simulation_plugins_alone_simulate_on_the_gpu() {
+    use bevy_avalanche::AvalancheCorePlugin;
+    use bevy_avalanche::sim::ParticleSimPlugin;
+    let mut app = App::new();
+    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalancheCorePlugin, ParticleSimPlugin));
+    app.insert_resource(TerrainPlanes::from_heightmap(&Heightmap::inclined(96, 1.0, 35f32.to_radians()), 1));
+    app.world_mut().spawn(ReleaseZone::rect(Vec2::new(30.0, 48.0), Vec2::new(6.0, 6.0), 2.0));
+    app.insert_resource(SimConfig { capacity: 4096, grid_dims: UVec3::new(64, 32, 64), ..default() });
+    app.insert_resource(SimReadback { enabled: true, interval: 1 });
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(4);
+    gpu_matches_the_oracle(app);
+}
+
+/// Runs `app` until two readbacks 60 substeps apart arrive, then replays those substeps on the
+/// CPU oracle from the first: the same centroid and kinetic energy, and the snow flowed downhill.
+fn gpu_matches_the_oracle(mut app: App) {
     finish_for_manual_updates(&mut app);
     let mut initial: Option<ParticleSnapshot> = None;
     let mut last = None;
@@ -173,26 +195,53 @@ fn this_crates_post_update_systems_have_no_ambiguous_order() {
     }
 }
 
+/// With the renderer and every plugin, no system of this crate in the render app's schedules (`Render`,
+/// `RenderGraph`, each camera's `Core3d`) has an unresolved order against another that conflicts
+/// with it. (Extraction systems cannot be built without the main world; each writes only
+/// render-world state its own plugin owns.)
+#[test]
+fn this_crates_render_systems_have_no_ambiguous_order() {
+    use bevy::core_pipeline::schedule::Core3d;
+    use bevy::render::renderer::RenderGraph;
+    use bevy::render::{Render, RenderApp};
+    let mut app = App::new();
+    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins, IcePlugin, AvalancheUiPlugin));
+    finish_for_manual_updates(&mut app);
+    let world = app.sub_app_mut(RenderApp).world_mut();
+    let mut ours = ambiguous_pairs_in(world, Render);
+    ours.extend(ambiguous_pairs_in(world, RenderGraph));
+    ours.extend(ambiguous_pairs_in(world, Core3d));
+    assert!(ours.is_empty(), "ambiguous pairs in the render app:\n{}", ours.join("\n"));
+}
+
 /// The pairs of conflicting `PostUpdate` systems with no order between them that involve a
 /// system of this crate.
 fn ambiguous_pairs_of_this_crate(app: &mut App) -> Vec<String> {
-    use bevy::ecs::schedule::{LogLevel, ScheduleBuildSettings};
     app.finish();
     app.cleanup();
-    let mut schedule = app.world_mut().resource_mut::<Schedules>().remove(PostUpdate).expect("PostUpdate");
+    ambiguous_pairs_in(app.world_mut(), PostUpdate)
+}
+
+/// The pairs of conflicting systems of `label` in `world` with no order between them that
+/// involve a system of this crate.
+fn ambiguous_pairs_in(world: &mut World, label: impl bevy::ecs::schedule::ScheduleLabel + Clone) -> Vec<String> {
+    use bevy::ecs::schedule::{LogLevel, ScheduleBuildSettings};
+    let mut schedule = world.resource_mut::<Schedules>().remove(label.clone()).unwrap_or_else(|| panic!("{label:?} exists"));
     schedule.set_build_settings(ScheduleBuildSettings { ambiguity_detection: LogLevel::Warn, ..default() });
-    schedule.initialize(app.world_mut()).expect("PostUpdate builds");
+    schedule.initialize(world).unwrap_or_else(|e| panic!("{label:?} builds: {e}"));
     let names: std::collections::HashMap<_, _> = schedule.systems().expect("built").map(|(key, system)| (key, system.name().to_string())).collect();
-    let components = app.world().components();
-    schedule
+    let components = world.components();
+    let pairs = schedule
         .graph()
         .conflicting_systems()
         .0
         .iter()
         .map(|(a, b, on)| (&names[a], &names[b], on.iter().map(|&c| components.get_name(c).map(|n| n.to_string())).collect::<Vec<_>>()))
         .filter(|(a, b, _)| a.contains("bevy_avalanche") || b.contains("bevy_avalanche"))
-        .map(|(a, b, on)| format!("{a} / {b} on {on:?}"))
-        .collect()
+        .map(|(a, b, on)| format!("{label:?}: {a} / {b} on {on:?}"))
+        .collect();
+    world.resource_mut::<Schedules>().insert(schedule);
+    pairs
 }
 
 #[test]

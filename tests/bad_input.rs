@@ -166,8 +166,8 @@ fn a_mesher_too_large_for_the_device_is_an_error() {
 
 #[test]
 fn broken_snow_colliders_are_skipped_and_the_snow_stays_finite() {
-    use bevy_avalanche::coupling::FrameBodies;
     use bevy_avalanche::prelude::*;
+    use bevy_avalanche::sim::bodies::FrameBodies;
     let mut app = App::new();
     app.add_plugins((MinimalPlugins, AssetPlugin::default(), TransformPlugin, AvalanchePlugins));
     app.insert_resource(SimConfig { capacity: 4096, grid_dims: UVec3::new(64, 32, 64), backend: BackendChoice::Cpu, ..default() });
@@ -192,7 +192,7 @@ fn broken_snow_colliders_are_skipped_and_the_snow_stays_finite() {
         app.update();
     }
     let scene = app.world().resource::<FrameBodies>().0.clone();
-    let kept: Vec<_> = scene.bodies.iter().filter(|b| b.shape != bevy_avalanche::coupling::layout::SHAPE_NONE).collect();
+    let kept: Vec<_> = scene.bodies.iter().filter(|b| b.shape != bevy_avalanche::sim::bodies::layout::SHAPE_NONE).collect();
     assert_eq!(kept.len(), 1, "only the valid rock is a collider");
     assert!(scene.planes.iter().all(|p| p.is_finite()));
     let stats = app.world().resource::<SimStats>();

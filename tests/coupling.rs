@@ -4,10 +4,10 @@
 use bevy::math::{UVec3, Vec3, Vec4};
 use bevy_avalanche::compute::read_buffer_blocking;
 use bevy_avalanche::coupling::SnowShape;
-use bevy_avalanche::coupling::contact::body_distance;
-use bevy_avalanche::coupling::layout::{BODY_DYNAMIC, BodyImpulse, GpuBody};
-use bevy_avalanche::coupling::scene::BodyScene;
 use bevy_avalanche::params::{ActiveParams, SimSettings};
+use bevy_avalanche::sim::bodies::contact::body_distance;
+use bevy_avalanche::sim::bodies::layout::{BODY_DYNAMIC, BodyImpulse, GpuBody};
+use bevy_avalanche::sim::bodies::scene::BodyScene;
 use bevy_avalanche::sim::cpu::CpuSim;
 use bevy_avalanche::sim::gpu::GpuSim;
 use bevy_avalanche::sim::layout::{Particle, SimUniform};

@@ -501,7 +501,7 @@ fn repose_table() {
 /// normalised runout (L∞ − L0)/L0, measured once every particle is under 1 mm/s (or after 20 s).
 fn column_collapse(dem: DemParams, a: f32, l0: f32) -> (f32, f32) {
     use bevy_avalanche::coupling::SnowShape;
-    use bevy_avalanche::coupling::scene::BodyScene;
+    use bevy_avalanche::sim::bodies::scene::BodyScene;
     let planes = flat(128);
     let g = grid(UVec3::new(128, 64, 16));
     let (x0, z0, width) = (10.0f32, 60.0f32, 4.0f32);

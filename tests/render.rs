@@ -20,8 +20,12 @@ struct Scene {
 }
 
 fn scene(fog: Option<DistanceFog>) -> Scene {
+    scene_with(fog, AvalanchePlugins.build())
+}
+
+fn scene_with(fog: Option<DistanceFog>, plugins: bevy::app::PluginGroupBuilder) -> Scene {
     let mut app = App::new();
-    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins));
+    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), plugins));
     app.insert_resource(SimConfig { capacity: 2048, grid_dims: UVec3::new(64, 32, 64), ..default() });
     app.insert_resource(MesherSettings { dims: UVec3::splat(32), voxel_size: 0.75, ..default() });
     app.insert_resource(SimReadback { enabled: true, interval: 1 });
@@ -121,6 +125,14 @@ fn snow_shows_where_particles_are_glitter_only_on_snow_and_fog_brightens_distanc
         }
     }
 
+    // The marching-cubes surface alone (the mesher's own pass) covers the particles too.
+    set_snow(&mut s, |r| (r.sprites, r.surface) = (false, true));
+    let surface = capture(&mut s);
+    let surface_mask: Vec<bool> = surface.iter().zip(&bare).map(|(a, b)| differs(*a, *b)).collect();
+    let covered = centres.iter().filter(|c| surface_mask[at(**c) as usize]).count();
+    assert!(covered as f32 > 0.8 * centres.len() as f32, "the surface covers {covered} of {} particle centres", centres.len());
+    assert!(surface_mask.iter().zip(&snow_mask).filter(|(s, m)| **s && !**m).count() < snow_pixels / 4, "surface pixels away from the snow");
+
     // Glitter changes the picture only on snow pixels.
     set_snow(&mut s, |r| (r.sprites, r.surface) = (true, true));
     let camera = s.camera;
@@ -149,4 +161,17 @@ fn snow_shows_where_particles_are_glitter_only_on_snow_and_fog_brightens_distanc
     assert!(far_after > far_before * 1.05, "distant terrain {far_before} -> {far_after}");
     let (near_before, near_after) = (band(&with_snow, 110..120), band(&fogged, 110..120));
     assert!(far_after - far_before > 2.0 * (near_after - near_before).abs(), "fog grows with distance");
+}
+
+#[test]
+fn without_the_mesher_the_sprites_still_draw_the_snow() {
+    let mut s = scene_with(None, AvalanchePlugins.build().disable::<bevy_avalanche::mesher::MesherPlugin>());
+    let sprites = capture(&mut s);
+    set_snow(&mut s, |r| (r.sprites, r.surface) = (false, false));
+    let bare = capture(&mut s);
+    let centres = projected_particles(&mut s);
+    assert!(centres.len() > 100, "{} particles in view", centres.len());
+    let at = |p: Vec2| ((p.y as u32).min(H - 1) * W + (p.x as u32).min(W - 1)) as usize;
+    let covered = centres.iter().filter(|c| differs(sprites[at(**c)], bare[at(**c)])).count();
+    assert!(covered as f32 > 0.9 * centres.len() as f32, "{covered} of {} particle centres show sprites", centres.len());
 }

@@ -60,7 +60,7 @@ fn layouts_match_wgsl() {
     use bevy_avalanche::sim::layout::{ContactSlot, ParticleHistory};
     assert_eq!(wgsl_layout(&step, "ContactSlot"), rust_layout!(ContactSlot; partner, xi));
     assert_eq!(wgsl_layout(&step, "ParticleHistory"), rust_layout!(ParticleHistory; spin, _pad, contacts));
-    use bevy_avalanche::coupling::layout::{CouplingUniform, GpuBody};
+    use bevy_avalanche::sim::bodies::layout::{CouplingUniform, GpuBody};
     assert_eq!(
         wgsl_layout(&step, "Body"),
         rust_layout!(GpuBody; position, shape, rotation, linvel, bound, angvel, radius, half_height, first_plane,
@@ -118,7 +118,7 @@ fn rust_constants_match_wgsl() {
     assert_eq!(sort["RADIX"], RADIX);
     assert_eq!(consts(scan::MODULE.1)["BLOCK"], SCAN_BLOCK);
     let step = consts(MODULES[3].1);
-    assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::cpu::CONTACT_SKIN.to_bits());
+    assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::response::CONTACT_SKIN.to_bits());
     assert_eq!(step["DEPTH_QUANTUM"], bevy_avalanche::sim::layout::DEPTH_QUANTUM.to_bits());
     use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, CONTACT_SLOTS};
     assert_eq!([step["CONTACT_PAPER"], step["CONTACT_GRANULAR"], step["CONTACT_SLOTS"]], [CONTACT_PAPER, CONTACT_GRANULAR, CONTACT_SLOTS as u32]);
@@ -132,7 +132,7 @@ fn rust_constants_match_wgsl() {
         [step["SAMOSAT_RS0"], step["SAMOSAT_KAPPA"], step["SAMOSAT_R"], step["SAMOSAT_B"]],
         [l::SAMOSAT_RS0.to_bits(), l::SAMOSAT_KAPPA.to_bits(), l::SAMOSAT_R.to_bits(), l::SAMOSAT_B.to_bits()]
     );
-    use bevy_avalanche::coupling::layout as c;
+    use bevy_avalanche::sim::bodies::layout as c;
     assert_eq!(
         [step["SHAPE_SPHERE"], step["SHAPE_CAPSULE"], step["SHAPE_CONVEX"], step["BODY_DYNAMIC"]],
         [c::SHAPE_SPHERE, c::SHAPE_CAPSULE, c::SHAPE_CONVEX, c::BODY_DYNAMIC]

@@ -4,19 +4,16 @@
 //! terrain response, relative to the body's surface velocity). Add [`SnowImpulse`] to make it a
 //! body the snow pushes: the reaction of every contact is summed per body on the GPU (integer
 //! atomics, order independent) or by the CPU path, read back without stalling, and delivered to
-//! `SnowImpulse` a frame or two later. The `ice` feature feeds those impulses to rapier and rapier's
+//! `SnowImpulse` a frame or two later. The `rapier` feature feeds those impulses to rapier and rapier's
 //! poses back in; any other physics engine can do the same with [`SnowBodyVelocity`].
 //!
 //! [`SnowCoupling::two_way`] off is the paper's behaviour: moving bodies and snow pass through each
 //! other (static obstacles still deflect the snow).
 
-pub mod contact;
-pub mod layout;
-pub mod scene;
 mod shape;
 mod slots;
 
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 
 use bevy::diagnostic::FrameCount;
 use bevy::prelude::*;
@@ -24,9 +21,10 @@ use bevy::prelude::*;
 use bevy_inspector_egui::prelude::{InspectorOptions, ReflectInspectorOptions};
 
 use crate::AvalancheSystems;
+use crate::sim::bodies::layout::{BODY_DYNAMIC, BodyImpulse, GpuBody};
+use crate::sim::bodies::scene::BodyScene;
+use crate::sim::bodies::{FrameBodies, ImpulseChannel, ImpulseReadout};
 use crate::sim::{CpuBackend, SimConfig};
-use layout::{BODY_DYNAMIC, BodyImpulse, GpuBody};
-use scene::BodyScene;
 pub use shape::SnowShape;
 pub use slots::BodySlots;
 
@@ -116,35 +114,6 @@ pub struct SnowCoupling {
 impl Default for SnowCoupling {
     fn default() -> Self {
         Self { two_way: true, impulse_quantum: 1e-3, broad_cell: 1.0 }
-    }
-}
-
-/// The bodies of this frame, in slot order, as both simulation paths read them.
-#[derive(Resource, Clone, Default, Deref)]
-pub struct FrameBodies(pub Arc<BodyScene>);
-
-/// Impulse sums read back from the GPU, with the frame their copy was made in.
-#[derive(Clone, Debug, Default)]
-pub struct ImpulseReadout {
-    pub impulses: Vec<BodyImpulse>,
-    pub frame: u32,
-}
-
-/// Mailbox for the GPU's impulse readbacks (shared by both worlds). Readouts that arrive before
-/// the main world takes them are merged, so no impulse is lost.
-#[derive(Resource, Clone, Default)]
-pub struct ImpulseChannel(pub Arc<Mutex<Option<ImpulseReadout>>>);
-
-impl ImpulseChannel {
-    pub fn deliver(&self, readout: ImpulseReadout) {
-        let mut slot = self.0.lock().unwrap();
-        match slot.as_mut() {
-            Some(pending) => {
-                BodyImpulse::accumulate(&mut pending.impulses, &readout.impulses);
-                pending.frame = readout.frame;
-            }
-            None => *slot = Some(readout),
-        }
     }
 }
 

@@ -2,7 +2,7 @@
 
 use bevy::prelude::*;
 
-use super::layout::{GpuBody, SHAPE_CAPSULE, SHAPE_CONVEX, SHAPE_SPHERE};
+use crate::sim::bodies::layout::{GpuBody, SHAPE_CAPSULE, SHAPE_CONVEX, SHAPE_SPHERE};
 
 /// A body's shape in its local frame (metres), origin at the centre of mass.
 #[derive(Reflect, Clone, Debug, PartialEq)]

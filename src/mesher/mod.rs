@@ -3,17 +3,22 @@
 pub mod cpu;
 pub mod field;
 pub mod gpu;
+mod render_world;
 pub mod tables;
+
+pub use render_world::{GpuSurfaceState, SurfaceWanted};
 
 use bevy::prelude::*;
 
-/// The surface's settings; the meshing itself runs in the simulation's render-world pass, after
-/// the substeps, whenever a camera with `SnowRendering::surface` needs it.
+/// The surface: its settings, and in the render world its GPU state and pass
+/// ([`crate::AvalancheRenderSystems::Surface`], after the substeps), whenever some view asks for
+/// it through [`SurfaceWanted`] (the drawing does for a camera with `SnowRendering::surface`).
 pub struct MesherPlugin;
 
 impl Plugin for MesherPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<MesherSettings>().register_type::<MesherSettings>();
+        render_world::build(app);
     }
 }
 

@@ -1,5 +1,6 @@
-//! The snow draw: raw pipelines per (target format, sample count), a uniform per view, and one
-//! render pass per view after the opaque phase.
+//! The snow draw: raw pipelines per (target format, sample count), and per view a uniform, the
+//! snow mask (from Bevy's `TextureCache`) and bind groups, made in `Prepare` as a component on
+//! the view entity; one render pass per view after the opaque phase.
 
 use std::collections::HashMap;
 
@@ -8,14 +9,16 @@ use bevy::pbr::DistanceFog;
 use bevy::prelude::*;
 use bevy::render::camera::ExtractedCamera;
 use bevy::render::diagnostic::RecordDiagnostics;
-use bevy::render::render_resource::StoreOp;
-use bevy::render::renderer::{RenderContext, RenderQueue, ViewQuery};
+use bevy::render::render_resource::{StoreOp, TextureView};
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery};
+use bevy::render::texture::TextureCache;
 use bevy::render::view::{ExtractedView, ViewDepthTexture, ViewTarget};
 use bytemuck::bytes_of;
 
 use super::view::SnowView;
 use super::{SnowLighting, SnowRendering};
 use crate::compute::uniform_buffer;
+use crate::mesher::GpuSurfaceState;
 use crate::mesher::gpu::{GpuMesher, VERTEX_BYTES};
 use crate::sim::GpuSimState;
 
@@ -31,46 +34,34 @@ struct Pipelines {
     surface: wgpu::RenderPipeline,
 }
 
+/// The snow draw pipelines per (target format, sample count), made when a view first needs them.
+#[derive(Resource, Default)]
+pub struct SnowPipelines(HashMap<(wgpu::TextureFormat, u32), Pipelines>);
+
 /// The snow mask of one view (multisampled with a resolve target when the view is).
 pub struct SnowMask {
-    pub size: UVec2,
-    pub samples: u32,
-    pub view: wgpu::TextureView,
-    pub resolve: Option<wgpu::TextureView>,
+    pub view: TextureView,
+    pub resolve: Option<TextureView>,
 }
 
 impl SnowMask {
     /// The single-sample mask, for post-processing.
     pub fn resolved(&self) -> &wgpu::TextureView {
-        self.resolve.as_ref().unwrap_or(&self.view)
+        self.resolve.as_deref().unwrap_or(&self.view)
     }
 }
 
-struct ViewResources {
+/// A view's snow draw state (render world, on the view entity), brought up to date each frame
+/// in `RenderSystems::PrepareBindGroups`: the view uniform, the mask and the bind groups.
+#[derive(Component)]
+pub struct SnowViewResources {
+    key: (wgpu::TextureFormat, u32),
     uniform: wgpu::Buffer,
+    surface: wgpu::BindGroup,
     /// Sprite bind group and the particle buffer it was made for.
     sprites: Option<(wgpu::BindGroup, wgpu::Buffer)>,
-    surface: wgpu::BindGroup,
-    mask: Option<SnowMask>,
-}
-
-/// Render-world state of the snow draws, created on demand and reused frame to frame.
-#[derive(Resource, Default)]
-pub struct SnowDrawState {
-    pipelines: HashMap<(wgpu::TextureFormat, u32), Pipelines>,
-    views: HashMap<Entity, ViewResources>,
-}
-
-impl SnowDrawState {
-    /// Keeps the per-view resources of the views `keep` accepts.
-    pub fn retain_views(&mut self, keep: impl Fn(Entity) -> bool) {
-        self.views.retain(|e, _| keep(*e));
-    }
-
-    /// The snow mask drawn for `view` this frame, if any.
-    pub fn mask(&self, view: Entity) -> Option<&SnowMask> {
-        self.views.get(&view).and_then(|v| v.mask.as_ref())
-    }
+    /// This frame's snow mask.
+    pub mask: SnowMask,
 }
 
 fn pipeline(
@@ -106,7 +97,7 @@ fn pipeline(
     })
 }
 
-fn pipelines(device: &wgpu::Device, format: wgpu::TextureFormat, samples: u32) -> Pipelines {
+fn make_pipelines(device: &wgpu::Device, format: wgpu::TextureFormat, samples: u32) -> Pipelines {
     let vertex = wgpu::VertexBufferLayout {
         array_stride: VERTEX_BYTES,
         step_mode: wgpu::VertexStepMode::Vertex,
@@ -118,54 +109,104 @@ fn pipelines(device: &wgpu::Device, format: wgpu::TextureFormat, samples: u32) -
     }
 }
 
-fn mask(device: &wgpu::Device, size: UVec2, samples: u32) -> SnowMask {
-    let texture = |samples: u32| {
-        device
-            .create_texture(&wgpu::TextureDescriptor {
-                label: Some("snow mask"),
-                size: wgpu::Extent3d { width: size.x.max(1), height: size.y.max(1), depth_or_array_layers: 1 },
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format: SNOW_MASK_FORMAT,
-                usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-                view_formats: &[],
-            })
-            .create_view(&Default::default())
+/// This frame's mask textures of a view, from the texture cache.
+fn mask(device: &RenderDevice, textures: &mut TextureCache, size: UVec2, samples: u32) -> SnowMask {
+    let mut texture = |samples: u32| {
+        textures
+            .get(
+                device,
+                wgpu::TextureDescriptor {
+                    label: Some("snow mask"),
+                    size: wgpu::Extent3d { width: size.x.max(1), height: size.y.max(1), depth_or_array_layers: 1 },
+                    mip_level_count: 1,
+                    sample_count: samples,
+                    dimension: wgpu::TextureDimension::D2,
+                    format: SNOW_MASK_FORMAT,
+                    usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+                    view_formats: &[],
+                },
+            )
+            .default_view
     };
-    SnowMask { size, samples, view: texture(samples), resolve: (samples > 1).then(|| texture(1)) }
+    SnowMask { view: texture(samples), resolve: (samples > 1).then(|| texture(1)) }
 }
 
-/// What `draw_snow` reads of a view.
-type DrawnView<'a> = (
+/// What the snow draw needs of a view to prepare it.
+type PreparedView<'a> = (
+    Entity,
     &'a ExtractedView,
     &'a ExtractedCamera,
-    &'a ViewTarget,
-    &'a ViewDepthTexture,
     &'a Msaa,
     &'a SnowRendering,
     Option<&'a DistanceFog>,
     Option<&'a super::SnowGlitter>,
+    Option<&'a mut SnowViewResources>,
 );
 
+/// Brings each snow view's uniform, mask and bind groups up to date (made on a view's first
+/// frame, or when its format, sample count or the particle buffer change).
 #[allow(clippy::too_many_arguments)]
-pub fn draw_snow(
-    view: ViewQuery<DrawnView>,
+pub fn prepare_snow_views(
+    mut commands: Commands,
+    mut views: Query<PreparedView>,
     sim: Res<GpuSimState>,
     lighting: Res<SnowLighting>,
-    mut state: ResMut<SnowDrawState>,
+    mut pipelines: ResMut<SnowPipelines>,
+    mut textures: ResMut<TextureCache>,
+    device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
-    mut ctx: RenderContext,
 ) {
-    let entity = view.entity();
-    let (extracted, camera, target, depth, msaa, settings, fog, glitter) = view.into_inner();
-    let Some(sim_gpu) = sim.sim.as_ref() else { return };
-    let device = ctx.render_device().wgpu_device().clone();
-    let format = extracted.target_format;
-    let samples = msaa.samples();
-    let state = &mut *state;
-    let pipelines = state.pipelines.entry((format, samples)).or_insert_with(|| pipelines(&device, format, samples));
+    let wgpu_device = device.wgpu_device();
+    for (entity, extracted, camera, msaa, settings, fog, glitter, resources) in &mut views {
+        let key = (extracted.target_format, msaa.samples());
+        let pipelines = pipelines.0.entry(key).or_insert_with(|| make_pipelines(wgpu_device, key.0, key.1));
+        let u = view_uniform(extracted, camera, settings, fog, glitter, &lighting);
+        let size = camera.physical_target_size.unwrap_or(UVec2::ONE);
+        let mask = mask(&device, &mut textures, size, key.1);
+        let particles = sim.sim.as_ref().map(|s| &s.particles);
+        let sprites = |uniform: &wgpu::Buffer| {
+            particles.map(|particles| {
+                let group = wgpu_device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("snow sprites"),
+                    layout: &pipelines.sprites.get_bind_group_layout(0),
+                    entries: &[
+                        wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                        wgpu::BindGroupEntry { binding: 1, resource: particles.as_entire_binding() },
+                    ],
+                });
+                (group, particles.clone())
+            })
+        };
+        match resources {
+            Some(mut res) if res.key == key => {
+                queue.write_buffer(&res.uniform, 0, bytes_of(&u));
+                if res.sprites.as_ref().map(|(_, b)| b) != particles {
+                    res.sprites = sprites(&res.uniform);
+                }
+                res.mask = mask;
+            }
+            _ => {
+                let uniform = uniform_buffer(wgpu_device, "snow view", &u);
+                let surface = wgpu_device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("snow surface"),
+                    layout: &pipelines.surface.get_bind_group_layout(0),
+                    entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
+                });
+                let sprites = sprites(&uniform);
+                commands.entity(entity).insert(SnowViewResources { key, uniform, surface, sprites, mask });
+            }
+        }
+    }
+}
 
+fn view_uniform(
+    extracted: &ExtractedView,
+    camera: &ExtractedCamera,
+    settings: &SnowRendering,
+    fog: Option<&DistanceFog>,
+    glitter: Option<&super::SnowGlitter>,
+    lighting: &SnowLighting,
+) -> SnowView {
     let world_from_view = extracted.world_from_view.to_matrix();
     let view_from_world = world_from_view.inverse();
     let mut u = SnowView {
@@ -187,34 +228,22 @@ pub fn draw_snow(
         ..default()
     };
     u.set_fog(fog);
+    u
+}
 
-    let res = state.views.entry(entity).or_insert_with(|| {
-        let uniform = uniform_buffer(&device, "snow view", &u);
-        let surface = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("snow surface"),
-            layout: &pipelines.surface.get_bind_group_layout(0),
-            entries: &[wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() }],
-        });
-        ViewResources { uniform, sprites: None, surface, mask: None }
-    });
-    queue.write_buffer(&res.uniform, 0, bytes_of(&u));
-    if res.sprites.as_ref().is_none_or(|(_, b)| *b != sim_gpu.particles) {
-        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("snow sprites"),
-            layout: &pipelines.sprites.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: res.uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: sim_gpu.particles.as_entire_binding() },
-            ],
-        });
-        res.sprites = Some((group, sim_gpu.particles.clone()));
-    }
-    let size = camera.physical_target_size.unwrap_or(UVec2::ONE);
-    if res.mask.as_ref().is_none_or(|m| m.size != size || m.samples != samples) {
-        res.mask = Some(mask(&device, size, samples));
-    }
-    let mask = res.mask.as_ref().unwrap();
+/// What `draw_snow` reads of a view.
+type DrawnView<'a> = (&'a ViewTarget, &'a ViewDepthTexture, &'a SnowRendering, &'a SnowViewResources);
 
+pub fn draw_snow(
+    view: ViewQuery<DrawnView>,
+    sim: Res<GpuSimState>,
+    surface: Option<Res<GpuSurfaceState>>,
+    pipelines: Res<SnowPipelines>,
+    mut ctx: RenderContext,
+) {
+    let (target, depth, settings, res) = view.into_inner();
+    let Some(pipelines) = pipelines.0.get(&res.key) else { return };
+    let mask = &res.mask;
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
     // Two passes, so each is timed on its own: the surface clears the mask, the sprites add to it.
@@ -222,7 +251,7 @@ pub fn draw_snow(
         let mask_attachment = wgpu::RenderPassColorAttachment {
             view: &mask.view,
             depth_slice: None,
-            resolve_target: mask.resolve.as_ref(),
+            resolve_target: mask.resolve.as_deref(),
             ops: wgpu::Operations {
                 load: if clear_mask { wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT) } else { wgpu::LoadOp::Load },
                 store: wgpu::StoreOp::Store,
@@ -239,16 +268,19 @@ pub fn draw_snow(
         let span = diagnostics.pass_span(&mut pass, name);
         if clear_mask {
             if settings.surface
-                && let Some(mesher) = sim.mesher.as_ref()
+                && let Some(mesher) = surface.as_ref().and_then(|s| s.mesher.as_ref())
             {
                 pass.set_pipeline(&pipelines.surface);
                 pass.set_bind_group(0, &res.surface, &[]);
                 pass.set_vertex_buffer(0, mesher.vertices.slice(..));
                 pass.draw_indirect(&mesher.state, GpuMesher::draw_args_offset());
             }
-        } else if settings.sprites && sim.slots() > 0 {
+        } else if settings.sprites
+            && sim.slots() > 0
+            && let Some((group, _)) = &res.sprites
+        {
             pass.set_pipeline(&pipelines.sprites);
-            pass.set_bind_group(0, &res.sprites.as_ref().unwrap().0, &[]);
+            pass.set_bind_group(0, group, &[]);
             pass.draw(0..6, 0..sim.slots());
         }
         span.end(&mut pass);

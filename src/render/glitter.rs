@@ -8,12 +8,12 @@ use bevy::prelude::*;
 use bevy::render::camera::ExtractedCamera;
 use bevy::render::diagnostic::RecordDiagnostics;
 use bevy::render::extract_component::ExtractComponent;
-use bevy::render::renderer::{RenderContext, RenderQueue, ViewQuery};
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderQueue, ViewQuery};
 use bevy::render::view::{ExtractedView, ViewTarget};
 use bytemuck::{Pod, Zeroable, bytes_of};
 
 use super::SnowLighting;
-use super::draw::SnowDrawState;
+use super::draw::SnowViewResources;
 use crate::compute::uniform_buffer;
 
 pub const GLITTER_WGSL: &str = include_str!("glitter.wgsl");
@@ -55,26 +55,17 @@ pub struct GlitterUniform {
     pub roughness: f32,
     pub _pad: f32,
 }
-
-struct ViewGlitter {
+/// A view's glitter uniform (render world, on the view entity), written each frame in
+/// `RenderSystems::PrepareResources`.
+#[derive(Component)]
+pub struct GlitterViewResources {
+    format: wgpu::TextureFormat,
     uniform: wgpu::Buffer,
-    /// Bind group and the source texture view it was made for.
-    group: Option<(wgpu::BindGroup, wgpu::TextureView, wgpu::TextureView)>,
 }
 
-/// Render-world state of the glitter pass.
+/// The glitter pipelines per target format, made when a view first needs them.
 #[derive(Resource, Default)]
-pub struct GlitterState {
-    pipelines: HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>,
-    views: HashMap<Entity, ViewGlitter>,
-}
-
-impl GlitterState {
-    /// Keeps the per-view resources of the views `keep` accepts.
-    pub fn retain_views(&mut self, keep: impl Fn(Entity) -> bool) {
-        self.views.retain(|e, _| keep(*e));
-    }
-}
+pub struct GlitterPipelines(HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>);
 
 fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderPipeline {
     let module =
@@ -97,51 +88,63 @@ fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderP
     })
 }
 
-pub fn glitter_pass(
-    view: ViewQuery<(&ExtractedView, &ExtractedCamera, &ViewTarget, &SnowGlitter)>,
-    snow: Res<SnowDrawState>,
+/// Makes the pipeline for each glittering view's format and writes its uniform.
+#[allow(clippy::type_complexity)]
+pub fn prepare_glitter_views(
+    mut commands: Commands,
+    mut views: Query<(Entity, &ExtractedView, &ExtractedCamera, &ViewTarget, &SnowGlitter, Option<&mut GlitterViewResources>)>,
     lighting: Res<SnowLighting>,
-    mut state: ResMut<GlitterState>,
+    mut pipelines: ResMut<GlitterPipelines>,
+    device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
-    mut ctx: RenderContext,
 ) {
-    let entity = view.entity();
-    let (extracted, camera, target, settings) = view.into_inner();
-    let Some(mask) = snow.mask(entity) else { return };
+    let device = device.wgpu_device();
+    for (entity, extracted, camera, target, settings, resources) in &mut views {
+        let format = target.main_texture_format();
+        pipelines.0.entry(format).or_insert_with(|| pipeline(device, format));
+        let view_from_world = extracted.world_from_view.to_matrix().inverse();
+        let size = camera.physical_target_size.unwrap_or(UVec2::ONE).as_vec2();
+        let u = GlitterUniform {
+            world_from_clip: (extracted.clip_from_view * view_from_world).inverse(),
+            camera_position: extracted.world_from_view.translation(),
+            intensity: settings.intensity,
+            light_direction: lighting.direction,
+            density: settings.density.clamp(0.0, 1.0),
+            light_color: lighting.color * camera.exposure,
+            sharpness: settings.sharpness.max(1.0),
+            viewport: size,
+            roughness: settings.roughness,
+            _pad: 0.0,
+        };
+        match resources {
+            Some(mut res) => {
+                queue.write_buffer(&res.uniform, 0, bytes_of(&u));
+                res.format = format;
+            }
+            None => {
+                commands.entity(entity).insert(GlitterViewResources { format, uniform: uniform_buffer(device, "snow glitter", &u) });
+            }
+        }
+    }
+}
+
+/// The glitter post-process of one view. Its bind group is made here, each frame, as Bevy's own
+/// post-processing does: the view's source texture alternates between frames.
+pub fn glitter_pass(view: ViewQuery<(&ViewTarget, &GlitterViewResources, &SnowViewResources)>, pipelines: Res<GlitterPipelines>, mut ctx: RenderContext) {
+    let (target, res, snow) = view.into_inner();
+    let Some(pipeline) = pipelines.0.get(&res.format) else { return };
     let device = ctx.render_device().wgpu_device().clone();
-    let format = target.main_texture_format();
-    let state = &mut *state;
-    let pipeline = state.pipelines.entry(format).or_insert_with(|| pipeline(&device, format));
-    let view_from_world = extracted.world_from_view.to_matrix().inverse();
-    let size = camera.physical_target_size.unwrap_or(UVec2::ONE).as_vec2();
-    let u = GlitterUniform {
-        world_from_clip: (extracted.clip_from_view * view_from_world).inverse(),
-        camera_position: extracted.world_from_view.translation(),
-        intensity: settings.intensity,
-        light_direction: lighting.direction,
-        density: settings.density.clamp(0.0, 1.0),
-        light_color: lighting.color * camera.exposure,
-        sharpness: settings.sharpness.max(1.0),
-        viewport: size,
-        roughness: settings.roughness,
-        _pad: 0.0,
-    };
-    let res = state.views.entry(entity).or_insert_with(|| ViewGlitter { uniform: uniform_buffer(&device, "snow glitter", &u), group: None });
-    queue.write_buffer(&res.uniform, 0, bytes_of(&u));
     let post = target.post_process_write();
     let source: &wgpu::TextureView = post.source;
-    if res.group.as_ref().is_none_or(|(_, s, m)| s != source || m != mask.resolved()) {
-        let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("snow glitter"),
-            layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: res.uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(source) },
-                wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(mask.resolved()) },
-            ],
-        });
-        res.group = Some((group, source.clone(), mask.resolved().clone()));
-    }
+    let group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("snow glitter"),
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: res.uniform.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(source) },
+            wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(snow.mask.resolved()) },
+        ],
+    });
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
     let mut pass = ctx.command_encoder().begin_render_pass(&wgpu::RenderPassDescriptor {
@@ -159,7 +162,7 @@ pub fn glitter_pass(
     });
     let span = diagnostics.pass_span(&mut pass, "avalanche_glitter");
     pass.set_pipeline(pipeline);
-    pass.set_bind_group(0, &res.group.as_ref().unwrap().0, &[]);
+    pass.set_bind_group(0, &group, &[]);
     pass.draw(0..3, 0..1);
     span.end(&mut pass);
 }

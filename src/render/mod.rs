@@ -13,10 +13,11 @@ use bevy::core_pipeline::schedule::Core3d;
 use bevy::light::GlobalAmbientLight;
 use bevy::prelude::*;
 use bevy::render::extract_component::{ExtractComponent, ExtractComponentPlugin};
-use bevy::render::view::ExtractedView;
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 
-pub use draw::{SNOW_MASK_FORMAT, SnowDrawState, SnowMask};
+use crate::mesher::SurfaceWanted;
+
+pub use draw::{SNOW_MASK_FORMAT, SnowMask, SnowPipelines, SnowViewResources};
 
 /// The render modules: `(label, parts, entry points)`, vertex and fragment.
 pub const MODULES: [(&str, &[&str], &[&str]); 3] = [
@@ -77,24 +78,34 @@ impl Plugin for SnowRenderPlugin {
         let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
         render_app
             .init_resource::<SnowLighting>()
-            .init_resource::<SnowDrawState>()
-            .init_resource::<glitter::GlitterState>()
-            .add_systems(ExtractSchedule, extract_lighting)
-            .add_systems(Render, forget_removed_views.in_set(RenderSystems::Cleanup))
+            .init_resource::<SnowPipelines>()
+            .init_resource::<glitter::GlitterPipelines>()
+            .add_systems(ExtractSchedule, (extract_lighting, ask_for_surface))
+            // Per-view state lives on the view entities; the sprites' bind group reads the
+            // simulation's particle buffer, prepared in `PrepareResources`.
+            .add_systems(
+                Render,
+                (draw::prepare_snow_views.in_set(RenderSystems::PrepareBindGroups), glitter::prepare_glitter_views.in_set(RenderSystems::PrepareResources)),
+            )
             .add_systems(
                 Core3d,
                 (
-                    draw::draw_snow.after(main_opaque_pass_3d).before(main_transparent_pass_3d).in_set(Core3dSystems::MainPass),
+                    // Snow is opaque: transmissive and transparent objects see it behind them.
+                    draw::draw_snow
+                        .after(main_opaque_pass_3d)
+                        .before(bevy::pbr::main_transmissive_pass_3d)
+                        .before(main_transparent_pass_3d)
+                        .in_set(Core3dSystems::MainPass),
                     glitter::glitter_pass.in_set(Core3dSystems::EarlyPostProcess),
-                ),
+                )
+                    .in_set(crate::AvalancheRenderSystems::Draw),
             );
     }
 }
 
-/// Drops the per-view buffers of cameras that no longer exist.
-fn forget_removed_views(views: Query<Entity, With<ExtractedView>>, mut snow: ResMut<SnowDrawState>, mut glitter: ResMut<glitter::GlitterState>) {
-    snow.retain_views(|e| views.contains(e));
-    glitter.retain_views(|e| views.contains(e));
+/// The surface is meshed only while some camera draws it.
+fn ask_for_surface(views: Extract<Query<&SnowRendering>>, mut commands: Commands) {
+    commands.insert_resource(SurfaceWanted(views.iter().any(|v| v.surface)));
 }
 
 fn extract_lighting(

@@ -7,14 +7,15 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4, Vec4Swizzles};
 use rayon::prelude::*;
 
+use super::bodies::contact::{ImpulseSums, bodies_project, bodies_velocity};
+use super::bodies::layout::BodyImpulse;
+use super::bodies::scene::BodyScene;
 use super::grid::SimGrid;
 use super::layout::{
     CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
     ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters,
 };
-use crate::coupling::contact::{ImpulseSums, bodies_project, bodies_velocity};
-use crate::coupling::layout::BodyImpulse;
-use crate::coupling::scene::BodyScene;
+use super::response::{CONTACT_SKIN, normal_response};
 use crate::terrain::TerrainPlanes;
 
 /// Whether a particle takes part in contacts (twin of `in_grid` in common.wgsl).
@@ -180,29 +181,10 @@ pub fn cell_range(keys: &[u32], cell_start: &[u32], cell_end: &[u32], c: u32) ->
     if keys.get(start) == Some(&c) { start..cell_end[c as usize] as usize } else { 0..0 }
 }
 
-/// Contact tolerance of the terrain (`CONTACT_SKIN` in terrain.wgsl).
-pub const CONTACT_SKIN: f32 = 1.02;
-
 /// The unit normal of `plane` and the signed distance of `pos` from it (Eq. 13).
 fn signed_distance(plane: Vec4, pos: Vec3) -> (Vec3, f32) {
     let n = plane.xyz();
     (n, n.dot(pos) - plane.w)
-}
-
-/// Normal part of a contact response (Eq. 14): the inward speed allowed this substep is just enough
-/// to close a remaining `gap`, or, touching, the restitution bounce of the `approach` speed (the
-/// normal speed before this substep's accelerations: a resting particle does not bounce, so it
-/// cannot chatter down a slope). Returns the outgoing normal speed and the normal speed change
-/// (twin of `normal_response` in terrain.wgsl).
-#[inline]
-pub fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32, dt: f32) -> (f32, f32) {
-    let close = gap.max(0.0) / dt;
-    if vn < -close {
-        let out = if gap > 0.0 { -close } else { restitution * (-approach).max(0.0) };
-        (out, out - vn)
-    } else {
-        (vn, 0.0)
-    }
 }
 
 /// Whether the friction law is depth-averaged (Voellmy, samosAT), so the step reads the flow

@@ -1,11 +1,13 @@
 //! The particle simulation: release zones, the GPU pipeline (render world) or the CPU oracle
 //! (main world), and statistics.
 
+pub mod bodies;
 pub mod cpu;
 pub mod gpu;
 pub mod grid;
 pub mod layout;
 mod render_world;
+pub mod response;
 pub mod spawn;
 pub mod stats;
 
@@ -114,7 +116,7 @@ impl Plugin for ParticleSimPlugin {
             .init_resource::<ParticleSnapshot>()
             .init_resource::<FrameSpawns>()
             .init_resource::<ParticleSlots>()
-            .init_resource::<crate::coupling::FrameBodies>()
+            .init_resource::<bodies::FrameBodies>()
             .add_message::<ResetAvalanche>()
             .add_message::<ReleaseFailed>()
             .register_type::<SimConfig>()
@@ -212,7 +214,7 @@ fn release_zones(
 #[allow(clippy::too_many_arguments)]
 fn step_cpu(
     cpu: Option<ResMut<CpuBackend>>,
-    bodies: Res<crate::coupling::FrameBodies>,
+    bodies: Res<bodies::FrameBodies>,
     planes: Option<Res<TerrainPlanes>>,
     active: Res<ActiveParams>,
     clock: Res<Time<AvalancheSim>>,

@@ -1,31 +1,29 @@
 //! Render-world side of the GPU path: extraction, buffer upkeep, the per-frame compute pass
-//! (in the `RenderGraph` schedule, before the cameras draw) and the non-blocking readback.
+//! (in the `RenderGraph` schedule, before the cameras draw) and the non-blocking readback. The
+//! simulation owns the particles and the grid; stages that read them (the surface, the drawing)
+//! own their own state and order themselves after [`AvalancheRenderSystems::Simulate`].
 
 use std::sync::{Arc, Mutex};
 
-use bevy::core_pipeline::schedule::camera_driver;
 use bevy::diagnostic::FrameCount;
 use bevy::prelude::*;
 use bevy::render::diagnostic::RecordDiagnostics;
-use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, RenderGraphSystems, RenderQueue};
+use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, RenderQueue};
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
 use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
 
+use super::bodies::layout::BodyImpulse;
+use super::bodies::scene::BodyScene;
+use super::bodies::{FrameBodies, ImpulseChannel, ImpulseReadout};
 use super::gpu::GpuSim;
 use super::layout::{Particle, SimUniform, StepCounters};
-use super::spawn::{DEFAULT_DENSITY, slab_particle_mass};
 use super::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
 use super::{FrameSpawns, SimConfig, build_uniform};
-use crate::AvalancheSystems;
 use crate::clock::AvalancheSim;
 use crate::compute::readback::StagedReadback;
-use crate::coupling::layout::BodyImpulse;
-use crate::coupling::scene::BodyScene;
-use crate::coupling::{FrameBodies, ImpulseChannel, ImpulseReadout};
-use crate::mesher::MesherSettings;
-use crate::mesher::gpu::GpuMesher;
 use crate::params::ActiveParams;
 use crate::terrain::TerrainPlanes;
+use crate::{AvalancheRenderSystems, AvalancheSystems};
 
 /// A GPU readback handed from the render world to the main world.
 #[derive(Clone, Debug, Default)]
@@ -49,7 +47,6 @@ struct ExtractedSim {
     spawns: FrameSpawns,
     planes: Option<TerrainPlanes>,
     readback: bool,
-    mesher: MesherSettings,
     bodies: Arc<BodyScene>,
     frame: u32,
 }
@@ -65,13 +62,12 @@ struct ParticleCopy {
 #[derive(Resource)]
 pub struct GpuSimState {
     pub sim: Option<GpuSim>,
-    /// The marching-cubes surface of the particles, while `MesherSettings::enabled`.
-    pub mesher: Option<GpuMesher>,
-    /// Sizes (dims, max triangles) the device refused, so they are not retried every frame.
-    mesher_refused: Option<([u32; 3], u32)>,
-    /// The surface matches the particles and mesher settings (nothing to re-mesh while paused).
-    mesh_fresh: bool,
     config: Option<SimConfig>,
+    /// Counts the simulations made: buffers bound elsewhere belong to one instance.
+    instance: u64,
+    /// Counts changes of the particles (substeps, releases, resets): what was made from them
+    /// at one generation is fresh while it holds.
+    generation: u64,
     terrain_generation: u64,
     slots: u32,
     particle_readback: StagedReadback<ParticleCopy>,
@@ -86,8 +82,21 @@ impl GpuSimState {
     pub fn particle_buffer(&self) -> Option<&wgpu::Buffer> {
         self.sim.as_ref().map(|s| &s.particles)
     }
+    /// Particle slots in use.
     pub fn slots(&self) -> u32 {
         self.slots
+    }
+    /// The configuration the simulation was made for.
+    pub fn config(&self) -> Option<SimConfig> {
+        self.config
+    }
+    /// Changes whenever the simulation (and so each of its buffers) is made anew.
+    pub fn instance(&self) -> u64 {
+        self.instance
+    }
+    /// Changes whenever the particles do (substeps, releases, resets).
+    pub fn generation(&self) -> u64 {
+        self.generation
     }
 }
 
@@ -96,15 +105,15 @@ pub(super) fn build(app: &mut App) {
     let impulses = ImpulseChannel::default();
     app.insert_resource(channel.clone()).insert_resource(impulses.clone()).add_systems(PostUpdate, collect_readback.in_set(AvalancheSystems::Readback));
     let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
+    crate::configure_render_sets(render_app);
     render_app
         .insert_resource(channel)
         .insert_resource(impulses)
         .insert_resource(GpuSimState {
             sim: None,
-            mesher: None,
-            mesher_refused: None,
-            mesh_fresh: false,
             config: None,
+            instance: 0,
+            generation: 0,
             terrain_generation: 0,
             slots: 0,
             particle_readback: StagedReadback::new("avalanche particle readback"),
@@ -112,9 +121,9 @@ pub(super) fn build(app: &mut App) {
             impulse_readback: StagedReadback::new("avalanche impulse readback"),
         })
         .add_systems(ExtractSchedule, extract_sim)
-        .add_systems(Render, prepare_sim.in_set(RenderSystems::PrepareResources))
+        .add_systems(Render, prepare_sim.in_set(AvalancheRenderSystems::PrepareSimulation))
         .add_systems(Render, map_readback.in_set(RenderSystems::Cleanup))
-        .add_systems(RenderGraph, run_sim.in_set(RenderGraphSystems::Render).before(camera_driver));
+        .add_systems(RenderGraph, run_sim.in_set(AvalancheRenderSystems::Simulate));
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -128,8 +137,6 @@ fn extract_sim(
     planes: Extract<Option<Res<TerrainPlanes>>>,
     readback: Extract<Res<SimReadback>>,
     frame: Extract<Res<FrameCount>>,
-    mesher: Extract<Option<Res<MesherSettings>>>,
-    viewers: Extract<Query<&crate::render::SnowRendering>>,
     bodies: Extract<Res<FrameBodies>>,
 ) {
     if stats.backend != SimBackend::Gpu {
@@ -145,8 +152,6 @@ fn extract_sim(
         spawns: spawns.clone(),
         planes: planes.as_ref().map(|p| (**p).clone()),
         readback: readback.enabled && frame.0.is_multiple_of(readback.interval.max(1)),
-        // The surface is meshed only while some camera draws it.
-        mesher: mesher.as_deref().copied().filter(|_| viewers.iter().any(|v| v.surface)).unwrap_or(MesherSettings { enabled: false, ..default() }),
         bodies: bodies.0.clone(),
         frame: frame.0,
     });
@@ -166,7 +171,8 @@ fn prepare_sim(ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>, d
         state.particle_readback.clear();
         state.impulse_readback.clear();
         state.bodies = None;
-        state.mesher = None;
+        state.instance += 1;
+        state.generation += 1;
         state.sim = match GpuSim::new(device, ext.config.grid(), ext.config.capacity) {
             Ok(sim) => Some(sim),
             Err(err) => {
@@ -203,41 +209,9 @@ fn prepare_sim(ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>, d
     sim.write_particles(&queue, first, &new[..taken]);
     if taken > 0 || ext.spawns.reset {
         state.slots = first + taken as u32;
-        state.mesh_fresh = false;
+        state.generation += 1;
     }
     sim.write_uniform(&queue, &ext.uniform, state.slots);
-    prepare_mesher(state, &ext.mesher, ext.config.max_radius, device, &queue);
-}
-
-/// Keeps the mesher in step with its settings: rebuilt when the buffer sizes change.
-fn prepare_mesher(state: &mut GpuSimState, settings: &MesherSettings, max_radius: f32, device: &wgpu::Device, queue: &wgpu::Queue) {
-    let Some(sim) = state.sim.as_ref() else { return };
-    if !settings.enabled {
-        state.mesher = None;
-        return;
-    }
-    let uniform = settings.uniform(slab_particle_mass(max_radius, DEFAULT_DENSITY), max_radius);
-    let sizes = (uniform.dims, uniform.max_triangles);
-    match state.mesher.as_mut() {
-        Some(m) if (m.uniform.dims, m.uniform.max_triangles) == sizes => {
-            if m.uniform != uniform {
-                m.write_uniform(queue, uniform);
-                state.mesh_fresh = false;
-            }
-        }
-        _ if state.mesher_refused == Some(sizes) => {}
-        _ => match GpuMesher::new(device, queue, sim, &sim.particles, uniform) {
-            Ok(m) => {
-                state.mesher = Some(m);
-                state.mesh_fresh = false;
-            }
-            Err(err) => {
-                error!("snow surface disabled: {err}; lower MesherSettings::dims or max_triangles");
-                state.mesher = None;
-                state.mesher_refused = Some(sizes);
-            }
-        },
-    }
 }
 
 fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>) {
@@ -253,15 +227,8 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     let span = diagnostics.time_span(encoder, "avalanche_simulation");
     sim.encode_substeps(encoder, ext.substeps);
     span.end(encoder);
-    if let Some(mesher) = &state.mesher
-        && (ext.substeps > 0 || !state.mesh_fresh)
-    {
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche surface"), timestamp_writes: None });
-        let span = diagnostics.pass_span(&mut pass, "avalanche_mesher");
-        mesher.encode(&mut pass, state.slots);
-        span.end(&mut pass);
-        drop(pass);
-        state.mesh_fresh = true;
+    if ext.substeps > 0 {
+        state.generation += 1;
     }
     let device = ctx.render_device().wgpu_device().clone();
     let encoder = ctx.command_encoder();

@@ -78,6 +78,11 @@ impl Plugin for AvalancheUiPlugin {
             .init_resource::<StepRate>()
             .add_systems(Update, (toggle, stats_readback, measure_rate, panel::collect_messages).chain())
             .add_systems(EguiPrimaryContextPass, panel::draw);
+        // Egui prepares its paint callbacks with exclusive world access: after the snow's draws
+        // and glitter, which it paints over.
+        if let Some(render_app) = app.get_sub_app_mut(bevy::render::RenderApp) {
+            render_app.configure_sets(bevy::core_pipeline::schedule::Core3d, crate::AvalancheRenderSystems::Draw.before(bevy_egui::render::prepare_egui_pass));
+        }
     }
 }
 

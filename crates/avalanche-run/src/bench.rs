@@ -149,10 +149,10 @@ pub fn slates_on_bed(
     particles: &[bevy_avalanche::sim::layout::Particle],
     slope_deg: f32,
     slates: u32,
-) -> (Vec<bevy_avalanche::coupling::layout::GpuBody>, Vec<bevy::math::Vec4>) {
+) -> (Vec<bevy_avalanche::sim::bodies::layout::GpuBody>, Vec<bevy::math::Vec4>) {
     use bevy::math::{Quat, Vec2, Vec3, Vec4};
     use bevy_avalanche::coupling::SnowShape;
-    use bevy_avalanche::coupling::layout::BODY_DYNAMIC;
+    use bevy_avalanche::sim::bodies::layout::BODY_DYNAMIC;
     let theta = slope_deg.to_radians();
     let normal = Vec3::new(theta.sin(), theta.cos(), 0.0);
     let rotation = Quat::from_rotation_arc(Vec3::Y, normal);
@@ -180,7 +180,7 @@ pub fn slates_on_bed(
 
 /// Times the GPU substep of the dense bed of `n` particles without and with `slates` slates.
 pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingRow, String> {
-    use bevy_avalanche::coupling::scene::BodyScene;
+    use bevy_avalanche::sim::bodies::scene::BodyScene;
     let (device, queue, _) = headless_device()?;
     let (map, particles) = dense_bed(n, 0.5, 20.0);
     let planes = TerrainPlanes::from_heightmap(&map, 1);

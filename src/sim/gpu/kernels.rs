@@ -11,7 +11,7 @@ pub const GRID_WGSL: &str = include_str!("grid.wgsl");
 pub const FORCES_WGSL: &str = include_str!("forces.wgsl");
 pub const TERRAIN_WGSL: &str = include_str!("terrain.wgsl");
 pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
-pub const BODIES_WGSL: &str = include_str!("../../coupling/bodies.wgsl");
+pub use crate::sim::bodies::BODIES_WGSL;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 4] = [

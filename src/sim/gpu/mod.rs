@@ -11,8 +11,8 @@ use super::grid::SimGrid;
 use super::layout::{Particle, ParticleHistory, SimUniform, SortUniform, StepCounters};
 use crate::compute::scan::PrefixScan;
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
-use crate::coupling::layout::{BodyImpulse, CouplingUniform, GpuBody};
-use crate::coupling::scene::BodyScene;
+use crate::sim::bodies::layout::{BodyImpulse, CouplingUniform, GpuBody};
+use crate::sim::bodies::scene::BodyScene;
 use crate::terrain::TerrainPlanes;
 use kernels::Kernels;
 

@@ -100,7 +100,7 @@ const CONTACT_SKIN: f32 = 1.02;
 // to close a remaining gap, or, touching, the restitution bounce of the `approach` speed (the
 // normal speed before this substep's accelerations: a resting particle does not bounce, so it
 // cannot chatter down a slope). Returns (outgoing normal speed, normal speed change); twin of
-// `normal_response` in cpu.rs.
+// `normal_response` in response.rs.
 fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32) -> vec2<f32> {
     let close = max(gap, 0.0) / sim.dt;
     if vn < -close {

@@ -12,7 +12,7 @@ use bevy::math::{Vec3, Vec4Swizzles};
 
 use super::layout::{BodyImpulse, GpuBody, SHAPE_CAPSULE, SHAPE_CONVEX, SHAPE_SPHERE, quantise};
 use super::scene::BodyScene;
-use crate::sim::cpu::{CONTACT_SKIN, normal_response};
+use crate::sim::response::{CONTACT_SKIN, normal_response};
 
 /// Outward unit normal (world) and signed distance of `p` from the body's surface (twin of
 /// `body_distance`). Convex shapes use the largest plane distance: exact inside and over faces,
