@@ -234,8 +234,9 @@ pub struct SimSettings {
     pub max_substeps_per_frame: u32,
 }
 
-/// A named set of coefficients.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+/// A named set of coefficients; also an asset, read from `.ron` files by
+/// [`crate::presets::SnowPresetLoader`].
+#[derive(Asset, TypePath, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SnowPreset {
     pub dem: DemParams,
     pub terrain: TerrainContact,

@@ -1,9 +1,15 @@
-//! Coefficient sets as RON files (`assets/presets/`): save the current set, load one back.
-//! A file that does not parse or holds an invalid coefficient is rejected with a message and the
-//! current values are kept.
+//! Coefficient sets as RON files (`assets/presets/`): Bevy assets ([`SnowPreset`], read by
+//! [`SnowPresetLoader`]) applied to [`DemParams`] and [`TerrainContact`], and saved back through
+//! the default asset source's writer. A file that does not parse or holds an invalid coefficient
+//! fails to load with a message naming it, and the current values are kept.
+//!
+//! Where the asset server watches its files (Bevy's `file_watcher` feature), editing the active
+//! preset's file applies it again.
 
 use std::path::{Path, PathBuf};
 
+use bevy::asset::io::Reader;
+use bevy::asset::{AssetLoader, AssetPath, LoadContext, LoadState};
 use bevy::prelude::*;
 
 use crate::AvalancheSystems;
@@ -13,6 +19,7 @@ use crate::params::{DemParams, SnowPreset, TerrainContact};
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("preset {path}: {message}")]
 pub struct PresetError {
+    /// The file (an asset path, or the file system path for [`SnowPreset::load`]).
     pub path: String,
     pub message: String,
 }
@@ -30,28 +37,50 @@ impl SnowPreset {
         Ok(preset)
     }
 
+    /// Reads a preset file from the file system, outside Bevy's asset server (tools, tests).
     pub fn load(path: &Path) -> Result<Self, PresetError> {
         let text = std::fs::read_to_string(path).map_err(|e| preset_err(path, e.to_string()))?;
         Self::from_ron(&text, path)
     }
 
+    /// The file's text.
     pub fn to_ron(&self) -> String {
         ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default()).expect("presets serialise")
     }
+}
 
-    pub fn save(&self, path: &Path) -> Result<(), PresetError> {
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(|e| preset_err(path, e.to_string()))?;
-        }
-        std::fs::write(path, self.to_ron()).map_err(|e| preset_err(path, e.to_string()))
+/// Reads `.ron` preset files into [`SnowPreset`] assets, validated. Other crates may load other
+/// types from `.ron` too: load presets typed (`asset_server.load::<SnowPreset>(path)`) and Bevy
+/// picks this loader by asset type.
+#[derive(Default, TypePath)]
+pub struct SnowPresetLoader;
+
+impl AssetLoader for SnowPresetLoader {
+    type Asset = SnowPreset;
+    type Settings = ();
+    type Error = PresetError;
+
+    async fn load(&self, reader: &mut dyn Reader, _: &(), load_context: &mut LoadContext<'_>) -> Result<SnowPreset, PresetError> {
+        let path = load_context.path().path().to_path_buf();
+        let mut bytes = Vec::new();
+        reader.read_to_end(&mut bytes).await.map_err(|e| preset_err(&path, e.to_string()))?;
+        let text = std::str::from_utf8(&bytes).map_err(|e| preset_err(&path, format!("not text: {e}")))?;
+        SnowPreset::from_ron(text, &path)
+    }
+
+    fn extensions(&self) -> &[&str] {
+        &["ron"]
     }
 }
 
-/// Ask to load a preset file into [`DemParams`] and [`TerrainContact`].
+/// Ask to load a preset into [`DemParams`] and [`TerrainContact`]: an asset path
+/// (`presets/wet_slushy.ron`, under the asset folder). The file is read afresh each time it is
+/// asked for, and applied once loaded.
 #[derive(Message, Clone, Debug)]
 pub struct LoadPreset(pub PathBuf);
 
-/// Ask to save the current coefficients to a preset file.
+/// Ask to save the current coefficients as a preset: an asset path, written through the default
+/// asset source (the file under the asset folder).
 #[derive(Message, Clone, Debug)]
 pub struct SavePreset(pub PathBuf);
 
@@ -59,42 +88,89 @@ pub struct SavePreset(pub PathBuf);
 #[derive(Message, Clone, Debug)]
 pub struct PresetFailed(pub PresetError);
 
+/// The preset last asked for; it applies again whenever its asset changes (hot reload).
+#[derive(Resource, Default, Debug)]
+pub struct ActivePreset {
+    /// Its asset path and handle.
+    pub preset: Option<(PathBuf, Handle<SnowPreset>)>,
+    /// Waiting for a load that was asked for (a failure is reported once).
+    pending: bool,
+}
+
 /// Handles [`LoadPreset`] and [`SavePreset`] before the coefficients are validated.
 pub struct PresetPlugin;
 
 impl Plugin for PresetPlugin {
     fn build(&self, app: &mut App) {
-        app.add_message::<LoadPreset>()
+        app.init_asset::<SnowPreset>()
+            .init_asset_loader::<SnowPresetLoader>()
+            .init_resource::<ActivePreset>()
+            .add_message::<LoadPreset>()
             .add_message::<SavePreset>()
             .add_message::<PresetFailed>()
-            .add_systems(PostUpdate, presets_io.before(AvalancheSystems::Params));
+            .add_systems(PostUpdate, (request_presets, apply_presets, save_presets).chain().before(AvalancheSystems::Params));
     }
 }
 
-fn presets_io(
-    mut loads: MessageReader<LoadPreset>,
-    mut saves: MessageReader<SavePreset>,
+fn request_presets(mut loads: MessageReader<LoadPreset>, server: Res<AssetServer>, presets: Res<Assets<SnowPreset>>, mut active: ResMut<ActivePreset>) {
+    for LoadPreset(path) in loads.read() {
+        let handle: Handle<SnowPreset> = server.load(AssetPath::from_path(path).into_owned());
+        if presets.contains(&handle) {
+            // Loaded before: read the file again, so what is applied is what it holds now.
+            server.reload(AssetPath::from_path(path).into_owned());
+        }
+        *active = ActivePreset { preset: Some((path.clone(), handle)), pending: true };
+    }
+}
+
+/// Applies the active preset when it (re)loads; reports a failed load once.
+fn apply_presets(
+    mut events: MessageReader<AssetEvent<SnowPreset>>,
+    presets: Res<Assets<SnowPreset>>,
+    server: Res<AssetServer>,
+    mut active: ResMut<ActivePreset>,
     mut failed: MessageWriter<PresetFailed>,
     mut dem: ResMut<DemParams>,
     mut terrain: ResMut<TerrainContact>,
 ) {
-    for LoadPreset(path) in loads.read() {
-        match SnowPreset::load(path) {
-            Ok(p) => {
-                *dem = p.dem;
-                *terrain = p.terrain;
-                info!("loaded preset {}", path.display());
-            }
-            Err(e) => {
-                warn!("{e}; keeping the current coefficients");
+    let Some((path, handle)) = active.preset.clone() else { return };
+    let changed = events.read().any(|e| matches!(e, AssetEvent::LoadedWithDependencies { id } | AssetEvent::Modified { id } if *id == handle.id()));
+    if changed && let Some(preset) = presets.get(&handle) {
+        *dem = preset.dem;
+        *terrain = preset.terrain;
+        active.pending = false;
+        info!("applied preset {}", path.display());
+    } else if active.pending
+        && let Some(LoadState::Failed(err)) = server.get_load_state(&handle)
+    {
+        active.pending = false;
+        let e = preset_err(&path, err.to_string());
+        warn!("{e}; keeping the current coefficients");
+        failed.write(PresetFailed(e));
+    }
+}
+
+fn save_presets(
+    mut saves: MessageReader<SavePreset>,
+    server: Res<AssetServer>,
+    dem: Res<DemParams>,
+    terrain: Res<TerrainContact>,
+    mut failed: MessageWriter<PresetFailed>,
+) {
+    for SavePreset(path) in saves.read() {
+        let text = SnowPreset { dem: *dem, terrain: *terrain }.to_ron();
+        let written = server
+            .get_source(bevy::asset::io::AssetSourceId::Default)
+            .map_err(|e| e.to_string())
+            .and_then(|source| source.writer().map_err(|e| e.to_string()))
+            .and_then(|writer| bevy::tasks::block_on(writer.write_bytes(path, text.as_bytes())).map_err(|e| e.to_string()));
+        match written {
+            Ok(()) => info!("saved preset {}", path.display()),
+            Err(message) => {
+                let e = preset_err(path, message);
+                warn!("{e}");
                 failed.write(PresetFailed(e));
             }
-        }
-    }
-    for SavePreset(path) in saves.read() {
-        if let Err(e) = (SnowPreset { dem: *dem, terrain: *terrain }).save(path) {
-            warn!("{e}");
-            failed.write(PresetFailed(e));
         }
     }
 }

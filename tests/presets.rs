@@ -27,43 +27,82 @@ fn a_preset_written_before_the_granular_law_loads_as_the_paper_model() {
     assert_eq!(preset, SnowPreset::PAPER, "the paper preset is the one such files held");
 }
 
-fn app() -> App {
+/// An app whose asset folder is a fresh temporary one holding the shipped wet preset.
+fn app(name: &str) -> (App, std::path::PathBuf) {
+    let dir = std::env::temp_dir().join(format!("avalanche_presets_{name}_{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("presets")).unwrap();
+    std::fs::copy("assets/presets/wet_slushy.ron", dir.join("presets/wet_slushy.ron")).unwrap();
     let mut app = App::new();
-    app.add_plugins((MinimalPlugins, AvalancheCorePlugin, PresetPlugin));
+    app.add_plugins((MinimalPlugins, AssetPlugin { file_path: dir.display().to_string(), ..default() }, AvalancheCorePlugin, PresetPlugin));
     app.update();
-    app
+    (app, dir)
 }
 
 fn failures(app: &mut App) -> Vec<String> {
     app.world_mut().resource_mut::<Messages<PresetFailed>>().drain().map(|f| f.0.to_string()).collect()
 }
 
+/// Updates until `done` holds (asset loads finish on the IO task pool), at most a few seconds.
+fn update_until(app: &mut App, mut done: impl FnMut(&mut App) -> bool) {
+    for _ in 0..500 {
+        app.update();
+        if done(app) {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    panic!("timed out");
+}
+
 #[test]
-fn loading_a_preset_changes_the_simulation_and_bad_files_keep_the_current_values() {
-    let dir = std::env::temp_dir().join(format!("avalanche_presets_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let mut app = app();
-    app.world_mut().write_message(LoadPreset("assets/presets/wet_slushy.ron".into()));
+fn loading_a_preset_asset_changes_the_simulation_and_bad_files_keep_the_current_values() {
+    let (mut app, dir) = app("load");
+    app.world_mut().write_message(LoadPreset("presets/wet_slushy.ron".into()));
+    update_until(&mut app, |app| *app.world().resource::<DemParams>() == SnowPreset::WET_SLUSHY.dem);
     app.update();
     assert!(failures(&mut app).is_empty());
     assert_eq!(app.world().resource::<ActiveParams>().dem, SnowPreset::WET_SLUSHY.dem, "validated into the active set");
 
-    std::fs::write(dir.join("corrupt.ron"), "(dem: (spring: 1e5, damping").unwrap();
+    std::fs::write(dir.join("presets/corrupt.ron"), "(dem: (spring: 1e5, damping").unwrap();
     let mut bad = SnowPreset::DRY_ICY.to_ron();
     bad = bad.replacen("restitution: 0.2", "restitution: 3.0", 1);
-    std::fs::write(dir.join("invalid.ron"), bad).unwrap();
+    std::fs::write(dir.join("presets/invalid.ron"), bad).unwrap();
     for (name, expect) in [("corrupt.ron", "corrupt.ron"), ("invalid.ron", "restitution"), ("missing.ron", "missing.ron")] {
-        app.world_mut().write_message(LoadPreset(dir.join(name)));
-        app.update();
-        let f = failures(&mut app);
+        app.world_mut().write_message(LoadPreset(format!("presets/{name}").into()));
+        let mut f = Vec::new();
+        update_until(&mut app, |app| {
+            f.extend(failures(app));
+            !f.is_empty()
+        });
         assert!(f.len() == 1 && f[0].contains(expect), "{name}: {f:?}");
         assert_eq!(*app.world().resource::<DemParams>(), SnowPreset::WET_SLUSHY.dem, "{name}: current values kept");
         assert_eq!(*app.world().resource::<TerrainContact>(), SnowPreset::WET_SLUSHY.terrain);
     }
 
+    // Saved through the asset source, loaded back as an asset.
     app.world_mut().resource_mut::<DemParams>().spring = 7.5e4;
-    app.world_mut().write_message(SavePreset(dir.join("mine.ron")));
+    app.world_mut().write_message(SavePreset("presets/mine.ron".into()));
     app.update();
-    assert_eq!(SnowPreset::load(&dir.join("mine.ron")).unwrap().dem.spring, 7.5e4, "save then load round-trips");
+    assert!(failures(&mut app).is_empty());
+    assert_eq!(SnowPreset::load(&dir.join("presets/mine.ron")).unwrap().dem.spring, 7.5e4, "saved under the asset folder");
+    app.world_mut().resource_mut::<DemParams>().spring = 1.0e5;
+    app.world_mut().write_message(LoadPreset("presets/mine.ron".into()));
+    update_until(&mut app, |app| app.world().resource::<DemParams>().spring == 7.5e4);
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+/// Asking again for a preset that is loaded reads its file afresh (the path hot reload takes when
+/// the asset server watches): edits to the file since reach the coefficients.
+#[test]
+fn asking_again_for_a_loaded_preset_applies_what_its_file_holds_now() {
+    let (mut app, dir) = app("reload");
+    app.world_mut().write_message(LoadPreset("presets/wet_slushy.ron".into()));
+    update_until(&mut app, |app| *app.world().resource::<DemParams>() == SnowPreset::WET_SLUSHY.dem);
+    let edited = SnowPreset { dem: DemParams { spring: 9.0e4, ..SnowPreset::WET_SLUSHY.dem }, ..SnowPreset::WET_SLUSHY };
+    std::fs::write(dir.join("presets/wet_slushy.ron"), edited.to_ron()).unwrap();
+    app.world_mut().resource_mut::<DemParams>().spring = 1.0e5;
+    app.world_mut().write_message(LoadPreset("presets/wet_slushy.ron".into()));
+    update_until(&mut app, |app| app.world().resource::<DemParams>().spring == 9.0e4);
+    assert!(failures(&mut app).is_empty());
     let _ = std::fs::remove_dir_all(dir);
 }

@@ -10,8 +10,12 @@ use bevy_egui::{EguiContext, PrimaryEguiContext, egui};
 
 #[test]
 fn the_panel_runs_headless_edits_nothing_by_itself_and_reports_bad_presets() {
+    let dir = std::env::temp_dir().join(format!("avalanche-ui-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("presets")).unwrap();
+    std::fs::write(dir.join("presets/broken.ron"), "(dem: (spring: -5.0").unwrap();
     let mut app = App::new();
-    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins, AvalancheUiPlugin));
+    let assets = AssetPlugin { file_path: dir.display().to_string(), ..default() };
+    app.add_plugins((headless_plugins().set(assets).disable::<bevy::log::LogPlugin>(), AvalanchePlugins, AvalancheUiPlugin));
     app.insert_resource(SimConfig { capacity: 2048, grid_dims: UVec3::new(64, 32, 64), ..default() });
     app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().mode = ClockMode::FixedSubsteps(2);
     let world = app.world_mut();
@@ -45,14 +49,14 @@ fn the_panel_runs_headless_edits_nothing_by_itself_and_reports_bad_presets() {
     let panel = ctx.memory(|m| m.area_rect(egui::Id::new("Avalanche")));
     assert!(panel.is_some_and(|r| r.width() > 100.0 && r.height() > 100.0), "the panel was laid out: {panel:?}");
 
-    let dir = std::env::temp_dir().join(format!("avalanche-ui-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("broken.ron"), "(dem: (spring: -5.0").unwrap();
-    let mut ui = app.world_mut().resource_mut::<AvalancheUi>();
-    ui.preset_dir = dir.clone();
-    app.world_mut().write_message(LoadPreset(dir.join("broken.ron")));
-    for _ in 0..3 {
+    let preset_dir = app.world().resource::<AvalancheUi>().preset_dir.clone();
+    app.world_mut().write_message(LoadPreset(preset_dir.join("broken.ron")));
+    for _ in 0..200 {
         app.update();
+        if app.world().resource::<AvalancheUi>().message.is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
     }
     let message = app.world().resource::<AvalancheUi>().message.clone().unwrap_or_default();
     assert!(message.contains("broken.ron"), "the panel shows the failure: {message:?}");

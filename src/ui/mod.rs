@@ -22,7 +22,7 @@ use crate::sim::stats::{SimReadback, SimStats};
 pub struct AvalancheUi {
     pub visible: bool,
     pub toggle_key: KeyCode,
-    /// Folder of the preset files (`<name>.ron`).
+    /// Folder of the preset files (`<name>.ron`), an asset path (under the asset folder).
     pub preset_dir: PathBuf,
     /// Name typed in the save/load box.
     pub preset_name: String,
@@ -40,7 +40,7 @@ impl Default for AvalancheUi {
         Self {
             visible: true,
             toggle_key: KeyCode::F1,
-            preset_dir: PathBuf::from("assets/presets"),
+            preset_dir: PathBuf::from("presets"),
             preset_name: "my_snow".into(),
             message: None,
             stats_readback: Some(15),
