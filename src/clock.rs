@@ -17,9 +17,11 @@ pub enum ClockMode {
 /// Context of `Time<AvalancheSim>`.
 #[derive(Reflect, Clone, Copy, Debug)]
 pub struct AvalancheSim {
+    /// Real time or a fixed number of substeps per frame.
     pub mode: ClockMode,
     /// Multiplier on real time in `RealTime` mode; valid 0 ..= 16.
     pub speed: f32,
+    /// No substeps while set (a single step still runs one).
     pub paused: bool,
     /// Substeps requested while paused by [`AvalancheSim::single_step`].
     pending_steps: u32,

@@ -1,6 +1,8 @@
 #![doc = include_str!("../README.md")]
+#![warn(missing_docs)]
 
 pub mod clock;
+#[doc(hidden)]
 pub mod compute;
 pub mod coupling;
 #[cfg(feature = "rapier")]
@@ -34,12 +36,19 @@ use params::{ActiveParams, DemParams, ParamsRejected, SimSettings, TerrainContac
 /// Edit coefficients and spawn zones in `Update` (or before `Params`) to take effect this frame.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum AvalancheSystems {
+    /// Validate changed coefficients into [`params::ActiveParams`].
     Params,
+    /// Build collision planes and the mesh for a (re)loaded heightmap.
     Terrain,
+    /// Resets and release zones turn into particles.
     Spawn,
+    /// Rigid bodies with a [`coupling::SnowCollider`] become this frame's colliders.
     Bodies,
+    /// Advance `Time<AvalancheSim>` and decide this frame's substeps.
     Clock,
+    /// The CPU path simulates (the GPU path runs in the render world).
     Step,
+    /// Statistics and body impulses from the CPU path or the latest GPU readback.
     Readback,
 }
 
@@ -55,10 +64,15 @@ pub enum AvalancheSystems {
 /// `Core3dSystems::EarlyPostProcess`) in each camera's `Core3d` schedule, which runs after both.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum AvalancheRenderSystems {
+    /// The simulation's buffers, uploads and uniforms (`Render`).
     PrepareSimulation,
+    /// The mesher's buffers, bound to the simulation's (`Render`).
     PrepareSurface,
+    /// This frame's substeps (`RenderGraph`).
     Simulate,
+    /// Marching cubes over the particles (`RenderGraph`).
     Surface,
+    /// The snow's draws and glitter (each camera's `Core3d`).
     Draw,
 }
 

@@ -20,8 +20,11 @@ pub const STEPS_PER_CONTACT: f32 = 16.0;
 /// inspector offers (`suffix` is the unit as shown after a number).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ValidRange {
+    /// Smallest valid value.
     pub min: f32,
+    /// Largest valid value.
     pub max: f32,
+    /// The unit, as shown after a value (with its leading space).
     pub suffix: &'static str,
 }
 
@@ -31,22 +34,39 @@ pub mod ranges {
     const fn r(min: f32, max: f32, suffix: &'static str) -> ValidRange {
         ValidRange { min, max, suffix }
     }
+    /// [`DemParams::spring`](super::DemParams::spring).
     pub const SPRING: ValidRange = r(1.0, 1e8, " N/m");
+    /// [`DemParams::damping`](super::DemParams::damping).
     pub const DAMPING: ValidRange = r(0.0, 1e6, " N·s/m");
+    /// [`DemParams::shear`](super::DemParams::shear).
     pub const SHEAR: ValidRange = r(0.0, 1e6, " N·s/m");
+    /// [`DemParams::attraction`](super::DemParams::attraction).
     pub const ATTRACTION: ValidRange = r(0.0, 1e7, " N/m");
+    /// [`DemParams::restitution`](super::DemParams::restitution).
     pub const PARTICLE_RESTITUTION: ValidRange = r(0.02, 1.0, "");
+    /// [`DemParams::friction`](super::DemParams::friction).
     pub const PARTICLE_FRICTION: ValidRange = r(0.0, 10.0, "");
+    /// [`DemParams::tangential_ratio`](super::DemParams::tangential_ratio).
     pub const TANGENTIAL_RATIO: ValidRange = r(0.01, 1.0, "");
+    /// [`DemParams::rolling_friction`](super::DemParams::rolling_friction).
     pub const ROLLING_FRICTION: ValidRange = r(0.0, 10.0, "");
+    /// [`TerrainContact::restitution`](super::TerrainContact::restitution).
     pub const RESTITUTION: ValidRange = r(0.0, 0.999, "");
+    /// [`TerrainContact::friction`](super::TerrainContact::friction).
     pub const FRICTION: ValidRange = r(0.0, 1e4, " 1/s");
+    /// [`TerrainContact::coulomb_mu`](super::TerrainContact::coulomb_mu).
     pub const COULOMB_MU: ValidRange = r(0.0, 10.0, "");
+    /// [`TerrainContact::voellmy_xi`](super::TerrainContact::voellmy_xi).
     pub const VOELLMY_XI: ValidRange = r(1.0, 1e5, " m/s²");
+    /// [`TerrainContact::attraction`](super::TerrainContact::attraction).
     pub const TERRAIN_ATTRACTION: ValidRange = r(0.0, 1e3, " m/s²");
+    /// [`TerrainContact::attraction_range`](super::TerrainContact::attraction_range).
     pub const ATTRACTION_RANGE: ValidRange = r(0.0, 100.0, " m");
+    /// [`TerrainContact::flow_density`](super::TerrainContact::flow_density).
     pub const FLOW_DENSITY: ValidRange = r(10.0, 1000.0, " kg/m³");
+    /// Each component of [`SimSettings::gravity`](super::SimSettings::gravity).
     pub const GRAVITY: ValidRange = r(-1000.0, 1000.0, " m/s²");
+    /// [`SimSettings::dt`](super::SimSettings::dt).
     pub const DT: ValidRange = r(1e-6, 0.1, " s");
 }
 
@@ -191,6 +211,7 @@ pub struct TerrainContact {
     /// Normal restitution e; valid 0 ..< 1.
     #[cfg_attr(feature = "ui", inspector(min = ranges::RESTITUTION.min, max = ranges::RESTITUTION.max, suffix = ranges::RESTITUTION.suffix))]
     pub restitution: f32,
+    /// The basal friction law (the coefficients below that it reads).
     pub friction_law: FrictionLaw,
     /// Viscous friction rate in 1/s; valid 0 ..= 1e4.
     #[cfg_attr(feature = "ui", inspector(min = ranges::FRICTION.min, max = ranges::FRICTION.max, suffix = ranges::FRICTION.suffix))]
@@ -238,7 +259,9 @@ pub struct SimSettings {
 /// [`crate::presets::SnowPresetLoader`].
 #[derive(Asset, TypePath, Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SnowPreset {
+    /// The particle contacts.
     pub dem: DemParams,
+    /// The terrain contact.
     pub terrain: TerrainContact,
 }
 
@@ -321,8 +344,11 @@ impl Default for SimSettings {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{field} = {value} is outside its valid range {range}")]
 pub struct InvalidParam {
+    /// The resource and field, `Type::field`.
     pub field: &'static str,
+    /// The value given.
     pub value: String,
+    /// The valid range, with its unit.
     pub range: String,
 }
 
@@ -335,6 +361,7 @@ fn check(field: &'static str, v: f32, r: ValidRange) -> Result<(), InvalidParam>
 }
 
 impl DemParams {
+    /// Checks every coefficient against its range (NaN and ±∞ fail).
     pub fn validate(&self) -> Result<(), InvalidParam> {
         check("DemParams.spring", self.spring, ranges::SPRING)?;
         check("DemParams.damping", self.damping, ranges::DAMPING)?;
@@ -353,6 +380,7 @@ impl DemParams {
 }
 
 impl TerrainContact {
+    /// Checks every coefficient against its range (NaN and ±∞ fail).
     pub fn validate(&self) -> Result<(), InvalidParam> {
         check("TerrainContact.restitution", self.restitution, ranges::RESTITUTION)?;
         check("TerrainContact.friction", self.friction, ranges::FRICTION)?;
@@ -365,6 +393,7 @@ impl TerrainContact {
 }
 
 impl SimSettings {
+    /// Checks every setting against its range (NaN and ±∞ fail).
     pub fn validate(&self) -> Result<(), InvalidParam> {
         for (field, g) in [("SimSettings.gravity.x", self.gravity.x), ("SimSettings.gravity.y", self.gravity.y), ("SimSettings.gravity.z", self.gravity.z)] {
             check(field, g, ranges::GRAVITY)?;
@@ -384,8 +413,11 @@ impl SimSettings {
 /// The last valid coefficient set: the only source the kernels are fed from.
 #[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub struct ActiveParams {
+    /// The particle contacts in force.
     pub dem: DemParams,
+    /// The terrain contact in force.
     pub terrain: TerrainContact,
+    /// The settings in force.
     pub settings: SimSettings,
     /// Lightest particle mass spawned so far (kg); sets the contact time.
     pub min_mass: f32,

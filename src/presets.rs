@@ -9,7 +9,7 @@
 use std::path::{Path, PathBuf};
 
 use bevy::asset::io::Reader;
-use bevy::asset::{AssetLoader, AssetPath, LoadContext, LoadState};
+use bevy::asset::{AssetEventSystems, AssetLoader, AssetPath, LoadContext, LoadState};
 use bevy::prelude::*;
 
 use crate::AvalancheSystems;
@@ -21,6 +21,7 @@ use crate::params::{DemParams, SnowPreset, TerrainContact};
 pub struct PresetError {
     /// The file (an asset path, or the file system path for [`SnowPreset::load`]).
     pub path: String,
+    /// What is wrong with it.
     pub message: String,
 }
 
@@ -108,7 +109,8 @@ impl Plugin for PresetPlugin {
             .add_message::<LoadPreset>()
             .add_message::<SavePreset>()
             .add_message::<PresetFailed>()
-            .add_systems(PostUpdate, (request_presets, apply_presets, save_presets).chain().before(AvalancheSystems::Params));
+            // A preset applies in the frame its asset event is sent, before validation.
+            .add_systems(PostUpdate, (request_presets, apply_presets, save_presets).chain().after(AssetEventSystems).before(AvalancheSystems::Params));
     }
 }
 

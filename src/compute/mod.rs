@@ -1,6 +1,9 @@
 //! Compute building blocks shared by the simulation and the mesher: buffer and bind-group helpers,
 //! dispatches folded past the 65,535-workgroup limit, a multi-level prefix scan, blocking reads
 //! for tests and tools, and a device of its own outside Bevy.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 pub mod readback;
 pub mod scan;

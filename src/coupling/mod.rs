@@ -34,6 +34,7 @@ pub use slots::BodySlots;
 #[reflect(Component)]
 #[require(Transform)]
 pub struct SnowCollider {
+    /// Its collision shape, in the entity's local frame.
     pub shape: SnowShape,
     /// Coulomb friction coefficient of snow sliding on the body.
     pub friction: f32,
@@ -42,6 +43,7 @@ pub struct SnowCollider {
 }
 
 impl SnowCollider {
+    /// A collider of `shape`.
     pub fn new(shape: SnowShape) -> Self {
         Self { shape, friction: 0.3, restitution: 0.1 }
     }
@@ -51,7 +53,9 @@ impl SnowCollider {
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq)]
 #[reflect(Component)]
 pub struct SnowBodyVelocity {
+    /// Linear velocity (m/s).
     pub linear: Vec3,
+    /// Angular velocity about world axes (rad/s).
     pub angular: Vec3,
 }
 
@@ -68,7 +72,9 @@ pub struct SnowImpulse {
     pub linear: Vec3,
     /// Angular impulse not yet taken (N·m·s).
     pub angular: Vec3,
+    /// Linear impulse ever received (N·s).
     pub total_linear: Vec3,
+    /// Angular impulse ever received (N·m·s).
     pub total_angular: Vec3,
     /// Particle contacts (per substep) so far.
     pub contacts: u64,
@@ -135,6 +141,7 @@ impl Plugin for SnowCouplingPlugin {
 
 type BodyQuery<'a> = (Entity, &'a SnowCollider, &'a GlobalTransform, Option<&'a SnowBodyVelocity>, Has<SnowImpulse>);
 
+/// Turns this frame's colliders into [`FrameBodies`], keeping each body's slot stable.
 #[allow(clippy::too_many_arguments)]
 pub fn build_bodies(
     colliders: Query<BodyQuery>,

@@ -7,21 +7,29 @@ use crate::sim::bodies::layout::{GpuBody, SHAPE_CAPSULE, SHAPE_CONVEX, SHAPE_SPH
 /// A body's shape in its local frame (metres), origin at the centre of mass.
 #[derive(Reflect, Clone, Debug, PartialEq)]
 pub enum SnowShape {
+    /// A sphere about the origin.
     Sphere {
+        /// Radius (m).
         radius: f32,
     },
     /// Along the local y axis: a segment of `2·half_height` swept by `radius` (a tree trunk).
     Capsule {
+        /// Half the length of the axis segment along local y (m).
         half_height: f32,
+        /// Radius (m).
         radius: f32,
     },
+    /// A box about the origin.
     Cuboid {
+        /// Half extents along local x, y, z (m).
         half_extents: Vec3,
     },
     /// The intersection of half-spaces `n̂·x ≤ d`, given as `(n̂, d)` with unit `n̂`, holding the
     /// points `corners` (which set the bounding sphere).
     Convex {
+        /// Face planes (outward unit normal, offset m), the hull's half-spaces.
         planes: Vec<Vec4>,
+        /// Corners, for bounds and the broad phase.
         corners: Vec<Vec3>,
     },
 }

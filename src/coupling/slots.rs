@@ -29,6 +29,7 @@ impl BodySlots {
         slot
     }
 
+    /// Frees `entity`'s slot; it is reused only after the impulses of `frame` are in.
     pub fn free(&mut self, entity: Entity, frame: u32) {
         if let Some(slot) = self.of.remove(&entity) {
             self.owners[slot as usize] = None;
@@ -43,6 +44,7 @@ impl BodySlots {
         self.free.extend(ready.into_iter().map(|(slot, _)| slot));
     }
 
+    /// The entity in `slot`, if any.
     pub fn entity(&self, slot: u32) -> Option<Entity> {
         self.owners.get(slot as usize).copied().flatten()
     }
@@ -52,6 +54,7 @@ impl BodySlots {
         self.owners.len()
     }
 
+    /// Whether no body holds a slot.
     pub fn is_empty(&self) -> bool {
         self.owners.is_empty()
     }

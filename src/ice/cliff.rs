@@ -19,6 +19,7 @@ pub struct IceCliff {
     pub cliff_drop: f32,
     /// Slope of the upper slope and of the slope below the cliff (degrees).
     pub slope_deg: f32,
+    /// Noise seed.
     pub seed: i32,
 }
 
@@ -53,6 +54,7 @@ impl IceCliff {
         (base + away * (channel + 1.5 * noise.get_noise_2d(x * 0.03, z * 0.03))).max(0.0)
     }
 
+    /// The heightmap.
     pub fn build(&self) -> Heightmap {
         let mut noise = FastNoiseLite::with_seed(self.seed);
         noise.set_noise_type(Some(NoiseType::OpenSimplex2));

@@ -7,8 +7,11 @@ use bevy::math::{Rect, Vec2};
 /// `i + 1`), the neighbouring cell across it (`None`: the slab's boundary).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Cell {
+    /// The Voronoi seed of the cell.
     pub seed: Vec2,
+    /// Corners, counter-clockwise seen from +y.
     pub corners: Vec<Vec2>,
+    /// Per edge, the cell across it.
     pub neighbours: Vec<Option<usize>>,
 }
 
@@ -34,9 +37,13 @@ impl Cell {
 /// A shared edge between cells `a < b`: its end points.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SharedEdge {
+    /// The lower-numbered cell.
     pub a: usize,
+    /// The higher-numbered cell.
     pub b: usize,
+    /// One end of the edge (x, z).
     pub from: Vec2,
+    /// The other end.
     pub to: Vec2,
 }
 

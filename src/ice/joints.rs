@@ -10,7 +10,9 @@ use bevy_rapier3d::prelude::*;
 #[derive(Component, Reflect, Clone, Copy, Debug, PartialEq)]
 #[reflect(Component)]
 pub struct BreakableJoint {
+    /// The joint breaks when its solver force exceeds this (N).
     pub max_force: f32,
+    /// The joint breaks when its solver torque exceeds this (N·m).
     pub max_torque: f32,
 }
 
@@ -18,16 +20,20 @@ pub struct BreakableJoint {
 #[derive(Component, Reflect, Clone, Copy, Debug, Default, PartialEq)]
 #[reflect(Component)]
 pub struct JointLoad {
+    /// Magnitude of the joint's last solver force (N).
     pub force: f32,
+    /// Magnitude of the joint's last solver torque (N·m).
     pub torque: f32,
 }
 
 /// Sent when a breakable joint snaps.
 #[derive(Message, Clone, Copy, Debug)]
 pub struct JointBroken {
+    /// The joint entity (now despawned).
     pub joint: Entity,
     /// The two bodies it held.
     pub bodies: (Entity, Entity),
+    /// What it carried when it broke.
     pub load: JointLoad,
 }
 
@@ -35,8 +41,11 @@ pub struct JointBroken {
 #[derive(Resource, Reflect, Clone, Copy, Debug, Default, PartialEq)]
 #[reflect(Resource)]
 pub struct IceStats {
+    /// Slates alive.
     pub slates: u32,
+    /// Joints still holding.
     pub joints_intact: u32,
+    /// Joints broken so far.
     pub joints_broken: u32,
 }
 

@@ -10,12 +10,25 @@ use crate::terrain::TerrainPlanes;
 /// An obstacle to place with its base on the terrain.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Obstacle {
-    /// A trunk of `height` and `radius` (m).
-    Tree { height: f32, radius: f32 },
-    /// A boulder of `radius`, sunk by a third into the ground.
-    Rock { radius: f32 },
-    /// A block of `half_extents`, resting on the ground, turned by `yaw` (rad).
-    Block { half_extents: Vec3, yaw: f32 },
+    /// A trunk (a vertical capsule).
+    Tree {
+        /// Height (m).
+        height: f32,
+        /// Radius (m).
+        radius: f32,
+    },
+    /// A boulder, sunk by a third into the ground.
+    Rock {
+        /// Radius (m).
+        radius: f32,
+    },
+    /// A block resting on the ground.
+    Block {
+        /// Half extents (m).
+        half_extents: Vec3,
+        /// Turn about the vertical (rad).
+        yaw: f32,
+    },
 }
 
 impl Obstacle {

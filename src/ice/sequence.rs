@@ -19,12 +19,16 @@ pub struct IceSequence {
     pub break_at: f32,
     /// When `release` is spawned (s).
     pub release_at: f32,
+    /// The release zone spawned at `release_at`.
     #[reflect(ignore)]
     pub release: Option<ReleaseZone>,
+    /// The held slates have been let go.
     pub broken: bool,
+    /// The snow has been released.
     pub released: bool,
 }
 
+/// Runs the script on the avalanche clock.
 pub fn run_sequence(mut commands: Commands, sequence: Option<ResMut<IceSequence>>, clock: Res<Time<AvalancheSim>>, held: Query<Entity, With<HeldSlate>>) {
     let Some(mut seq) = sequence else { return };
     let t = clock.elapsed_secs();

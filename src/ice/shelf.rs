@@ -16,13 +16,17 @@ pub const ICE_DENSITY: f32 = 917.0;
 /// (x, z); its underside sits at `centre.y`, `thickness` thick, tilted by `tilt`.
 #[derive(Reflect, Clone, Debug, PartialEq)]
 pub struct IceShelf {
+    /// Centre of the slab's underside (m).
     pub centre: Vec3,
+    /// Footprint (m, x and z).
     pub size: Vec2,
+    /// Thickness (m).
     pub thickness: f32,
     /// Rotation of the whole slab about `centre` (a slab resting on a sloping ledge).
     pub tilt: Quat,
     /// Number of slates (the paper: 232).
     pub slates: usize,
+    /// Seed of the Voronoi fracture.
     pub seed: u64,
     /// A joint breaks when its force exceeds this (N).
     pub joint_strength: f32,
@@ -33,6 +37,7 @@ pub struct IceShelf {
     pub hold_behind_z: Option<f32>,
     /// Coefficients of snow on ice.
     pub snow_friction: f32,
+    /// Restitution of snow on ice.
     pub snow_restitution: f32,
 }
 
@@ -60,7 +65,9 @@ impl Default for IceShelf {
 pub struct IceSlate {
     /// Index within its shelf.
     pub index: usize,
+    /// Outline (m, x and z), counter-clockwise.
     pub outline: Vec<Vec2>,
+    /// Half its thickness (m).
     pub half_thickness: f32,
 }
 

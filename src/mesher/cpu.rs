@@ -1,4 +1,7 @@
 //! The CPU reference mesher: the GPU passes' results, computed the same way in plain Rust.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 use bevy::math::{UVec3, Vec3, Vec4};
 use bytemuck::{Pod, Zeroable};

@@ -5,6 +5,9 @@
 //! smoothly to zero at the neighbour-search range (the truncated 1/g tail would otherwise jump
 //! as particles cross cell borders). M and R are the mass and radius of a reference particle, so
 //! f is dimensionless: an isolated reference particle reaches f ≈ 0.56 at one radius.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 use bevy::math::{IVec3, Vec3, Vec3A};
 use bytemuck::{Pod, Zeroable};

@@ -1,9 +1,13 @@
 //! The snow surface: marching cubes over the field of Eq. 16, on the GPU, with a CPU reference.
 
+#[doc(hidden)]
 pub mod cpu;
+#[doc(hidden)]
 pub mod field;
+#[doc(hidden)]
 pub mod gpu;
 mod render_world;
+#[doc(hidden)]
 pub mod tables;
 
 pub use render_world::{GpuSurfaceState, SurfaceWanted};
@@ -35,6 +39,7 @@ pub enum MesherWindow {
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq)]
 #[reflect(Resource)]
 pub struct MesherSettings {
+    /// Mesh the surface at all (it is also meshed only while a camera draws it).
     pub enabled: bool,
     /// Voxels per axis (each ≥ 1; 128³ by default).
     pub dims: UVec3,
@@ -42,6 +47,7 @@ pub struct MesherSettings {
     pub voxel_size: f32,
     /// Iso level (dimensionless; an isolated particle's surface sits at its radius near 0.56).
     pub iso: f32,
+    /// Where the sample grid sits.
     pub window: MesherWindow,
     /// Triangle capacity (32 bytes per vertex, 96 per triangle).
     pub max_triangles: u32,

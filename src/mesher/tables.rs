@@ -6,6 +6,9 @@
 //! on its own. Neighbouring cubes see the same face corners and so make the same choice, which
 //! keeps the surface watertight. The segments close into loops, each oriented so its normal
 //! points from inside to outside and fanned into triangles (counter-clockwise seen from outside).
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 use std::sync::OnceLock;
 

@@ -40,7 +40,9 @@ pub struct SnowPipelines(HashMap<(wgpu::TextureFormat, u32), Pipelines>);
 
 /// The snow mask of one view (multisampled with a resolve target when the view is).
 pub struct SnowMask {
+    /// The mask drawn into (multisampled when the view is).
     pub view: TextureView,
+    /// Its single-sample resolve target, when the view is multisampled.
     pub resolve: Option<TextureView>,
 }
 

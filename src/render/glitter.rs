@@ -16,6 +16,7 @@ use super::SnowLighting;
 use super::draw::SnowViewResources;
 use crate::compute::uniform_buffer;
 
+/// The glitter post-process shader.
 pub const GLITTER_WGSL: &str = include_str!("glitter.wgsl");
 
 /// Sparkles on the snow for a camera with [`super::SnowRendering`].
@@ -44,15 +45,25 @@ impl Default for SnowGlitter {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GlitterUniform {
+    /// Inverse view-projection: clip space to world.
     pub world_from_clip: Mat4,
+    /// Camera position (m).
     pub camera_position: Vec3,
+    /// [`SnowGlitter::intensity`].
     pub intensity: f32,
+    /// Unit vector towards the light.
     pub light_direction: Vec3,
+    /// [`SnowGlitter::density`], clamped to 0..=1.
     pub density: f32,
+    /// Light colour × illuminance × the camera's exposure.
     pub light_color: Vec3,
+    /// [`SnowGlitter::sharpness`], at least 1.
     pub sharpness: f32,
+    /// Target size (px).
     pub viewport: Vec2,
+    /// [`SnowGlitter::roughness`].
     pub roughness: f32,
+    /// Padding to the WGSL layout.
     pub _pad: f32,
 }
 /// A view's glitter uniform (render world, on the view entity), written each frame in

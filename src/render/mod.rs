@@ -4,6 +4,7 @@
 
 mod draw;
 pub mod glitter;
+#[doc(hidden)]
 pub mod view;
 
 use bevy::core_pipeline::Core3dSystems;
@@ -39,7 +40,9 @@ pub struct SnowRendering {
     pub sprite_scale: f32,
     /// How far impostors are moved towards the camera (m), so they stand proud of the surface.
     pub sprite_lift: f32,
+    /// Impostor colour (lit by the scene's first directional light and the ambient).
     pub sprite_color: Color,
+    /// Surface colour (lit likewise).
     pub surface_color: Color,
 }
 

@@ -1,4 +1,7 @@
 //! The per-view uniform of the snow draws; twin of `SnowView` in snow.wgsl (checked by a test).
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 use bevy::math::{Mat4, Vec3, Vec4};
 use bevy::pbr::{DistanceFog, FogFalloff};

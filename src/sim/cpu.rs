@@ -1,6 +1,9 @@
 //! The CPU oracle and fallback: the GPU pipeline's steps in plain Rust (rayon), with the same data
 //! layout and the same order of operations, so tests can hold the kernels to it and machines
 //! without compute shaders can still simulate.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 use std::sync::atomic::{AtomicU32, Ordering};
 

@@ -9,7 +9,9 @@ pub const RADIX_BITS: u32 = 4;
 /// around any cell are distinct) and `cell_size` ≥ the largest contact distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SimGrid {
+    /// Cells per axis (powers of two).
     pub dims: UVec3,
+    /// Cell edge (m), the largest particle diameter.
     pub cell_size: f32,
 }
 
@@ -54,6 +56,7 @@ impl SimGrid {
         self.dims.x as u64 * self.dims.y as u64 * self.dims.z as u64
     }
 
+    /// Cells in the wrapped grid.
     pub fn num_cells(&self) -> u32 {
         self.num_cells_u64() as u32
     }

@@ -20,25 +20,31 @@ pub struct Particle {
 }
 
 impl Particle {
+    /// A live particle (radius m, mass kg).
     pub fn new(position: Vec3, velocity: Vec3, radius: f32, mass: f32) -> Self {
         Self { pos_radius: position.extend(radius), vel_inv_mass: velocity.extend(1.0 / mass) }
     }
+    /// Centre (m).
     #[inline]
     pub fn position(&self) -> Vec3 {
         self.pos_radius.truncate()
     }
+    /// Velocity (m/s).
     #[inline]
     pub fn velocity(&self) -> Vec3 {
         self.vel_inv_mass.truncate()
     }
+    /// Radius (m); 0 once removed.
     #[inline]
     pub fn radius(&self) -> f32 {
         self.pos_radius.w
     }
+    /// Mass (kg).
     #[inline]
     pub fn mass(&self) -> f32 {
         1.0 / self.vel_inv_mass.w
     }
+    /// Whether the particle has not been removed.
     #[inline]
     pub fn is_alive(&self) -> bool {
         self.pos_radius.w > 0.0
@@ -47,15 +53,21 @@ impl Particle {
 
 /// Terrain friction law, as stored in [`SimUniform::friction_law`].
 pub const FRICTION_VISCOUS: u32 = 0;
+/// [`SimUniform::friction_law`]: Coulomb.
 pub const FRICTION_COULOMB: u32 = 1;
+/// [`SimUniform::friction_law`]: Voellmy.
 pub const FRICTION_VOELLMY: u32 = 2;
+/// [`SimUniform::friction_law`]: samosAT.
 pub const FRICTION_SAMOSAT: u32 = 3;
 
 /// The samosAT law's constants (Sampl 2007, AvaFrame com1DFA's defaults): R_s⁰, κ, roughness R
 /// (m) and B; `SAMOSAT_*` in terrain.wgsl.
 pub const SAMOSAT_RS0: f32 = 0.222;
+/// samosAT's κ.
 pub const SAMOSAT_KAPPA: f32 = 0.43;
+/// samosAT's roughness R (m).
 pub const SAMOSAT_R: f32 = 0.05;
+/// samosAT's B.
 pub const SAMOSAT_B: f32 = 4.13;
 
 /// Volume (m³) of one count of the flow depth field (`DEPTH_QUANTUM` in common.wgsl): a terrain
@@ -64,6 +76,7 @@ pub const DEPTH_QUANTUM: f32 = 1e-4;
 
 /// Contact law, as stored in [`SimUniform::contact_model`].
 pub const CONTACT_PAPER: u32 = 0;
+/// [`SimUniform::contact_model`]: the granular law.
 pub const CONTACT_GRANULAR: u32 = 1;
 
 /// Contacts whose history a particle keeps (the granular law). Seven covers the 4–6 contacts of a
@@ -94,6 +107,7 @@ pub struct ContactSlot {
 pub struct ParticleHistory {
     /// Angular velocity ω (rad/s).
     pub spin: [f32; 3],
+    /// Padding to the WGSL layout.
     pub _pad: u32,
     /// The remembered contacts, filled from the front.
     pub contacts: [ContactSlot; CONTACT_SLOTS],
@@ -168,6 +182,7 @@ pub struct StepCounters {
     pub removed_outside: u32,
     /// Particles removed because their state became NaN or infinite.
     pub removed_non_finite: u32,
+    /// Padding to the WGSL layout.
     pub _pad: [u32; 2],
 }
 
@@ -175,8 +190,12 @@ pub struct StepCounters {
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct SortUniform {
+    /// Keys to sort.
     pub num_keys: u32,
+    /// Workgroup tiles over the keys.
     pub num_tiles: u32,
+    /// Bit offset of this pass's digit.
     pub shift: u32,
+    /// Padding to the WGSL layout.
     pub _pad: u32,
 }

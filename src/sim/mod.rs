@@ -1,12 +1,16 @@
 //! The particle simulation: release zones, the GPU pipeline (render world) or the CPU oracle
 //! (main world), and statistics.
 
+#[doc(hidden)]
 pub mod bodies;
+#[doc(hidden)]
 pub mod cpu;
+#[doc(hidden)]
 pub mod gpu;
 pub mod grid;
 pub mod layout;
 mod render_world;
+#[doc(hidden)]
 pub mod response;
 pub mod spawn;
 pub mod stats;
@@ -48,6 +52,7 @@ pub struct SimConfig {
     pub grid_dims: UVec3,
     /// Largest particle radius (m); the grid cell is twice this.
     pub max_radius: f32,
+    /// Which path simulates.
     pub backend: BackendChoice,
 }
 
@@ -58,6 +63,7 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
+    /// The wrapped neighbour-search grid: `grid_dims` cells of twice `max_radius`.
     pub fn grid(&self) -> SimGrid {
         SimGrid { dims: self.grid_dims, cell_size: 2.0 * self.max_radius }
     }
@@ -70,16 +76,20 @@ pub struct ResetAvalanche;
 /// Sent when a release zone cannot release (also logged).
 #[derive(Message, Clone, Debug)]
 pub struct ReleaseFailed {
+    /// The zone that failed.
     pub zone: Entity,
+    /// Why.
     pub error: ReleaseError,
 }
 
 /// This frame's new particles and reset, handed to the render world.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct FrameSpawns {
+    /// Every particle is removed first.
     pub reset: bool,
     /// Slot of `particles[0]`.
     pub first_slot: u32,
+    /// The new particles.
     pub particles: Arc<Vec<Particle>>,
 }
 

@@ -61,6 +61,7 @@ struct ParticleCopy {
 /// path, or when the configuration does not fit the device (the error is logged once).
 #[derive(Resource)]
 pub struct GpuSimState {
+    /// The simulation's buffers and kernels, once made.
     pub sim: Option<GpuSim>,
     config: Option<SimConfig>,
     /// Counts the simulations made: buffers bound elsewhere belong to one instance.

@@ -1,5 +1,8 @@
 //! The velocity response of a contact with a surface, shared by the terrain (cpu.rs) and the
 //! rigid bodies (bodies/contact.rs): a leaf, so neither imports the other.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 /// Contact tolerance of the terrain (`CONTACT_SKIN` in terrain.wgsl).
 pub const CONTACT_SKIN: f32 = 1.02;

@@ -28,17 +28,24 @@ pub fn slab_particle_mass(radius: f32, density: f32) -> f32 {
 /// Outline of a release zone in world (x, z).
 #[derive(Reflect, Clone, Debug, PartialEq)]
 pub enum ReleaseShape {
+    /// An axis-aligned rectangle.
     Rect {
+        /// Centre (m, x and z).
         center: Vec2,
+        /// Half its size (m).
         half_size: Vec2,
     },
     /// A simple polygon (either winding).
     Polygon(Vec<Vec2>),
     /// The samples of a grid that are set: sample (ix, iz) at `origin + (ix, iz)·cell`, row-major.
     Mask {
+        /// World (x, z) of sample (0, 0) (m).
         origin: Vec2,
+        /// Sample spacing (m).
         cell: f32,
+        /// Samples per row.
         width: u32,
+        /// Whether each sample is in the zone, row-major.
         set: std::sync::Arc<Vec<bool>>,
     },
 }
@@ -126,6 +133,7 @@ impl ReleaseShape {
 /// A slab of snow laid on the terrain as a lattice of particles, released once.
 #[derive(Component, Reflect, Clone, Debug)]
 pub struct ReleaseZone {
+    /// Its outline.
     pub shape: ReleaseShape,
     /// Slab thickness (m), measured normal to the slope (as avalanche work and AvaFrame's
     /// `relTh` measure it): over ground of slope θ the snow stands depth/cos θ high.
@@ -139,6 +147,7 @@ pub struct ReleaseZone {
 }
 
 impl ReleaseZone {
+    /// A rectangle of `half_size` about `center` (m), `depth` thick (m).
     pub fn rect(center: Vec2, half_size: Vec2, depth: f32) -> Self {
         Self { shape: ReleaseShape::Rect { center, half_size }, depth, radius: 0.5, density: DEFAULT_DENSITY, velocity: Vec3::ZERO }
     }
@@ -147,20 +156,26 @@ impl ReleaseZone {
 /// Marks a zone whose snow has been released.
 #[derive(Component, Clone, Copy, Debug)]
 pub struct Released {
+    /// Particles it released.
     pub particles: u32,
 }
 
 /// Why a release zone produced no particles.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ReleaseError {
+    /// The particle radius is not valid for the grid.
     #[error("radius {0} m must be finite, > 0 and at most the grid's max radius {1} m")]
     BadRadius(f32, f32),
+    /// The snow density is not valid.
     #[error("density {0} kg/m³ must be finite and > 0")]
     BadDensity(f32),
+    /// The release depth is not valid.
     #[error("depth {0} m must be finite and > 0")]
     BadDepth(f32),
+    /// Nothing to release.
     #[error("the zone has zero area or lies entirely off the terrain")]
     Empty,
+    /// More particles than the free capacity.
     #[error("the zone would release {0} particles; only {1} fit")]
     TooMany(u64, u64),
 }

@@ -11,6 +11,7 @@ pub enum SimBackend {
     /// Not decided yet (before the first frame).
     #[default]
     Pending,
+    /// The GPU pipeline in the render world.
     Gpu,
     /// The CPU oracle (chosen, or the fallback without compute shaders).
     Cpu,
@@ -20,6 +21,7 @@ pub enum SimBackend {
 #[derive(Resource, Reflect, Clone, Debug, Default)]
 #[reflect(Resource)]
 pub struct SimStats {
+    /// The path the statistics come from.
     pub backend: SimBackend,
     /// Slots in use (live and removed).
     pub slots: u32,
@@ -33,7 +35,9 @@ pub struct SimStats {
     pub rejected_releases: u32,
     /// Mass-weighted centre of the live particles (m).
     pub centroid: Vec3,
+    /// Mean speed of the live particles (m/s).
     pub mean_speed: f32,
+    /// Largest speed of a live particle (m/s).
     pub max_speed: f32,
     /// Total kinetic energy ½·Σ m·|v|² (J).
     pub kinetic_energy: f32,
@@ -71,6 +75,7 @@ impl SimStats {
 #[derive(Resource, Reflect, Clone, Copy, Debug)]
 #[reflect(Resource)]
 pub struct SimReadback {
+    /// Copy the particles back at all.
     pub enabled: bool,
     /// Frames between copies (≥ 1).
     pub interval: u32,
@@ -85,6 +90,7 @@ impl Default for SimReadback {
 /// The particles of the latest readback (or of the CPU path), every slot in grid order.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct ParticleSnapshot {
+    /// The particles, in slot order (removed ones included).
     pub particles: Vec<Particle>,
     /// Substep count when it was taken.
     pub substeps: u64,

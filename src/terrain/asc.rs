@@ -12,11 +12,15 @@ use super::heightmap::{Heightmap, HeightmapError};
 /// The parsed header of an ESRI ASCII grid.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct AscHeader {
+    /// Columns (x).
     pub ncols: u32,
+    /// Rows (z).
     pub nrows: u32,
     /// Easting/northing of the centre of the south-west sample.
     pub lower_left_center: DVec2,
+    /// Cell size (map units, m).
     pub cellsize: f64,
+    /// The value that marks missing samples, if given.
     pub nodata: Option<f64>,
 }
 

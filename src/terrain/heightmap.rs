@@ -12,36 +12,73 @@ use bevy::prelude::*;
 /// leave the domain, and the mesh has a hole there.
 #[derive(Asset, TypePath, Clone, Debug, PartialEq)]
 pub struct Heightmap {
+    /// Samples along x.
     pub width: u32,
+    /// Samples along z.
     pub depth: u32,
+    /// Spacing of the samples (m).
     pub cell_size: f32,
     /// World (x, z) of sample (0, 0), in metres.
     pub origin: Vec2,
+    /// Heights (m), x fastest; NaN marks NODATA ("no terrain").
     pub heights: Vec<f32>,
 }
 
 /// Why a heightmap could not be made or read.
 #[derive(Debug, thiserror::Error)]
 pub enum HeightmapError {
+    /// Fewer than 2 × 2 samples.
     #[error("heightmap is {width} × {depth} samples; at least 2 × 2 are needed")]
-    TooSmall { width: u32, depth: u32 },
+    TooSmall {
+        /// Samples along x.
+        width: u32,
+        /// Samples along z.
+        depth: u32,
+    },
+    /// The number of heights does not match the size.
     #[error("heightmap has {got} samples, expected {width} × {depth} = {}", width * depth)]
-    WrongCount { width: u32, depth: u32, got: usize },
+    WrongCount {
+        /// Samples along x.
+        width: u32,
+        /// Samples along z.
+        depth: u32,
+        /// Heights given.
+        got: usize,
+    },
+    /// An infinite height.
     #[error("height at sample ({ix}, {iz}) is {value}, not a finite number")]
-    NonFinite { ix: u32, iz: u32, value: f32 },
+    NonFinite {
+        /// Sample column.
+        ix: u32,
+        /// Sample row.
+        iz: u32,
+        /// The height.
+        value: f32,
+    },
+    /// Every sample is NODATA.
     #[error("heightmap has no data: every sample is NODATA")]
     NoData,
+    /// The cell size is not finite and positive.
     #[error("cell size {0} must be finite and > 0")]
     BadCellSize(f32),
+    /// An ESRI ASCII grid that does not parse.
     #[error("ESRI ASCII grid, line {line}: {message}")]
-    Asc { line: usize, message: String },
+    Asc {
+        /// Line of the file (1-based; 0: the whole file).
+        line: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A PNG that does not decode as a 16-bit grayscale heightmap.
     #[error("PNG heightmap: {0}")]
     Png(String),
+    /// The file could not be read.
     #[error("reading heightmap: {0}")]
     Io(#[from] std::io::Error),
 }
 
 impl Heightmap {
+    /// A heightmap of `width` × `depth` samples `cell_size` apart, checked.
     pub fn new(width: u32, depth: u32, cell_size: f32, origin: Vec2, heights: Vec<f32>) -> Result<Self, HeightmapError> {
         if width < 2 || depth < 2 {
             return Err(HeightmapError::TooSmall { width, depth });
@@ -76,6 +113,7 @@ impl Heightmap {
         Self::new(n, n, cell_size, Vec2::ZERO, heights).expect("valid inclined map")
     }
 
+    /// The height of sample (ix, iz) (m; NaN where NODATA).
     #[inline]
     pub fn sample(&self, ix: u32, iz: u32) -> f32 {
         self.heights[(iz * self.width + ix) as usize]

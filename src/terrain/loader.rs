@@ -30,6 +30,7 @@ impl Default for HeightmapSettings {
     }
 }
 
+/// Reads `.asc` and 16-bit `.png` heightmaps into [`Heightmap`] assets.
 #[derive(Default, TypePath)]
 pub struct HeightmapLoader;
 

@@ -127,7 +127,9 @@ pub fn terrain_mesh(map: &Heightmap) -> Mesh {
 /// One chunk level: its cell range, step and visibility band.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ChunkLevel {
+    /// First and one-past-last cell (x, z) of the chunk.
     pub cells: (UVec2, UVec2),
+    /// Cells per mesh quad.
     pub step: u32,
     /// Camera distances (m) over which this level is shown, or `None` when it always is.
     pub range: Option<(f32, f32)>,

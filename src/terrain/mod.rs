@@ -24,11 +24,14 @@ use crate::AvalancheSystems;
 #[derive(Component, Clone, Debug)]
 #[require(Transform, Visibility)]
 pub struct AvalancheTerrain {
+    /// The heightmap asset.
     pub heightmap: Handle<Heightmap>,
+    /// Add a mesh and material for it.
     pub mesh: bool,
 }
 
 impl AvalancheTerrain {
+    /// A terrain of `heightmap`, with a mesh.
     pub fn new(heightmap: Handle<Heightmap>) -> Self {
         Self { heightmap, mesh: true }
     }
@@ -37,7 +40,9 @@ impl AvalancheTerrain {
 /// Sent when the terrain's heightmap fails to load; the previous terrain (if any) stays active.
 #[derive(Message, Clone, Debug)]
 pub struct TerrainLoadFailed {
+    /// The heightmap's asset path.
     pub path: String,
+    /// Why it failed.
     pub error: String,
 }
 
@@ -70,7 +75,9 @@ fn report_failed_loads(mut failed: MessageReader<AssetLoadFailedEvent<Heightmap>
 /// `centre` lies in `range` (m).
 #[derive(Component, Clone, Copy, Debug)]
 pub struct TerrainChunk {
+    /// Centre of the chunk (m).
     pub centre: Vec3,
+    /// Camera distances (m) between which it shows.
     pub range: (f32, f32),
 }
 

@@ -17,8 +17,11 @@ use super::heightmap::Heightmap;
 /// (NaN height) is a hole: no plane, not terrain.
 #[derive(Resource, Clone, Debug)]
 pub struct TerrainPlanes {
+    /// World (x, z) of sample (0, 0) (m).
     pub origin: Vec2,
+    /// Cell size (m).
     pub cell_size: f32,
+    /// Cells along x and z.
     pub cells: UVec2,
     /// The heightmap's samples, `(cells.x + 1) × (cells.y + 1)`, row-major (NaN: no data).
     pub heights: Arc<Vec<f32>>,
@@ -29,6 +32,7 @@ pub struct TerrainPlanes {
 }
 
 impl TerrainPlanes {
+    /// The planes of `map`, stamped with `generation`.
     pub fn from_heightmap(map: &Heightmap, generation: u64) -> Self {
         Self {
             origin: map.origin,

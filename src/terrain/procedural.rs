@@ -16,6 +16,7 @@ pub struct ProceduralMountain {
     pub cell_size: f32,
     /// Summit height above the run-out, in metres.
     pub height: f32,
+    /// Noise seed.
     pub seed: i32,
 }
 

@@ -20,7 +20,9 @@ use crate::sim::stats::{SimReadback, SimStats};
 /// Panel state and settings.
 #[derive(Resource, Clone, Debug)]
 pub struct AvalancheUi {
+    /// Whether the panel shows.
     pub visible: bool,
+    /// The key that shows and hides it.
     pub toggle_key: KeyCode,
     /// Folder of the preset files (`<name>.ron`), an asset path (under the asset folder).
     pub preset_dir: PathBuf,
@@ -52,6 +54,7 @@ impl Default for AvalancheUi {
 /// Substeps per second of wall-clock time, smoothed over about half a second.
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct StepRate {
+    /// Substeps simulated per second of real time, over the last half second or more.
     pub substeps_per_second: f64,
     last: Option<(f64, u64)>,
 }

@@ -1,6 +1,9 @@
 //! The GPU mesher, after NVIDIA's marching-cubes sample: window → field → classify → scan →
 //! compact → generate (indirect dispatch) → indirect draw arguments, all in one compute pass.
 //! Nothing is read back: the vertex count for the draw is written by the GPU.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;

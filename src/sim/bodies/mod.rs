@@ -2,6 +2,9 @@
 //! kernels, the column broad phase, the CPU twin of the contacts, this frame's scene as input and
 //! the impulse sums as output. The ECS side (which entities are bodies, where impulses go) is
 //! [`crate::coupling`]'s.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 pub mod contact;
 pub mod layout;

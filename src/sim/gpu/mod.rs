@@ -1,6 +1,9 @@
 //! The GPU pipeline: hash → radix sort → cell ranges + reorder → forces + integration, per substep,
 //! all in one compute pass. Independent of the ECS so that tests drive it directly; the render-world
 //! systems in `sim/render_world.rs` call it each frame.
+//!
+//! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
+//! scenario runner drive directly; not a stable API.
 
 pub mod kernels;
 
