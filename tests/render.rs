@@ -175,3 +175,36 @@ fn without_the_mesher_the_sprites_still_draw_the_snow() {
     let covered = centres.iter().filter(|c| differs(sprites[at(**c)], bare[at(**c)])).count();
     assert!(covered as f32 > 0.9 * centres.len() as f32, "{covered} of {} particle centres show sprites", centres.len());
 }
+
+/// Pipelines are made once: frames that simulate, mesh and draw, and coefficient changes (which
+/// are uniforms), create none.
+#[test]
+fn steady_frames_and_coefficient_changes_create_no_pipeline() {
+    use bevy_avalanche::compute::PipelinesCreated;
+    let mut s = scene(None);
+    let camera = s.camera;
+    s.app.world_mut().entity_mut(camera).insert(SnowGlitter::default());
+    s.app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().paused = false;
+    let created = |s: &mut Scene| s.app.sub_app_mut(bevy::render::RenderApp).world().resource::<PipelinesCreated>().0;
+    for _ in 0..3 {
+        s.app.update();
+    }
+    let warm = created(&mut s);
+    assert!(warm >= 10, "the simulation, mesher, draws and glitter made their pipelines: {warm}");
+    let before = s.app.world().resource::<SimStats>().substeps;
+    for _ in 0..4 {
+        s.app.update();
+    }
+    s.app.world_mut().resource_mut::<DemParams>().friction = 0.4;
+    s.app.world_mut().resource_mut::<TerrainContact>().coulomb_mu = 0.35;
+    s.app.world_mut().resource_mut::<MesherSettings>().iso = 0.45;
+    for _ in 0..4 {
+        s.app.update();
+    }
+    assert!(s.app.world().resource::<SimStats>().substeps > before, "it kept simulating");
+    assert_eq!(created(&mut s), warm, "no pipeline after warm-up");
+    // What does rebuild is counted: a new sample grid makes a new mesher.
+    s.app.world_mut().resource_mut::<MesherSettings>().dims = UVec3::splat(24);
+    s.app.update();
+    assert!(created(&mut s) > warm, "a new mesher's pipelines are counted");
+}

@@ -9,6 +9,9 @@ pub mod readback;
 pub mod scan;
 
 use std::borrow::Cow;
+use std::cell::Cell;
+
+use bevy::prelude::Resource;
 
 use bytemuck::bytes_of;
 use wgpu::util::DeviceExt;
@@ -32,6 +35,28 @@ pub fn dispatch(pass: &mut wgpu::ComputePass, pipeline: &wgpu::ComputePipeline, 
     pass.dispatch_workgroups(x, y, 1);
 }
 
+thread_local! {
+    /// Pipelines this thread has created (see [`counting_pipelines`]).
+    static PIPELINES: Cell<u64> = const { Cell::new(0) };
+}
+
+/// Notes that a pipeline was created on this thread; every pipeline this crate makes passes here.
+pub fn note_pipeline() {
+    PIPELINES.with(|n| n.set(n.get() + 1));
+}
+
+/// Runs `f` and returns its result with the number of pipelines it created.
+pub fn counting_pipelines<T>(f: impl FnOnce() -> T) -> (T, u64) {
+    let before = PIPELINES.with(Cell::get);
+    let out = f();
+    (out, PIPELINES.with(Cell::get) - before)
+}
+
+/// Render world: the pipelines this crate's render-world systems have created so far. A frame
+/// with no change of configuration, target format or sample count creates none.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct PipelinesCreated(pub u64);
+
 /// Compiles one WGSL module (its `parts` joined) and a pipeline per entry point, layouts derived
 /// from the shader.
 pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&str]) -> Vec<wgpu::ComputePipeline> {
@@ -40,6 +65,7 @@ pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&s
     entries
         .iter()
         .map(|entry| {
+            note_pipeline();
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(entry),
                 layout: None,

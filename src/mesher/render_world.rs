@@ -10,6 +10,7 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp};
 use super::MesherSettings;
 use super::gpu::GpuMesher;
 use crate::AvalancheRenderSystems;
+use crate::compute::{PipelinesCreated, counting_pipelines};
 use crate::sim::GpuSimState;
 use crate::sim::spawn::{DEFAULT_DENSITY, slab_particle_mass};
 
@@ -37,6 +38,7 @@ pub(super) fn build(app: &mut App) {
     crate::configure_render_sets(render_app);
     render_app
         .init_resource::<GpuSurfaceState>()
+        .init_resource::<PipelinesCreated>()
         .init_resource::<SurfaceWanted>()
         .add_systems(ExtractSchedule, extract_settings)
         .add_systems(Render, prepare_surface.in_set(AvalancheRenderSystems::PrepareSurface))
@@ -48,7 +50,14 @@ fn extract_settings(settings: Extract<Option<Res<MesherSettings>>>, mut state: R
 }
 
 /// Builds, rebuilds (new sizes, a new simulation) or drops the mesher.
-fn prepare_surface(mut state: ResMut<GpuSurfaceState>, wanted: Res<SurfaceWanted>, sim: Res<GpuSimState>, device: Res<RenderDevice>, queue: Res<RenderQueue>) {
+fn prepare_surface(
+    mut state: ResMut<GpuSurfaceState>,
+    mut created: ResMut<PipelinesCreated>,
+    wanted: Res<SurfaceWanted>,
+    sim: Res<GpuSimState>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+) {
     let state = &mut *state;
     let settings = state.settings.filter(|s| s.enabled && wanted.0);
     let (Some(settings), Some(gpu), Some(config)) = (settings, sim.sim.as_ref(), sim.config()) else {
@@ -65,18 +74,22 @@ fn prepare_surface(mut state: ResMut<GpuSurfaceState>, wanted: Res<SurfaceWanted
             }
         }
         _ if state.refused == Some(sizes) => state.mesher = None,
-        _ => match GpuMesher::new(device.wgpu_device(), &queue, gpu, &gpu.particles, uniform) {
-            Ok(m) => {
-                state.mesher = Some(m);
-                state.bound_to = sim.instance();
-                state.meshed = None;
+        _ => {
+            let (made, n) = counting_pipelines(|| GpuMesher::new(device.wgpu_device(), &queue, gpu, &gpu.particles, uniform));
+            created.0 += n;
+            match made {
+                Ok(m) => {
+                    state.mesher = Some(m);
+                    state.bound_to = sim.instance();
+                    state.meshed = None;
+                }
+                Err(err) => {
+                    error!("snow surface disabled: {err}; lower MesherSettings::dims or max_triangles");
+                    state.mesher = None;
+                    state.refused = Some(sizes);
+                }
             }
-            Err(err) => {
-                error!("snow surface disabled: {err}; lower MesherSettings::dims or max_triangles");
-                state.mesher = None;
-                state.refused = Some(sizes);
-            }
-        },
+        }
     }
 }
 

@@ -17,7 +17,7 @@ use bytemuck::bytes_of;
 
 use super::view::SnowView;
 use super::{SnowLighting, SnowRendering};
-use crate::compute::uniform_buffer;
+use crate::compute::{PipelinesCreated, counting_pipelines, uniform_buffer};
 use crate::mesher::GpuSurfaceState;
 use crate::mesher::gpu::{GpuMesher, VERTEX_BYTES};
 use crate::sim::GpuSimState;
@@ -80,6 +80,7 @@ fn pipeline(
         Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }),
         Some(wgpu::ColorTargetState { format: SNOW_MASK_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),
     ];
+    crate::compute::note_pipeline();
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some(label),
         layout: None,
@@ -154,6 +155,7 @@ pub fn prepare_snow_views(
     sim: Res<GpuSimState>,
     lighting: Res<SnowLighting>,
     mut pipelines: ResMut<SnowPipelines>,
+    mut created: ResMut<PipelinesCreated>,
     mut textures: ResMut<TextureCache>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
@@ -161,7 +163,11 @@ pub fn prepare_snow_views(
     let wgpu_device = device.wgpu_device();
     for (entity, extracted, camera, msaa, settings, fog, glitter, resources) in &mut views {
         let key = (extracted.target_format, msaa.samples());
-        let pipelines = pipelines.0.entry(key).or_insert_with(|| make_pipelines(wgpu_device, key.0, key.1));
+        let pipelines = pipelines.0.entry(key).or_insert_with(|| {
+            let (made, n) = counting_pipelines(|| make_pipelines(wgpu_device, key.0, key.1));
+            created.0 += n;
+            made
+        });
         let u = view_uniform(extracted, camera, settings, fog, glitter, &lighting);
         let size = camera.physical_target_size.unwrap_or(UVec2::ONE);
         let mask = mask(&device, &mut textures, size, key.1);

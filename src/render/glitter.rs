@@ -14,7 +14,7 @@ use bytemuck::{Pod, Zeroable, bytes_of};
 
 use super::SnowLighting;
 use super::draw::SnowViewResources;
-use crate::compute::uniform_buffer;
+use crate::compute::{PipelinesCreated, counting_pipelines, uniform_buffer};
 
 /// The glitter post-process shader.
 pub const GLITTER_WGSL: &str = include_str!("glitter.wgsl");
@@ -81,6 +81,7 @@ pub struct GlitterPipelines(HashMap<wgpu::TextureFormat, wgpu::RenderPipeline>);
 fn pipeline(device: &wgpu::Device, format: wgpu::TextureFormat) -> wgpu::RenderPipeline {
     let module =
         device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some("snow glitter"), source: wgpu::ShaderSource::Wgsl(GLITTER_WGSL.into()) });
+    crate::compute::note_pipeline();
     device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
         label: Some("snow glitter"),
         layout: None,
@@ -106,13 +107,18 @@ pub fn prepare_glitter_views(
     mut views: Query<(Entity, &ExtractedView, &ExtractedCamera, &ViewTarget, &SnowGlitter, Option<&mut GlitterViewResources>)>,
     lighting: Res<SnowLighting>,
     mut pipelines: ResMut<GlitterPipelines>,
+    mut created: ResMut<PipelinesCreated>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
 ) {
     let device = device.wgpu_device();
     for (entity, extracted, camera, target, settings, resources) in &mut views {
         let format = target.main_texture_format();
-        pipelines.0.entry(format).or_insert_with(|| pipeline(device, format));
+        pipelines.0.entry(format).or_insert_with(|| {
+            let (made, n) = counting_pipelines(|| pipeline(device, format));
+            created.0 += n;
+            made
+        });
         let view_from_world = extracted.world_from_view.to_matrix().inverse();
         let size = camera.physical_target_size.unwrap_or(UVec2::ONE).as_vec2();
         let u = GlitterUniform {

@@ -82,6 +82,7 @@ impl Plugin for SnowRenderPlugin {
         render_app
             .init_resource::<SnowLighting>()
             .init_resource::<SnowPipelines>()
+            .init_resource::<crate::compute::PipelinesCreated>()
             .init_resource::<glitter::GlitterPipelines>()
             .add_systems(ExtractSchedule, (extract_lighting, ask_for_surface))
             // Per-view state lives on the view entities; the sprites' bind group reads the

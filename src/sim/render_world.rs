@@ -21,6 +21,7 @@ use super::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
 use super::{FrameSpawns, SimConfig, build_uniform};
 use crate::clock::AvalancheSim;
 use crate::compute::readback::StagedReadback;
+use crate::compute::{PipelinesCreated, counting_pipelines};
 use crate::params::ActiveParams;
 use crate::terrain::TerrainPlanes;
 use crate::{AvalancheRenderSystems, AvalancheSystems};
@@ -110,6 +111,7 @@ pub(super) fn build(app: &mut App) {
     render_app
         .insert_resource(channel)
         .insert_resource(impulses)
+        .init_resource::<PipelinesCreated>()
         .insert_resource(GpuSimState {
             sim: None,
             config: None,
@@ -158,7 +160,13 @@ fn extract_sim(
     });
 }
 
-fn prepare_sim(ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, queue: Res<RenderQueue>) {
+fn prepare_sim(
+    ext: Option<Res<ExtractedSim>>,
+    mut state: ResMut<GpuSimState>,
+    mut created: ResMut<PipelinesCreated>,
+    device: Res<RenderDevice>,
+    queue: Res<RenderQueue>,
+) {
     let Some(ext) = ext else { return };
     let device = device.wgpu_device();
     let state = &mut *state;
@@ -174,7 +182,9 @@ fn prepare_sim(ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>, d
         state.bodies = None;
         state.instance += 1;
         state.generation += 1;
-        state.sim = match GpuSim::new(device, ext.config.grid(), ext.config.capacity) {
+        let (sim, n) = counting_pipelines(|| GpuSim::new(device, ext.config.grid(), ext.config.capacity));
+        created.0 += n;
+        state.sim = match sim {
             Ok(sim) => Some(sim),
             Err(err) => {
                 error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity or grid_dims, or use BackendChoice::Cpu");
