@@ -9,6 +9,7 @@ use bevy_avalanche::sim::build_uniform;
 use bevy_avalanche::sim::cpu::CpuSim;
 use bevy_avalanche::sim::gpu::GpuSim;
 use bevy_avalanche::sim::grid::SimGrid;
+use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::{Particle, SimUniform, StepCounters};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
@@ -109,28 +110,18 @@ pub fn gpu_grid(grid: SimGrid, particles: &[Particle], max_groups: u32) -> GridA
 /// Runs `steps` substeps on the GPU and reads the particles and counters back.
 pub fn gpu_steps(grid: SimGrid, planes: &TerrainPlanes, u: &SimUniform, particles: &[Particle], steps: u32) -> (Vec<Particle>, StepCounters) {
     let g = gpu();
-    let n = particles.len() as u32;
-    let mut sim = GpuSim::new(&g.device, grid, n).expect("GpuSim");
-    sim.upload_terrain(&g.device, planes).expect("terrain");
-    sim.write_particles(&g.queue, 0, particles);
-    sim.reset_counters(&g.queue);
-    sim.write_uniform(&g.queue, u, n);
-    let mut encoder = g.device.create_command_encoder(&Default::default());
-    sim.encode_substeps(&mut encoder, steps);
-    g.queue.submit([encoder.finish()]);
-    let out = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &sim.particles, n as u64 * 32));
-    let counters = bytemuck::pod_read_unaligned(&read_buffer_blocking(&g.device, &g.queue, &sim.counters, 16));
-    (out, counters)
+    let mut sim = HeadlessSim::gpu_on(g.device.clone(), g.queue.clone(), grid, particles.len() as u32, planes, *u).expect("GpuSim");
+    sim.add(particles);
+    sim.step(steps);
+    (sim.particles(), sim.counters())
 }
 
 /// Runs `steps` substeps of the CPU oracle.
 pub fn cpu_steps(grid: SimGrid, planes: &TerrainPlanes, u: &SimUniform, particles: &[Particle], steps: u32) -> CpuSim {
-    let mut cpu = CpuSim::new(grid, particles.len() as u32);
-    cpu.append(particles);
-    for _ in 0..steps {
-        cpu.step(u, planes);
-    }
-    cpu
+    let mut cpu = HeadlessSim::cpu(grid, particles.len() as u32, planes, *u);
+    cpu.add(particles);
+    cpu.step(steps);
+    cpu.into_cpu_sim().expect("the CPU path")
 }
 
 /// A simple-cubic block of `nx × ny × nz` touching-but-not-overlapping particles, jittered.

@@ -9,7 +9,7 @@ use bevy_avalanche::sim::bodies::contact::body_distance;
 use bevy_avalanche::sim::bodies::layout::{BODY_DYNAMIC, BodyImpulse, GpuBody};
 use bevy_avalanche::sim::bodies::scene::BodyScene;
 use bevy_avalanche::sim::cpu::CpuSim;
-use bevy_avalanche::sim::gpu::GpuSim;
+use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::{Particle, SimUniform};
 use bevy_avalanche::terrain::TerrainPlanes;
 
@@ -80,20 +80,17 @@ fn gpu_run(
     let g = gpu();
     let n = particles.len() as u32;
     let u = weightless(planes, particles.len());
-    let mut sim = GpuSim::new(&g.device, grid(UVec3::new(64, 16, 64)), n).expect("GpuSim");
-    sim.upload_terrain(&g.device, planes).expect("terrain");
-    sim.upload_bodies(&g.device, &g.queue, scene).expect("bodies fit");
-    sim.write_particles(&g.queue, 0, particles);
-    sim.write_uniform(&g.queue, &u, n);
-    let read = |sim: &GpuSim| bytemuck::pod_collect_to_vec::<u8, Particle>(&read_buffer_blocking(&g.device, &g.queue, &sim.particles, n as u64 * 32));
+    let mut sim = HeadlessSim::gpu_on(g.device.clone(), g.queue.clone(), grid(UVec3::new(64, 16, 64)), n, planes, u).expect("GpuSim");
+    let (gpu_sim, device, queue) = sim.gpu_sim().expect("the GPU path");
+    gpu_sim.upload_bodies(device, queue, scene).expect("bodies fit");
+    sim.add(particles);
     for _ in 0..steps / chunk {
-        let mut encoder = g.device.create_command_encoder(&Default::default());
-        sim.encode_substeps(&mut encoder, chunk);
-        g.queue.submit([encoder.finish()]);
-        check(&read(&sim));
+        sim.step(chunk);
+        check(&sim.particles());
     }
-    let impulses = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &sim.bodies.impulses, sim.bodies.impulse_bytes()));
-    (read(&sim), impulses)
+    let (gpu_sim, device, queue) = sim.gpu_sim().expect("the GPU path");
+    let impulses = bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &gpu_sim.bodies.impulses, gpu_sim.bodies.impulse_bytes()));
+    (sim.particles(), impulses)
 }
 
 fn assert_outside(scene: &BodyScene, particles: &[Particle]) {

@@ -4,7 +4,7 @@
 use bevy::math::{UVec3, Vec2, Vec3};
 use bevy_avalanche::params::{ActiveParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
 use bevy_avalanche::sim::cpu::{CpuSim, flow_depth};
-use bevy_avalanche::sim::gpu::GpuSim;
+use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::Particle;
 use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
@@ -43,18 +43,14 @@ fn the_depth_field_measures_the_slab_and_the_gpu_sums_it_exactly() {
     assert_eq!(outside, 0.0);
     // The GPU's field after the same substeps, count for count.
     let g_ = gpu();
-    let mut sim = GpuSim::new(&g_.device, g, particles.len() as u32).unwrap();
-    sim.upload_terrain(&g_.device, &planes).unwrap();
-    sim.write_particles(&g_.queue, 0, &particles);
-    sim.write_uniform(&g_.queue, &u, particles.len() as u32);
+    let mut headless = HeadlessSim::gpu_on(g_.device.clone(), g_.queue.clone(), g, particles.len() as u32, &planes, u).unwrap();
+    headless.add(&particles);
     for _ in 0..4 {
         cpu.step(&u, &planes);
     }
-    let mut encoder = g_.device.create_command_encoder(&Default::default());
-    sim.encode_substeps(&mut encoder, 5);
-    g_.queue.submit([encoder.finish()]);
-    let field: Vec<u32> =
-        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, &sim.depth, cpu.depth.len() as u64 * 4));
+    headless.step(5);
+    let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
+    let field: Vec<u32> = bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(device, queue, &sim.depth, cpu.depth.len() as u64 * 4));
     let volume = |f: &[u32]| f.iter().map(|&c| c as f64).sum::<f64>() * 1e-4;
     assert_eq!(field, cpu.depth, "the same counts in every cell");
     let released: f64 = particles.iter().map(|p| p.mass() as f64 / 300.0).sum();

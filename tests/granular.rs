@@ -5,6 +5,7 @@
 use bevy::math::{UVec3, Vec3, Vec3A};
 use bevy_avalanche::params::{ActiveParams, ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact, clamped_restitution};
 use bevy_avalanche::sim::cpu::{CpuSim, RollingSums, granular_force, spin_response};
+use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::{ContactSlot, Particle, ParticleHistory, SimUniform};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
@@ -258,50 +259,6 @@ fn batch(at: Vec3, rng: &mut Rng) -> Vec<Particle> {
         .collect()
 }
 
-/// Either path, as far as pouring needs.
-trait Pourer {
-    fn add(&mut self, new: &[Particle]);
-    fn run(&mut self, steps: u32);
-    fn particles(&mut self) -> Vec<Particle>;
-}
-
-struct CpuPour<'a>(CpuSim, bevy_avalanche::sim::layout::SimUniform, &'a TerrainPlanes);
-
-impl Pourer for CpuPour<'_> {
-    fn add(&mut self, new: &[Particle]) {
-        self.0.append(new);
-    }
-    fn run(&mut self, steps: u32) {
-        for _ in 0..steps {
-            self.0.step(&self.1, self.2);
-        }
-    }
-    fn particles(&mut self) -> Vec<Particle> {
-        self.0.particles.clone()
-    }
-}
-
-struct GpuPour(bevy_avalanche::sim::gpu::GpuSim, bevy_avalanche::sim::layout::SimUniform, u32);
-
-impl Pourer for GpuPour {
-    fn add(&mut self, new: &[Particle]) {
-        let g = gpu();
-        self.0.write_particles(&g.queue, self.2, new);
-        self.2 += new.len() as u32;
-        self.0.write_uniform(&g.queue, &self.1, self.2);
-    }
-    fn run(&mut self, steps: u32) {
-        let g = gpu();
-        let mut encoder = g.device.create_command_encoder(&Default::default());
-        self.0.encode_substeps(&mut encoder, steps);
-        g.queue.submit([encoder.finish()]);
-    }
-    fn particles(&mut self) -> Vec<Particle> {
-        let g = gpu();
-        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&g.device, &g.queue, &self.0.particles, self.2 as u64 * 32))
-    }
-}
-
 /// What a pour gives: the particles, the angle of the heap's flank, and how long after the last
 /// batch arrived every particle was under 1 mm/s (`None`: never within the run).
 pub struct Heap {
@@ -317,12 +274,10 @@ pub fn pour(a: &ActiveParams, batches: u32, settle_s: f32, on_gpu: bool) -> Heap
     let g = grid(UVec3::new(64, 32, 64));
     let capacity = batches * 16;
     let u = uniform(a, &g, &planes, capacity);
-    let mut path: Box<dyn Pourer> = if on_gpu {
-        let mut sim = bevy_avalanche::sim::gpu::GpuSim::new(&gpu().device, g, capacity).unwrap();
-        sim.upload_terrain(&gpu().device, &planes).unwrap();
-        Box::new(GpuPour(sim, u, 0))
+    let mut path = if on_gpu {
+        HeadlessSim::gpu_on(gpu().device.clone(), gpu().queue.clone(), g, capacity, &planes, u).unwrap()
     } else {
-        Box::new(CpuPour(CpuSim::new(g, capacity), u, &planes))
+        HeadlessSim::cpu(g, capacity, &planes, u)
     };
     let mut rng = Rng(7);
     let axis = Vec3::new(32.0, 0.0, 32.0);
@@ -330,7 +285,7 @@ pub fn pour(a: &ActiveParams, batches: u32, settle_s: f32, on_gpu: bool) -> Heap
     let mut top = 0.0f32;
     for _ in 0..batches {
         path.add(&batch(axis + Vec3::Y * (top + 1.5), &mut rng));
-        path.run(chunk);
+        path.step(chunk);
         let near = |p: &&Particle| p.is_alive() && p.position().with_y(0.0).distance(axis) < 3.5;
         top = path.particles().iter().filter(near).map(|p| p.position().y).fold(0.0, f32::max);
     }
@@ -338,7 +293,7 @@ pub fn pour(a: &ActiveParams, batches: u32, settle_s: f32, on_gpu: bool) -> Heap
     let mut ps = path.particles();
     let check = (0.1 / u.dt).round() as u32;
     while t < settle_s {
-        path.run(check);
+        path.step(check);
         t += check as f32 * u.dt;
         ps = path.particles();
         if max_speed(&ps) < 1e-3 {

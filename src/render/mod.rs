@@ -89,7 +89,10 @@ impl Plugin for SnowRenderPlugin {
             // simulation's particle buffer, prepared in `PrepareResources`.
             .add_systems(
                 Render,
-                (draw::prepare_snow_views.in_set(RenderSystems::PrepareBindGroups), glitter::prepare_glitter_views.in_set(RenderSystems::PrepareResources)),
+                (
+                    draw::prepare_snow_views.in_set(RenderSystems::PrepareBindGroups),
+                    glitter::prepare_glitter_views.in_set(RenderSystems::PrepareResources).after(crate::AvalancheRenderSystems::PrepareSurface),
+                ),
             )
             .add_systems(
                 Core3d,

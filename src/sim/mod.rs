@@ -8,6 +8,7 @@ pub mod cpu;
 #[doc(hidden)]
 pub mod gpu;
 pub mod grid;
+pub mod headless;
 pub mod layout;
 mod render_world;
 #[doc(hidden)]

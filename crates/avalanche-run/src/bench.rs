@@ -9,9 +9,9 @@ use serde::Serialize;
 use bevy_avalanche::compute::headless_device;
 use bevy_avalanche::params::ActiveParams;
 use bevy_avalanche::sim::build_uniform;
-use bevy_avalanche::sim::cpu::CpuSim;
-use bevy_avalanche::sim::gpu::{GpuSim, bytes_per_particle};
+use bevy_avalanche::sim::gpu::bytes_per_particle;
 use bevy_avalanche::sim::grid::SimGrid;
+use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::Particle;
 use bevy_avalanche::sim::spawn::{DEFAULT_DENSITY, particle_mass};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
@@ -75,10 +75,9 @@ pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: bevy_avala
         let planes = TerrainPlanes::from_heightmap(&map, 1);
         let grid = grid_for(n);
         let u = build_uniform(&active, &grid, &planes, n);
-        let mut sim = GpuSim::new(&device, grid, n).map_err(|e| e.to_string())?;
-        sim.upload_terrain(&device, &planes).map_err(|e| e.to_string())?;
-        sim.write_particles(&queue, 0, &particles);
-        sim.write_uniform(&queue, &u, n);
+        let mut headless = HeadlessSim::gpu_on(device.clone(), queue.clone(), grid, n, &planes, u).map_err(|e| e.to_string())?;
+        headless.add(&particles);
+        let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
         let submit = |encode: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
             let mut encoder = device.create_command_encoder(&Default::default());
             encode(&mut encoder);
@@ -95,10 +94,11 @@ pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: bevy_avala
             })
         });
         let cpu = with_cpu.then(|| {
-            let mut cpu = CpuSim::new(grid, n);
-            cpu.append(&particles);
-            let total = time_per_step(seconds, |k| (0..k).for_each(|_| cpu.step(&u, &planes)));
-            let grid_only = time_per_step(seconds / 2.0, |k| (0..k).for_each(|_| cpu.build_grid()));
+            let mut cpu = HeadlessSim::cpu(grid, n, &planes, u);
+            cpu.add(&particles);
+            let total = time_per_step(seconds, |k| cpu.step(k));
+            let oracle = cpu.cpu_sim().expect("the CPU path");
+            let grid_only = time_per_step(seconds / 2.0, |k| (0..k).for_each(|_| oracle.build_grid()));
             timing(n, total, grid_only)
         });
         rows.push(BenchRow {
@@ -191,11 +191,10 @@ pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingR
     let scene = BodyScene::build(bodies, body_planes, 0.5, coupling.broad_cell, coupling.impulse_quantum);
     let near = particles.iter().filter(|p| !scene.candidates(p.position()).is_empty()).count() as u32;
     let time = |scene: &BodyScene| -> Result<PathTiming, String> {
-        let mut sim = GpuSim::new(&device, grid, n).map_err(|e| e.to_string())?;
-        sim.upload_terrain(&device, &planes).map_err(|e| e.to_string())?;
-        sim.upload_bodies(&device, &queue, scene).map_err(|e| e.to_string())?;
-        sim.write_particles(&queue, 0, &particles);
-        sim.write_uniform(&queue, &u, n);
+        let mut headless = HeadlessSim::gpu_on(device.clone(), queue.clone(), grid, n, &planes, u).map_err(|e| e.to_string())?;
+        headless.add(&particles);
+        let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
+        sim.upload_bodies(device, queue, scene).map_err(|e| e.to_string())?;
         let total = time_per_step(seconds, |k| {
             let mut encoder = device.create_command_encoder(&Default::default());
             sim.encode_substeps(&mut encoder, k);
@@ -213,7 +212,6 @@ pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingR
 /// cubic (12 contacts each, overlap 0.5 % of the diameter) on a plane inclined by `slope_deg`
 /// falling along +x, with room below to flow. Returns the terrain and the particles.
 pub fn dense_bed(n: u32, r: f32, slope_deg: f32) -> (Heightmap, Vec<Particle>) {
-    use Particle;
     let d = 2.0 * r * 0.995;
     let a = d * std::f32::consts::SQRT_2;
     let layers = 4u32;

@@ -10,13 +10,11 @@ use serde::Serialize;
 
 use super::file::ScenarioError;
 use super::load::LoadedScenario;
-use bevy_avalanche::compute::{headless_device, read_buffer_blocking};
 use bevy_avalanche::sim::build_uniform;
-use bevy_avalanche::sim::cpu::CpuSim;
 use bevy_avalanche::sim::cpu::{build_depth, flow_depth};
-use bevy_avalanche::sim::gpu::GpuSim;
 use bevy_avalanche::sim::grid::SimGrid;
-use bevy_avalanche::sim::layout::{Particle, SimUniform, StepCounters};
+use bevy_avalanche::sim::headless::{HeadlessError, HeadlessSim};
+use bevy_avalanche::sim::layout::{Particle, StepCounters};
 
 /// Which path simulates.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
@@ -123,44 +121,6 @@ pub struct RunResult {
     pub snapshots: Vec<(f32, u64, Vec<Particle>)>,
 }
 
-trait Stepper {
-    fn step(&mut self, n: u32);
-    fn read(&mut self) -> (Vec<Particle>, StepCounters);
-}
-
-struct Cpu<'a>(CpuSim, SimUniform, &'a bevy_avalanche::terrain::TerrainPlanes);
-
-impl Stepper for Cpu<'_> {
-    fn step(&mut self, n: u32) {
-        for _ in 0..n {
-            self.0.step(&self.1, self.2);
-        }
-    }
-    fn read(&mut self) -> (Vec<Particle>, StepCounters) {
-        (self.0.particles.clone(), self.0.counters)
-    }
-}
-
-struct Gpu {
-    sim: GpuSim,
-    device: wgpu::Device,
-    queue: wgpu::Queue,
-    n: u32,
-}
-
-impl Stepper for Gpu {
-    fn step(&mut self, n: u32) {
-        let mut encoder = self.device.create_command_encoder(&Default::default());
-        self.sim.encode_substeps(&mut encoder, n);
-        self.queue.submit([encoder.finish()]);
-    }
-    fn read(&mut self) -> (Vec<Particle>, StepCounters) {
-        let p = read_buffer_blocking(&self.device, &self.queue, &self.sim.particles, self.n as u64 * std::mem::size_of::<Particle>() as u64);
-        let c = read_buffer_blocking(&self.device, &self.queue, &self.sim.counters, 16);
-        (bytemuck::pod_collect_to_vec(&p), bytemuck::pod_read_unaligned(&c))
-    }
-}
-
 /// The neighbour grid of a scenario: cells of one particle diameter over the terrain, with a
 /// table sized from the particle count (see [`SimGrid::for_particles`]).
 pub fn grid_for(l: &LoadedScenario) -> SimGrid {
@@ -179,22 +139,14 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let n = l.particles.len() as u32;
     let grid = grid_for(l);
     let u = build_uniform(&l.params, &grid, &l.planes, n);
-    let mut stepper: Box<dyn Stepper + '_> = match opts.backend {
-        Backend::Cpu => {
-            let mut cpu = CpuSim::new(grid, n);
-            cpu.append(&l.particles);
-            Box::new(Cpu(cpu, u, &l.planes))
-        }
-        Backend::Gpu => {
-            let (device, queue, _) = headless_device().map_err(|e| ScenarioError::new(&l.file, format!("GPU path: {e} (use --cpu)")))?;
-            let mut sim = GpuSim::new(&device, grid, n).map_err(|e| ScenarioError::new(&l.file, format!("GPU path: {e}")))?;
-            sim.upload_terrain(&device, &l.planes).map_err(|e| ScenarioError::new(&l.file, format!("terrain: {e}")))?;
-            sim.write_particles(&queue, 0, &l.particles);
-            sim.reset_counters(&queue);
-            sim.write_uniform(&queue, &u, n);
-            Box::new(Gpu { sim, device, queue, n })
-        }
+    let mut stepper = match opts.backend {
+        Backend::Cpu => HeadlessSim::cpu(grid, n, &l.planes, u),
+        Backend::Gpu => HeadlessSim::gpu(grid, n, &l.planes, u).map_err(|e| match e {
+            HeadlessError::Device(e) => ScenarioError::new(&l.file, format!("GPU path: {e} (use --cpu)")),
+            e => ScenarioError::new(&l.file, format!("GPU path: {e}")),
+        })?,
     };
+    stepper.add(&l.particles);
 
     let s = &l.scenario;
     let dt = u.dt;
@@ -219,7 +171,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let (mut t, mut steps, mut stop_time, mut reason) = (0.0f32, 0u64, None, "duration reached".to_string());
     let mut next_line = 0.1;
     let (mut peak_energy, mut peak_time) = (0.0f64, 0.0f32);
-    let (mut particles, mut counters) = stepper.read();
+    let (mut particles, mut counters) = (stepper.particles(), stepper.counters());
     loop {
         if snapshot_every.is_some_and(|k| steps % k as u64 == 0) {
             snapshots.push((t, steps, particles.clone()));
@@ -253,7 +205,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         }
         let k = chunk.min(((s.duration - t) / dt).ceil().max(1.0) as u32);
         stepper.step(k);
-        (particles, counters) = stepper.read();
+        (particles, counters) = (stepper.particles(), stepper.counters());
         steps += k as u64;
         t += k as f32 * dt;
         let rate = steps as f64 / started.elapsed().as_secs_f64().max(1e-9);

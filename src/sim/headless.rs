@@ -1,0 +1,157 @@
+//! A simulation without an app: either path set up, fed and stepped the same way, for tools,
+//! tests, the benchmark and the scenario runner (which would otherwise each repeat the GPU's
+//! buffer upkeep).
+
+use super::cpu::CpuSim;
+use super::gpu::{GpuSim, GpuSimError};
+use super::grid::SimGrid;
+use super::layout::{Particle, SimUniform, StepCounters};
+use crate::compute::{headless_device, read_buffer_blocking};
+use crate::terrain::TerrainPlanes;
+
+/// Why a GPU simulation could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum HeadlessError {
+    /// No adapter or device (the CPU path still works).
+    #[error("no GPU device: {0}")]
+    Device(String),
+    /// The capacity, grid or terrain do not fit the device.
+    #[error(transparent)]
+    Sim(#[from] GpuSimError),
+}
+
+enum Engine {
+    Cpu(Box<CpuSim>),
+    Gpu { sim: Box<GpuSim>, device: wgpu::Device, queue: wgpu::Queue },
+}
+
+/// Particles on a terrain, simulated on the CPU oracle or a GPU device of its own.
+///
+/// Invariant: `slots` particles have been added (at most the capacity); the uniform's
+/// `num_particles` is kept equal to it.
+pub struct HeadlessSim<'a> {
+    engine: Engine,
+    planes: &'a TerrainPlanes,
+    uniform: SimUniform,
+    slots: u32,
+}
+
+impl<'a> HeadlessSim<'a> {
+    /// The CPU oracle, for `capacity` particles.
+    pub fn cpu(grid: SimGrid, capacity: u32, planes: &'a TerrainPlanes, uniform: SimUniform) -> Self {
+        Self { engine: Engine::Cpu(Box::new(CpuSim::new(grid, capacity))), planes, uniform, slots: 0 }
+    }
+
+    /// The GPU pipeline on a device of its own ([`headless_device`]).
+    pub fn gpu(grid: SimGrid, capacity: u32, planes: &'a TerrainPlanes, uniform: SimUniform) -> Result<Self, HeadlessError> {
+        let (device, queue, _) = headless_device().map_err(HeadlessError::Device)?;
+        Self::gpu_on(device, queue, grid, capacity, planes, uniform)
+    }
+
+    /// The GPU pipeline on a given device.
+    pub fn gpu_on(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        grid: SimGrid,
+        capacity: u32,
+        planes: &'a TerrainPlanes,
+        uniform: SimUniform,
+    ) -> Result<Self, HeadlessError> {
+        let mut sim = GpuSim::new(&device, grid, capacity)?;
+        sim.upload_terrain(&device, planes)?;
+        sim.reset_counters(&queue);
+        let mut out = Self { engine: Engine::Gpu { sim: Box::new(sim), device, queue }, planes, uniform, slots: 0 };
+        out.set_uniform(uniform);
+        Ok(out)
+    }
+
+    /// Adds particles after the ones there; returns how many fitted.
+    pub fn add(&mut self, particles: &[Particle]) -> usize {
+        let taken = match &mut self.engine {
+            Engine::Cpu(cpu) => cpu.append(particles),
+            Engine::Gpu { sim, queue, .. } => {
+                let taken = particles.len().min((sim.capacity - self.slots) as usize);
+                sim.write_particles(queue, self.slots, &particles[..taken]);
+                taken
+            }
+        };
+        self.slots += taken as u32;
+        self.set_uniform(self.uniform);
+        taken
+    }
+
+    /// Replaces the constants of the next substeps (coefficients, Δt, gravity).
+    pub fn set_uniform(&mut self, uniform: SimUniform) {
+        self.uniform = SimUniform { num_particles: self.slots, ..uniform };
+        if let Engine::Gpu { sim, queue, .. } = &mut self.engine {
+            sim.write_uniform(queue, &self.uniform, self.slots);
+        }
+    }
+
+    /// The constants in force.
+    pub fn uniform(&self) -> &SimUniform {
+        &self.uniform
+    }
+
+    /// Runs `substeps` substeps (submitted at once on the GPU; [`HeadlessSim::particles`] waits).
+    pub fn step(&mut self, substeps: u32) {
+        match &mut self.engine {
+            Engine::Cpu(cpu) => (0..substeps).for_each(|_| cpu.step(&self.uniform, self.planes)),
+            Engine::Gpu { sim, device, queue } => {
+                let mut encoder = device.create_command_encoder(&Default::default());
+                sim.encode_substeps(&mut encoder, substeps);
+                queue.submit([encoder.finish()]);
+            }
+        }
+    }
+
+    /// The particles after the last substep, in the simulation's (grid) order.
+    pub fn particles(&self) -> Vec<Particle> {
+        match &self.engine {
+            Engine::Cpu(cpu) => cpu.particles.clone(),
+            Engine::Gpu { sim, device, queue } => {
+                let bytes = self.slots as u64 * std::mem::size_of::<Particle>() as u64;
+                bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.particles, bytes))
+            }
+        }
+    }
+
+    /// The removal counters so far.
+    pub fn counters(&self) -> StepCounters {
+        match &self.engine {
+            Engine::Cpu(cpu) => cpu.counters,
+            Engine::Gpu { sim, device, queue } => {
+                bytemuck::pod_read_unaligned(&read_buffer_blocking(device, queue, &sim.counters, std::mem::size_of::<StepCounters>() as u64))
+            }
+        }
+    }
+
+    /// Particles added so far (live and removed).
+    pub fn slots(&self) -> u32 {
+        self.slots
+    }
+
+    /// The CPU oracle, on that path.
+    pub fn cpu_sim(&mut self) -> Option<&mut CpuSim> {
+        match &mut self.engine {
+            Engine::Cpu(cpu) => Some(cpu),
+            Engine::Gpu { .. } => None,
+        }
+    }
+
+    /// The CPU oracle itself, on that path.
+    pub fn into_cpu_sim(self) -> Option<CpuSim> {
+        match self.engine {
+            Engine::Cpu(cpu) => Some(*cpu),
+            Engine::Gpu { .. } => None,
+        }
+    }
+
+    /// The GPU pipeline and its device and queue, on that path.
+    pub fn gpu_sim(&mut self) -> Option<(&mut GpuSim, &wgpu::Device, &wgpu::Queue)> {
+        match &mut self.engine {
+            Engine::Cpu(_) => None,
+            Engine::Gpu { sim, device, queue } => Some((sim, device, queue)),
+        }
+    }
+}
