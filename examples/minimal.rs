@@ -28,8 +28,11 @@ fn setup(mut commands: Commands, mut maps: ResMut<Assets<Heightmap>>) {
         DirectionalLight { illuminance: 12_000.0, shadow_maps_enabled: true, ..default() },
         Transform::from_xyz(0.0, 200.0, 100.0).looking_at(Vec3::new(128.0, 0.0, 128.0), Vec3::Y),
     ));
-    commands
-        .spawn((Text::new("Space: pause · S: single step · R: reset"), Node { position_type: PositionType::Absolute, top: px(8), left: px(8), ..default() }));
+    commands.spawn((
+        Text::new("Space: pause | S: single step | R: reset"),
+        BackgroundColor(Color::srgba(0.0, 0.0, 0.0, 0.55)),
+        Node { position_type: PositionType::Absolute, top: px(8), left: px(8), padding: UiRect::all(px(6)), ..default() },
+    ));
 }
 
 fn draw_particles(mut gizmos: Gizmos, snapshot: Res<ParticleSnapshot>) {

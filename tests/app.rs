@@ -250,3 +250,30 @@ fn a_pushed_body_comes_with_its_velocity() {
     let body = world.spawn(SnowImpulse::default()).id();
     assert_eq!(world.get::<SnowBodyVelocity>(body), Some(&SnowBodyVelocity::default()));
 }
+
+/// The particle layout is a shader library an app's own shaders can import: the app holds a
+/// shader with the import path `bevy_avalanche::particle` whose `Particle` is the Rust one.
+#[test]
+fn the_particle_layout_is_a_shader_library() {
+    use bevy::shader::{Shader, ShaderImport};
+    use bevy_avalanche::sim::layout::Particle;
+    let mut app = App::new();
+    app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins));
+    finish_for_manual_updates(&mut app);
+    for _ in 0..5 {
+        app.update();
+    }
+    let shaders = app.world().resource::<Assets<Shader>>();
+    let library = shaders
+        .iter()
+        .map(|(_, s)| s)
+        .find(|s| s.import_path == ShaderImport::Custom("bevy_avalanche::particle".into()))
+        .expect("a shader with the import path bevy_avalanche::particle");
+    let source = match &library.source {
+        bevy::shader::Source::Wgsl(text) => bevy_avalanche::compute::wgsl_source(&[text]),
+        other => panic!("not WGSL: {other:?}"),
+    };
+    let module = naga::front::wgsl::parse_str(&source).expect("the library parses as WGSL");
+    let ty = module.types.iter().find(|(_, t)| t.name.as_deref() == Some("Particle")).expect("it declares Particle").1;
+    assert_eq!(ty.inner.size(module.to_ctx()) as usize, std::mem::size_of::<Particle>());
+}

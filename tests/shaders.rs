@@ -16,7 +16,7 @@ fn all_modules() -> Vec<(&'static str, &'static [&'static str], &'static [&'stat
 }
 
 fn parse(parts: &[&str]) -> naga::Module {
-    let source = parts.join("\n");
+    let source = bevy_avalanche::compute::wgsl_source(parts);
     naga::front::wgsl::parse_str(&source).unwrap_or_else(|e| panic!("{}", e.emit_to_string(&source)))
 }
 

@@ -57,11 +57,17 @@ pub fn counting_pipelines<T>(f: impl FnOnce() -> T) -> (T, u64) {
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct PipelinesCreated(pub u64);
 
+/// One WGSL source from `parts`, joined; their `#define_import_path` lines (which make a part a
+/// shader library for Bevy's shader system too) are dropped, as plain WGSL has no such directive.
+pub fn wgsl_source(parts: &[&str]) -> String {
+    parts.iter().flat_map(|p| p.lines()).filter(|l| !l.trim_start().starts_with("#define_import_path")).collect::<Vec<_>>().join("\n")
+}
+
 /// Compiles one WGSL module (its `parts` joined) and a pipeline per entry point, layouts derived
 /// from the shader.
 pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&str]) -> Vec<wgpu::ComputePipeline> {
     let module =
-        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(Cow::Owned(parts.join("\n"))) });
+        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(Cow::Owned(wgsl_source(parts))) });
     entries
         .iter()
         .map(|entry| {

@@ -22,7 +22,8 @@ use crate::mesher::GpuSurfaceState;
 use crate::mesher::gpu::{GpuMesher, VERTEX_BYTES};
 use crate::sim::GpuSimState;
 
-pub const SNOW_WGSL: &str = include_str!("snow.wgsl");
+/// The draws' shared part: the view uniform, lighting and fog, and the particle layout.
+pub const SNOW_WGSL: &str = concat!(include_str!("../sim/particle.wgsl"), "\n", include_str!("snow.wgsl"));
 pub const SPRITES_WGSL: &str = include_str!("sprites.wgsl");
 pub const SURFACE_WGSL: &str = include_str!("surface.wgsl");
 
@@ -75,7 +76,8 @@ fn pipeline(
     buffers: &[wgpu::VertexBufferLayout],
     cull: Option<wgpu::Face>,
 ) -> wgpu::RenderPipeline {
-    let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(parts.join("\n").into()) });
+    let module = device
+        .create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(crate::compute::wgsl_source(parts).into()) });
     let targets = [
         Some(wgpu::ColorTargetState { format, blend: None, write_mask: wgpu::ColorWrites::ALL }),
         Some(wgpu::ColorTargetState { format: SNOW_MASK_FORMAT, blend: None, write_mask: wgpu::ColorWrites::ALL }),

@@ -38,10 +38,7 @@ struct SnowView {
 
 @group(0) @binding(0) var<uniform> view: SnowView;
 
-struct Particle {
-    pos_radius: vec4<f32>,
-    vel_inv_mass: vec4<f32>,
-}
+// `Particle` comes from particle.wgsl (a part of the draws' modules).
 
 const PI: f32 = 3.14159265;
 const FOG_OFF: u32 = 0u;

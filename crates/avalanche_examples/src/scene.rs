@@ -130,7 +130,14 @@ pub fn spawn_scene_camera(commands: &mut Commands, images: &mut Assets<Image>, a
         camera.insert(bevy::camera::RenderTarget::Image(handle.clone().into()));
         commands.insert_resource(HeadlessTarget(handle));
     } else {
-        commands.spawn((Text::new(""), Node { position_type: PositionType::Absolute, bottom: px(8), left: px(8), ..default() }, Hud));
+        // Dark backing, so the text reads over snow; the default font has no `·`, so `|` separates.
+        commands.spawn((
+            Text::new(""),
+            TextColor(Color::WHITE),
+            BackgroundColor(Color::srgba(0.0, 0.0, 0.0, 0.55)),
+            Node { position_type: PositionType::Absolute, bottom: px(8), left: px(8), padding: UiRect::all(px(6)), ..default() },
+            Hud,
+        ));
     }
     id
 }
@@ -247,7 +254,7 @@ fn keys(
 fn hud(mut text: Single<&mut Text, With<Hud>>, stats: Res<SimStats>, diagnostics: Res<DiagnosticsStore>, clock: Res<Time<AvalancheSim>>) {
     let ms = diagnostics.get(&FrameTimeDiagnosticsPlugin::FRAME_TIME).and_then(|d| d.smoothed()).unwrap_or(0.0);
     text.0 = format!(
-        "{:.1} ms/frame · {} particles · t = {:.1} s{}\nSpace pause · N step · R reset · E release · 1 sprites · 2 surface · 3 glitter · 4 fog · F1 panel · WASD/mouse fly",
+        "{:.1} ms/frame | {} particles | t = {:.1} s{}\nSpace pause | N step | R reset | E release | 1 sprites | 2 surface | 3 glitter | 4 fog | F1 panel | WASD/mouse fly",
         ms,
         stats.slots,
         clock.elapsed_secs(),

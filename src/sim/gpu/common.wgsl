@@ -1,9 +1,5 @@
 // Layouts shared by the simulation kernels; twins of `sim/layout.rs` (checked by a test).
-
-struct Particle {
-    pos_radius: vec4<f32>,
-    vel_inv_mass: vec4<f32>,
-}
+// `Particle` comes from particle.wgsl, a part of every module that reads particles.
 
 struct SimUniform {
     spring: f32,

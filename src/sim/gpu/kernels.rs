@@ -3,7 +3,7 @@
 
 use crate::compute::{DISPATCH_WGSL, compile};
 
-pub const COMMON_WGSL: &str = include_str!("common.wgsl");
+pub const COMMON_WGSL: &str = concat!(include_str!("../particle.wgsl"), "\n", include_str!("common.wgsl"));
 pub const HASH_WGSL: &str = include_str!("hash.wgsl");
 pub const SORT_WGSL: &str = include_str!("sort.wgsl");
 pub const CELLS_WGSL: &str = include_str!("cells.wgsl");
