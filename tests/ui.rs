@@ -104,6 +104,17 @@ mod ordering {
 
     #[test]
     fn the_panel_is_drawn_after_the_glitter() {
+        panel_over_glitter(false);
+    }
+
+    /// The same over an HDR camera (`Hdr`: a float main texture, tonemapped into the target).
+    #[test]
+    fn the_panel_is_drawn_over_an_hdr_camera() {
+        panel_over_glitter(true);
+    }
+
+    /// The panel shows over the snow, the glitter sparkles beside it and never on it.
+    fn panel_over_glitter(hdr: bool) {
         let mut app = App::new();
         app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins, AvalancheUiPlugin));
         app.insert_resource(SimConfig { capacity: 8192, grid_dims: UVec3::new(64, 32, 64), ..default() });
@@ -128,6 +139,9 @@ mod ordering {
                 SnowRendering::default(),
             ))
             .id();
+        if hdr {
+            app.world_mut().entity_mut(camera).insert(bevy::camera::Hdr);
+        }
         finish_for_manual_updates(&mut app);
         for _ in 0..6 {
             app.update();

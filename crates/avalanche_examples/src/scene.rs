@@ -117,8 +117,9 @@ pub fn spawn_scene_camera(commands: &mut Commands, images: &mut Assets<Image>, a
             directional_light_exponent: 20.0,
             falloff: FogFalloff::Linear { start: 120.0, end: 600.0 },
         },
-        // Not HDR: bevy_egui 0.40 draws nothing over an HDR camera's image (the panel would vanish);
-        // the snow shaders tonemap themselves on LDR cameras.
+        // HDR: the snow writes linear radiance and Bevy tonemaps it (the panel draws over it; a
+        // test holds that).
+        bevy::camera::Hdr,
         SnowRendering::default(),
         SnowGlitter::default(),
         FreeCamera::default(),
