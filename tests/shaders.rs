@@ -94,6 +94,20 @@ fn layouts_match_wgsl() {
     );
 }
 
+/// The shared constants are declared once, in Rust: no WGSL file declares one itself (each
+/// module gets them from `compute::constants::SHARED_WGSL`).
+#[test]
+fn shared_constants_have_no_wgsl_twins() {
+    use bevy_avalanche::compute::constants::SHARED_NAMES;
+    let mut parts: Vec<&str> = all_modules().iter().flat_map(|(_, parts, _)| parts.iter().copied()).collect();
+    parts.push(bevy_avalanche::render::glitter::GLITTER_WGSL);
+    for part in parts {
+        for name in SHARED_NAMES {
+            assert!(!part.contains(&format!("const {name}:")), "a WGSL part declares {name} itself");
+        }
+    }
+}
+
 #[test]
 fn rust_constants_match_wgsl() {
     use bevy_avalanche::compute::WORKGROUP_SIZE;
@@ -116,7 +130,7 @@ fn rust_constants_match_wgsl() {
     let sort = consts(MODULES[1].1);
     assert_eq!(sort["WORKGROUP_SIZE"], WORKGROUP_SIZE);
     assert_eq!(sort["RADIX"], RADIX);
-    assert_eq!(consts(scan::MODULE.1)["BLOCK"], SCAN_BLOCK);
+    assert_eq!(consts(scan::MODULE.1)["SCAN_BLOCK"], SCAN_BLOCK);
     let step = consts(MODULES[3].1);
     assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::response::CONTACT_SKIN.to_bits());
     assert_eq!(step["DEPTH_QUANTUM"], bevy_avalanche::sim::layout::DEPTH_QUANTUM.to_bits());

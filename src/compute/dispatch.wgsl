@@ -1,7 +1,5 @@
 // Linear indices for dispatches folded into two dimensions (at most 65 535 groups per axis).
 
-const WORKGROUP_SIZE: u32 = 256u;
-
 fn group_index(wg: vec3<u32>, num_wg: vec3<u32>) -> u32 {
     return wg.x + wg.y * num_wg.x;
 }

@@ -5,6 +5,7 @@
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
 
+pub mod constants;
 pub mod readback;
 pub mod scan;
 
@@ -16,8 +17,7 @@ use bevy::prelude::Resource;
 use bytemuck::bytes_of;
 use wgpu::util::DeviceExt;
 
-/// Threads per workgroup in every kernel (`WORKGROUP_SIZE` in dispatch.wgsl).
-pub const WORKGROUP_SIZE: u32 = 256;
+pub use constants::WORKGROUP_SIZE;
 
 /// `dispatch.wgsl`: linear indices of dispatches folded into two dimensions.
 pub const DISPATCH_WGSL: &str = include_str!("dispatch.wgsl");
@@ -57,10 +57,12 @@ pub fn counting_pipelines<T>(f: impl FnOnce() -> T) -> (T, u64) {
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct PipelinesCreated(pub u64);
 
-/// One WGSL source from `parts`, joined; their `#define_import_path` lines (which make a part a
-/// shader library for Bevy's shader system too) are dropped, as plain WGSL has no such directive.
+/// One WGSL source: the shared constants ([`constants::SHARED_WGSL`]), then `parts`, joined;
+/// their `#define_import_path` lines (which make a part a shader library for Bevy's shader system
+/// too) are dropped, as plain WGSL has no such directive.
 pub fn wgsl_source(parts: &[&str]) -> String {
-    parts.iter().flat_map(|p| p.lines()).filter(|l| !l.trim_start().starts_with("#define_import_path")).collect::<Vec<_>>().join("\n")
+    let lines = std::iter::once(constants::SHARED_WGSL).chain(parts.iter().copied()).flat_map(str::lines);
+    lines.filter(|l| !l.trim_start().starts_with("#define_import_path")).collect::<Vec<_>>().join("\n")
 }
 
 /// Compiles one WGSL module (its `parts` joined) and a pipeline per entry point, layouts derived

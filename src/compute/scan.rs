@@ -5,8 +5,7 @@ use bytemuck::{Pod, Zeroable, bytes_of};
 
 use super::{DISPATCH_WGSL, WORKGROUP_SIZE, bind, compile, dispatch, storage, uniform_buffer};
 
-/// Elements per block (`BLOCK` in scan.wgsl).
-pub const SCAN_BLOCK: u32 = 512;
+pub use super::constants::SCAN_BLOCK;
 
 pub const SCAN_WGSL: &str = include_str!("scan.wgsl");
 

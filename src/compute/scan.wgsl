@@ -9,13 +9,11 @@ struct ScanUniform {
     _pad2: u32,
 }
 
-const BLOCK: u32 = 512u;
-
 @group(0) @binding(0) var<uniform> level: ScanUniform;
 @group(0) @binding(1) var<storage, read_write> data: array<u32>;
 @group(0) @binding(2) var<storage, read_write> block_sums: array<u32>;
 
-var<workgroup> temp: array<u32, BLOCK>;
+var<workgroup> temp: array<u32, SCAN_BLOCK>;
 
 @compute @workgroup_size(256)
 fn scan_blocks(
@@ -24,7 +22,7 @@ fn scan_blocks(
     @builtin(local_invocation_index) lid: u32,
 ) {
     let block = group_index(wg, num_wg);
-    let a = block * BLOCK + lid;
+    let a = block * SCAN_BLOCK + lid;
     let b = a + WORKGROUP_SIZE;
     var va = 0u;
     var vb = 0u;
@@ -37,7 +35,7 @@ fn scan_blocks(
     temp[lid] = va;
     temp[lid + WORKGROUP_SIZE] = vb;
     workgroupBarrier();
-    for (var offset = 1u; offset < BLOCK; offset = offset << 1u) {
+    for (var offset = 1u; offset < SCAN_BLOCK; offset = offset << 1u) {
         var sa = temp[lid];
         var sb = temp[lid + WORKGROUP_SIZE];
         if lid >= offset {
@@ -57,8 +55,8 @@ fn scan_blocks(
     if b < level.len {
         data[b] = temp[lid + WORKGROUP_SIZE] - vb;
     }
-    if lid == WORKGROUP_SIZE - 1u && block * BLOCK < level.len {
-        block_sums[block] = temp[BLOCK - 1u];
+    if lid == WORKGROUP_SIZE - 1u && block * SCAN_BLOCK < level.len {
+        block_sums[block] = temp[SCAN_BLOCK - 1u];
     }
 }
 
@@ -70,6 +68,6 @@ fn add_block_sums(
 ) {
     let i = thread_index(wg, num_wg, lid);
     if i < level.len {
-        data[i] = data[i] + block_sums[i / BLOCK];
+        data[i] = data[i] + block_sums[i / SCAN_BLOCK];
     }
 }

@@ -41,11 +41,6 @@ struct SnowView {
 // `Particle` comes from particle.wgsl (a part of the draws' modules).
 
 const PI: f32 = 3.14159265;
-const FOG_OFF: u32 = 0u;
-const FOG_LINEAR: u32 = 1u;
-const FOG_EXPONENTIAL: u32 = 2u;
-const FOG_EXPONENTIAL_SQUARED: u32 = 3u;
-const FOG_ATMOSPHERIC: u32 = 4u;
 
 // Snow: soft wrapped diffuse standing in for subsurface scattering, a bluish tint where light
 // wraps round, a tight specular lobe; radiometry as in Bevy's PBR (illuminance × exposure).

@@ -8,12 +8,7 @@ use bevy::pbr::{DistanceFog, FogFalloff};
 use bevy::prelude::*;
 use bytemuck::{Pod, Zeroable};
 
-/// Fog modes (`FOG_*` in snow.wgsl).
-pub const FOG_OFF: u32 = 0;
-pub const FOG_LINEAR: u32 = 1;
-pub const FOG_EXPONENTIAL: u32 = 2;
-pub const FOG_EXPONENTIAL_SQUARED: u32 = 3;
-pub const FOG_ATMOSPHERIC: u32 = 4;
+pub use crate::compute::constants::{FOG_ATMOSPHERIC, FOG_EXPONENTIAL, FOG_EXPONENTIAL_SQUARED, FOG_LINEAR, FOG_OFF};
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]

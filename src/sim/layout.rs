@@ -6,6 +6,11 @@
 use bevy::math::{Vec3, Vec4};
 use bytemuck::{Pod, Zeroable};
 
+pub use crate::compute::constants::{
+    CONTACT_GRANULAR, CONTACT_PAPER, CONTACT_SLOTS, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, SAMOSAT_B,
+    SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0,
+};
+
 /// One simulated snow particle: 32 bytes.
 ///
 /// Invariants: a live particle has `radius > 0` and `inv_mass > 0`. A removed particle has
@@ -50,41 +55,6 @@ impl Particle {
         self.pos_radius.w > 0.0
     }
 }
-
-/// Terrain friction law, as stored in [`SimUniform::friction_law`].
-pub const FRICTION_VISCOUS: u32 = 0;
-/// [`SimUniform::friction_law`]: Coulomb.
-pub const FRICTION_COULOMB: u32 = 1;
-/// [`SimUniform::friction_law`]: Voellmy.
-pub const FRICTION_VOELLMY: u32 = 2;
-/// [`SimUniform::friction_law`]: samosAT.
-pub const FRICTION_SAMOSAT: u32 = 3;
-
-/// The samosAT law's constants (Sampl 2007, AvaFrame com1DFA's defaults): R_s⁰, κ, roughness R
-/// (m) and B; `SAMOSAT_*` in terrain.wgsl.
-pub const SAMOSAT_RS0: f32 = 0.222;
-/// samosAT's κ.
-pub const SAMOSAT_KAPPA: f32 = 0.43;
-/// samosAT's roughness R (m).
-pub const SAMOSAT_R: f32 = 0.05;
-/// samosAT's B.
-pub const SAMOSAT_B: f32 = 4.13;
-
-/// Volume (m³) of one count of the flow depth field (`DEPTH_QUANTUM` in common.wgsl): a terrain
-/// cell holds up to 4.3·10⁵ m³.
-pub const DEPTH_QUANTUM: f32 = 1e-4;
-
-/// Contact law, as stored in [`SimUniform::contact_model`].
-pub const CONTACT_PAPER: u32 = 0;
-/// [`SimUniform::contact_model`]: the granular law.
-pub const CONTACT_GRANULAR: u32 = 1;
-
-/// Contacts whose history a particle keeps (the granular law). Seven covers the 4–6 contacts of a
-/// settled random packing and the 6 of the release lattice, and keeps a particle's whole
-/// [`ParticleHistory`] at 128 bytes, so a million particles' history fits one 128 MiB buffer.
-/// Contacts beyond the seventh (in the gather's visiting order) start from no displacement each
-/// substep.
-pub const CONTACT_SLOTS: usize = 7;
 
 /// One remembered contact of the granular law: 16 bytes, [`CONTACT_SLOTS`] per particle.
 ///

@@ -4,8 +4,7 @@
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
 
-/// Contact tolerance of the terrain (`CONTACT_SKIN` in terrain.wgsl).
-pub const CONTACT_SKIN: f32 = 1.02;
+pub use crate::compute::constants::CONTACT_SKIN;
 
 /// Normal part of a contact response (Eq. 14): the inward speed allowed this substep is just enough
 /// to close a remaining `gap`, or, touching, the restitution bounce of the `approach` speed (the

@@ -29,12 +29,9 @@ pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
     ("mesher generate", &[DISPATCH_WGSL, SURFACE_WGSL, GENERATE_WGSL], &["generate"]),
 ];
 
-/// Word offsets in the state buffer (`STATE_*` in surface.wgsl).
-pub const STATE_DISPATCH: u64 = 0;
-pub const STATE_DRAW: u64 = 4;
-pub const STATE_TRIANGLES: usize = 8;
-pub const STATE_ACTIVE: usize = 9;
-pub const STATE_ORIGIN: usize = 12;
+/// Word offsets in the state buffer (shared with surface.wgsl).
+pub use crate::compute::constants::{STATE_ACTIVE, STATE_DISPATCH, STATE_DRAW, STATE_ORIGIN, STATE_TRIANGLES};
+/// Words of the state buffer.
 pub const STATE_WORDS: usize = 24;
 
 /// Bytes of one surface vertex.

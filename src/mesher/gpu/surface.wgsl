@@ -14,15 +14,9 @@ struct MesherUniform {
 
 @group(0) @binding(1) var<uniform> mesher: MesherUniform;
 
-// state[]: generate's dispatch args (0..3), the draw args (4..8), triangles before clamping (8),
-// active voxels (9), window origin as f32 bits (12..15), bounds as ordered u32s (16..22).
-const STATE_DISPATCH: u32 = 0u;
-const STATE_DRAW: u32 = 4u;
-const STATE_TRIANGLES: u32 = 8u;
-const STATE_ACTIVE: u32 = 9u;
-const STATE_ORIGIN: u32 = 12u;
-const STATE_BOUNDS: u32 = 16u;
-
+// state[] (word offsets `STATE_*`, shared constants): generate's dispatch args (0..3), the draw
+// args (4..8), triangles before clamping (8), active voxels (9), window origin as f32 bits
+// (12..15), bounds as ordered u32s (16..22).
 // Case table: offsets[0..257] then triangle edge indices (see tables.rs).
 const CASE_EDGES: u32 = 257u;
 

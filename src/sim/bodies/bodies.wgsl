@@ -1,12 +1,6 @@
 // Particle–body contacts (rigid bodies: ice slates, obstacles). Twins of `bodies_velocity` and
 // `bodies_project` in coupling/contact.rs; layouts twin coupling/layout.rs (checked by a test).
 
-const SHAPE_SPHERE: u32 = 1u;
-const SHAPE_CAPSULE: u32 = 2u;
-const SHAPE_CONVEX: u32 = 3u;
-const BODY_DYNAMIC: u32 = 1u;
-const MAX_CONTACT_QUANTA: f32 = 16777216.0;
-
 struct Body {
     position: vec3<f32>,
     shape: u32,

@@ -4,18 +4,10 @@
 use bevy::math::{Quat, Vec3, Vec4};
 use bytemuck::{Pod, Zeroable};
 
+pub use crate::compute::constants::{BODY_DYNAMIC, MAX_CONTACT_QUANTA, SHAPE_CAPSULE, SHAPE_CONVEX, SHAPE_SPHERE};
+
 /// [`GpuBody::shape`]: an empty slot, ignored by the particles.
 pub const SHAPE_NONE: u32 = 0;
-/// A ball of `radius` about the body origin.
-pub const SHAPE_SPHERE: u32 = 1;
-/// A capsule along the body's local y axis: segment `±half_height`, `radius`.
-pub const SHAPE_CAPSULE: u32 = 2;
-/// A convex polytope: the intersection of `num_planes` local half-spaces `n̂·x ≤ d`
-/// (`body_planes[first_plane..]`), rounded by `radius`.
-pub const SHAPE_CONVEX: u32 = 3;
-
-/// [`GpuBody::flags`]: the body moves under the snow's impulses (they are summed for it).
-pub const BODY_DYNAMIC: u32 = 1;
 
 /// One rigid body as the particles see it: 96 bytes. Pose and velocities are those at the start
 /// of the frame; the body's origin is its centre of mass.
@@ -75,10 +67,6 @@ pub struct CouplingUniform {
     pub impulse_quantum: f32,
     pub _pad: u32,
 }
-
-/// Largest magnitude, in quanta, that one contact adds to a sum; keeps a single wild contact from
-/// overflowing the 32-bit accumulator (`MAX_CONTACT_QUANTA` in bodies.wgsl).
-pub const MAX_CONTACT_QUANTA: f32 = 16_777_216.0;
 
 /// The impulse the snow gave one body, in fixed point (`CouplingUniform::impulse_quantum`), summed
 /// with integer atomics so the total does not depend on the order of contacts: 32 bytes.

@@ -32,20 +32,12 @@ struct SimUniform {
 
 @group(0) @binding(0) var<uniform> sim: SimUniform;
 
-// Terrain friction laws (`SimUniform::friction_law`); twins of `FRICTION_*` in layout.rs.
-const FRICTION_VISCOUS: u32 = 0u;
-const FRICTION_COULOMB: u32 = 1u;
-const FRICTION_VOELLMY: u32 = 2u;
-const FRICTION_SAMOSAT: u32 = 3u;
-
+// The terrain friction laws (`SimUniform::friction_law`) are the shared constants `FRICTION_*`.
 // Whether the friction law is depth-averaged, so the step reads the flow depth field and the
 // hash and cells passes build it. Twin of `depth_averaged` in cpu.rs.
 fn depth_averaged() -> bool {
     return sim.friction_law == FRICTION_VOELLMY || sim.friction_law == FRICTION_SAMOSAT;
 }
-
-// Volume (m³) of one count of the flow depth field; twin of `DEPTH_QUANTUM` in layout.rs.
-const DEPTH_QUANTUM: f32 = 1e-4;
 
 // The terrain cell (x, z) under horizontal position xz, or (-1, -1) off the terrain's extent.
 fn depth_cell(xz: vec2<f32>) -> vec2<i32> {

@@ -3,10 +3,6 @@
 // particle sums its own force and writes its own history, so no atomics are needed. Twin of
 // `contact_force`, `granular_force`, `RollingSums`, `spin_response` and `gather_force` in cpu.rs.
 
-const CONTACT_PAPER: u32 = 0u;
-const CONTACT_GRANULAR: u32 = 1u;
-const CONTACT_SLOTS: u32 = 7u;
-
 struct ContactSlot {
     // The partner's slot + 1 in the order the entry was written in; 0: empty.
     partner: u32,

@@ -22,8 +22,7 @@ use kernels::Kernels;
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
 pub const STEP_STORAGE_BUFFERS: u32 = 15;
 
-/// Buckets per radix digit.
-pub const RADIX: u32 = 16;
+pub use crate::compute::constants::RADIX;
 
 /// Why the GPU simulation cannot be built as configured.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

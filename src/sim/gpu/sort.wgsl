@@ -10,8 +10,6 @@ struct SortUniform {
     _pad: u32,
 }
 
-const RADIX: u32 = 16u;
-
 @group(0) @binding(0) var<uniform> pass_info: SortUniform;
 @group(0) @binding(1) var<storage, read> keys_in: array<u32>;
 @group(0) @binding(2) var<storage, read> values_in: array<u32>;

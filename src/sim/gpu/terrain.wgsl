@@ -1,11 +1,6 @@
 // Terrain collision (Eqs. 13–15) against the plane of the triangle under the particle.
 // Twins of `terrain_velocity` and `terrain_project` in cpu.rs.
 
-const SAMOSAT_RS0: f32 = 0.222;
-const SAMOSAT_KAPPA: f32 = 0.43;
-const SAMOSAT_R: f32 = 0.05;
-const SAMOSAT_B: f32 = 4.13;
-
 // Basal deceleration (m/s²) of the depth-averaged laws at speed u, flow depth h and g·cos θ = g_n.
 // Twin of `basal_deceleration` in cpu.rs.
 fn basal_deceleration(u: f32, h: f32, g_n: f32) -> f32 {
@@ -92,10 +87,8 @@ fn terrain_plane(p: vec3<f32>) -> vec4<f32> {
     return cell_plane(cell, tri);
 }
 
-// A particle is in contact when its centre is within r·CONTACT_SKIN of its plane, so one
-// resting exactly at distance r (as the projection leaves it) still counts.
-const CONTACT_SKIN: f32 = 1.02;
-
+// A particle is in contact when its centre is within r·CONTACT_SKIN (a shared constant) of its
+// plane, so one resting exactly at distance r (as the projection leaves it) still counts.
 // Normal part of a contact response (Eq. 14): the inward speed allowed this substep is just enough
 // to close a remaining gap, or, touching, the restitution bounce of the `approach` speed (the
 // normal speed before this substep's accelerations: a resting particle does not bounce, so it

@@ -1,0 +1,87 @@
+//! The constants the Rust side and the WGSL share, written once: each becomes a Rust `const`
+//! (re-exported where it belongs) and a line of [`SHARED_WGSL`], the part every module starts
+//! with. No WGSL file declares them itself (a test holds that).
+
+/// Declares each `NAME: rust type [wgsl type] = literal;` as a Rust `pub const` and as a WGSL
+/// `const` line of `SHARED_WGSL`.
+macro_rules! shared_constants {
+    ($($(#[$meta:meta])* $name:ident: $rty:ty [$wty:ident] = $value:literal;)+) => {
+        $($(#[$meta])* pub const $name: $rty = $value;)+
+        /// The WGSL declarations of every shared constant.
+        pub const SHARED_WGSL: &str = concat!($("const ", stringify!($name), ": ", stringify!($wty), " = ", stringify!($value), ";\n"),+);
+        /// The names of every shared constant.
+        pub const SHARED_NAMES: &[&str] = &[$(stringify!($name)),+];
+    };
+}
+
+shared_constants! {
+    /// Threads per workgroup in every kernel.
+    WORKGROUP_SIZE: u32 [u32] = 256;
+    /// Elements one workgroup of the prefix scan handles.
+    SCAN_BLOCK: u32 [u32] = 512;
+    /// Buckets of one radix-sort digit (4 bits).
+    RADIX: u32 [u32] = 16;
+    /// Terrain friction law, as stored in `SimUniform::friction_law`: viscous (the paper's).
+    FRICTION_VISCOUS: u32 [u32] = 0;
+    /// Friction law: Coulomb.
+    FRICTION_COULOMB: u32 [u32] = 1;
+    /// Friction law: Voellmy.
+    FRICTION_VOELLMY: u32 [u32] = 2;
+    /// Friction law: samosAT.
+    FRICTION_SAMOSAT: u32 [u32] = 3;
+    /// The samosAT law's R_s⁰ (Sampl 2007, AvaFrame com1DFA's default).
+    SAMOSAT_RS0: f32 [f32] = 0.222;
+    /// samosAT's κ.
+    SAMOSAT_KAPPA: f32 [f32] = 0.43;
+    /// samosAT's roughness R (m).
+    SAMOSAT_R: f32 [f32] = 0.05;
+    /// samosAT's B.
+    SAMOSAT_B: f32 [f32] = 4.13;
+    /// Volume (m³) of one count of the flow depth field: a terrain cell holds up to 4.3·10⁵ m³.
+    DEPTH_QUANTUM: f32 [f32] = 1e-4;
+    /// Contact law, as stored in `SimUniform::contact_model`: the paper's.
+    CONTACT_PAPER: u32 [u32] = 0;
+    /// Contact law: the granular one.
+    CONTACT_GRANULAR: u32 [u32] = 1;
+    /// Contacts whose history a particle keeps (the granular law). Seven covers the 4–6 contacts
+    /// of a settled random packing and the 6 of the release lattice, and keeps a particle's whole
+    /// `ParticleHistory` at 128 bytes, so a million particles' history fits one 128 MiB buffer.
+    /// Contacts beyond the seventh (in the gather's visiting order) start from no displacement
+    /// each substep.
+    CONTACT_SLOTS: usize [u32] = 7;
+    /// Contact tolerance of the terrain and bodies: touching within r·CONTACT_SKIN.
+    CONTACT_SKIN: f32 [f32] = 1.02;
+    /// Body shape: a sphere.
+    SHAPE_SPHERE: u32 [u32] = 1;
+    /// Body shape: a capsule.
+    SHAPE_CAPSULE: u32 [u32] = 2;
+    /// Body shape: a convex hull.
+    SHAPE_CONVEX: u32 [u32] = 3;
+    /// Body flag: dynamic (receives impulses).
+    BODY_DYNAMIC: u32 [u32] = 1;
+    /// Largest magnitude, in quanta, that one contact adds to an impulse sum; keeps a single wild
+    /// contact from overflowing the 32-bit accumulator.
+    MAX_CONTACT_QUANTA: f32 [f32] = 16777216.0;
+    /// Word offset in the mesher's state buffer: generate's indirect dispatch arguments.
+    STATE_DISPATCH: u64 [u32] = 0;
+    /// Word offset: the indirect draw arguments.
+    STATE_DRAW: u64 [u32] = 4;
+    /// Word offset: triangles before clamping.
+    STATE_TRIANGLES: usize [u32] = 8;
+    /// Word offset: active voxels.
+    STATE_ACTIVE: usize [u32] = 9;
+    /// Word offset: the window origin (f32 bits).
+    STATE_ORIGIN: usize [u32] = 12;
+    /// Word offset: the bounds (ordered u32s).
+    STATE_BOUNDS: usize [u32] = 16;
+    /// Fog mode of the snow view uniform: none.
+    FOG_OFF: u32 [u32] = 0;
+    /// Fog mode: linear.
+    FOG_LINEAR: u32 [u32] = 1;
+    /// Fog mode: exponential.
+    FOG_EXPONENTIAL: u32 [u32] = 2;
+    /// Fog mode: exponential squared.
+    FOG_EXPONENTIAL_SQUARED: u32 [u32] = 3;
+    /// Fog mode: atmospheric.
+    FOG_ATMOSPHERIC: u32 [u32] = 4;
+}
