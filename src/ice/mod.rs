@@ -1,4 +1,4 @@
-//! Ice slates and obstacles as rapier rigid bodies, coupled both ways with the snow (feature `ice`).
+//! Ice slates and obstacles as rapier rigid bodies, coupled both ways with the snow (feature `rapier`).
 //!
 //! [`IcePlugin`] adds rapier (unless the app already has it), keeps a rapier heightfield in step with
 //! the avalanche terrain, steps rapier on the avalanche clock, feeds rapier's velocities to the snow

@@ -1,5 +1,5 @@
 // Particle–body contacts (rigid bodies: ice slates, obstacles). Twins of `bodies_velocity` and
-// `bodies_project` in coupling/contact.rs; layouts twin coupling/layout.rs (checked by a test).
+// `bodies_project` in bodies/contact.rs; layouts twin bodies/layout.rs (checked by a test).
 
 struct Body {
     position: vec3<f32>,
