@@ -147,7 +147,12 @@ pub fn prepare_glitter_views(
 
 /// The glitter post-process of one view. Its bind group is made here, each frame, as Bevy's own
 /// post-processing does: the view's source texture alternates between frames.
-pub fn glitter_pass(view: ViewQuery<(&ViewTarget, &GlitterViewResources, &SnowViewResources)>, pipelines: Res<GlitterPipelines>, mut ctx: RenderContext) {
+pub fn glitter_pass(
+    view: ViewQuery<(&ViewTarget, &GlitterViewResources, &SnowViewResources), With<SnowGlitter>>,
+    pipelines: Res<GlitterPipelines>,
+    mut ctx: RenderContext,
+) {
+    // `With<SnowGlitter>`: a view whose glitter was removed keeps its (small) resources, unused.
     let (target, res, snow) = view.into_inner();
     let Some(pipeline) = pipelines.0.get(&res.format) else { return };
     let device = ctx.render_device().wgpu_device().clone();
