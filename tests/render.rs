@@ -176,10 +176,11 @@ fn without_the_mesher_the_sprites_still_draw_the_snow() {
     assert!(covered as f32 > 0.9 * centres.len() as f32, "{covered} of {} particle centres show sprites", centres.len());
 }
 
-/// Pipelines are made once: frames that simulate, mesh and draw, and coefficient changes (which
-/// are uniforms), create none.
+/// Pipelines are made once (the simulation's and the mesher's at `RenderStartup`, the draws' per
+/// target format and sample count): frames that simulate, mesh and draw, coefficient changes
+/// (uniforms), a new particle capacity and a new surface grid (buffers) create none.
 #[test]
-fn steady_frames_and_coefficient_changes_create_no_pipeline() {
+fn steady_frames_and_new_sizes_create_no_pipeline() {
     use bevy_avalanche::compute::PipelinesCreated;
     let mut s = scene(None);
     let camera = s.camera;
@@ -203,8 +204,15 @@ fn steady_frames_and_coefficient_changes_create_no_pipeline() {
     }
     assert!(s.app.world().resource::<SimStats>().substeps > before, "it kept simulating");
     assert_eq!(created(&mut s), warm, "no pipeline after warm-up");
-    // What does rebuild is counted: a new sample grid makes a new mesher.
+    // New buffers, the same pipelines: a new capacity (the simulation restarts) and surface grid.
+    s.app.world_mut().resource_mut::<SimConfig>().capacity = 4096;
     s.app.world_mut().resource_mut::<MesherSettings>().dims = UVec3::splat(24);
+    for _ in 0..3 {
+        s.app.update();
+    }
+    assert_eq!(created(&mut s), warm, "a new capacity or surface grid compiles nothing");
+    // What does compile is counted: a new sample count needs the draws' pipelines for it.
+    s.app.world_mut().entity_mut(camera).insert(Msaa::Sample4);
     s.app.update();
-    assert!(created(&mut s) > warm, "a new mesher's pipelines are counted");
+    assert!(created(&mut s) > warm, "the draws' pipelines for 4× MSAA are counted");
 }

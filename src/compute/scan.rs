@@ -32,6 +32,22 @@ pub fn scan_levels(len: u32) -> Vec<u32> {
 }
 
 /// A prefix scan over a caller's buffer of up to `capacity` u32s.
+/// The scan's two pipelines; compiled once per device and shared by every [`PrefixScan`].
+#[derive(Clone)]
+pub struct ScanKernels {
+    scan_blocks: wgpu::ComputePipeline,
+    add_block_sums: wgpu::ComputePipeline,
+}
+
+impl ScanKernels {
+    /// Compiles the scan's module.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let (label, parts, entries) = MODULE;
+        let mut pipelines = compile(device, label, parts, entries).into_iter();
+        Self { scan_blocks: pipelines.next().expect("scan_blocks"), add_block_sums: pipelines.next().expect("add_block_sums") }
+    }
+}
+
 pub struct PrefixScan {
     scan_blocks: wgpu::ComputePipeline,
     add_block_sums: wgpu::ComputePipeline,
@@ -44,10 +60,14 @@ pub struct PrefixScan {
 }
 
 impl PrefixScan {
+    /// A scan of up to `capacity` elements of `data`, compiling its pipelines.
     pub fn new(device: &wgpu::Device, data: &wgpu::Buffer, capacity: u32) -> Self {
-        let (label, parts, entries) = MODULE;
-        let mut pipelines = compile(device, label, parts, entries).into_iter();
-        let (scan_blocks, add_block_sums) = (pipelines.next().unwrap(), pipelines.next().unwrap());
+        Self::with_kernels(device, &ScanKernels::new(device), data, capacity)
+    }
+
+    /// A scan of up to `capacity` elements of `data` with compiled `kernels`.
+    pub fn with_kernels(device: &wgpu::Device, kernels: &ScanKernels, data: &wgpu::Buffer, capacity: u32) -> Self {
+        let ScanKernels { scan_blocks, add_block_sums } = kernels.clone();
         let levels = scan_levels(capacity);
         let sums: Vec<wgpu::Buffer> =
             levels.iter().map(|&len| storage(device, "avalanche scan block sums", len.div_ceil(SCAN_BLOCK) as u64 * 4, wgpu::BufferUsages::empty())).collect();

@@ -5,10 +5,10 @@
 use bevy::prelude::*;
 use bevy::render::diagnostic::RecordDiagnostics;
 use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, RenderQueue};
-use bevy::render::{Extract, ExtractSchedule, Render, RenderApp};
+use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup};
 
 use super::MesherSettings;
-use super::gpu::GpuMesher;
+use super::gpu::{GpuMesher, MesherKernels};
 use crate::AvalancheRenderSystems;
 use crate::compute::{PipelinesCreated, counting_pipelines};
 use crate::sim::GpuSimState;
@@ -40,9 +40,20 @@ pub(super) fn build(app: &mut App) {
         .init_resource::<GpuSurfaceState>()
         .init_resource::<PipelinesCreated>()
         .init_resource::<SurfaceWanted>()
+        .add_systems(RenderStartup, compile_kernels)
         .add_systems(ExtractSchedule, extract_settings)
         .add_systems(Render, prepare_surface.in_set(AvalancheRenderSystems::PrepareSurface))
         .add_systems(RenderGraph, run_surface.in_set(AvalancheRenderSystems::Surface));
+}
+
+/// The mesher's pipelines, compiled once at `RenderStartup` (render world).
+#[derive(Resource)]
+pub struct SurfaceKernels(pub MesherKernels);
+
+fn compile_kernels(mut commands: Commands, device: Res<RenderDevice>, mut created: ResMut<PipelinesCreated>) {
+    let (kernels, n) = counting_pipelines(|| MesherKernels::new(device.wgpu_device()));
+    created.0 += n;
+    commands.insert_resource(SurfaceKernels(kernels));
 }
 
 fn extract_settings(settings: Extract<Option<Res<MesherSettings>>>, mut state: ResMut<GpuSurfaceState>) {
@@ -52,6 +63,7 @@ fn extract_settings(settings: Extract<Option<Res<MesherSettings>>>, mut state: R
 /// Builds, rebuilds (new sizes, a new simulation) or drops the mesher.
 fn prepare_surface(
     mut state: ResMut<GpuSurfaceState>,
+    kernels: Res<SurfaceKernels>,
     mut created: ResMut<PipelinesCreated>,
     wanted: Res<SurfaceWanted>,
     sim: Res<GpuSimState>,
@@ -75,7 +87,7 @@ fn prepare_surface(
         }
         _ if state.refused == Some(sizes) => state.mesher = None,
         _ => {
-            let (made, n) = counting_pipelines(|| GpuMesher::new(device.wgpu_device(), &queue, gpu, &gpu.particles, uniform));
+            let (made, n) = counting_pipelines(|| GpuMesher::with_kernels(device.wgpu_device(), &queue, &kernels.0, gpu, &gpu.particles, uniform));
             created.0 += n;
             match made {
                 Ok(m) => {

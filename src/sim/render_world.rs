@@ -9,13 +9,14 @@ use bevy::diagnostic::FrameCount;
 use bevy::prelude::*;
 use bevy::render::diagnostic::RecordDiagnostics;
 use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, RenderQueue};
-use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderSystems};
+use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, RenderSystems};
 use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
 
 use super::bodies::layout::BodyImpulse;
 use super::bodies::scene::BodyScene;
 use super::bodies::{FrameBodies, ImpulseChannel, ImpulseReadout};
 use super::gpu::GpuSim;
+use super::gpu::kernels::Kernels;
 use super::layout::{Particle, SimUniform, StepCounters};
 use super::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
 use super::{FrameSpawns, SimConfig, build_uniform};
@@ -123,6 +124,7 @@ pub(super) fn build(app: &mut App) {
             bodies: None,
             impulse_readback: StagedReadback::new("avalanche impulse readback"),
         })
+        .add_systems(RenderStartup, compile_kernels)
         .add_systems(ExtractSchedule, extract_sim)
         .add_systems(Render, prepare_sim.in_set(AvalancheRenderSystems::PrepareSimulation))
         .add_systems(Render, map_readback.in_set(RenderSystems::Cleanup))
@@ -160,8 +162,20 @@ fn extract_sim(
     });
 }
 
+/// The simulation's pipelines, compiled once at `RenderStartup` (render world); every
+/// [`GpuSim`] the app makes shares them, whatever its capacity or grid.
+#[derive(Resource)]
+pub struct SimKernels(pub Kernels);
+
+fn compile_kernels(mut commands: Commands, device: Res<RenderDevice>, mut created: ResMut<PipelinesCreated>) {
+    let (kernels, n) = counting_pipelines(|| Kernels::new(device.wgpu_device()));
+    created.0 += n;
+    commands.insert_resource(SimKernels(kernels));
+}
+
 fn prepare_sim(
     ext: Option<Res<ExtractedSim>>,
+    kernels: Res<SimKernels>,
     mut state: ResMut<GpuSimState>,
     mut created: ResMut<PipelinesCreated>,
     device: Res<RenderDevice>,
@@ -182,7 +196,7 @@ fn prepare_sim(
         state.bodies = None;
         state.instance += 1;
         state.generation += 1;
-        let (sim, n) = counting_pipelines(|| GpuSim::new(device, ext.config.grid(), ext.config.capacity));
+        let (sim, n) = counting_pipelines(|| GpuSim::with_kernels(device, &kernels.0, ext.config.grid(), ext.config.capacity));
         created.0 += n;
         state.sim = match sim {
             Ok(sim) => Some(sim),

@@ -10,7 +10,7 @@ use wgpu::util::DeviceExt;
 
 use super::field::MesherUniform;
 use super::tables::case_tables;
-use crate::compute::scan::PrefixScan;
+use crate::compute::scan::{PrefixScan, ScanKernels};
 use crate::compute::{DISPATCH_WGSL, WORKGROUP_SIZE, bind, compile, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::gpu::GpuSim;
 use crate::sim::gpu::kernels::{COMMON_WGSL, GRID_WGSL};
@@ -46,6 +46,22 @@ pub struct MesherTooLarge {
     pub max: u64,
 }
 
+/// The mesher's pipelines: compiled once per device (at `RenderStartup` in an app) and shared by
+/// every [`GpuMesher`] made on it.
+#[derive(Clone)]
+pub struct MesherKernels {
+    pipelines: Vec<wgpu::ComputePipeline>,
+    scan: ScanKernels,
+}
+
+impl MesherKernels {
+    /// Compiles the mesher's modules and the prefix scan.
+    pub fn new(device: &wgpu::Device) -> Self {
+        let pipelines = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries)).collect();
+        Self { pipelines, scan: ScanKernels::new(device) }
+    }
+}
+
 /// Buffers, pipelines and bind groups for one sample-grid size, bound to one [`GpuSim`].
 pub struct GpuMesher {
     pub uniform: MesherUniform,
@@ -68,6 +84,12 @@ pub struct GpuMesher {
 impl GpuMesher {
     /// `particles` is the simulation's array in grid order: `sim.particles` after a substep.
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, sim: &GpuSim, particles: &wgpu::Buffer, uniform: MesherUniform) -> Result<Self, MesherTooLarge> {
+        Self::checked(device, uniform)?;
+        Self::with_kernels(device, queue, &MesherKernels::new(device), sim, particles, uniform)
+    }
+
+    /// Refuses sizes the device cannot hold.
+    fn checked(device: &wgpu::Device, uniform: MesherUniform) -> Result<(), MesherTooLarge> {
         let max = max_binding(device);
         if !uniform.fits_u32() {
             let [x, y, z] = uniform.sample_dims().map(|d| d as u64);
@@ -83,6 +105,21 @@ impl GpuMesher {
                 return Err(MesherTooLarge { what, bytes, max });
             }
         }
+        Ok(())
+    }
+
+    /// As [`GpuMesher::new`] with pipelines compiled before ([`MesherKernels::new`] on the same
+    /// device): new sizes or a new simulation then make buffers and bind groups only.
+    pub fn with_kernels(
+        device: &wgpu::Device,
+        queue: &wgpu::Queue,
+        kernels: &MesherKernels,
+        sim: &GpuSim,
+        particles: &wgpu::Buffer,
+        uniform: MesherUniform,
+    ) -> Result<Self, MesherTooLarge> {
+        Self::checked(device, uniform)?;
+        let voxels = uniform.num_voxels();
         let none = wgpu::BufferUsages::empty();
         let field = storage(device, "mesher field", uniform.num_samples() as u64 * 4, none);
         let voxel_case = storage(device, "mesher voxel case", voxels as u64 * 4, none);
@@ -99,7 +136,7 @@ impl GpuMesher {
             usage: wgpu::BufferUsages::STORAGE,
         });
         let uniform_buffer = uniform_buffer(device, "mesher uniform", &uniform);
-        let pipelines: Vec<wgpu::ComputePipeline> = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries)).collect();
+        let pipelines = kernels.pipelines.clone();
         let simu = sim.uniform_buffer();
         let keys = &sim.keys[sim.sorted_pair()];
         let (u, m) = (simu, &uniform_buffer);
@@ -119,8 +156,8 @@ impl GpuMesher {
                 &[(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (7, &active), (8, &state), (9, &vertices)],
             ),
         ];
-        let mut triangle_scan = PrefixScan::new(device, &voxel_triangles, voxels);
-        let mut active_scan = PrefixScan::new(device, &voxel_active, voxels);
+        let mut triangle_scan = PrefixScan::with_kernels(device, &kernels.scan, &voxel_triangles, voxels);
+        let mut active_scan = PrefixScan::with_kernels(device, &kernels.scan, &voxel_active, voxels);
         triangle_scan.set_len(queue, voxels);
         active_scan.set_len(queue, voxels);
         Ok(Self {

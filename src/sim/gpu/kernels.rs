@@ -1,6 +1,7 @@
 //! Compiles the WGSL kernels. Each module is its pass file prefixed with the shared
 //! `dispatch.wgsl` (and `common.wgsl` where it reads the simulation uniform).
 
+use crate::compute::scan::ScanKernels;
 use crate::compute::{DISPATCH_WGSL, compile};
 
 pub const COMMON_WGSL: &str = concat!(include_str!("../particle.wgsl"), "\n", include_str!("common.wgsl"));
@@ -21,19 +22,22 @@ pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
     ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
 ];
 
-/// Every compute pipeline of the simulation, with layouts derived from the shaders.
+/// Every compute pipeline of the simulation, with layouts derived from the shaders: compiled once
+/// per device (at `RenderStartup` in an app) and shared by every [`super::GpuSim`] made on it.
+#[derive(Clone)]
 pub struct Kernels {
     pub hash: wgpu::ComputePipeline,
     pub count: wgpu::ComputePipeline,
     pub scatter: wgpu::ComputePipeline,
     pub find_cells: wgpu::ComputePipeline,
     pub step: wgpu::ComputePipeline,
+    pub scan: ScanKernels,
 }
 
 impl Kernels {
     pub fn new(device: &wgpu::Device) -> Self {
         let mut it = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries));
         let mut next = || it.next().expect("one pipeline per entry point");
-        Self { hash: next(), count: next(), scatter: next(), find_cells: next(), step: next() }
+        Self { hash: next(), count: next(), scatter: next(), find_cells: next(), step: next(), scan: ScanKernels::new(device) }
     }
 }

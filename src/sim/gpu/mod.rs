@@ -105,6 +105,16 @@ impl GpuSim {
     /// As [`GpuSim::new`], folding dispatches past `max_groups` workgroups per dimension (also
     /// capped by the device limit); tests use a small value to exercise the 2-D fold.
     pub fn with_dispatch_limit(device: &wgpu::Device, grid: SimGrid, capacity: u32, max_groups: u32) -> Result<Self, GpuSimError> {
+        Self::build(device, None, grid, capacity, max_groups)
+    }
+
+    /// As [`GpuSim::new`] with pipelines compiled before ([`Kernels::new`] on the same device):
+    /// a new capacity or grid then makes buffers only.
+    pub fn with_kernels(device: &wgpu::Device, kernels: &Kernels, grid: SimGrid, capacity: u32) -> Result<Self, GpuSimError> {
+        Self::build(device, Some(kernels), grid, capacity, u32::MAX)
+    }
+
+    fn build(device: &wgpu::Device, kernels: Option<&Kernels>, grid: SimGrid, capacity: u32, max_groups: u32) -> Result<Self, GpuSimError> {
         grid.validate().map_err(GpuSimError::Grid)?;
         let limits = device.limits();
         if limits.max_compute_workgroups_per_dimension == 0 {
@@ -124,7 +134,7 @@ impl GpuSim {
             }
         }
         let max_groups = max_groups.min(limits.max_compute_workgroups_per_dimension).max(1);
-        let kernels = Kernels::new(device);
+        let kernels = kernels.cloned().unwrap_or_else(|| Kernels::new(device));
         let uniform = uniform_buffer(device, "avalanche sim uniform", &SimUniform::default());
         let particles = storage(device, "avalanche particles", particle_bytes, wgpu::BufferUsages::VERTEX);
         let sorted = storage(device, "avalanche sorted particles", particle_bytes, wgpu::BufferUsages::empty());
@@ -142,7 +152,7 @@ impl GpuSim {
 
         let histogram_len = RADIX * capacity.div_ceil(WORKGROUP_SIZE);
         let histogram = storage(device, "avalanche sort histogram", histogram_len as u64 * 4, wgpu::BufferUsages::empty());
-        let histogram_scan = PrefixScan::new(device, &histogram, histogram_len);
+        let histogram_scan = PrefixScan::with_kernels(device, &kernels.scan, &histogram, histogram_len);
 
         let passes = grid.radix_passes();
         let sort_uniforms: Vec<wgpu::Buffer> = (0..passes).map(|_| uniform_buffer(device, "avalanche sort uniform", &SortUniform::default())).collect();
