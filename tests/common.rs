@@ -63,13 +63,14 @@ pub fn uniform(active: &ActiveParams, grid: &SimGrid, planes: &TerrainPlanes, n:
     build_uniform(active, grid, planes, n)
 }
 
-/// The grid arrays after one hash/sort/cells pass.
+/// The grid arrays after one hash/sort/cells pass: the sorted keys, values and particles, and
+/// every cell's first sorted slot followed by the live count.
 #[derive(Debug, PartialEq)]
 pub struct GridArrays {
     pub keys: Vec<u32>,
     pub values: Vec<u32>,
     pub cell_start: Vec<u32>,
-    pub cell_end: Vec<u32>,
+    pub sorted: Vec<Particle>,
 }
 
 fn read_u32s(buffer: &wgpu::Buffer, count: usize) -> Vec<u32> {
@@ -81,7 +82,7 @@ pub fn cpu_grid(grid: SimGrid, particles: &[Particle]) -> GridArrays {
     let mut cpu = CpuSim::new(grid, particles.len() as u32);
     cpu.append(particles);
     cpu.build_grid();
-    GridArrays { keys: cpu.keys, values: cpu.values, cell_start: cpu.cell_start, cell_end: cpu.cell_end }
+    GridArrays { sorted: cpu.sorted().to_vec(), keys: cpu.keys, values: cpu.values, cell_start: cpu.cell_start }
 }
 
 pub fn gpu_grid(grid: SimGrid, particles: &[Particle], max_groups: u32) -> GridArrays {
@@ -97,13 +98,21 @@ pub fn gpu_grid(grid: SimGrid, particles: &[Particle], max_groups: u32) -> GridA
         sim.encode_grid(&mut pass);
     }
     g.queue.submit([encoder.finish()]);
-    let f = sim.sorted_pair();
-    let cells = grid.num_cells() as usize;
+    gpu_grid_arrays(&sim)
+}
+
+/// What the last grid pass of `sim` left: its cell keys put in sorted order, its values, the
+/// cell table's cell entries and the live count, and the sorted particles.
+pub fn gpu_grid_arrays(sim: &GpuSim) -> GridArrays {
+    let g = gpu();
+    let n = sim.num_particles() as usize;
+    let cell_keys = read_u32s(&sim.cells.cell_keys, n);
+    let values = read_u32s(&sim.cells.values, n);
     GridArrays {
-        keys: read_u32s(&sim.keys[f], n as usize),
-        values: read_u32s(&sim.values[f], n as usize),
-        cell_start: read_u32s(&sim.cell_start, cells),
-        cell_end: read_u32s(&sim.cell_end, cells),
+        keys: values.iter().map(|&i| cell_keys[i as usize]).collect(),
+        cell_start: read_u32s(&sim.cells.cell_start, sim.grid.for_slots(n as u32).num_cells() as usize + 1),
+        sorted: bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &sim.sorted, (n * size_of::<Particle>()) as u64)),
+        values,
     }
 }
 

@@ -1,4 +1,5 @@
-//! GPU hash, radix sort and cell ranges equal the CPU oracle's exactly.
+//! The GPU's counting sort by cell (hash, scan, scatter, stable order, reorder) equals the CPU
+//! oracle's stable sort exactly.
 
 use bevy::math::{UVec3, Vec3};
 use bevy_avalanche::sim::layout::Particle;
@@ -17,9 +18,17 @@ fn assert_same(particles: &[Particle], dims: UVec3, max_groups: u32) {
     assert_eq!(got.keys, expected.keys, "sorted keys");
     assert_eq!(got.values, expected.values, "sorted values (stability)");
     assert_eq!(got.cell_start, expected.cell_start, "cell start");
-    assert_eq!(got.cell_end, expected.cell_end, "cell end");
-    // Independent of the oracle: keys ascend and every cell range holds exactly its particles.
-    assert!(expected.keys.windows(2).all(|w| w[0] <= w[1]));
+    let bits = |ps: &[Particle]| bytemuck::cast_slice::<Particle, u32>(ps).to_vec();
+    assert_eq!(bits(&got.sorted), bits(&expected.sorted), "the reorder (bit for bit: a NaN particle too)");
+    // Independent of the oracle: keys ascend, values are a permutation, and every cell's range
+    // holds exactly the particles of that cell.
+    assert!(got.keys.windows(2).all(|w| w[0] <= w[1]));
+    let mut seen = got.values.clone();
+    seen.sort_unstable();
+    assert!(seen.iter().copied().eq(0..particles.len() as u32), "a permutation");
+    for (c, w) in got.cell_start.windows(2).enumerate() {
+        assert!(got.keys[w[0] as usize..w[1] as usize].iter().all(|&k| k == c as u32), "cell {c}");
+    }
 }
 
 #[test]
@@ -35,7 +44,7 @@ fn sparse_set_leaves_most_cells_empty() {
     let ps = random_particles(50, Vec3::ZERO, Vec3::splat(64.0), 7);
     let g = grid(UVec3::splat(64));
     let arrays = gpu_grid(g, &ps, u32::MAX);
-    let occupied = arrays.cell_start.iter().zip(&arrays.cell_end).filter(|(s, e)| e > s).count();
+    let occupied = arrays.cell_start.windows(2).filter(|w| w[1] > w[0]).count();
     assert!(occupied <= 50 && occupied > 40, "{occupied} occupied cells");
     assert_same(&ps, UVec3::splat(64), u32::MAX);
 }
@@ -48,7 +57,7 @@ fn one_huge_cell_keeps_index_order() {
     assert!(arrays.keys.iter().all(|&k| k == arrays.keys[0]));
     assert_eq!(arrays.values, (0..5000).collect::<Vec<u32>>(), "a stable sort keeps index order");
     let c = arrays.keys[0] as usize;
-    assert_eq!((arrays.cell_start[c], arrays.cell_end[c]), (0, 5000));
+    assert_eq!((arrays.cell_start[c], arrays.cell_start[c + 1]), (0, 5000));
     assert_same(&ps, UVec3::splat(8), u32::MAX);
 }
 
@@ -75,6 +84,14 @@ fn removed_particles_sort_last() {
     let dead = arrays.keys.iter().filter(|&&k| k == g.dead_key()).count();
     assert_eq!(dead, 201, "200 removed + 1 NaN particle");
     assert!(arrays.keys[600 - dead..].iter().all(|&k| k == g.dead_key()));
+    assert_eq!(arrays.cell_start[g.num_cells() as usize], 600 - dead as u32, "the live count");
+    assert_same(&ps, UVec3::splat(8), u32::MAX);
+    // Removed particles in several tiles (of 256 slots) keep their slot order behind the live ones.
+    let mut ps = random_particles(2000, Vec3::ZERO, Vec3::splat(8.0), 14);
+    for i in [3, 255, 256, 700, 701, 1999] {
+        ps[i].pos_radius.w = -0.5;
+    }
+    assert_eq!(gpu_grid(g, &ps, u32::MAX).values[1994..], [3, 255, 256, 700, 701, 1999]);
     assert_same(&ps, UVec3::splat(8), u32::MAX);
 }
 
@@ -85,15 +102,15 @@ fn dispatches_fold_into_two_dimensions() {
     assert_same(&ps, UVec3::splat(16), 3);
 }
 
+/// A second sort, after the particles moved into a few cells, leaves every emptied cell empty
+/// (the table is rebuilt each substep, with no stale ranges).
 #[test]
-fn stale_ranges_of_emptied_cells_are_rejected() {
-    use crate::common::{flat, gpu, uniform};
-    use bevy_avalanche::compute::read_buffer_blocking;
+fn cells_emptied_since_the_last_sort_are_empty() {
+    use crate::common::{flat, gpu, gpu_grid_arrays, uniform};
     use bevy_avalanche::params::ActiveParams;
     use bevy_avalanche::sim::gpu::GpuSim;
     let g = gpu();
-    let dims = UVec3::splat(8);
-    let grid = grid(dims);
+    let grid = grid(UVec3::splat(8));
     let mut sim = GpuSim::new(&g.device, grid, 3000).unwrap();
     let first = random_particles(3000, Vec3::ZERO, Vec3::splat(8.0), 12);
     let second = random_particles(3000, Vec3::splat(1.0), Vec3::splat(3.0), 13);
@@ -104,24 +121,9 @@ fn stale_ranges_of_emptied_cells_are_rejected() {
         sim.encode_grid(&mut encoder.begin_compute_pass(&Default::default()));
         g.queue.submit([encoder.finish()]);
     }
-    let read = |b: &wgpu::Buffer, n: usize| -> Vec<u32> { bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, b, n as u64 * 4)) };
-    let keys = read(&sim.keys[sim.sorted_pair()], 3000);
-    let (start, end) = (read(&sim.cell_start, 512), read(&sim.cell_end, 512));
-    let fresh = cpu_grid(grid, &second);
-    for c in 0..512u32 {
-        let s = start[c as usize] as usize;
-        let accepted = s < 3000 && keys[s] == c;
-        let (fs, fe) = (fresh.cell_start[c as usize], fresh.cell_end[c as usize]);
-        if accepted {
-            assert_eq!((start[c as usize], end[c as usize]), (fs, fe), "cell {c}");
-        } else {
-            assert_eq!(fs, fe, "cell {c} is occupied but its range was rejected");
-        }
-    }
-    assert!(
-        start.iter().zip(&end).filter(|(s, e)| e > s).count() > fresh.cell_start.iter().zip(&fresh.cell_end).filter(|(s, e)| e > s).count(),
-        "stale entries exist"
-    );
+    let got = gpu_grid_arrays(&sim);
+    assert_eq!(got, cpu_grid(grid, &second));
+    assert!(got.cell_start.windows(2).filter(|w| w[1] > w[0]).count() <= 27, "only the 3 × 3 × 3 cells the second set fills");
 }
 
 /// The gather's work, counted by the oracle: in a 6 × 6 × 6 block with one particle per cell,
@@ -131,17 +133,21 @@ fn stale_ranges_of_emptied_cells_are_rejected() {
 /// axis, each counted from both sides).
 #[test]
 fn the_oracle_counts_the_gathers_candidates() {
-    use bevy_avalanche::sim::cpu::CpuSim;
+    use bevy_avalanche::sim::cpu::{CpuSim, GatherCounts};
     let lattice = |spacing: f32| -> Vec<Particle> {
-        (0..216u32).map(|i| particle(Vec3::splat(10.5) + Vec3::new((i % 6) as f32, (i / 6 % 6) as f32, (i / 36) as f32) * spacing, Vec3::ZERO)).collect()
+        (0..216u32).map(|i| particle(Vec3::splat(1.5) + Vec3::new((i % 6) as f32, (i / 6 % 6) as f32, (i / 36) as f32) * spacing, Vec3::ZERO)).collect()
     };
-    let mut cpu = CpuSim::new(grid(UVec3::new(32, 16, 32)), 216);
+    let mut cpu = CpuSim::new(grid(UVec3::splat(8)), 216);
     cpu.append(&lattice(1.002));
     cpu.build_grid();
-    assert_eq!(cpu.occupied_cells(), 216);
-    assert_eq!(cpu.gather_counts(), (16u64.pow(3), 0));
+    assert_eq!(cpu.cell_mates(), 216, "one particle in each occupied cell");
+    // 9 rows of 2 lookups each: the grid (8³, within the sort's four cells a slot) wraps
+    // nowhere near the lattice, so no row splits.
+    assert_eq!(cpu.sort_grid, cpu.grid);
+    let rows = GatherCounts { candidates: 16u64.pow(3), contacts: 0, lookups: 216 * 9 * 2 };
+    assert_eq!(cpu.gather_counts(), rows);
     cpu.clear();
     cpu.append(&lattice(0.99));
     cpu.build_grid();
-    assert_eq!(cpu.gather_counts(), (16u64.pow(3), 2 * 3 * 6 * 6 * 5));
+    assert_eq!(cpu.gather_counts(), GatherCounts { contacts: 2 * 3 * 6 * 6 * 5, ..rows });
 }

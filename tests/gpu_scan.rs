@@ -9,7 +9,7 @@ use crate::common::{Rng, gpu};
 #[test]
 fn exclusive_scan_matches_the_cpu_at_every_level_count() {
     let g = gpu();
-    let capacity = 300_000; // three levels: 300 000 → 586 → 2
+    let capacity = 4_200_000; // three levels (blocks of 2,048): 4,200,000 → 2,051 → 2
     let mut rng = Rng(21);
     let data: Vec<u32> = (0..capacity).map(|_| (rng.next_f32() * 8.0) as u32).collect();
     let buffer = g.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -18,7 +18,7 @@ fn exclusive_scan_matches_the_cpu_at_every_level_count() {
         usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
     });
     let mut scan = PrefixScan::new(&g.device, &buffer, capacity as u32);
-    for len in [1usize, 511, 512, 513, 262_144, 262_145, 300_000] {
+    for len in [1usize, 2047, 2048, 2049, 262_144, 262_145, 4_194_304, 4_194_305, 4_200_000] {
         g.queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&data));
         scan.set_len(&g.queue, len as u32);
         let mut encoder = g.device.create_command_encoder(&Default::default());

@@ -61,7 +61,7 @@ fn cpu_surface(particles: &[Particle], u: &MesherUniform) -> Vec<SurfaceVertex> 
     let mut cpu = CpuSim::new(grid(UVec3::splat(32)), particles.len() as u32);
     cpu.append(particles);
     cpu.build_grid();
-    let view = GridView { grid: cpu.grid, particles: cpu.sorted(), keys: &cpu.keys, cell_start: &cpu.cell_start, cell_end: &cpu.cell_end };
+    let view = GridView { grid: cpu.sort_grid, particles: cpu.sorted(), cell_start: &cpu.cell_start };
     mesh(u, &view)
 }
 

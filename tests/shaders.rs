@@ -4,7 +4,7 @@ use std::mem::{offset_of, size_of};
 
 use bevy_avalanche::compute::scan::{self, ScanUniform};
 use bevy_avalanche::sim::gpu::kernels::MODULES;
-use bevy_avalanche::sim::layout::{Particle, SimUniform, SortUniform};
+use bevy_avalanche::sim::layout::{Particle, SimUniform};
 
 /// Every compute module of the crate: `(label, parts, entry points)`.
 fn all_modules() -> Vec<(&'static str, &'static [&'static str], &'static [&'static str])> {
@@ -48,7 +48,7 @@ macro_rules! rust_layout {
 
 #[test]
 fn layouts_match_wgsl() {
-    let step = parse(MODULES[3].1);
+    let step = parse(MODULES[2].1);
     assert_eq!(wgsl_layout(&step, "Particle"), rust_layout!(Particle; pos_radius, vel_inv_mass));
     assert_eq!(
         wgsl_layout(&step, "SimUniform"),
@@ -67,8 +67,6 @@ fn layouts_match_wgsl() {
             num_planes, flags, friction, restitution, _pad)
     );
     assert_eq!(wgsl_layout(&step, "CouplingUniform"), rust_layout!(CouplingUniform; broad_origin, broad_cell, num_bodies, broad_dims, impulse_quantum, _pad));
-    let sort = parse(MODULES[1].1);
-    assert_eq!(wgsl_layout(&sort, "SortUniform"), rust_layout!(SortUniform; num_keys, num_tiles, shift, _pad));
     let scan = parse(scan::MODULE.1);
     assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, _pad0, _pad1, _pad2));
     use bevy_avalanche::mesher::{cpu::SurfaceVertex, field::MesherUniform, gpu::MODULES as MESHER};
@@ -112,7 +110,6 @@ fn shared_constants_have_no_wgsl_twins() {
 fn rust_constants_match_wgsl() {
     use bevy_avalanche::compute::WORKGROUP_SIZE;
     use bevy_avalanche::compute::scan::SCAN_BLOCK;
-    use bevy_avalanche::sim::gpu::RADIX;
     let consts = |parts: &[&str]| {
         let m = parse(parts);
         m.constants
@@ -127,11 +124,9 @@ fn rust_constants_match_wgsl() {
             })
             .collect::<std::collections::HashMap<_, _>>()
     };
-    let sort = consts(MODULES[1].1);
-    assert_eq!(sort["WORKGROUP_SIZE"], WORKGROUP_SIZE);
-    assert_eq!(sort["RADIX"], RADIX);
+    assert_eq!(consts(MODULES[1].1)["WORKGROUP_SIZE"], WORKGROUP_SIZE);
     assert_eq!(consts(scan::MODULE.1)["SCAN_BLOCK"], SCAN_BLOCK);
-    let step = consts(MODULES[3].1);
+    let step = consts(MODULES[2].1);
     assert_eq!(step["CONTACT_SKIN"], bevy_avalanche::sim::response::CONTACT_SKIN.to_bits());
     assert_eq!(step["DEPTH_QUANTUM"], bevy_avalanche::sim::layout::DEPTH_QUANTUM.to_bits());
     use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, CONTACT_SLOTS};
@@ -176,7 +171,8 @@ fn the_traffic_model_lists_every_buffer_the_kernels_touch() {
     for pass in &PASSES {
         let mut touched = BTreeSet::new();
         for entry in pass.entry_points {
-            let (_, parts, _) = MODULES.iter().find(|(_, _, entries)| entries.contains(entry)).unwrap_or_else(|| panic!("a module with {entry}"));
+            let modules = all_modules();
+            let (_, parts, _) = modules.iter().find(|(_, _, entries)| entries.contains(entry)).unwrap_or_else(|| panic!("a module with {entry}"));
             let module = parse(parts);
             let info = naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::empty()).validate(&module).unwrap();
             let index = module.entry_points.iter().position(|e| e.name == *entry).unwrap();

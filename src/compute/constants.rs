@@ -18,9 +18,7 @@ shared_constants! {
     /// Threads per workgroup in every kernel.
     WORKGROUP_SIZE: u32 [u32] = 256;
     /// Elements one workgroup of the prefix scan handles.
-    SCAN_BLOCK: u32 [u32] = 512;
-    /// Buckets of one radix-sort digit (4 bits).
-    RADIX: u32 [u32] = 16;
+    SCAN_BLOCK: u32 [u32] = 2048;
     /// Terrain friction law, as stored in `SimUniform::friction_law`: viscous (the paper's).
     FRICTION_VISCOUS: u32 [u32] = 0;
     /// Friction law: Coulomb.

@@ -1,5 +1,5 @@
-//! Multi-level exclusive prefix scan of u32s in place (blocks of 512; block sums scanned
-//! recursively, then added back), used by the radix sort and the mesher's compaction.
+//! Multi-level exclusive prefix scan of u32s in place (blocks of [`SCAN_BLOCK`]; block sums scanned
+//! recursively, then added back), used by the simulation's counting sort and the mesher's compaction.
 
 use bytemuck::{Pod, Zeroable, bytes_of};
 

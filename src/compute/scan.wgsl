@@ -1,4 +1,4 @@
-// Exclusive prefix sum of u32s, in place, in blocks of 512 (256 threads × 2).
+// Exclusive prefix sum of u32s, in place, in blocks of SCAN_BLOCK (256 threads × ITEMS).
 //  scan_blocks:    scans each block, writes its total to block_sums[block]
 //  add_block_sums: adds the (already scanned) block_sums back to every element
 
@@ -14,7 +14,15 @@ struct ScanUniform {
 @group(0) @binding(2) var<storage, read_write> block_sums: array<u32>;
 
 var<workgroup> temp: array<u32, SCAN_BLOCK>;
+var<workgroup> totals: array<u32, WORKGROUP_SIZE>;
 
+// Elements of a block each thread scans in sequence.
+const ITEMS: u32 = SCAN_BLOCK / WORKGROUP_SIZE;
+
+// A block is loaded (coalesced), each thread scans its run of ITEMS consecutive elements, the
+// 256 run totals are scanned across the workgroup, and each run gets its offset: few barriers
+// per element, which is what a scan costs where barriers are dear (software Vulkan) and what a
+// hardware GPU does not mind.
 @compute @workgroup_size(256)
 fn scan_blocks(
     @builtin(workgroup_id) wg: vec3<u32>,
@@ -22,41 +30,48 @@ fn scan_blocks(
     @builtin(local_invocation_index) lid: u32,
 ) {
     let block = group_index(wg, num_wg);
-    let a = block * SCAN_BLOCK + lid;
-    let b = a + WORKGROUP_SIZE;
-    var va = 0u;
-    var vb = 0u;
-    if a < level.len {
-        va = data[a];
+    let base = block * SCAN_BLOCK;
+    for (var k = 0u; k < ITEMS; k++) {
+        let e = base + k * WORKGROUP_SIZE + lid;
+        var v = 0u;
+        if e < level.len {
+            v = data[e];
+        }
+        temp[k * WORKGROUP_SIZE + lid] = v;
     }
-    if b < level.len {
-        vb = data[b];
-    }
-    temp[lid] = va;
-    temp[lid + WORKGROUP_SIZE] = vb;
     workgroupBarrier();
-    for (var offset = 1u; offset < SCAN_BLOCK; offset = offset << 1u) {
-        var sa = temp[lid];
-        var sb = temp[lid + WORKGROUP_SIZE];
+    // Exclusive scan of this thread's run, in place; its total.
+    var run = 0u;
+    for (var k = 0u; k < ITEMS; k++) {
+        let v = temp[lid * ITEMS + k];
+        temp[lid * ITEMS + k] = run;
+        run += v;
+    }
+    totals[lid] = run;
+    workgroupBarrier();
+    // Inclusive Hillis–Steele scan of the run totals.
+    for (var offset = 1u; offset < WORKGROUP_SIZE; offset = offset << 1u) {
+        var t = totals[lid];
         if lid >= offset {
-            sa = sa + temp[lid - offset];
-        }
-        if lid + WORKGROUP_SIZE >= offset {
-            sb = sb + temp[lid + WORKGROUP_SIZE - offset];
+            t += totals[lid - offset];
         }
         workgroupBarrier();
-        temp[lid] = sa;
-        temp[lid + WORKGROUP_SIZE] = sb;
+        totals[lid] = t;
         workgroupBarrier();
     }
-    if a < level.len {
-        data[a] = temp[lid] - va;
+    let before = totals[lid] - run;
+    for (var k = 0u; k < ITEMS; k++) {
+        temp[lid * ITEMS + k] += before;
     }
-    if b < level.len {
-        data[b] = temp[lid + WORKGROUP_SIZE] - vb;
+    workgroupBarrier();
+    for (var k = 0u; k < ITEMS; k++) {
+        let e = base + k * WORKGROUP_SIZE + lid;
+        if e < level.len {
+            data[e] = temp[k * WORKGROUP_SIZE + lid];
+        }
     }
-    if lid == WORKGROUP_SIZE - 1u && block * SCAN_BLOCK < level.len {
-        block_sums[block] = temp[SCAN_BLOCK - 1u];
+    if lid == WORKGROUP_SIZE - 1u && base < level.len {
+        block_sums[block] = totals[WORKGROUP_SIZE - 1u];
     }
 }
 

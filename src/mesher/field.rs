@@ -9,10 +9,10 @@
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
 
-use bevy::math::{IVec3, Vec3, Vec3A};
+use bevy::math::{Vec3, Vec3A};
 use bytemuck::{Pod, Zeroable};
 
-use crate::sim::cpu::cell_range;
+use crate::sim::cpu::for_each_row_piece;
 use crate::sim::grid::SimGrid;
 use crate::sim::layout::Particle;
 
@@ -60,9 +60,8 @@ impl MesherUniform {
 pub struct GridView<'a> {
     pub grid: SimGrid,
     pub particles: &'a [Particle],
-    pub keys: &'a [u32],
+    /// Every cell's first sorted slot, then the live count (see `CpuSim::cell_start`).
     pub cell_start: &'a [u32],
-    pub cell_end: &'a [u32],
 }
 
 impl GridView<'_> {
@@ -72,21 +71,16 @@ impl GridView<'_> {
         let h = self.grid.cell_size;
         let xa = Vec3A::from(x);
         let mut f = 0.0;
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let c = self.grid.cell_id(home + IVec3::new(dx, dy, dz));
-                    for p in &self.particles[cell_range(self.keys, self.cell_start, self.cell_end, c)] {
-                        let g = (xa - Vec3A::from_vec4(p.pos_radius)).length();
-                        if g < h {
-                            let q = g / h;
-                            let w = (1.0 - q * q) * (1.0 - q * q);
-                            f += u.mass_scale / p.vel_inv_mass.w * u.radius_ref / g.max(0.1 * u.radius_ref) * w;
-                        }
-                    }
+        for_each_row_piece(&self.grid, self.cell_start, home, |range| {
+            for p in &self.particles[range] {
+                let g = (xa - Vec3A::from_vec4(p.pos_radius)).length();
+                if g < h {
+                    let q = g / h;
+                    let w = (1.0 - q * q) * (1.0 - q * q);
+                    f += u.mass_scale / p.vel_inv_mass.w * u.radius_ref / g.max(0.1 * u.radius_ref) * w;
                 }
             }
-        }
+        });
         f
     }
 }

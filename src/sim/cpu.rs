@@ -176,12 +176,33 @@ fn remembered_xi(remembered: &[ContactSlot], partner: u32) -> Vec3A {
     remembered.iter().find(|e| e.partner == partner).map_or(Vec3A::ZERO, |e| Vec3A::from_array(e.xi))
 }
 
-/// The sorted slots of cell `c`, or an empty range for an empty cell, whose entries may be stale
-/// (twin of `cell_range` in grid.wgsl).
+/// The sorted slots of cell `c` from every cell's first slot `cell_start` (twin of `cell_range` in
+/// grid.wgsl).
 #[inline]
-pub fn cell_range(keys: &[u32], cell_start: &[u32], cell_end: &[u32], c: u32) -> std::ops::Range<usize> {
-    let start = cell_start[c as usize] as usize;
-    if keys.get(start) == Some(&c) { start..cell_end[c as usize] as usize } else { 0..0 }
+pub fn cell_range(cell_start: &[u32], c: u32) -> std::ops::Range<usize> {
+    cell_start[c as usize] as usize..cell_start[c as usize + 1] as usize
+}
+
+/// Calls `visit` with the sorted slots of the 27 cells around cell `home`, as 9 rows (z, then y)
+/// of the cells x − 1, x, x + 1: one range per row when their ids are consecutive, else one per
+/// cell (twin of `row_pieces` and `row_piece` in grid.wgsl). The slots come in the order of a
+/// visit of the 27 cells one by one (z, then y, then x; within a cell by sorted slot).
+#[inline]
+pub fn for_each_row_piece(grid: &SimGrid, cell_start: &[u32], home: IVec3, mut visit: impl FnMut(std::ops::Range<usize>)) {
+    let gx = home.x & (grid.dims.x as i32 - 1);
+    let contiguous = gx >= 1 && gx + 1 < grid.dims.x as i32;
+    for dz in -1..=1 {
+        for dy in -1..=1 {
+            let first = grid.cell_id(home + IVec3::new(-1, dy, dz));
+            if contiguous {
+                visit(cell_start[first as usize] as usize..cell_start[first as usize + 3] as usize);
+            } else {
+                for dx in -1..=1 {
+                    visit(cell_range(cell_start, grid.cell_id(home + IVec3::new(dx, dy, dz))));
+                }
+            }
+        }
+    }
 }
 
 /// The unit normal of `plane` and the signed distance of `pos` from it (Eq. 13).
@@ -309,18 +330,34 @@ pub fn terrain_project(plane: Vec4, pos: Vec3, r: f32) -> Vec3 {
     if dist < r { pos + (r - dist) * n } else { pos }
 }
 
+/// What a substep's gathers visit (see [`CpuSim::gather_counts`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct GatherCounts {
+    /// Neighbour candidates, each particle itself included.
+    pub candidates: u64,
+    /// Candidates that touch, each contact counted from both sides.
+    pub contacts: u64,
+    /// Cell table entries read.
+    pub lookups: u64,
+}
+
 /// The particle state and grid arrays of the CPU path.
 #[derive(Clone, Debug)]
 pub struct CpuSim {
+    /// The grid at capacity.
     pub grid: SimGrid,
+    /// The grid of the last [`CpuSim::build_grid`], for the slots then in use
+    /// ([`SimGrid::for_slots`]): what `keys` and `cell_start` index.
+    pub sort_grid: SimGrid,
     pub capacity: u32,
     /// Canonical particles, in the grid order of the last step.
     pub particles: Vec<Particle>,
     /// Sorted (cell id, particle index) pairs of the last sort.
     pub keys: Vec<u32>,
     pub values: Vec<u32>,
+    /// Every cell's first sorted slot, then the live count: cell c holds
+    /// `cell_start[c]..cell_start[c + 1]` (the GPU's cell table, less its removed counts).
     pub cell_start: Vec<u32>,
-    pub cell_end: Vec<u32>,
     pub counters: StepCounters,
     /// The flow depth field of the last substep with a depth-averaged law (see [`build_depth`]).
     pub depth: Vec<u32>,
@@ -337,15 +374,14 @@ pub struct CpuSim {
 
 impl CpuSim {
     pub fn new(grid: SimGrid, capacity: u32) -> Self {
-        let cells = grid.num_cells() as usize;
         Self {
             grid,
+            sort_grid: grid,
             capacity,
             particles: Vec::new(),
             keys: Vec::new(),
             values: Vec::new(),
-            cell_start: vec![0; cells],
-            cell_end: vec![0; cells],
+            cell_start: Vec::new(),
             counters: StepCounters::default(),
             depth: Vec::new(),
             history: Vec::new(),
@@ -376,10 +412,11 @@ impl CpuSim {
         self.counters = StepCounters::default();
     }
 
-    /// Hash, stable sort by cell, cell ranges and reorder into `sorted` (Eqs. 1–2, §2). Ranges of
-    /// empty cells are left stale; a range counts only when `keys[cell_start[c]] == c`.
+    /// Hash, stable sort by cell, every cell's first slot and reorder into `sorted` (Eqs. 1–2, §2).
     pub fn build_grid(&mut self) {
-        let grid = self.grid;
+        let grid = self.grid.for_slots(self.particles.len() as u32);
+        self.sort_grid = grid;
+        self.cell_start.resize(grid.num_cells() as usize + 1, 0);
         let dead = grid.dead_key();
         let mut pairs: Vec<u64> = self
             .particles
@@ -394,81 +431,54 @@ impl CpuSim {
         pairs.par_sort_unstable();
         self.keys = pairs.par_iter().map(|&kv| (kv >> 32) as u32).collect();
         self.values = pairs.par_iter().map(|&kv| kv as u32).collect();
-        let n = self.keys.len();
-        for j in 0..n {
-            let c = self.keys[j];
-            if c >= dead {
-                break;
+        // cell_start[c] = the slots with a key below c: the keys ascend, so step through them once.
+        let mut j = 0;
+        for (c, start) in self.cell_start.iter_mut().enumerate() {
+            while j < self.keys.len() && (self.keys[j] as usize) < c {
+                j += 1;
             }
-            if j == 0 || self.keys[j - 1] != c {
-                self.cell_start[c as usize] = j as u32;
-            }
-            if j + 1 == n || self.keys[j + 1] != c {
-                self.cell_end[c as usize] = j as u32 + 1;
-            }
+            *start = j as u32;
         }
         let particles = &self.particles;
         self.sorted = self.values.par_iter().map(|&i| particles[i as usize]).collect();
     }
 
     /// What the 27-cell gathers visit in a substep, summed over the live particles, after
-    /// [`CpuSim::build_grid`]: (candidates, themselves included; the candidates that touch, each
-    /// contact counted from both sides). The GPU's gathers visit the same.
-    pub fn gather_counts(&self) -> (u64, u64) {
+    /// [`CpuSim::build_grid`]: candidates (themselves included), the candidates that touch (each
+    /// contact counted from both sides) and the cell table entries looked up (two per row
+    /// piece). The GPU's gathers visit the same.
+    pub fn gather_counts(&self) -> GatherCounts {
         let live = self.sorted.par_iter().filter(|p| p.is_alive() && in_grid(p));
         live.map(|p| {
             let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
-            let (mut candidates, mut contacts) = (0u64, 0u64);
-            self.for_each_candidate(p.position(), |k| {
-                candidates += 1;
-                contacts += touching(pa, ra, &self.sorted[k]).is_some() as u64;
+            let mut counts = GatherCounts::default();
+            for_each_row_piece(&self.sort_grid, &self.cell_start, self.sort_grid.cell_coord(p.position()), |range| {
+                counts.lookups += 2;
+                for k in range {
+                    counts.candidates += 1;
+                    counts.contacts += touching(pa, ra, &self.sorted[k]).is_some() as u64;
+                }
             });
-            (candidates, contacts)
+            counts
         })
-        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1))
+        .reduce(GatherCounts::default, |a, b| GatherCounts {
+            candidates: a.candidates + b.candidates,
+            contacts: a.contacts + b.contacts,
+            lookups: a.lookups + b.lookups,
+        })
     }
 
-    /// Cells holding at least one particle, after [`CpuSim::build_grid`].
-    pub fn occupied_cells(&self) -> u64 {
-        let dead = self.grid.dead_key();
-        let keys = self.keys.iter().take_while(|&&k| k < dead);
-        keys.enumerate().filter(|&(j, &k)| j == 0 || self.keys[j - 1] != k).count() as u64
-    }
-
-    #[inline]
-    fn cell_range(&self, c: u32) -> std::ops::Range<usize> {
-        cell_range(&self.keys, &self.cell_start, &self.cell_end, c)
+    /// Σ over live particles of the live particles in its cell, itself included (Σ m² over cells),
+    /// after [`CpuSim::build_grid`].
+    pub fn cell_mates(&self) -> u64 {
+        self.cell_start.windows(2).map(|w| (w[1] - w[0]) as u64).map(|m| m * m).sum()
     }
 
     /// Calls `visit` with the sorted slot of every candidate neighbour of a particle at `pa`, over
-    /// the 27 surrounding cells in the order of the gathers in forces.wgsl (z, then y, then x;
-    /// within a cell by sorted slot). Cells x−1, x, x+1 of a row have consecutive ids unless the
-    /// row wraps, so their slots form one contiguous run.
+    /// the 27 surrounding cells in the order of the gathers in forces.wgsl.
     #[inline]
     fn for_each_candidate(&self, pa: Vec3, mut visit: impl FnMut(usize)) {
-        let home = self.grid.cell_coord(pa);
-        let gx = home.x & (self.grid.dims.x as i32 - 1);
-        let contiguous = gx >= 1 && gx + 1 < self.grid.dims.x as i32;
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                let row = home + IVec3::new(0, dy, dz);
-                if contiguous {
-                    let (mut lo, mut hi) = (usize::MAX, 0);
-                    for dx in -1..=1 {
-                        let r = self.cell_range(self.grid.cell_id(row + IVec3::X * dx));
-                        if !r.is_empty() {
-                            lo = lo.min(r.start);
-                            hi = r.end;
-                        }
-                    }
-                    (lo..hi).for_each(&mut visit);
-                } else {
-                    for dx in -1..=1 {
-                        self.cell_range(self.grid.cell_id(row + IVec3::X * dx)).for_each(&mut visit);
-                    }
-                }
-            }
-        }
+        for_each_row_piece(&self.sort_grid, &self.cell_start, self.sort_grid.cell_coord(pa), |range| range.for_each(&mut visit));
     }
 
     /// Sum of contact forces on the particle at sorted slot `j`; the particle itself adds exactly

@@ -2,9 +2,6 @@
 
 use bevy::math::{IVec3, UVec3, Vec3};
 
-/// Radix digit width of the GPU sort (bits per pass).
-pub const RADIX_BITS: u32 = 4;
-
 /// A wrapped uniform grid. Invariant: every dimension is a power of two ≥ 4 (so the 27 cells
 /// around any cell are distinct) and `cell_size` ≥ the largest contact distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,9 +19,15 @@ impl SimGrid {
     /// a wrapped cell are told apart by the distance test. At most 64 cells high.
     pub fn for_particles(extent: Vec3, cell_size: f32, particles: u64) -> Self {
         let axis = |e: f32, max: u32| ((e / cell_size).ceil().min(max as f32) as u32).next_power_of_two().clamp(4, max);
-        let mut dims = UVec3::new(axis(extent.x, 1 << 20), axis(extent.y, 64), axis(extent.z, 1 << 20));
-        let budget = (4 * particles).next_power_of_two().max(1 << 16);
-        while dims.x as u64 * dims.y as u64 * dims.z as u64 > budget {
+        let dims = UVec3::new(axis(extent.x, 1 << 20), axis(extent.y, 64), axis(extent.z, 1 << 20));
+        Self { dims, cell_size }.wrapped_to((4 * particles).next_power_of_two().max(1 << 16))
+    }
+
+    /// This grid wrapped further, halving the longer of x and z (then y) while it has more than
+    /// `cells` cells and an axis above 4.
+    fn wrapped_to(mut self, cells: u64) -> Self {
+        let dims = &mut self.dims;
+        while dims.x as u64 * dims.y as u64 * dims.z as u64 > cells {
             if dims.x.max(dims.z) > 4 {
                 if dims.x >= dims.z { dims.x /= 2 } else { dims.z /= 2 }
             } else if dims.y > 4 {
@@ -33,7 +36,14 @@ impl SimGrid {
                 break;
             }
         }
-        Self { dims, cell_size }
+        self
+    }
+
+    /// The grid a sort of `slots` particle slots uses: this one wrapped to about four cells per
+    /// slot, so the cell table, cleared and scanned every substep, follows the slots in use rather
+    /// than the capacity.
+    pub fn for_slots(&self, slots: u32) -> Self {
+        self.wrapped_to((4 * slots as u64).next_power_of_two())
     }
 
     /// Checks the grid invariants; `Err` names the offending value.
@@ -64,12 +74,6 @@ impl SimGrid {
     /// The sort key of a removed particle: one past the last cell, so removed particles sort last.
     pub fn dead_key(&self) -> u32 {
         self.num_cells()
-    }
-
-    /// Radix passes needed to sort keys in `0..=dead_key()`.
-    pub fn radix_passes(&self) -> u32 {
-        let bits = 32 - self.dead_key().leading_zeros();
-        bits.div_ceil(RADIX_BITS)
     }
 
     /// Unwrapped integer cell of a position (Eq. 1 before the modulo).

@@ -155,17 +155,3 @@ pub struct StepCounters {
     /// Padding to the WGSL layout.
     pub _pad: [u32; 2],
 }
-
-/// Radix-sort pass constants (one uniform per pass).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
-pub struct SortUniform {
-    /// Keys to sort.
-    pub num_keys: u32,
-    /// Workgroup tiles over the keys.
-    pub num_tiles: u32,
-    /// Bit offset of this pass's digit.
-    pub shift: u32,
-    /// Padding to the WGSL layout.
-    pub _pad: u32,
-}

@@ -10,7 +10,7 @@ use bevy_avalanche::compute::headless_device;
 use bevy_avalanche::params::ActiveParams;
 use bevy_avalanche::sim::build_uniform;
 use bevy_avalanche::sim::cpu::CpuSim;
-use bevy_avalanche::sim::gpu::bytes_per_particle;
+use bevy_avalanche::sim::gpu::state_bytes;
 use bevy_avalanche::sim::gpu::traffic::{PassTraffic, Workload, substep_traffic};
 use bevy_avalanche::sim::grid::SimGrid;
 use bevy_avalanche::sim::headless::HeadlessSim;
@@ -121,7 +121,7 @@ pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: bevy_avala
             adapter: info.name.clone(),
             gpu: timing(n, total, grid_only),
             cpu,
-            gpu_bytes_per_particle: bytes_per_particle() as f64 + grid.num_cells() as f64 * 8.0 / n as f64,
+            gpu_bytes_per_particle: state_bytes(&grid, n) as f64 / n as f64,
             gpu_traffic,
         });
     }

@@ -9,10 +9,11 @@ fn field_at(x: vec3<f32>) -> f32 {
     let home = cell_coord(x);
     let h = sim.cell_size;
     var f = 0.0;
+    let pieces = row_pieces(home);
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
-            for (var dx = -1; dx <= 1; dx++) {
-                let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
+            for (var piece = 0u; piece < pieces; piece++) {
+                let range = row_piece(home, dy, dz, pieces, piece);
                 for (var k = range.x; k < range.y; k++) {
                     let p = particles[k];
                     let g = length(x - p.pos_radius.xyz);

@@ -138,7 +138,6 @@ impl GpuMesher {
         let uniform_buffer = uniform_buffer(device, "mesher uniform", &uniform);
         let pipelines = kernels.pipelines.clone();
         let simu = sim.uniform_buffer();
-        let keys = &sim.keys[sim.sorted_pair()];
         let (u, m) = (simu, &uniform_buffer);
         let voxel_entries = [(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (6, &voxel_active), (7, &active), (8, &state)];
         let pick = |ids: &[u32]| -> Vec<(u32, &wgpu::Buffer)> { voxel_entries.iter().copied().filter(|(b, _)| ids.contains(b)).collect() };
@@ -146,7 +145,7 @@ impl GpuMesher {
             bind(device, &pipelines[0], &[(2, &state)]),
             bind(device, &pipelines[1], &[(0, u), (2, &state), (3, particles)]),
             bind(device, &pipelines[2], &[(1, m), (2, &state)]),
-            bind(device, &pipelines[3], &[(0, u), (1, m), (2, &sim.cell_start), (3, &sim.cell_end), (7, keys), (4, &state), (5, particles), (6, &field)]),
+            bind(device, &pipelines[3], &[(0, u), (1, m), (2, &sim.cells.cell_start), (4, &state), (5, particles), (6, &field)]),
             bind(device, &pipelines[4], &pick(&[1, 2, 3, 4, 5, 6])),
             bind(device, &pipelines[5], &pick(&[1, 3, 4, 6, 7])),
             bind(device, &pipelines[6], &pick(&[1, 3, 4, 5, 6, 8])),

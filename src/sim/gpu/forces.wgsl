@@ -167,14 +167,15 @@ fn spin_response(spin: vec3<f32>, sums: GranularSums, inv_mass: f32, r: f32) -> 
 }
 
 // Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y,
-// then x; within a cell by sorted slot).
+// then x; within a cell by sorted slot), read as 9 rows of three cells (grid.wgsl).
 fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
     let home = cell_coord(pa);
+    let pieces = row_pieces(home);
     var force = vec3<f32>(0.0);
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
-            for (var dx = -1; dx <= 1; dx++) {
-                let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
+            for (var piece = 0u; piece < pieces; piece++) {
+                let range = row_piece(home, dy, dz, pieces, piece);
                 for (var k = range.x; k < range.y; k++) {
                     // The particle itself is among the candidates and adds exactly zero.
                     force += contact_force(pa, va, ra, k);
@@ -194,10 +195,11 @@ fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -
     var kept = 0u;
     var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0);
     let home = cell_coord(pa);
+    let pieces = row_pieces(home);
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
-            for (var dx = -1; dx <= 1; dx++) {
-                let range = cell_range(cell_id(home + vec3<i32>(dx, dy, dz)));
+            for (var piece = 0u; piece < pieces; piece++) {
+                let range = row_piece(home, dy, dz, pieces, piece);
                 for (var k = range.x; k < range.y; k++) {
                     granular_force(j, pa, va, wa, ra, inv_ma, k, &remembered, &kept, &sums);
                 }

@@ -1,14 +1,37 @@
-// Cell hash (Eqs. 1–2): one (cell id, particle index) pair per particle slot; also clears the flow
-// depth field around each particle.
-// Removed (and non-finite) particles get key `num_cells`, so the sort moves them behind every live one.
+// Cell hash (Eqs. 1–2) and the count of a counting sort by cell. The cell table holds, per cell,
+// the particles hashed to it, then (sim.num_cells + t) the removed particles of tile t (the
+// particles i with i / WORKGROUP_SIZE == t), then one zero: an exclusive scan turns it into
+// every cell's first sorted slot, the removed ones after every live one, in tile order.
+// Also clears the flow depth field around each particle.
 
 @group(0) @binding(1) var<storage, read> particles: array<Particle>;
-@group(0) @binding(2) var<storage, read_write> keys: array<u32>;
-@group(0) @binding(3) var<storage, read_write> values: array<u32>;
+// The cell of particle i (slot i in the previous order); num_cells for a removed (or non-finite) one.
+@group(0) @binding(2) var<storage, read_write> cell_keys: array<u32>;
+// Particle i's arrival rank in its cell: unique, but in no particular order (scatter and
+// order_cells in cells.wgsl restore the stable order).
+@group(0) @binding(3) var<storage, read_write> ranks: array<u32>;
 // The flow depth field (counts of DEPTH_QUANTUM per terrain cell), built only for the
 // depth-averaged laws: zeroed here around every particle, summed in cells.wgsl, read by the step.
 // Cells no particle is near keep stale counts that nothing reads.
 @group(0) @binding(4) var<storage, read_write> depth: array<atomic<u32>>;
+@group(0) @binding(5) var<storage, read_write> cell_counts: array<atomic<u32>>;
+
+// Entries of the cell table: the cells, a removed count per tile, and the total.
+fn table_len() -> u32 {
+    return sim.num_cells + (sim.num_particles + WORKGROUP_SIZE - 1u) / WORKGROUP_SIZE + 1u;
+}
+
+@compute @workgroup_size(256)
+fn clear_cells(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let e = thread_index(wg, num_wg, lid);
+    if e < table_len() {
+        atomicStore(&cell_counts[e], 0u);
+    }
+}
 
 @compute @workgroup_size(256)
 fn hash(
@@ -21,11 +44,15 @@ fn hash(
         return;
     }
     let p = particles[i];
-    var key = sim.num_cells;
-    if in_grid(p) {
-        key = cell_id(cell_coord(p.pos_radius.xyz));
+    if !in_grid(p) {
+        cell_keys[i] = sim.num_cells;
+        atomicAdd(&cell_counts[sim.num_cells + i / WORKGROUP_SIZE], 1u);
+        return;
     }
-    if in_grid(p) && depth_averaged() {
+    let key = cell_id(cell_coord(p.pos_radius.xyz));
+    cell_keys[i] = key;
+    ranks[i] = atomicAdd(&cell_counts[key], 1u);
+    if depth_averaged() {
         let c = depth_cell(p.pos_radius.xz);
         for (var dz = -1; dz <= 1; dz++) {
             for (var dx = -1; dx <= 1; dx++) {
@@ -36,6 +63,4 @@ fn hash(
             }
         }
     }
-    keys[i] = key;
-    values[i] = i;
 }

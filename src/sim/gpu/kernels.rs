@@ -6,7 +6,6 @@ use crate::compute::{DISPATCH_WGSL, compile};
 
 pub const COMMON_WGSL: &str = concat!(include_str!("../particle.wgsl"), "\n", include_str!("common.wgsl"));
 pub const HASH_WGSL: &str = include_str!("hash.wgsl");
-pub const SORT_WGSL: &str = include_str!("sort.wgsl");
 pub const CELLS_WGSL: &str = include_str!("cells.wgsl");
 pub const GRID_WGSL: &str = include_str!("grid.wgsl");
 pub const FORCES_WGSL: &str = include_str!("forces.wgsl");
@@ -15,10 +14,9 @@ pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
 pub use crate::sim::bodies::BODIES_WGSL;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
-pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
-    ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["hash"]),
-    ("avalanche sort", &[DISPATCH_WGSL, SORT_WGSL], &["count", "scatter"]),
-    ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["find_cells"]),
+pub const MODULES: [(&str, &[&str], &[&str]); 3] = [
+    ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["clear_cells", "hash"]),
+    ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["scatter", "order_cells"]),
     ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
 ];
 
@@ -26,10 +24,10 @@ pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
 /// per device (at `RenderStartup` in an app) and shared by every [`super::GpuSim`] made on it.
 #[derive(Clone)]
 pub struct Kernels {
+    pub clear_cells: wgpu::ComputePipeline,
     pub hash: wgpu::ComputePipeline,
-    pub count: wgpu::ComputePipeline,
     pub scatter: wgpu::ComputePipeline,
-    pub find_cells: wgpu::ComputePipeline,
+    pub order_cells: wgpu::ComputePipeline,
     pub step: wgpu::ComputePipeline,
     pub scan: ScanKernels,
 }
@@ -38,6 +36,6 @@ impl Kernels {
     pub fn new(device: &wgpu::Device) -> Self {
         let mut it = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries));
         let mut next = || it.next().expect("one pipeline per entry point");
-        Self { hash: next(), count: next(), scatter: next(), find_cells: next(), step: next(), scan: ScanKernels::new(device) }
+        Self { clear_cells: next(), hash: next(), scatter: next(), order_cells: next(), step: next(), scan: ScanKernels::new(device) }
     }
 }

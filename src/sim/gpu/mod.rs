@@ -1,10 +1,11 @@
-//! The GPU pipeline: hash → radix sort → cell ranges + reorder → forces + integration, per substep,
-//! all in one compute pass. Independent of the ECS so that tests drive it directly; the render-world
-//! systems in `sim/render_world.rs` call it each frame.
+//! The GPU pipeline: hash and count by cell → scan → scatter → stable order + reorder → forces +
+//! integration, per substep, all in one compute pass. Independent of the ECS so that tests drive
+//! it directly; the render-world systems in `sim/render_world.rs` call it each frame.
 //!
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
 
+pub mod cells;
 pub mod kernels;
 pub mod traffic;
 
@@ -12,18 +13,17 @@ use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
-use super::layout::{Particle, ParticleHistory, SimUniform, SortUniform, StepCounters};
-use crate::compute::scan::PrefixScan;
+use super::layout::{Particle, ParticleHistory, SimUniform, StepCounters};
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::bodies::layout::{BodyImpulse, CouplingUniform, GpuBody};
 use crate::sim::bodies::scene::BodyScene;
 use crate::terrain::TerrainPlanes;
+pub use cells::cell_table_len;
+use cells::{CellSort, SortInputs};
 use kernels::Kernels;
 
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
-pub const STEP_STORAGE_BUFFERS: u32 = 15;
-
-pub use crate::compute::constants::RADIX;
+pub const STEP_STORAGE_BUFFERS: u32 = 13;
 
 /// Why the GPU simulation cannot be built as configured.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -38,10 +38,17 @@ pub enum GpuSimError {
     Grid(String),
 }
 
-/// Bytes of GPU memory per particle slot (particles, sorted copy, two key/value pairs, histogram).
+/// Bytes of GPU memory per particle slot (particles, sorted copy, the sort's per-slot buffers),
+/// the cell table aside (see [`cell_table_len`]).
 pub const fn bytes_per_particle() -> u64 {
     let particle = std::mem::size_of::<Particle>() as u64;
-    2 * particle + 4 * 4
+    2 * particle + cells::SORT_BYTES_PER_PARTICLE
+}
+
+/// Bytes of GPU memory of the simulation state for `capacity` slots of `grid`: the per-slot
+/// buffers and the cell table (the granular history, bodies and terrain aside).
+pub fn state_bytes(grid: &SimGrid, capacity: u32) -> u64 {
+    capacity as u64 * bytes_per_particle() + 4 * cell_table_len(grid, capacity) as u64
 }
 
 /// Bytes of GPU memory per particle slot for the granular law's history (two orders).
@@ -63,22 +70,12 @@ pub struct GpuSim {
     pub particles: wgpu::Buffer,
     /// The reorder target, read by the step.
     pub sorted: wgpu::Buffer,
-    pub keys: [wgpu::Buffer; 2],
-    pub values: [wgpu::Buffer; 2],
-    pub cell_start: wgpu::Buffer,
-    pub cell_end: wgpu::Buffer,
+    /// The counting sort by cell: the cell table and the sorted values.
+    pub cells: CellSort,
     pub counters: wgpu::Buffer,
-    /// Digit-major tile histograms of the radix sort, scanned in place into scatter offsets.
-    pub histogram: wgpu::Buffer,
-    histogram_scan: PrefixScan,
-    sort_uniforms: Vec<wgpu::Buffer>,
-    hash_group: wgpu::BindGroup,
     /// The flow depth field (u32 counts of `DEPTH_QUANTUM` per terrain cell, built while the
     /// friction law is depth-averaged; a placeholder until a terrain is uploaded).
     pub depth: wgpu::Buffer,
-    /// Per radix pass: (count, scatter).
-    sort_groups: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
-    cells_group: wgpu::BindGroup,
     /// The step's bind groups by history parity: `[p]` reads `history[p]`, writes `history[1 − p]`.
     step_groups: Option<[wgpu::BindGroup; 2]>,
     /// The terrain's height samples (f32 bits), once uploaded.
@@ -128,8 +125,8 @@ impl GpuSim {
         let capacity = capacity.max(1);
         let particle_bytes = capacity as u64 * std::mem::size_of::<Particle>() as u64;
         let history_bytes = capacity as u64 * std::mem::size_of::<ParticleHistory>() as u64;
-        for (what, bytes) in [("the particle array", particle_bytes), ("the granular history", history_bytes), ("the cell ranges", grid.num_cells() as u64 * 4)]
-        {
+        let table_len = cell_table_len(&grid, capacity);
+        for (what, bytes) in [("the particle array", particle_bytes), ("the granular history", history_bytes), ("the cell table", table_len as u64 * 4)] {
             if bytes > max_binding {
                 return Err(GpuSimError::BufferTooLarge { what, bytes, max: max_binding });
             }
@@ -139,37 +136,13 @@ impl GpuSim {
         let uniform = uniform_buffer(device, "avalanche sim uniform", &SimUniform::default());
         let particles = storage(device, "avalanche particles", particle_bytes, wgpu::BufferUsages::VERTEX);
         let sorted = storage(device, "avalanche sorted particles", particle_bytes, wgpu::BufferUsages::empty());
-        let pair = |name| storage(device, name, capacity as u64 * 4, wgpu::BufferUsages::empty());
-        let keys = [pair("avalanche keys a"), pair("avalanche keys b")];
-        let values = [pair("avalanche values a"), pair("avalanche values b")];
-        let cell_bytes = grid.num_cells() as u64 * 4;
-        let cell_start = storage(device, "avalanche cell start", cell_bytes, wgpu::BufferUsages::empty());
-        let cell_end = storage(device, "avalanche cell end", cell_bytes, wgpu::BufferUsages::empty());
         let counters = storage(device, "avalanche counters", 16, wgpu::BufferUsages::empty());
         let history = [
             storage(device, "avalanche granular history a", history_bytes, wgpu::BufferUsages::empty()),
             storage(device, "avalanche granular history b", history_bytes, wgpu::BufferUsages::empty()),
         ];
-
-        let histogram_len = RADIX * capacity.div_ceil(WORKGROUP_SIZE);
-        let histogram = storage(device, "avalanche sort histogram", histogram_len as u64 * 4, wgpu::BufferUsages::empty());
-        let histogram_scan = PrefixScan::with_kernels(device, &kernels.scan, &histogram, histogram_len);
-
-        let passes = grid.radix_passes();
-        let sort_uniforms: Vec<wgpu::Buffer> = (0..passes).map(|_| uniform_buffer(device, "avalanche sort uniform", &SortUniform::default())).collect();
-        let hist = &histogram;
-        let sort_groups = (0..passes as usize)
-            .map(|p| {
-                let (i, o) = (p % 2, 1 - p % 2);
-                let count = bind(device, &kernels.count, &[(0, &sort_uniforms[p]), (1, &keys[i]), (5, hist)]);
-                let scatter =
-                    bind(device, &kernels.scatter, &[(0, &sort_uniforms[p]), (1, &keys[i]), (2, &values[i]), (3, &keys[o]), (4, &values[o]), (5, hist)]);
-                (count, scatter)
-            })
-            .collect();
         let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
-        let f = passes as usize % 2;
-        let (hash_group, cells_group) = Self::bind_grid(device, &kernels, &uniform, &particles, &sorted, &keys, &values, &cell_start, &cell_end, &depth, f);
+        let cells = CellSort::new(device, &kernels, &grid, capacity, &SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth });
         Ok(Self {
             grid,
             capacity,
@@ -178,18 +151,9 @@ impl GpuSim {
             uniform,
             particles,
             sorted,
-            keys,
-            values,
-            cell_start,
-            cell_end,
+            cells,
             counters,
-            histogram,
-            histogram_scan,
-            sort_uniforms,
-            hash_group,
             depth,
-            sort_groups,
-            cells_group,
             step_groups: None,
             heights: None,
             history,
@@ -217,45 +181,10 @@ impl GpuSim {
         self.heights = Some(buffer);
         let cells = planes.cells.x as u64 * planes.cells.y as u64;
         self.depth = storage(device, "avalanche flow depth", cells * 4, wgpu::BufferUsages::empty());
-        (self.hash_group, self.cells_group) = Self::bind_grid(
-            device,
-            &self.kernels,
-            &self.uniform,
-            &self.particles,
-            &self.sorted,
-            &self.keys,
-            &self.values,
-            &self.cell_start,
-            &self.cell_end,
-            &self.depth,
-            self.sorted_pair(),
-        );
+        let inputs = SortInputs { uniform: &self.uniform, particles: &self.particles, sorted: &self.sorted, depth: &self.depth };
+        self.cells.bind(device, &self.kernels, &inputs);
         self.rebind_step(device);
         Ok(())
-    }
-
-    /// The bind groups of the hash and cells passes; `f` is the sorted key/value pair.
-    #[allow(clippy::too_many_arguments)]
-    fn bind_grid(
-        device: &wgpu::Device,
-        kernels: &Kernels,
-        uniform: &wgpu::Buffer,
-        particles: &wgpu::Buffer,
-        sorted: &wgpu::Buffer,
-        keys: &[wgpu::Buffer; 2],
-        values: &[wgpu::Buffer; 2],
-        cell_start: &wgpu::Buffer,
-        cell_end: &wgpu::Buffer,
-        depth: &wgpu::Buffer,
-        f: usize,
-    ) -> (wgpu::BindGroup, wgpu::BindGroup) {
-        let hash = bind(device, &kernels.hash, &[(0, uniform), (1, particles), (2, &keys[0]), (3, &values[0]), (4, depth)]);
-        let cells = bind(
-            device,
-            &kernels.find_cells,
-            &[(0, uniform), (1, &keys[f]), (2, &values[f]), (3, particles), (4, sorted), (5, cell_start), (6, cell_end), (7, depth)],
-        );
-        (hash, cells)
     }
 
     /// Uploads this frame's bodies, growing their buffers (and keeping the impulse sums) as needed;
@@ -293,7 +222,6 @@ impl GpuSim {
     fn rebind_step(&mut self, device: &wgpu::Device) {
         let Some(heights) = &self.heights else { return };
         let b = &self.bodies;
-        let f = self.sorted_pair();
         let group = |p: usize| {
             bind(
                 device,
@@ -301,18 +229,16 @@ impl GpuSim {
                 &[
                     (0, &self.uniform),
                     (1, &self.sorted),
-                    (2, &self.cell_start),
-                    (3, &self.cell_end),
+                    (2, &self.cells.cell_start),
                     (4, heights),
                     (5, &self.particles),
                     (6, &self.counters),
-                    (7, &self.keys[f]),
                     (8, &b.uniform),
                     (9, &b.bodies),
                     (10, &b.planes),
                     (11, &b.broad),
                     (12, &b.impulses),
-                    (13, &self.values[f]),
+                    (13, &self.cells.values),
                     (14, &self.history[p]),
                     (15, &self.history[1 - p]),
                     (16, &self.depth),
@@ -363,13 +289,14 @@ impl GpuSim {
         queue.write_buffer(&self.counters, 0, bytes_of(&StepCounters::default()));
     }
 
-    /// Writes this frame's uniform, with `n` slots in use, and the sort/scan sizes for `n`.
+    /// Writes this frame's uniform, with `n` slots in use, and the scan's size for `n`.
     pub fn write_uniform(&mut self, queue: &wgpu::Queue, uniform: &SimUniform, n: u32) {
         let n = n.min(self.capacity);
         let mut u = *uniform;
         u.num_particles = n;
-        u.grid_dims = self.grid.dims.to_array();
-        u.num_cells = self.grid.num_cells();
+        let sort_grid = self.grid.for_slots(n);
+        u.grid_dims = sort_grid.dims.to_array();
+        u.num_cells = sort_grid.num_cells();
         u.cell_size = self.grid.cell_size;
         queue.write_buffer(&self.uniform, 0, bytes_of(&u));
         if u.contact_model != self.contact_model {
@@ -378,12 +305,7 @@ impl GpuSim {
             self.mark_stale(0..self.capacity);
         }
         if n != self.num_particles {
-            let tiles = n.div_ceil(WORKGROUP_SIZE);
-            for (p, buffer) in self.sort_uniforms.iter().enumerate() {
-                let s = SortUniform { num_keys: n, num_tiles: tiles, shift: p as u32 * super::grid::RADIX_BITS, _pad: 0 };
-                queue.write_buffer(buffer, 0, bytes_of(&s));
-            }
-            self.histogram_scan.set_len(queue, RADIX * tiles);
+            self.cells.set_len(queue, &self.grid, n);
             self.num_particles = n;
         }
     }
@@ -392,20 +314,14 @@ impl GpuSim {
         dispatch(pass, pipeline, group, groups, self.max_groups);
     }
 
-    /// Hash, sort, cell ranges and reorder (everything before the force pass).
+    /// The counting sort by cell and the reorder (everything before the force pass): clear the
+    /// cell table, hash and count, scan the counts into first slots, scatter, stable order.
     pub fn encode_grid(&self, pass: &mut wgpu::ComputePass) {
         let n = self.num_particles;
         if n == 0 {
             return;
         }
-        let groups = n.div_ceil(WORKGROUP_SIZE);
-        self.dispatch(pass, &self.kernels.hash, &self.hash_group, groups);
-        for (count, scatter) in &self.sort_groups {
-            self.dispatch(pass, &self.kernels.count, count, groups);
-            self.histogram_scan.encode(pass, self.max_groups);
-            self.dispatch(pass, &self.kernels.scatter, scatter, groups);
-        }
-        self.dispatch(pass, &self.kernels.find_cells, &self.cells_group, groups);
+        self.cells.encode(pass, &self.kernels, &self.grid, n, self.max_groups);
     }
 
     /// Encodes `substeps` full substeps. Does nothing before a terrain is uploaded.
@@ -432,11 +348,6 @@ impl GpuSim {
         }
         drop(pass);
         self.parity = parity;
-    }
-
-    /// Index of the buffer pair holding the sorted keys and values.
-    pub fn sorted_pair(&self) -> usize {
-        self.grid.radix_passes() as usize % 2
     }
 }
 

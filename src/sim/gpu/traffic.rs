@@ -1,6 +1,6 @@
 //! The bytes a GPU substep moves, pass by pass: every storage load and store its kernels issue
 //! (logical traffic, before any cache), counted from what each kernel reads and writes per
-//! particle, per neighbour candidate of the 27-cell gather, per occupied cell and per sort tile.
+//! particle, per neighbour candidate of the 27-cell gather and per entry of the cell table.
 //! A test holds each pass's list of storage buffers equal to the ones its WGSL entry points
 //! touch (from naga's analysis), so no buffer goes uncounted. On a real GPU most of the gather's
 //! candidate reads hit caches; the logical count is what the passes ask of the memory system and
@@ -18,10 +18,13 @@ pub struct Workload {
     pub candidates: u64,
     /// The candidates that touch (each contact counted from both sides).
     pub contacts: u64,
-    /// Cells holding at least one particle.
-    pub occupied_cells: u64,
-    /// Radix-sort passes (4-bit digits of the cell ids).
-    pub radix_passes: u64,
+    /// Cell table entries the gathers read (two per row piece).
+    pub cell_lookups: u64,
+    /// Σ over live particles of the live particles in its cell (itself included): what the stable
+    /// ordering reads.
+    pub cell_mates: u64,
+    /// Entries of the cell table (cells, a removed count per tile, the total).
+    pub table_entries: u64,
     /// The granular law (contact history) rather than the paper's.
     pub granular: bool,
     /// A depth-averaged terrain law (the flow depth field is built and read).
@@ -33,13 +36,15 @@ impl Workload {
     /// the GPU path holding the same particles does the same work.
     pub fn of(cpu: &mut crate::sim::cpu::CpuSim, u: &crate::sim::layout::SimUniform) -> Self {
         cpu.build_grid();
-        let (candidates, contacts) = cpu.gather_counts();
+        let gather = cpu.gather_counts();
+        let n = cpu.particles.len() as u32;
         Self {
-            particles: cpu.particles.len() as u64,
-            candidates,
-            contacts,
-            occupied_cells: cpu.occupied_cells(),
-            radix_passes: cpu.grid.radix_passes() as u64,
+            particles: n as u64,
+            candidates: gather.candidates,
+            contacts: gather.contacts,
+            cell_lookups: gather.lookups,
+            cell_mates: cpu.cell_mates(),
+            table_entries: super::cell_table_len(&cpu.grid, n) as u64,
             granular: u.contact_model == crate::sim::layout::CONTACT_GRANULAR,
             depth_averaged: crate::sim::cpu::depth_averaged(u),
         }
@@ -55,12 +60,12 @@ pub enum Per {
     Candidate,
     /// Each candidate that touches.
     Contact,
-    /// Each of the 27 cells a particle's gather looks up.
+    /// Each cell table entry a gather reads.
     CellLookup,
-    /// Each occupied cell.
-    OccupiedCell,
-    /// Each sort tile (a workgroup's share of the keys), per radix pass.
-    Tile,
+    /// Each particle of a live particle's cell, summed over live particles.
+    CellMate,
+    /// Each entry of the cell table.
+    TableEntry,
     /// Each of the 9 flow-depth cells around a particle (depth-averaged laws only).
     DepthCell,
     /// Each particle, with a depth-averaged law only.
@@ -100,68 +105,62 @@ const U32: u64 = 4;
 pub struct Pass {
     /// Name, as the benchmark prints it.
     pub name: &'static str,
-    /// The WGSL entry points it runs (each once per substep; the sort's once per radix pass).
+    /// The WGSL entry points it runs, each once per substep.
     pub entry_points: &'static [&'static str],
     /// Its storage accesses.
     pub accesses: &'static [Access],
-    /// Run once per radix pass (the sort), else once per substep.
-    pub per_radix_pass: bool,
 }
 
 /// The substep's passes, in order.
 pub const PASSES: [Pass; 4] = [
     Pass {
         name: "hash",
-        per_radix_pass: false,
-        entry_points: &["hash"],
+        entry_points: &["clear_cells", "hash"],
         accesses: &[
             access("particles", P, 0, Per::Particle),
-            access("keys", 0, U32, Per::Particle),
-            access("values", 0, U32, Per::Particle),
+            access("cell_keys", 0, U32, Per::Particle),
+            access("ranks", 0, U32, Per::Particle),
+            // Cleared, then one atomic add (read and write) per particle.
+            access("cell_counts", 0, U32, Per::TableEntry),
+            access("cell_counts", U32, U32, Per::Particle),
             access("depth", 0, U32, Per::DepthCell),
         ],
     },
     Pass {
-        name: "sort",
-        entry_points: &["count", "scatter"],
-        per_radix_pass: true,
+        name: "scan",
+        entry_points: &["scan_blocks", "add_block_sums"],
         accesses: &[
-            // count reads the keys; scatter reads keys and values and writes both.
-            access("keys_in", 2 * U32, 0, Per::Particle),
-            access("values_in", U32, 0, Per::Particle),
-            access("keys_out", 0, U32, Per::Particle),
-            access("values_out", 0, U32, Per::Particle),
-            // 16 digit counts per tile, written by count and read by scatter; the scan between
-            // them reads and writes each about twice (its multi-level sweeps).
-            access("histogram", 16 * U32 * 3, 16 * U32 * 3, Per::Tile),
+            // Each level's blocks read and written once, then the sums added back (read and write)
+            // below the top level; the block sums are a 512th of that.
+            access("data", 2 * U32, 2 * U32, Per::TableEntry),
+            access("block_sums", 0, 0, Per::TableEntry),
         ],
     },
     Pass {
         name: "cells",
-        per_radix_pass: false,
-        entry_points: &["find_cells"],
+        entry_points: &["scatter", "order_cells"],
         accesses: &[
-            // Own key and the two neighbours' (to find a range's ends).
-            access("keys", 3 * U32, 0, Per::Particle),
-            access("values", U32, 0, Per::Particle),
-            // The reorder: a gather from the canonical array into grid order.
+            // scatter: key, rank and the cell's start, then the slot into the cell's range.
+            access("cell_keys", 2 * U32, 0, Per::Particle),
+            access("ranks", U32, 0, Per::Particle),
+            access("cell_start", 3 * U32, 0, Per::Particle),
+            access("unordered", 0, U32, Per::Particle),
+            // order_cells: the cell's range (above), each of its particles (the stable rank), then
+            // the reorder: the canonical particle to its sorted slot.
+            access("unordered", U32, 0, Per::CellMate),
             access("particles", P, 0, Per::Particle),
             access("sorted", 0, P, Per::Particle),
-            access("cell_start", 0, U32, Per::OccupiedCell),
-            access("cell_end", 0, U32, Per::OccupiedCell),
+            access("values", 0, U32, Per::Particle),
             // One atomic add of the particle's volume (read and write) into its cell.
             access("depth", U32, U32, Per::DepthParticle),
         ],
     },
     Pass {
         name: "step",
-        per_radix_pass: false,
         entry_points: &["step"],
         accesses: &[
-            // Each looked-up cell: its start, the key there (is the range current?) and its end.
+            // The row pieces' ends.
             access("cell_start", U32, 0, Per::CellLookup),
-            access("sorted_keys", U32, 0, Per::CellLookup),
-            access("cell_end", U32, 0, Per::CellLookup),
             // Each candidate's position; a touching one's velocity, and with the granular law
             // its id (twice) and spin.
             access("sorted", P / 2, 0, Per::Candidate),
@@ -202,25 +201,23 @@ pub struct PassTraffic {
 
 /// Each pass's traffic in one substep of `w`.
 pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
-    let tiles = w.particles.div_ceil(crate::compute::WORKGROUP_SIZE as u64);
     PASSES
         .iter()
         .map(|pass| {
-            let repeats = if pass.per_radix_pass { w.radix_passes } else { 1 };
             let (mut read, mut written) = (0, 0);
             for a in pass.accesses.iter().filter(|a| w.granular || !a.granular_only) {
                 let units = match a.per {
                     Per::Particle => w.particles,
                     Per::Candidate => w.candidates,
                     Per::Contact => w.contacts,
-                    Per::CellLookup => 27 * w.particles,
-                    Per::OccupiedCell => w.occupied_cells,
-                    Per::Tile => tiles,
+                    Per::CellLookup => w.cell_lookups,
+                    Per::CellMate => w.cell_mates,
+                    Per::TableEntry => w.table_entries,
                     Per::DepthCell => 9 * w.particles * w.depth_averaged as u64,
                     Per::DepthParticle => w.particles * w.depth_averaged as u64,
                 };
-                read += a.read * units * repeats;
-                written += a.written * units * repeats;
+                read += a.read * units;
+                written += a.written * units;
             }
             PassTraffic { pass: pass.name, read, written }
         })
