@@ -33,7 +33,13 @@ struct Args {
 fn main() {
     let args = Args::parse();
     let preset = if args.paper { SnowPreset::PAPER } else { SnowPreset::DRY_ICY };
-    let rows = run_bench(&args.sizes, args.seconds, !args.no_cpu, preset).expect("benchmark");
+    let rows = match run_bench(&args.sizes, args.seconds, !args.no_cpu, preset) {
+        Ok(rows) => rows,
+        Err(err) => {
+            eprintln!("benchmark: {err}");
+            std::process::exit(1);
+        }
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows).unwrap());
     } else {

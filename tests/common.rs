@@ -91,7 +91,7 @@ pub fn gpu_grid(grid: SimGrid, particles: &[Particle], max_groups: u32) -> GridA
     let mut sim = GpuSim::with_dispatch_limit(&g.device, grid, n, max_groups).expect("GpuSim");
     sim.write_particles(&g.queue, 0, particles);
     let u = uniform(&ActiveParams::default(), &grid, &flat(4), n);
-    sim.write_uniform(&g.queue, &u, n);
+    sim.write_uniform(&g.device, &g.queue, &u, n).unwrap();
     let mut encoder = g.device.create_command_encoder(&Default::default());
     {
         let mut pass = encoder.begin_compute_pass(&Default::default());

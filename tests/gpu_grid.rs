@@ -116,7 +116,7 @@ fn cells_emptied_since_the_last_sort_are_empty() {
     let second = random_particles(3000, Vec3::splat(1.0), Vec3::splat(3.0), 13);
     for set in [&first, &second] {
         sim.write_particles(&g.queue, 0, set);
-        sim.write_uniform(&g.queue, &uniform(&ActiveParams::default(), &grid, &flat(4), 3000), 3000);
+        sim.write_uniform(&g.device, &g.queue, &uniform(&ActiveParams::default(), &grid, &flat(4), 3000), 3000).unwrap();
         let mut encoder = g.device.create_command_encoder(&Default::default());
         sim.encode_grid(&mut encoder.begin_compute_pass(&Default::default()));
         g.queue.submit([encoder.finish()]);

@@ -399,7 +399,7 @@ fn granular_substeps_and_history_match_the_cpu_oracle() {
     let mut sim = bevy_avalanche::sim::gpu::GpuSim::new(&g_.device, g, n).unwrap();
     sim.upload_terrain(&g_.device, &planes).unwrap();
     sim.write_particles(&g_.queue, 0, &warm);
-    sim.write_uniform(&g_.queue, &u, n);
+    sim.write_uniform(&g_.device, &g_.queue, &u, n).unwrap();
     let mut cpu = CpuSim::new(g, n);
     cpu.append(&warm);
     // Two submissions, so the history's parity carries across them.

@@ -42,7 +42,7 @@ fn gpu_surface(particles: &[Particle], u: MesherUniform) -> GpuSurface {
     let n = particles.len().max(1) as u32;
     let mut sim = GpuSim::new(&g.device, grid, n).unwrap();
     sim.write_particles(&g.queue, 0, particles);
-    sim.write_uniform(&g.queue, &uniform(&ActiveParams::default(), &grid, &flat(4), particles.len() as u32), particles.len() as u32);
+    sim.write_uniform(&g.device, &g.queue, &uniform(&ActiveParams::default(), &grid, &flat(4), particles.len() as u32), particles.len() as u32).unwrap();
     let mesher = GpuMesher::new(&g.device, &g.queue, &sim, &sim.sorted, u).unwrap();
     let mut encoder = g.device.create_command_encoder(&Default::default());
     {

@@ -248,7 +248,7 @@ fn a_4096_square_dem_with_a_million_particles_runs_within_default_limits() {
     sim.upload_terrain(&device, &planes).expect("the heights fit one default binding");
     sim.write_particles(&queue, 0, &particles);
     let a = ActiveParams::try_new(Default::default(), Default::default(), Default::default(), particles[0].mass()).unwrap();
-    sim.write_uniform(&queue, &build_uniform(&a, &grid, &planes, n), n);
+    sim.write_uniform(&device, &queue, &build_uniform(&a, &grid, &planes, n), n).expect("the granular history fits one default binding");
     let mut encoder = device.create_command_encoder(&Default::default());
     sim.encode_substeps(&mut encoder, 2);
     queue.submit([encoder.finish()]);
@@ -259,4 +259,30 @@ fn a_4096_square_dem_with_a_million_particles_runs_within_default_limits() {
     assert!(out.iter().all(|p| p.position().is_finite() && p.velocity().is_finite()));
     let moved = out.iter().filter(|p| p.velocity().length() > 0.0).count();
     assert!(moved > live / 2, "they move under gravity: {moved}");
+}
+
+/// Two million particles fit wgpu's default limits (128 MiB a binding, what a 4 GB GPU gives) with
+/// the paper's law: 64 MB of particles, 8 MB a sort buffer, a 32 MB cell table. The granular law's
+/// history (128 B a slot) would need 256 MB in one binding: refused with an error naming it,
+/// leaving the paper's uniform in force.
+#[test]
+fn two_million_particles_fit_the_default_limits_with_the_papers_law() {
+    use bevy_avalanche::params::{ActiveParams, ContactModel, DemParams};
+    use bevy_avalanche::sim::build_uniform;
+    use bevy_avalanche::sim::gpu::{GpuSim, GpuSimError, state_bytes};
+    use bevy_avalanche::sim::grid::SimGrid;
+    let n = 1 << 21;
+    let planes = crate::common::flat(64);
+    let grid = SimGrid::for_particles(Vec3::new(2048.0, 64.0, 2048.0), 1.0, n as u64);
+    let (device, queue) = default_limits_device();
+    let max = device.limits().max_storage_buffer_binding_size;
+    let mut sim = GpuSim::new(&device, grid, n).expect("fits the default limits");
+    assert!(state_bytes(&grid, n) < 4 * max, "{} bytes of state", state_bytes(&grid, n));
+    let paper = ActiveParams::try_new(DemParams { model: ContactModel::Paper, ..Default::default() }, Default::default(), Default::default(), 157.0).unwrap();
+    sim.write_uniform(&device, &queue, &build_uniform(&paper, &grid, &planes, n), n).expect("the paper's law needs no history");
+    let granular =
+        ActiveParams::try_new(DemParams { model: ContactModel::Granular, ..Default::default() }, Default::default(), Default::default(), 157.0).unwrap();
+    let err = sim.write_uniform(&device, &queue, &build_uniform(&granular, &grid, &planes, n), n).unwrap_err();
+    assert_eq!(err, GpuSimError::BufferTooLarge { what: "the granular history", bytes: n as u64 * 128, max });
+    assert!(err.to_string().contains("granular history"), "{err}");
 }

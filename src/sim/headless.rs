@@ -62,7 +62,7 @@ impl<'a> HeadlessSim<'a> {
         sim.upload_terrain(&device, planes)?;
         sim.reset_counters(&queue);
         let mut out = Self { engine: Engine::Gpu { sim: Box::new(sim), device, queue }, planes, uniform, slots: 0 };
-        out.set_uniform(uniform);
+        out.set_uniform(uniform)?;
         Ok(out)
     }
 
@@ -77,16 +77,20 @@ impl<'a> HeadlessSim<'a> {
             }
         };
         self.slots += taken as u32;
-        self.set_uniform(self.uniform);
+        // The same law as before, so its history (if any) is in place: this cannot fail.
+        self.set_uniform(self.uniform).ok();
         taken
     }
 
-    /// Replaces the constants of the next substeps (coefficients, Δt, gravity).
-    pub fn set_uniform(&mut self, uniform: SimUniform) {
-        self.uniform = SimUniform { num_particles: self.slots, ..uniform };
-        if let Engine::Gpu { sim, queue, .. } = &mut self.engine {
-            sim.write_uniform(queue, &self.uniform, self.slots);
+    /// Replaces the constants of the next substeps (coefficients, Δt, gravity); `Err`, and the
+    /// previous constants kept, if the GPU cannot hold the granular law's history.
+    pub fn set_uniform(&mut self, uniform: SimUniform) -> Result<(), HeadlessError> {
+        let uniform = SimUniform { num_particles: self.slots, ..uniform };
+        if let Engine::Gpu { sim, device, queue } = &mut self.engine {
+            sim.write_uniform(device, queue, &uniform, self.slots)?;
         }
+        self.uniform = uniform;
+        Ok(())
     }
 
     /// Replaces the rigid bodies the particles collide with (bodies that stand still when the

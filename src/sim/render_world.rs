@@ -236,7 +236,10 @@ fn prepare_sim(
         state.slots = first + taken as u32;
         state.generation += 1;
     }
-    sim.write_uniform(&queue, &ext.uniform, state.slots);
+    if let Err(err) = sim.write_uniform(device, &queue, &ext.uniform, state.slots) {
+        error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity, use the paper's contact law, or BackendChoice::Cpu");
+        state.sim = None;
+    }
 }
 
 fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: ResMut<GpuSimState>) {

@@ -13,7 +13,7 @@ use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
-use super::layout::{Particle, ParticleHistory, SimUniform, StepCounters};
+use super::layout::{CONTACT_GRANULAR, Particle, ParticleHistory, SimUniform, StepCounters};
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::bodies::layout::{BodyImpulse, CouplingUniform, GpuBody};
 use crate::sim::bodies::scene::BodyScene;
@@ -80,8 +80,11 @@ pub struct GpuSim {
     step_groups: Option<[wgpu::BindGroup; 2]>,
     /// The terrain's height samples (f32 bits), once uploaded.
     heights: Option<wgpu::Buffer>,
-    /// The granular history (a [`ParticleHistory`] per slot), ping-ponged by the step.
+    /// The granular history (a [`ParticleHistory`] per slot), ping-ponged by the step; one entry
+    /// each until the granular law is first used (see [`GpuSim::write_uniform`]).
     pub history: [wgpu::Buffer; 2],
+    /// Whether `history` holds an entry per slot.
+    history_allocated: bool,
     /// Which of `history` holds the latest history.
     parity: usize,
     /// Slots whose history must be emptied before the next substep (new particles), or all of them
@@ -124,9 +127,8 @@ impl GpuSim {
         let max_binding = max_binding(device);
         let capacity = capacity.max(1);
         let particle_bytes = capacity as u64 * std::mem::size_of::<Particle>() as u64;
-        let history_bytes = capacity as u64 * std::mem::size_of::<ParticleHistory>() as u64;
         let table_len = cell_table_len(&grid, capacity);
-        for (what, bytes) in [("the particle array", particle_bytes), ("the granular history", history_bytes), ("the cell table", table_len as u64 * 4)] {
+        for (what, bytes) in [("the particle array", particle_bytes), ("the cell table", table_len as u64 * 4)] {
             if bytes > max_binding {
                 return Err(GpuSimError::BufferTooLarge { what, bytes, max: max_binding });
             }
@@ -137,10 +139,7 @@ impl GpuSim {
         let particles = storage(device, "avalanche particles", particle_bytes, wgpu::BufferUsages::VERTEX);
         let sorted = storage(device, "avalanche sorted particles", particle_bytes, wgpu::BufferUsages::empty());
         let counters = storage(device, "avalanche counters", 16, wgpu::BufferUsages::empty());
-        let history = [
-            storage(device, "avalanche granular history a", history_bytes, wgpu::BufferUsages::empty()),
-            storage(device, "avalanche granular history b", history_bytes, wgpu::BufferUsages::empty()),
-        ];
+        let history = Self::history_buffers(device, 1);
         let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
         let cells = CellSort::new(device, &kernels, &grid, capacity, &SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth });
         Ok(Self {
@@ -157,6 +156,7 @@ impl GpuSim {
             step_groups: None,
             heights: None,
             history,
+            history_allocated: false,
             parity: 0,
             stale_history: None,
             contact_model: 0,
@@ -248,13 +248,40 @@ impl GpuSim {
         self.step_groups = Some([group(0), group(1)]);
     }
 
+    fn history_buffers(device: &wgpu::Device, slots: u32) -> [wgpu::Buffer; 2] {
+        let bytes = slots as u64 * std::mem::size_of::<ParticleHistory>() as u64;
+        let none = wgpu::BufferUsages::empty();
+        [storage(device, "avalanche granular history a", bytes, none), storage(device, "avalanche granular history b", bytes, none)]
+    }
+
+    /// Gives the granular history an entry per slot, once; `Err` if it does not fit one buffer.
+    fn allocate_history(&mut self, device: &wgpu::Device) -> Result<(), GpuSimError> {
+        if self.history_allocated {
+            return Ok(());
+        }
+        let (bytes, max) = (self.capacity as u64 * history_bytes_per_particle() / 2, max_binding(device));
+        if bytes > max {
+            return Err(GpuSimError::BufferTooLarge { what: "the granular history", bytes, max });
+        }
+        self.history = Self::history_buffers(device, self.capacity);
+        self.history_allocated = true;
+        self.mark_stale(0..self.capacity);
+        self.rebind_step(device);
+        Ok(())
+    }
+
     /// The buffer holding the latest granular history (`array<ParticleHistory>`, one per slot in
     /// the particles' order; meaningful with the granular law).
     pub fn history_buffer(&self) -> &wgpu::Buffer {
         &self.history[self.parity]
     }
 
+    /// Marks the history of `slots` for emptying before the next substep (nothing to empty before
+    /// the history is allocated, which empties all of it).
     fn mark_stale(&mut self, slots: std::ops::Range<u32>) {
+        if !self.history_allocated {
+            return;
+        }
         self.stale_history = Some(match self.stale_history.take() {
             Some(r) => r.start.min(slots.start)..r.end.max(slots.end),
             None => slots,
@@ -289,8 +316,14 @@ impl GpuSim {
         queue.write_buffer(&self.counters, 0, bytes_of(&StepCounters::default()));
     }
 
-    /// Writes this frame's uniform, with `n` slots in use, and the scan's size for `n`.
-    pub fn write_uniform(&mut self, queue: &wgpu::Queue, uniform: &SimUniform, n: u32) {
+    /// Writes this frame's uniform, with `n` slots in use, and the scan's size for `n`. The first
+    /// uniform with the granular law allocates its history (the paper's law needs none, so it runs
+    /// at capacities whose history would not fit a buffer); `Err`, and nothing written, if the
+    /// history does not fit.
+    pub fn write_uniform(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, uniform: &SimUniform, n: u32) -> Result<(), GpuSimError> {
+        if uniform.contact_model == CONTACT_GRANULAR {
+            self.allocate_history(device)?;
+        }
         let n = n.min(self.capacity);
         let mut u = *uniform;
         u.num_particles = n;
@@ -308,6 +341,7 @@ impl GpuSim {
             self.cells.set_len(queue, &self.grid, n);
             self.num_particles = n;
         }
+        Ok(())
     }
 
     fn dispatch(&self, pass: &mut wgpu::ComputePass, pipeline: &wgpu::ComputePipeline, group: &wgpu::BindGroup, groups: u32) {
