@@ -34,6 +34,8 @@ fn mesher_uniform(dims: u32, voxel: f32, origin: Option<Vec3>, max_triangles: u3
 struct GpuSurface {
     vertices: Vec<SurfaceVertex>,
     state: Vec<u32>,
+    /// The mesher's brick occupancy.
+    bricks: Vec<u32>,
 }
 
 fn gpu_surface(particles: &[Particle], u: MesherUniform) -> GpuSurface {
@@ -54,7 +56,8 @@ fn gpu_surface(particles: &[Particle], u: MesherUniform) -> GpuSurface {
     let state: Vec<u32> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.state, STATE_WORDS as u64 * 4));
     let count = state[STATE_DRAW as usize] as u64;
     let vertices = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.vertices, count.max(1) * 32));
-    GpuSurface { vertices: vertices[..count as usize].to_vec(), state }
+    let bricks = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.bricks, u.num_bricks() as u64 * 4));
+    GpuSurface { vertices: vertices[..count as usize].to_vec(), state, bricks }
 }
 
 fn cpu_surface(particles: &[Particle], u: &MesherUniform) -> Vec<SurfaceVertex> {
@@ -128,6 +131,36 @@ fn gpu_mesher_matches_the_cpu_reference() {
     assert!(assert_matches(&slab, mesher_uniform(8, 1.0, Some(Vec3::splat(100.0)), 1 << 10)).is_empty());
     // A ball cut by the window's edge.
     assert!(!assert_matches(&ball(Vec3::new(10.0, 10.0, 10.0), 3.0), mesher_uniform(12, 0.5, Some(Vec3::new(10.0, 6.0, 6.0)), 1 << 16)).is_empty());
+}
+
+/// Two small balls in opposite corners of a large fixed window: the field is gathered only in the
+/// bricks near them, most are skipped, every sample with a nonzero field (on the CPU, which
+/// gathers everywhere) lies in a marked brick, and the surface equals the CPU's.
+#[test]
+fn the_field_is_gathered_only_in_bricks_near_particles() {
+    let u = mesher_uniform(48, 0.5, Some(Vec3::splat(1.0)), 1 << 16);
+    let mut particles = ball(Vec3::splat(4.0), 1.5);
+    particles.extend(ball(Vec3::splat(21.5), 1.5));
+    assert!(!assert_matches(&particles, u).is_empty());
+    let got = gpu_surface(&particles, u);
+    let marked = got.bricks.iter().filter(|&&b| b != 0).count();
+    assert!(marked > 0 && marked * 8 < got.bricks.len(), "{marked} of {} bricks marked", got.bricks.len());
+    let mut cpu = CpuSim::new(grid(UVec3::splat(32)), particles.len() as u32);
+    cpu.append(&particles);
+    cpu.build_grid();
+    let view = GridView { grid: cpu.sort_grid, particles: cpu.sorted(), cell_start: &cpu.cell_start };
+    let [dx, dy, dz] = u.sample_dims();
+    let [bx, by, _] = u.brick_dims();
+    let b = bevy_avalanche::compute::constants::MESHER_BRICK;
+    for z in 0..dz {
+        for y in 0..dy {
+            for x in 0..dx {
+                let f = view.field(&u, u.fixed_origin + Vec3::new(x as f32, y as f32, z as f32) * u.voxel_size);
+                let brick = (x / b + y / b * bx + z / b * bx * by) as usize;
+                assert!(f == 0.0 || got.bricks[brick] != 0, "sample ({x}, {y}, {z}) has field {f} in an unmarked brick");
+            }
+        }
+    }
 }
 
 #[test]

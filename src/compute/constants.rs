@@ -60,6 +60,9 @@ shared_constants! {
     /// Largest magnitude, in quanta, that one contact adds to an impulse sum; keeps a single wild
     /// contact from overflowing the 32-bit accumulator.
     MAX_CONTACT_QUANTA: f32 [f32] = 16777216.0;
+    /// Sample corners per axis of one brick of the mesher's occupancy (the field is sampled only
+    /// in bricks some particle is near).
+    MESHER_BRICK: u32 [u32] = 8;
     /// Word offset in the mesher's state buffer: generate's indirect dispatch arguments.
     STATE_DISPATCH: u64 [u32] = 0;
     /// Word offset: the indirect draw arguments.

@@ -12,6 +12,7 @@
 use bevy::math::{Vec3, Vec3A};
 use bytemuck::{Pod, Zeroable};
 
+use crate::compute::constants::MESHER_BRICK;
 use crate::sim::cpu::for_each_row_piece;
 use crate::sim::grid::SimGrid;
 use crate::sim::layout::Particle;
@@ -48,6 +49,14 @@ impl MesherUniform {
     }
     pub fn num_voxels(&self) -> u32 {
         self.dims.iter().product()
+    }
+    /// Bricks of [`MESHER_BRICK`]³ samples over the sample grid, per axis.
+    pub fn brick_dims(&self) -> [u32; 3] {
+        self.sample_dims().map(|d| d.div_ceil(MESHER_BRICK))
+    }
+    /// Bricks over the sample grid.
+    pub fn num_bricks(&self) -> u32 {
+        self.brick_dims().iter().product()
     }
     /// Whether sample and voxel counts fit the u32 indices the kernels use.
     pub fn fits_u32(&self) -> bool {

@@ -1,9 +1,11 @@
-// Samples the field of Eq. 16 at every voxel corner from the simulation's sorted grid.
-// Twin of `GridView::field` in field.rs.
+// Samples the field of Eq. 16 at every voxel corner from the simulation's sorted grid; in bricks
+// no particle is near (window.wgsl) the field is zero without a gather. Twin of `GridView::field`
+// in field.rs (which gives exactly zero there too).
 
 @group(0) @binding(4) var<storage, read> state: array<u32>;
 @group(0) @binding(5) var<storage, read> particles: array<Particle>;
 @group(0) @binding(6) var<storage, read_write> field: array<f32>;
+@group(0) @binding(7) var<storage, read> bricks: array<u32>;
 
 fn field_at(x: vec3<f32>) -> f32 {
     let home = cell_coord(x);
@@ -40,7 +42,12 @@ fn sample_field(
     if i >= d.x * d.y * d.z {
         return;
     }
-    let s = vec3<f32>(f32(i % d.x), f32(i / d.x % d.y), f32(i / (d.x * d.y)));
+    let su = vec3<u32>(i % d.x, i / d.x % d.y, i / (d.x * d.y));
+    if bricks[brick_index(su)] == 0u {
+        field[i] = 0.0;
+        return;
+    }
+    let s = vec3<f32>(su);
     let origin = vec3<f32>(bitcast<f32>(state[STATE_ORIGIN]), bitcast<f32>(state[STATE_ORIGIN + 1u]), bitcast<f32>(state[STATE_ORIGIN + 2u]));
     field[i] = field_at(origin + s * mesher.voxel_size);
 }

@@ -23,7 +23,11 @@ pub const GENERATE_WGSL: &str = include_str!("generate.wgsl");
 
 /// The mesher's modules: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
-    ("mesher window", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, WINDOW_WGSL], &["reset_bounds", "accumulate_bounds", "place_window"]),
+    (
+        "mesher window",
+        &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, WINDOW_WGSL],
+        &["reset_bounds", "accumulate_bounds", "place_window", "clear_bricks", "mark_bricks"],
+    ),
     ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, SURFACE_WGSL, FIELD_WGSL], &["sample_field"]),
     ("mesher voxels", &[DISPATCH_WGSL, SURFACE_WGSL, VOXELS_WGSL], &["classify", "compact", "finish"]),
     ("mesher generate", &[DISPATCH_WGSL, SURFACE_WGSL, GENERATE_WGSL], &["generate"]),
@@ -74,6 +78,9 @@ pub struct GpuMesher {
     pub vertices: wgpu::Buffer,
     /// Indirect dispatch and draw arguments, totals and the window origin (`STATE_*`).
     pub state: wgpu::Buffer,
+    /// Per brick of samples ([`MesherUniform::brick_dims`]): nonzero where a particle is near, so
+    /// the field is gathered there (elsewhere it is zero).
+    pub bricks: wgpu::Buffer,
     max_groups: u32,
     pipelines: Vec<wgpu::ComputePipeline>,
     groups: Vec<wgpu::BindGroup>,
@@ -128,6 +135,7 @@ impl GpuMesher {
         let active = storage(device, "mesher active voxels", voxels as u64 * 4, none);
         let vertices = storage(device, "mesher vertices", uniform.max_triangles.max(1) as u64 * 3 * VERTEX_BYTES, wgpu::BufferUsages::VERTEX);
         let state = storage(device, "mesher state", STATE_WORDS as u64 * 4, wgpu::BufferUsages::INDIRECT);
+        let bricks = storage(device, "mesher brick occupancy", uniform.num_bricks() as u64 * 4, none);
         let tables = case_tables();
         let table: Vec<u32> = tables.offsets.iter().chain(&tables.edges).copied().collect();
         let table = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -145,13 +153,15 @@ impl GpuMesher {
             bind(device, &pipelines[0], &[(2, &state)]),
             bind(device, &pipelines[1], &[(0, u), (2, &state), (3, particles)]),
             bind(device, &pipelines[2], &[(1, m), (2, &state)]),
-            bind(device, &pipelines[3], &[(0, u), (1, m), (2, &sim.cells.cell_start), (4, &state), (5, particles), (6, &field)]),
-            bind(device, &pipelines[4], &pick(&[1, 2, 3, 4, 5, 6])),
-            bind(device, &pipelines[5], &pick(&[1, 3, 4, 6, 7])),
-            bind(device, &pipelines[6], &pick(&[1, 3, 4, 5, 6, 8])),
+            bind(device, &pipelines[3], &[(1, m), (4, &bricks)]),
+            bind(device, &pipelines[4], &[(0, u), (1, m), (2, &state), (3, particles), (4, &bricks)]),
+            bind(device, &pipelines[5], &[(0, u), (1, m), (2, &sim.cells.cell_start), (4, &state), (5, particles), (6, &field), (7, &bricks)]),
+            bind(device, &pipelines[6], &pick(&[1, 2, 3, 4, 5, 6])),
+            bind(device, &pipelines[7], &pick(&[1, 3, 4, 6, 7])),
+            bind(device, &pipelines[8], &pick(&[1, 3, 4, 5, 6, 8])),
             bind(
                 device,
-                &pipelines[7],
+                &pipelines[9],
                 &[(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (7, &active), (8, &state), (9, &vertices)],
             ),
         ];
@@ -167,6 +177,7 @@ impl GpuMesher {
             voxel_triangles,
             vertices,
             state,
+            bricks,
             max_groups: device.limits().max_compute_workgroups_per_dimension,
             pipelines,
             groups,
@@ -189,14 +200,16 @@ impl GpuMesher {
         dispatch(pass, &p[0], &g[0], 1, m);
         dispatch(pass, &p[1], &g[1], num_particles.div_ceil(WORKGROUP_SIZE), m);
         dispatch(pass, &p[2], &g[2], 1, m);
-        dispatch(pass, &p[3], &g[3], self.uniform.num_samples().div_ceil(WORKGROUP_SIZE), m);
-        dispatch(pass, &p[4], &g[4], voxel_groups, m);
+        dispatch(pass, &p[3], &g[3], self.uniform.num_bricks().div_ceil(WORKGROUP_SIZE), m);
+        dispatch(pass, &p[4], &g[4], num_particles.div_ceil(WORKGROUP_SIZE), m);
+        dispatch(pass, &p[5], &g[5], self.uniform.num_samples().div_ceil(WORKGROUP_SIZE), m);
+        dispatch(pass, &p[6], &g[6], voxel_groups, m);
         self.triangle_scan.encode(pass, m);
         self.active_scan.encode(pass, m);
-        dispatch(pass, &p[5], &g[5], voxel_groups, m);
-        dispatch(pass, &p[6], &g[6], 1, m);
-        pass.set_pipeline(&p[7]);
-        pass.set_bind_group(0, &g[7], &[]);
+        dispatch(pass, &p[7], &g[7], voxel_groups, m);
+        dispatch(pass, &p[8], &g[8], 1, m);
+        pass.set_pipeline(&p[9]);
+        pass.set_bind_group(0, &g[9], &[]);
         pass.dispatch_workgroups_indirect(&self.state, STATE_DISPATCH * 4);
     }
 

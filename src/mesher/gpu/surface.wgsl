@@ -37,6 +37,23 @@ fn sample_index(s: vec3<u32>) -> u32 {
     return s.x + s.y * d.x + s.z * d.x * d.y;
 }
 
+// Bricks of MESHER_BRICK³ samples over the sample grid (twin of `MesherUniform::brick_dims`).
+fn brick_dims() -> vec3<u32> {
+    return (sample_dims() + vec3<u32>(MESHER_BRICK - 1u)) / MESHER_BRICK;
+}
+
+fn num_bricks() -> u32 {
+    let b = brick_dims();
+    return b.x * b.y * b.z;
+}
+
+// The brick holding sample s.
+fn brick_index(s: vec3<u32>) -> u32 {
+    let b = s / MESHER_BRICK;
+    let d = brick_dims();
+    return b.x + b.y * d.x + b.z * d.x * d.y;
+}
+
 fn corner_offset(c: u32) -> vec3<u32> {
     return vec3<u32>(c & 1u, (c >> 1u) & 1u, (c >> 2u) & 1u);
 }

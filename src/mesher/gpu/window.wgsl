@@ -1,9 +1,13 @@
 // The sample window: the live particles' bounding box (atomics on order-preserving integer
-// images of the coordinates), then the window centred on it and snapped to whole voxels.
-// Twin of `window_origin` in cpu.rs.
+// images of the coordinates), then the window centred on it and snapped to whole voxels
+// (twin of `window_origin` in cpu.rs); then the bricks of samples some particle is near, so the
+// field is gathered only there and its cost follows the snow, not the window.
 
 @group(0) @binding(2) var<storage, read_write> state: array<atomic<u32>>;
 @group(0) @binding(3) var<storage, read> particles: array<Particle>;
+// Per brick (surface.wgsl): nonzero when a particle lies within the field's support (one grid
+// cell) of one of its samples.
+@group(0) @binding(4) var<storage, read_write> bricks: array<atomic<u32>>;
 
 fn ordered(f: f32) -> u32 {
     let b = bitcast<u32>(f);
@@ -65,5 +69,53 @@ fn place_window() {
     }
     for (var k = 0u; k < 3u; k++) {
         atomicStore(&state[STATE_ORIGIN + k], bitcast<u32>(origin[k]));
+    }
+}
+
+@compute @workgroup_size(256)
+fn clear_bricks(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let b = thread_index(wg, num_wg, lid);
+    if b < num_bricks() {
+        atomicStore(&bricks[b], 0u);
+    }
+}
+
+// Marks the bricks of every sample within one grid cell of a live particle (per axis, so a few
+// more than the sphere needs; a margin of a thousandth of a voxel against rounding).
+@compute @workgroup_size(256)
+fn mark_bricks(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let i = thread_index(wg, num_wg, lid);
+    if i >= sim.num_particles || !in_grid(particles[i]) {
+        return;
+    }
+    let origin = vec3<f32>(
+        bitcast<f32>(atomicLoad(&state[STATE_ORIGIN])),
+        bitcast<f32>(atomicLoad(&state[STATE_ORIGIN + 1u])),
+        bitcast<f32>(atomicLoad(&state[STATE_ORIGIN + 2u])),
+    );
+    let c = (particles[i].pos_radius.xyz - origin) / mesher.voxel_size;
+    let reach = sim.cell_size / mesher.voxel_size + 1e-3;
+    let lo = max(ceil(c - reach), vec3<f32>(0.0));
+    let hi = min(floor(c + reach), vec3<f32>(sample_dims() - vec3<u32>(1u)));
+    if any(lo > hi) {
+        return;
+    }
+    let first = vec3<u32>(lo) / MESHER_BRICK;
+    let last = vec3<u32>(hi) / MESHER_BRICK;
+    let d = brick_dims();
+    for (var z = first.z; z <= last.z; z++) {
+        for (var y = first.y; y <= last.y; y++) {
+            for (var x = first.x; x <= last.x; x++) {
+                atomicStore(&bricks[x + y * d.x + z * d.x * d.y], 1u);
+            }
+        }
     }
 }
