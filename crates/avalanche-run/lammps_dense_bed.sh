@@ -1,11 +1,13 @@
 #!/usr/bin/env bash
 # The benchmark's dense bed in LAMMPS, for comparing the CPU oracle with it on one machine:
 # N spheres of diameter 1 m packed face-centred cubic (12 contacts each, overlap 0.5 %),
-# pair_style gran/hooke, gravity tilted 20°, every core (OpenMP if the build has it, else MPI
-# ranks). Prints particle-steps/s. Coefficients match the crate's dry preset: k = 2e5 N/m and
-# damping 1700 N·s/m, which LAMMPS takes per effective mass (gamma_n = 1700 / 77.4 kg ≈ 22 /s).
+# gravity tilted 20°, every core (OpenMP if the build has it, else MPI ranks), once with
+# pair_style gran/hooke (against the paper's law) and once with gran/hooke/history (against the
+# granular law: k_t = 2/7 k, γ_t = γ_n / 2, μ 0.5, as the dry preset). Prints particle-steps/s.
+# Coefficients match the crate's dry preset: k = 2e5 N/m and damping 1700 N·s/m, which LAMMPS
+# takes per effective mass (gamma_n = 1700 / 77.4 kg ≈ 22 /s).
 #
-#   benches/lammps_dense_bed.sh [N=100000] [STEPS=200]
+#   crates/avalanche-run/lammps_dense_bed.sh [N=100000] [STEPS=200]
 #
 # Needs LAMMPS (`apt-get install lammps`, or PyPI's `lammps` with `mpich`); compare with
 # `cargo run --example bench -- --sizes N`.
@@ -17,6 +19,7 @@ lmp=$(command -v lmp || command -v lmp_serial || true)
 threads=$(nproc)
 # Four layers of FCC cells, about N atoms.
 side=$(python3 -c "import math; print(max(1, math.ceil(math.sqrt($n / 16))))")
+for style in gran/hooke gran/hooke/history; do
 dir=$(mktemp -d)
 cat > "$dir/in.bed" <<LMP
 units           si
@@ -32,7 +35,7 @@ set             type 1 diameter 0.995
 set             type 1 density 300
 neighbor        0.2 bin
 neigh_modify    delay 0 every 1 check yes
-pair_style      gran/hooke 2e5 NULL 22 NULL 0.5 0
+pair_style      $style 2e5 NULL 22 NULL 0.5 0
 pair_coeff      * *
 fix             integrate all nve/sphere
 fix             floor all wall/gran hooke 2e5 NULL 22 NULL 0.5 0 zplane 0.0 NULL
@@ -53,9 +56,11 @@ cd - >/dev/null
 line=$(echo "$out" | grep -m1 "^Loop time")
 atoms=$(echo "$line" | sed -E 's/.* with ([0-9]+) atoms.*/\1/')
 secs=$(echo "$line" | sed -E 's/^Loop time of ([0-9.e+-]+) .*/\1/')
-python3 -c "print(f'LAMMPS gran/hooke, {$atoms} atoms, $how: {$atoms * $steps / $secs / 1e6:.3f} M particle-steps/s ({$secs / $steps * 1e3:.2f} ms/step)')"
+python3 -c "print(f'LAMMPS $style, {$atoms} atoms, $how: {$atoms * $steps / $secs / 1e6:.3f} M particle-steps/s ({$secs / $steps * 1e3:.2f} ms/step)')"
 rm -rf "$dir"
-# The same bed through bevy_avalanche (GPU pipeline and CPU oracle), in the same command.
+done
+# The same bed through bevy_avalanche (GPU pipeline and CPU oracle), both laws, in the same command.
 if command -v cargo >/dev/null; then
+  cargo run --quiet --example bench -- --sizes "$atoms" --seconds 2 --paper 2>/dev/null
   cargo run --quiet --example bench -- --sizes "$atoms" --seconds 2 2>/dev/null
 fi
