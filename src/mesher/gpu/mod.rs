@@ -147,7 +147,8 @@ impl GpuMesher {
         let pipelines = kernels.pipelines.clone();
         let simu = sim.uniform_buffer();
         let (u, m) = (simu, &uniform_buffer);
-        let voxel_entries = [(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (6, &voxel_active), (7, &active), (8, &state)];
+        let voxel_entries =
+            [(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (6, &voxel_active), (7, &active), (8, &state), (10, &bricks)];
         let pick = |ids: &[u32]| -> Vec<(u32, &wgpu::Buffer)> { voxel_entries.iter().copied().filter(|(b, _)| ids.contains(b)).collect() };
         let groups = vec![
             bind(device, &pipelines[0], &[(2, &state)]),
@@ -156,7 +157,7 @@ impl GpuMesher {
             bind(device, &pipelines[3], &[(1, m), (4, &bricks)]),
             bind(device, &pipelines[4], &[(0, u), (1, m), (2, &state), (3, particles), (4, &bricks)]),
             bind(device, &pipelines[5], &[(0, u), (1, m), (2, &sim.cells.cell_start), (4, &state), (5, particles), (6, &field), (7, &bricks)]),
-            bind(device, &pipelines[6], &pick(&[1, 2, 3, 4, 5, 6])),
+            bind(device, &pipelines[6], &pick(&[1, 2, 3, 4, 5, 6, 10])),
             bind(device, &pipelines[7], &pick(&[1, 3, 4, 6, 7])),
             bind(device, &pipelines[8], &pick(&[1, 3, 4, 5, 6, 8])),
             bind(

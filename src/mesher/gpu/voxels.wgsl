@@ -10,9 +10,29 @@
 @group(0) @binding(6) var<storage, read_write> voxel_active: array<u32>;
 @group(0) @binding(7) var<storage, read_write> active_voxels: array<u32>;
 @group(0) @binding(8) var<storage, read_write> state: array<u32>;
+// The brick occupancy (window.wgsl): outside marked bricks the field is zero.
+@group(0) @binding(10) var<storage, read> bricks: array<u32>;
 
 fn triangle_count(case_index: u32) -> u32 {
     return (table[case_index + 1u] - table[case_index]) / 3u;
+}
+
+// Whether a corner of the voxel at `base` lies in a marked brick: if none does, its field is
+// zero at every corner and the voxel is empty without reading the field.
+fn near_snow(base: vec3<u32>) -> bool {
+    let first = base / MESHER_BRICK;
+    let last = (base + vec3<u32>(1u)) / MESHER_BRICK;
+    let d = brick_dims();
+    for (var z = first.z; z <= last.z; z++) {
+        for (var y = first.y; y <= last.y; y++) {
+            for (var x = first.x; x <= last.x; x++) {
+                if bricks[x + y * d.x + z * d.x * d.y] != 0u {
+                    return true;
+                }
+            }
+        }
+    }
+    return false;
 }
 
 @compute @workgroup_size(256)
@@ -27,9 +47,11 @@ fn classify(
     }
     let base = voxel_coord(v);
     var case_index = 0u;
-    for (var c = 0u; c < 8u; c++) {
-        if field[sample_index(base + corner_offset(c))] > mesher.iso {
-            case_index |= 1u << c;
+    if near_snow(base) {
+        for (var c = 0u; c < 8u; c++) {
+            if field[sample_index(base + corner_offset(c))] > mesher.iso {
+                case_index |= 1u << c;
+            }
         }
     }
     let n = triangle_count(case_index);
