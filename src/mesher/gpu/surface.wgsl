@@ -47,11 +47,15 @@ fn num_bricks() -> u32 {
     return b.x * b.y * b.z;
 }
 
-// The brick holding sample s.
-fn brick_index(s: vec3<u32>) -> u32 {
-    let b = s / MESHER_BRICK;
+// The index of the brick at brick coordinates b.
+fn brick_id(b: vec3<u32>) -> u32 {
     let d = brick_dims();
     return b.x + b.y * d.x + b.z * d.x * d.y;
+}
+
+// The brick holding sample s.
+fn brick_index(s: vec3<u32>) -> u32 {
+    return brick_id(s / MESHER_BRICK);
 }
 
 fn corner_offset(c: u32) -> vec3<u32> {

@@ -22,11 +22,10 @@ fn triangle_count(case_index: u32) -> u32 {
 fn near_snow(base: vec3<u32>) -> bool {
     let first = base / MESHER_BRICK;
     let last = (base + vec3<u32>(1u)) / MESHER_BRICK;
-    let d = brick_dims();
     for (var z = first.z; z <= last.z; z++) {
         for (var y = first.y; y <= last.y; y++) {
             for (var x = first.x; x <= last.x; x++) {
-                if bricks[x + y * d.x + z * d.x * d.y] != 0u {
+                if bricks[brick_id(vec3<u32>(x, y, z))] != 0u {
                     return true;
                 }
             }

@@ -110,11 +110,10 @@ fn mark_bricks(
     }
     let first = vec3<u32>(lo) / MESHER_BRICK;
     let last = vec3<u32>(hi) / MESHER_BRICK;
-    let d = brick_dims();
     for (var z = first.z; z <= last.z; z++) {
         for (var y = first.y; y <= last.y; y++) {
             for (var x = first.x; x <= last.x; x++) {
-                atomicStore(&bricks[x + y * d.x + z * d.x * d.y], 1u);
+                atomicStore(&bricks[brick_id(vec3<u32>(x, y, z))], 1u);
             }
         }
     }
