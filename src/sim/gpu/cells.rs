@@ -85,6 +85,12 @@ impl CellSort {
         );
     }
 
+    /// Bytes of the sort's buffers as allocated (what [`SORT_BYTES_PER_PARTICLE`] and
+    /// [`cell_table_len`] account for).
+    pub fn allocated_bytes(&self) -> u64 {
+        [&self.cell_keys, &self.unordered, &self.values, &self.cell_start].iter().map(|b| b.size()).sum()
+    }
+
     /// Sets the slots of the simulation's `grid` the next sorts cover.
     pub fn set_len(&mut self, queue: &wgpu::Queue, grid: &SimGrid, particles: u32) {
         self.scan.set_len(queue, cell_table_len(grid, particles));

@@ -270,6 +270,13 @@ impl GpuSim {
         Ok(())
     }
 
+    /// Bytes of the simulation state as allocated: the particles, their sorted copy and the
+    /// sort's buffers (what [`state_bytes`] accounts for; the granular history, bodies, terrain and
+    /// small uniforms aside).
+    pub fn allocated_state_bytes(&self) -> u64 {
+        self.particles.size() + self.sorted.size() + self.cells.allocated_bytes()
+    }
+
     /// The buffer holding the latest granular history (`array<ParticleHistory>`, one per slot in
     /// the particles' order; meaningful with the granular law).
     pub fn history_buffer(&self) -> &wgpu::Buffer {
