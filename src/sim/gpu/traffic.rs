@@ -131,7 +131,7 @@ pub const PASSES: [Pass; 4] = [
         entry_points: &["scan_blocks", "add_block_sums"],
         accesses: &[
             // Each level's blocks read and written once, then the sums added back (read and write)
-            // below the top level; the block sums are a 512th of that.
+            // below the top level; the block sums are a 2,048th of that.
             access("data", 2 * U32, 2 * U32, Per::TableEntry),
             access("block_sums", 0, 0, Per::TableEntry),
         ],
