@@ -11,7 +11,9 @@ use bevy_inspector_egui::prelude::{InspectorOptions, ReflectInspectorOptions};
 use serde::{Deserialize, Serialize};
 use std::f32::consts::PI;
 
-use crate::sim::layout::{CONTACT_GRANULAR, CONTACT_PAPER, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, SimUniform};
+use crate::sim::layout::{
+    CONTACT_GRANULAR, CONTACT_PAPER, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, SimUniform, TANGENTIAL_DAMPING,
+};
 
 /// Substeps per contact time: Δt is kept at or below t_c / this.
 pub const STEPS_PER_CONTACT: f32 = 16.0;
@@ -163,8 +165,8 @@ impl DemParams {
     }
 }
 
-/// Largest damping ratio the dashpot may have: explicit integration at Δt = t_c/16 stays stable
-/// below ζ ≈ 5; the lowest restitution allowed (0.02) needs ζ ≈ 3.2.
+/// Upper end of the damping ratio's bisection: the lowest restitution allowed (0.02) needs
+/// ζ ≈ 3.3 (the substep shrinks with ζ, see [`ActiveParams::stable_dt`]).
 const MAX_DAMPING_RATIO: f64 = 4.0;
 
 /// Restitution of a head-on collision under a linear spring and a dashpot with damping ratio ζ
@@ -183,6 +185,22 @@ pub fn clamped_restitution(zeta: f64) -> f64 {
         let wt = (2.0 * z * w / (2.0 * z * z - 1.0)).atanh();
         -(-z * wt / w).exp() * (wt.cosh() - z / w * wt.sinh())
     }
+}
+
+/// How much faster, and so how much more damped, the stiffest collective mode of a packing is
+/// than one contact of the same spring: a face-centred cubic packing (12 neighbours, the densest)
+/// oscillates at most at 2·ω₀ (its zone-boundary mode), ω₀ = sqrt(k/m_eff). A poured heap with
+/// e = 0.05 was measured to go unstable between Δt 2.5 and 3.5 ms, where this factor puts the
+/// bound at 1.5 ms.
+pub const PACKING_MODE: f32 = 2.0;
+
+/// Largest Δt (s) at which a spring of angular frequency `omega` (rad/s) and damping ratio
+/// `zeta`, stiffened and damped [`PACKING_MODE`] times over, stays stable under the explicit
+/// step: symplectic Euler with the dashpot on the old velocity has the bound
+/// ω·Δt < 2·(sqrt(1 + ζ²) − ζ).
+fn damped_step(omega: f32, zeta: f32) -> f32 {
+    let z = PACKING_MODE * zeta;
+    2.0 * ((1.0 + z * z).sqrt() - z) / (PACKING_MODE * omega)
 }
 
 /// Terrain friction law (model.md §5; the paper's is `Viscous`).
@@ -443,16 +461,36 @@ impl ActiveParams {
         Ok(Self { dem, terrain, settings, min_mass })
     }
 
-    /// The substep actually used: the requested Δt, lowered to t_c/16 when the spring is stiffer.
-    /// With the granular law a spinning sphere's contact point is lighter (1/m + r²/I = 3.5/m),
-    /// so the tangential spring oscillates sqrt(3.5·k_t/k) times as fast as the normal one; the
-    /// bound follows the faster of the two.
+    /// The substep actually used: the requested Δt, lowered to t_c/16 when the spring is stiffer,
+    /// and further where the dashpots need it. With the granular law a spinning sphere's contact
+    /// point is lighter (1/m + r²/I = 3.5/m), so the tangential spring oscillates sqrt(3.5·k_t/k)
+    /// times as fast as the normal one; the bound follows the faster of the two.
+    ///
+    /// The step is explicit (the dashpot acts on the substep's starting velocity), which keeps a
+    /// spring of frequency ω and damping ratio ζ stable only while ω·Δt < 2·(sqrt(1 + ζ²) − ζ),
+    /// and in a packing the stiffest collective mode is faster and more damped than one contact
+    /// ([`PACKING_MODE`]). Without this bound a heap of low-restitution particles (e ≤ 0.1, ζ_t ≥ 2)
+    /// shakes itself flat at the default Δt.
     pub fn stable_dt(&self) -> f32 {
-        let faster = match self.dem.model {
-            ContactModel::Paper => 1.0,
-            ContactModel::Granular => (3.5 * self.dem.tangential_ratio).max(1.0).sqrt(),
+        let dem = &self.dem;
+        let omega = PI / dem.contact_time(self.min_mass);
+        let (faster, dashpots) = match dem.model {
+            ContactModel::Paper => {
+                // Both of the paper's dashpots act on the tangential velocity.
+                let zeta = (dem.damping + dem.shear) / (2.0 * (dem.spring * 0.5 * self.min_mass).sqrt());
+                (1.0, damped_step(omega, zeta))
+            }
+            ContactModel::Granular => {
+                let faster = (3.5 * dem.tangential_ratio).max(1.0).sqrt();
+                let zeta_n = dem.damping_ratio();
+                // η_t = TANGENTIAL_DAMPING·η_n on the contact point's 3.5-times-lighter mass and
+                // k_t = tangential_ratio·k: ζ_t = TANGENTIAL_DAMPING·ζ_n·sqrt(3.5/tangential_ratio).
+                let zeta_t = TANGENTIAL_DAMPING * zeta_n * (3.5 / dem.tangential_ratio).sqrt();
+                let omega_t = (3.5 * dem.tangential_ratio).sqrt() * omega;
+                (faster, damped_step(omega, zeta_n).min(damped_step(omega_t, zeta_t)))
+            }
         };
-        self.settings.dt.min(self.dem.contact_time(self.min_mass) / (STEPS_PER_CONTACT * faster))
+        self.settings.dt.min(dem.contact_time(self.min_mass) / (STEPS_PER_CONTACT * faster)).min(dashpots)
     }
 
     /// Fills the coefficient part of the GPU uniform (grid, terrain and count are set by the caller).
@@ -506,7 +544,13 @@ pub fn validate_params(
     match ActiveParams::try_new(*dem, *terrain, *settings, active.min_mass) {
         Ok(next) => {
             if next.stable_dt() < next.settings.dt {
-                warn!("Δt {} s exceeds t_c/{STEPS_PER_CONTACT} for k = {} N/m; using {} s", next.settings.dt, next.dem.spring, next.stable_dt());
+                warn!(
+                    "Δt {} s exceeds the stable substep for k = {} N/m and e = {}; using {} s",
+                    next.settings.dt,
+                    next.dem.spring,
+                    next.dem.restitution,
+                    next.stable_dt()
+                );
             }
             if *active != next {
                 *active = next;

@@ -66,6 +66,8 @@ fn each_invalid_coefficient_is_rejected_and_the_last_valid_set_kept() {
 fn valid_changes_are_taken_and_a_too_large_dt_is_lowered_to_the_contact_time() {
     let mut app = params_app();
     app.world_mut().resource_mut::<DemParams>().spring = 1.0e7;
+    // Elastic enough that the contact time, not the dashpots, bounds Δt (see granular.rs for those).
+    app.world_mut().resource_mut::<DemParams>().restitution = 0.5;
     app.world_mut().resource_mut::<SimSettings>().dt = 0.01;
     app.update();
     assert_eq!(rejected(&mut app), 0);

@@ -331,9 +331,11 @@ pub fn repose_angle(ps: &[Particle]) -> f32 {
 const DOCUMENTED_REPOSE_DEG: f32 = 39.2;
 
 /// How long after the last batch the poured heap may take to come to rest (s). The issue asks
-/// for 5 s; the heap's flanks slump on for 7–8 s (its potential energy falls steadily, with no
-/// energy gained), and the moment it jams shifts with the order forces are summed in: 8.5 s with
-/// the radix-sorted grid, 9.2 s with the counting sort's wrapped one, same physics.
+/// for 5 s; surface avalanches run down the flanks for 7–8 s (its potential energy falls
+/// steadily, with no energy gained). Two or three pours each gave 6.4–14 s whatever e (0.05–0.2), μ_p
+/// (0.5–0.7), μ_r (0.2–1.5), cohesion (up to 400 N/m), drop height or contact slots (7 or 15): the
+/// flank stands at its critical angle, so one particle dropped on the rested heap's apex sets
+/// 35–280 particles sliding, and the heap rests 3.5–5.6 s later.
 const HEAP_REST_BOUND_S: f32 = 10.0;
 
 #[test]
@@ -569,4 +571,30 @@ fn column_collapse_on_the_gpu_runs_out_like_the_cpu_one() {
     println!("a = {a_cpu:.2} (GPU {a_gpu:.2}): runout {cpu:.2} (GPU {gpu:.2})");
     assert!((a_gpu - a_cpu).abs() < 0.05 * a_cpu, "settled a: GPU {a_gpu} vs CPU {a_cpu}");
     assert!((gpu - cpu).abs() < 0.05 * cpu, "runout: GPU {gpu} vs CPU {cpu}");
+}
+
+/// A simple-cubic block 6 particles high of the least elastic snow allowed (e = 0.02: ζ_n 3.3,
+/// ζ_t 5.8) rests at `ActiveParams::stable_dt`; at t_c/16 (3.9 ms), what the contact time alone
+/// allows, its dashpots shake it apart. Rolling is locked (bonded snow) so the stack stands.
+#[test]
+fn a_packed_block_of_the_least_elastic_snow_rests_at_the_substep_its_dashpots_allow() {
+    let loose = granular(0.5, 0.5);
+    let a = ActiveParams { dem: DemParams { restitution: 0.02, rolling_friction: 10.0, ..loose.dem }, ..loose };
+    let planes = flat(32);
+    let g = grid(UVec3::splat(32));
+    let block = crate::common::block(Vec3::new(12.0, 0.5, 12.0), 6, 6, 6, &mut Rng(3));
+    let top = |ps: &[Particle]| ps.iter().map(|p| p.position().y).fold(f32::MIN, f32::max);
+    let run = |dt: f32| {
+        let mut u = uniform(&a, &g, &planes, block.len() as u32);
+        u.dt = dt;
+        cpu_steps(g, &planes, &u, &block, (3.0 / dt) as u32).particles
+    };
+    let t_c = a.dem.contact_time(a.min_mass);
+    assert!(a.stable_dt() < 0.5 * t_c / 16.0, "Δt {} s, t_c/16 {} s", a.stable_dt(), t_c / 16.0);
+    let rested = run(a.stable_dt());
+    assert!(max_speed(&rested) < 1e-3, "max speed {} m/s after 3 s", max_speed(&rested));
+    // Settled under its own weight by millimetres a layer, not collapsed.
+    assert!((top(&block) - top(&rested)).abs() < 0.2, "top {} m from {} m", top(&rested), top(&block));
+    let shaken = run(t_c / 16.0);
+    assert!(max_speed(&shaken) > 0.1, "at t_c/16 the block stays at {} m/s", max_speed(&shaken));
 }

@@ -47,6 +47,8 @@ shared_constants! {
     /// Contacts beyond the seventh (in the gather's visiting order) start from no displacement
     /// each substep.
     CONTACT_SLOTS: usize [u32] = 7;
+    /// The granular law's tangential dashpot as a fraction of the normal one: η_t = this·η_n.
+    TANGENTIAL_DAMPING: f32 [f32] = 0.5;
     /// Contact tolerance of the terrain and bodies: touching within r·CONTACT_SKIN.
     CONTACT_SKIN: f32 [f32] = 1.02;
     /// Body shape: a sphere.

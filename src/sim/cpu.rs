@@ -16,7 +16,7 @@ use super::bodies::scene::BodyScene;
 use super::grid::SimGrid;
 use super::layout::{
     CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
-    ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters,
+    ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters, TANGENTIAL_DAMPING,
 };
 use super::response::{CONTACT_SKIN, normal_response};
 use crate::terrain::TerrainPlanes;
@@ -104,7 +104,7 @@ pub fn granular_force(
     }
     xi += vt * u.dt;
     let k_t = u.tangential_ratio * u.spring;
-    let eta_t = 0.5 * eta_n;
+    let eta_t = TANGENTIAL_DAMPING * eta_n;
     let mut f_t = -k_t * xi - eta_t * vt;
     let cap = u.particle_friction * f_n;
     let f_t_len = f_t.length();

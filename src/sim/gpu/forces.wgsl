@@ -120,7 +120,7 @@ fn granular_force(
     }
     xi += vt * sim.dt;
     let k_t = sim.tangential_ratio * sim.spring;
-    let eta_t = 0.5 * eta_n;
+    let eta_t = TANGENTIAL_DAMPING * eta_n;
     var f_t = -k_t * xi - eta_t * vt;
     let cap = sim.particle_friction * f_n;
     let f_t_len = length(f_t);
