@@ -26,7 +26,8 @@ use params::{ActiveParams, DemParams, ParamsRejected, SimSettings, TerrainContac
 ///
 /// 1. `Params`: validate changed coefficients into [`params::ActiveParams`];
 /// 2. `Terrain`: build collision planes and the mesh for a (re)loaded heightmap;
-/// 3. `Spawn`: resets and release zones turn into particles;
+/// 3. `Spawn`: resets, triggers and blasts; release zones (placed by their transforms, after
+///    propagation) turn into particles;
 /// 4. `Bodies`: rigid bodies with a [`coupling::SnowCollider`] become this frame's colliders, after
 ///    transform propagation (and, with the `ice` plugin, after rapier's writeback);
 /// 5. `Clock`: advance `Time<AvalancheSim>` and decide this frame's substeps;
@@ -113,9 +114,10 @@ impl Plugin for AvalancheCorePlugin {
             )
                 .chain(),
         )
-        // A reloaded heightmap is rebuilt in the frame its asset event is sent; colliders are read
-        // where this frame's transforms have been propagated.
+        // A reloaded heightmap is rebuilt in the frame its asset event is sent; release zones and
+        // colliders are read where this frame's transforms have been propagated.
         .configure_sets(PostUpdate, AvalancheSystems::Terrain.after(bevy::asset::AssetEventSystems))
+        .configure_sets(PostUpdate, AvalancheSystems::Spawn.after(bevy::transform::TransformSystems::Propagate))
         .configure_sets(PostUpdate, AvalancheSystems::Bodies.after(bevy::transform::TransformSystems::Propagate))
         .init_resource::<DemParams>()
         .init_resource::<TerrainContact>()
@@ -158,6 +160,7 @@ pub mod prelude {
     pub use crate::render::{SnowGlitter, SnowRendering};
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
+    pub use crate::sim::trigger::{Armed, SnowBlast, TriggerRejected, TriggerRelease};
     pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};
     pub use crate::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain, TerrainPlanes};
     #[cfg(feature = "ui")]

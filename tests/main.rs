@@ -20,5 +20,6 @@ mod render;
 mod scenario;
 mod shaders;
 mod terrain;
+mod triggers;
 #[cfg(feature = "ui")]
 mod ui;

@@ -67,6 +67,8 @@ fn layouts_match_wgsl() {
             num_planes, flags, friction, restitution, _pad)
     );
     assert_eq!(wgsl_layout(&step, "CouplingUniform"), rust_layout!(CouplingUniform; broad_origin, broad_cell, num_bodies, broad_dims, impulse_quantum, _pad));
+    use bevy_avalanche::sim::layout::Blast;
+    assert_eq!(wgsl_layout(&parse(MODULES[3].1), "Blast"), rust_layout!(Blast; center_radius, impulse, _pad));
     let scan = parse(scan::MODULE.1);
     assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, _pad0, _pad1, _pad2));
     use bevy_avalanche::mesher::{cpu::SurfaceVertex, field::MesherUniform, gpu::MODULES as MESHER};

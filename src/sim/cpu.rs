@@ -15,7 +15,7 @@ use super::bodies::layout::BodyImpulse;
 use super::bodies::scene::BodyScene;
 use super::grid::SimGrid;
 use super::layout::{
-    CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
+    Blast, CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
     ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters, TANGENTIAL_DAMPING,
 };
 use super::response::{CONTACT_SKIN, normal_response};
@@ -170,6 +170,19 @@ pub fn spin_response(u: &SimUniform, spin: Vec3A, torque: Vec3A, rolling: &Rolli
     if len <= stop { reference } else { reference + relative * ((len - stop) / len) }
 }
 
+/// Velocity change (m/s) a blast gives a particle at `pos` of inverse mass `inv_mass` (twin of
+/// `blast_push` in blast.wgsl).
+pub fn blast_push(b: &Blast, pos: Vec3, inv_mass: f32) -> Vec3 {
+    let d = pos - b.center_radius.truncate();
+    let dist = d.length();
+    let r = b.center_radius.w;
+    if dist >= r {
+        return Vec3::ZERO;
+    }
+    let dir = if dist > 1e-6 { d / dist } else { Vec3::Y };
+    dir * (b.impulse * (1.0 - dist / r) * inv_mass)
+}
+
 /// ξ of the entry for `partner` (slot + 1) among `remembered`, or zero.
 #[inline]
 fn remembered_xi(remembered: &[ContactSlot], partner: u32) -> Vec3A {
@@ -243,7 +256,8 @@ pub fn build_depth(u: &SimUniform, particles: &[Particle], depth: &mut Vec<u32>)
 
 /// The terrain cell under a position, if within the extent (twin of `depth_cell`).
 fn depth_cell(u: &SimUniform, p: Vec3) -> Option<IVec2> {
-    let f = ((Vec2::new(p.x, p.z) - Vec2::from_array(u.terrain_origin)) / u.terrain_cell).floor();
+    // Checked before flooring: for f ≥ 0 truncation is the floor, with no libm call.
+    let f = (Vec2::new(p.x, p.z) - Vec2::from_array(u.terrain_origin)) / u.terrain_cell;
     (f.x >= 0.0 && f.y >= 0.0 && f.x < u.terrain_dims[0] as f32 && f.y < u.terrain_dims[1] as f32).then(|| f.as_ivec2())
 }
 
@@ -404,6 +418,20 @@ impl CpuSim {
         self.particles.extend_from_slice(&new[..taken]);
         self.history.resize(self.particles.len(), ParticleHistory::default());
         taken
+    }
+
+    /// Applies blasts to every live particle (what the GPU's blast pass does).
+    pub fn apply_blasts(&mut self, blasts: &[Blast]) {
+        if blasts.is_empty() {
+            return;
+        }
+        self.particles.par_iter_mut().filter(|p| p.is_alive()).for_each(|p| {
+            let mut v = p.velocity();
+            for b in blasts {
+                v += blast_push(b, p.position(), p.vel_inv_mass.w);
+            }
+            p.vel_inv_mass = v.extend(p.vel_inv_mass.w);
+        });
     }
 
     pub fn clear(&mut self) {

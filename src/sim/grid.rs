@@ -79,7 +79,8 @@ impl SimGrid {
     /// Unwrapped integer cell of a position (Eq. 1 before the modulo).
     #[inline]
     pub fn cell_coord(&self, p: Vec3) -> IVec3 {
-        (p / self.cell_size).floor().as_ivec3()
+        let q = p / self.cell_size;
+        IVec3::new(floor_i32(q.x), floor_i32(q.y), floor_i32(q.z))
     }
 
     /// Linear id (Eq. 2) of a possibly out-of-range cell coordinate, wrapped on every axis.
@@ -89,4 +90,13 @@ impl SimGrid {
         let g = (c & m).as_uvec3();
         g.x + g.y * self.dims.x + g.z * self.dims.x * self.dims.y
     }
+}
+
+/// ⌊x⌋ as an integer, saturating like `x.floor() as i32` (NaN gives 0). Without SSE4.1, which
+/// the default x86-64 target lacks, `f32::floor` is a libm call: it took a tenth of the CPU
+/// substep.
+#[inline]
+fn floor_i32(x: f32) -> i32 {
+    let t = x as i32;
+    t.saturating_sub((t as f32 > x) as i32)
 }

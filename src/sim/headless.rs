@@ -6,7 +6,7 @@ use super::bodies::scene::BodyScene;
 use super::cpu::CpuSim;
 use super::gpu::{GpuSim, GpuSimError};
 use super::grid::SimGrid;
-use super::layout::{Particle, SimUniform, StepCounters};
+use super::layout::{Blast, Particle, SimUniform, StepCounters};
 use crate::compute::{headless_device, read_buffer_blocking};
 use crate::terrain::TerrainPlanes;
 
@@ -101,6 +101,18 @@ impl<'a> HeadlessSim<'a> {
             Engine::Gpu { sim, device, queue } => sim.upload_bodies(device, queue, &scene)?,
         }
         Ok(())
+    }
+
+    /// Applies blasts to the particles added so far (before the next substeps).
+    pub fn blast(&mut self, blasts: &[Blast]) {
+        match &mut self.engine {
+            Engine::Cpu(cpu) => cpu.apply_blasts(blasts),
+            Engine::Gpu { sim, device, queue } => {
+                let mut encoder = device.create_command_encoder(&Default::default());
+                sim.encode_blasts(device, &mut encoder, blasts);
+                queue.submit([encoder.finish()]);
+            }
+        }
     }
 
     /// The constants in force.

@@ -155,3 +155,17 @@ pub struct StepCounters {
     /// Padding to the WGSL layout.
     pub _pad: [u32; 2],
 }
+
+/// One blast of a frame on the GPU (32 bytes; twin of `Blast` in blast.wgsl): every live particle
+/// within `radius` of `center` gains `impulse·(1 − d/radius)` N·s away from it (straight up at
+/// the centre). Made from a validated [`crate::sim::trigger::SnowBlast`].
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Blast {
+    /// Centre (m) and radius (m, > 0).
+    pub center_radius: Vec4,
+    /// Impulse at the centre (N·s, ≥ 0).
+    pub impulse: f32,
+    /// Padding to the WGSL layout.
+    pub _pad: [u32; 3],
+}

@@ -15,6 +15,7 @@ mod render_world;
 pub mod response;
 pub mod spawn;
 pub mod stats;
+pub mod trigger;
 
 use std::sync::Arc;
 
@@ -27,10 +28,11 @@ use crate::params::ActiveParams;
 use crate::terrain::TerrainPlanes;
 use cpu::CpuSim;
 use grid::SimGrid;
-use layout::{Particle, SimUniform};
+use layout::{Blast, Particle, SimUniform};
 pub use render_world::{GpuSimState, ReadbackChannel};
-use spawn::{ReleaseError, ReleaseZone, Released, release_particles};
+use spawn::{ReleaseError, ReleaseZone, Released, release_particles_at, zone_placement};
 use stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
+use trigger::{Armed, SnowBlast, TriggerError, TriggerRejected, TriggerRelease};
 
 /// Which path to simulate on.
 #[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -92,6 +94,8 @@ pub struct FrameSpawns {
     pub first_slot: u32,
     /// The new particles.
     pub particles: Arc<Vec<Particle>>,
+    /// This frame's valid blasts, applied after the new particles are placed.
+    pub blasts: Arc<Vec<Blast>>,
 }
 
 /// Slots in use, authoritative on both paths (removed particles keep their slot until reset).
@@ -130,10 +134,14 @@ impl Plugin for ParticleSimPlugin {
             .init_resource::<bodies::FrameBodies>()
             .add_message::<ResetAvalanche>()
             .add_message::<ReleaseFailed>()
+            .add_message::<TriggerRelease>()
+            .add_message::<SnowBlast>()
+            .add_message::<TriggerRejected>()
             .register_type::<SimConfig>()
             .register_type::<SimStats>()
             .register_type::<SimReadback>()
             .register_type::<ReleaseZone>()
+            .register_type::<Armed>()
             .add_systems(PostUpdate, ((choose_backend, release_zones).chain().in_set(AvalancheSystems::Spawn), step_cpu.in_set(AvalancheSystems::Step)));
         if app.is_plugin_added::<bevy::render::RenderPlugin>() {
             load_particle_library(app);
@@ -175,12 +183,17 @@ fn choose_backend(
     info!("avalanche simulation backend: {:?}", stats.backend);
 }
 
+/// A release zone as `release_zones` reads it: whether it has released, waits for a trigger, and
+/// where its transform puts it.
+type ZoneState = (Entity, &'static ReleaseZone, Has<Released>, Has<Armed>, Option<&'static GlobalTransform>);
+
 #[allow(clippy::too_many_arguments)]
 fn release_zones(
     mut commands: Commands,
     mut resets: MessageReader<ResetAvalanche>,
     mut failed: MessageWriter<ReleaseFailed>,
-    zones: Query<(Entity, &ReleaseZone, Has<Released>)>,
+    (mut triggers, mut blasts, mut rejected): (MessageReader<TriggerRelease>, MessageReader<SnowBlast>, MessageWriter<TriggerRejected>),
+    zones: Query<ZoneState>,
     planes: Option<Res<TerrainPlanes>>,
     config: Res<SimConfig>,
     mut slots: ResMut<ParticleSlots>,
@@ -201,14 +214,40 @@ fn release_zones(
         let backend = stats.backend;
         *stats = SimStats { backend, ..default() };
     }
+    let mut reject = |error: TriggerError| {
+        warn!("trigger ignored: {error}");
+        rejected.write(TriggerRejected { error });
+    };
+    let mut called = Vec::new();
+    for t in triggers.read() {
+        if zones.contains(t.zone) { called.push(t.zone) } else { reject(TriggerError::NotAZone(t.zone)) }
+    }
+    let mut frame_blasts = Vec::new();
+    let mut blasted = Vec::new();
+    for blast in blasts.read() {
+        match blast.validate() {
+            Ok(b) => {
+                frame_blasts.push(b);
+                for (entity, zone, _, armed, transform) in &zones {
+                    let centre = zone_placement(transform).inverse_transform_point(blast.center.xz());
+                    if armed && zone.shape.distance(centre) <= blast.radius {
+                        blasted.push(entity);
+                    }
+                }
+            }
+            Err(error) => reject(error),
+        }
+    }
     let Some(planes) = planes else { return };
     let mut batch = Vec::new();
-    for (entity, zone, released) in &zones {
-        if released && !reset {
+    for (entity, zone, released, armed, transform) in &zones {
+        let spent = released && !reset;
+        let release = called.contains(&entity) || if armed { !spent && blasted.contains(&entity) } else { !spent };
+        if !release {
             continue;
         }
         let room = config.capacity.saturating_sub(slots.0 + batch.len() as u32) as u64;
-        match release_particles(zone, &planes, config.max_radius, room) {
+        match release_particles_at(zone, zone_placement(transform), &planes, config.max_radius, room) {
             Ok(particles) => {
                 commands.entity(entity).insert(Released { particles: particles.len() as u32 });
                 let mass = particles.iter().map(Particle::mass).fold(f32::INFINITY, f32::min);
@@ -227,9 +266,11 @@ fn release_zones(
     }
     if let Some(cpu) = cpu.as_mut() {
         cpu.append(&batch);
+        cpu.apply_blasts(&frame_blasts);
     }
     slots.0 += batch.len() as u32;
     spawns.particles = Arc::new(batch);
+    spawns.blasts = Arc::new(frame_blasts);
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -249,16 +249,17 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     // GPU time per pass (simulation, mesher; the draws add surface, sprites, glitter) reaches
     // `DiagnosticsStore` as render/avalanche_*/elapsed_gpu when
     // Bevy's `RenderDiagnosticsPlugin` is added and the adapter has timestamp queries.
+    let device = ctx.render_device().wgpu_device().clone();
     let diagnostics = ctx.diagnostic_recorder();
     let diagnostics = diagnostics.as_deref();
     let encoder = ctx.command_encoder();
     let span = diagnostics.time_span(encoder, "avalanche_simulation");
+    sim.encode_blasts(&device, encoder, &ext.spawns.blasts);
     sim.encode_substeps(encoder, ext.substeps);
     span.end(encoder);
-    if ext.substeps > 0 {
+    if ext.substeps > 0 || !ext.spawns.blasts.is_empty() {
         state.generation += 1;
     }
-    let device = ctx.render_device().wgpu_device().clone();
     let encoder = ctx.command_encoder();
     if ext.readback && state.slots > 0 {
         let bytes = COUNTERS + state.slots as u64 * PARTICLE;

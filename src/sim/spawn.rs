@@ -107,6 +107,78 @@ impl ReleaseShape {
         }
     }
 
+    /// This outline placed by `place` (local (x, z) → world), as a shape in world coordinates
+    /// where that is one: an unrotated one moved, a rotated rectangle or polygon as a polygon;
+    /// `None` for a rotated mask (its samples stay on their own grid, see [`ReleaseShape::area_placed`]).
+    fn placed(&self, place: Isometry2d) -> Option<Self> {
+        let moved = place.rotation == Rot2::IDENTITY;
+        Some(match self {
+            Self::Rect { center, half_size } if moved => Self::Rect { center: place.transform_point(*center), half_size: *half_size },
+            Self::Rect { center, half_size } => {
+                let h = half_size.abs();
+                Self::Polygon([-h, Vec2::new(h.x, -h.y), h, Vec2::new(-h.x, h.y)].map(|c| place.transform_point(*center + c)).to_vec())
+            }
+            Self::Polygon(points) => Self::Polygon(points.iter().map(|p| place.transform_point(*p)).collect()),
+            Self::Mask { origin, cell, width, set } if moved => {
+                Self::Mask { origin: place.transform_point(*origin), cell: *cell, width: *width, set: set.clone() }
+            }
+            Self::Mask { .. } => return None,
+        })
+    }
+
+    /// World bounds of the outline placed by `place`.
+    fn bounds_placed(&self, place: Isometry2d) -> (Vec2, Vec2) {
+        let (lo, hi) = self.bounds();
+        [lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)]
+            .map(|c| place.transform_point(c))
+            .iter()
+            .fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(a, b), p| (a.min(*p), b.max(*p)))
+    }
+
+    /// Area (m²) of the outline placed by `place` inside the world box `lo..hi` (as
+    /// [`ReleaseShape::area_within`]; a rotated mask counts its set samples whose placed position
+    /// lies in the box).
+    pub fn area_placed(&self, place: Isometry2d, lo: Vec2, hi: Vec2) -> f32 {
+        if let Some(shape) = self.placed(place) {
+            return shape.area_within(lo, hi);
+        }
+        let Self::Mask { origin, cell, width, set } = self else { unreachable!("only a rotated mask has no placed shape") };
+        let w = (*width).max(1);
+        let inside = set.iter().enumerate().filter(|(i, s)| {
+            let p = place.transform_point(*origin + Vec2::new((*i as u32 % w) as f32, (*i as u32 / w) as f32) * *cell);
+            **s && p.cmpge(lo).all() && p.cmple(hi).all()
+        });
+        inside.count() as f32 * cell * cell
+    }
+
+    /// Horizontal distance (m) from `p` to the outline: 0 inside; to a mask, to its nearest set
+    /// sample less half a cell.
+    pub fn distance(&self, p: Vec2) -> f32 {
+        if self.contains(p) {
+            return 0.0;
+        }
+        match self {
+            Self::Rect { center, half_size } => ((p - *center).abs() - half_size.abs()).max(Vec2::ZERO).length(),
+            Self::Polygon(points) => (0..points.len())
+                .map(|i| {
+                    let (a, b) = (points[i], points[(i + 1) % points.len()]);
+                    let t = ((p - a).dot(b - a) / (b - a).length_squared().max(f32::MIN_POSITIVE)).clamp(0.0, 1.0);
+                    p.distance(a + (b - a) * t)
+                })
+                .fold(f32::INFINITY, f32::min),
+            Self::Mask { origin, cell, width, set } => {
+                let w = (*width).max(1);
+                let nearest = set
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, s)| **s)
+                    .map(|(i, _)| p.distance(*origin + Vec2::new((i as u32 % w) as f32, (i as u32 / w) as f32) * *cell))
+                    .fold(f32::INFINITY, f32::min);
+                (nearest - 0.5 * cell).max(0.0)
+            }
+        }
+    }
+
     /// Even-odd point-in-polygon test.
     pub fn contains(&self, p: Vec2) -> bool {
         match self {
@@ -130,10 +202,15 @@ impl ReleaseShape {
     }
 }
 
-/// A slab of snow laid on the terrain as a lattice of particles, released once.
+/// A slab of snow laid on the terrain as a lattice of particles, released once (at spawn, or when
+/// triggered if [`crate::sim::trigger::Armed`]).
+///
+/// The outline is in the entity's local (x, z): its `Transform` moves it and turns it about the
+/// vertical ([`zone_placement`]); its height, pitch and roll are ignored (the snow lies on the
+/// terrain). Without a `Transform` the outline is in world (x, z).
 #[derive(Component, Reflect, Clone, Debug)]
 pub struct ReleaseZone {
-    /// Its outline.
+    /// Its outline, in the entity's local (x, z).
     pub shape: ReleaseShape,
     /// Slab thickness (m), measured normal to the slope (as avalanche work and AvaFrame's
     /// `relTh` measure it): over ground of slope θ the snow stands depth/cos θ high.
@@ -151,6 +228,15 @@ impl ReleaseZone {
     pub fn rect(center: Vec2, half_size: Vec2, depth: f32) -> Self {
         Self { shape: ReleaseShape::Rect { center, half_size }, depth, radius: 0.5, density: DEFAULT_DENSITY, velocity: Vec3::ZERO }
     }
+}
+
+/// Where a zone's `GlobalTransform` puts its outline: local (x, z) → world (x, z), by the
+/// translation's (x, z) and the turn about +Y (a yaw of a turns local +x towards world −z).
+pub fn zone_placement(transform: Option<&GlobalTransform>) -> Isometry2d {
+    let Some(t) = transform else { return Isometry2d::IDENTITY };
+    let (_, rotation, translation) = t.to_scale_rotation_translation();
+    let (yaw, _, _) = rotation.to_euler(EulerRot::YXZ);
+    Isometry2d::new(Vec2::new(translation.x, translation.z), Rot2::radians(-yaw))
 }
 
 /// Marks a zone whose snow has been released.
@@ -189,6 +275,12 @@ pub enum ReleaseError {
 /// released mass is ρ·V exactly, with V the slab's slope-normal thickness over the terrain's
 /// true (inclined) area, and the radius is a resolution, independent of the depth.
 pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius: f32, limit: u64) -> Result<Vec<Particle>, ReleaseError> {
+    release_particles_at(zone, Isometry2d::IDENTITY, planes, max_radius, limit)
+}
+
+/// As [`release_particles`], the outline placed by `place` (see [`zone_placement`]); the lattice
+/// is laid on world axes either way.
+pub fn release_particles_at(zone: &ReleaseZone, place: Isometry2d, planes: &TerrainPlanes, max_radius: f32, limit: u64) -> Result<Vec<Particle>, ReleaseError> {
     let r = zone.radius;
     if !(r.is_finite() && r > 0.0 && r <= max_radius) {
         return Err(ReleaseError::BadRadius(r, max_radius));
@@ -200,8 +292,13 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
         return Err(ReleaseError::BadDepth(zone.depth));
     }
     // Only the part over the terrain can release, which also bounds the work for huge shapes.
-    let (lo, hi) = zone.shape.bounds();
+    let (lo, hi) = zone.shape.bounds_placed(place);
     let (lo, hi) = (lo.max(planes.origin), hi.min(planes.origin + planes.size()));
+    if !(lo.is_finite() && hi.is_finite()) {
+        return Err(ReleaseError::Empty);
+    }
+    let identity = place == Isometry2d::IDENTITY;
+    let inside = |p: Vec2| zone.shape.contains(if identity { p } else { place.inverse_transform_point(p) });
     let spacing = release_spacing(r);
     let cols = ((hi - lo) / spacing).floor();
     if !(cols.x >= 0.0 && cols.y >= 0.0) {
@@ -213,7 +310,7 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
     // the area is not released), with their ground height and plane normal.
     let sites = (0..=cols.y as u32)
         .flat_map(|iz| (0..=cols.x as u32).map(move |ix| lo + Vec2::new(ix as f32, iz as f32) * spacing))
-        .filter(|&p| zone.shape.contains(p) && planes.in_extent(p.x, p.y));
+        .filter(|&p| inside(p) && planes.in_extent(p.x, p.y));
     let columns = sites.clone().filter_map(|p| {
         let plane = planes.plane_at(p.x, p.y)?;
         Some((p, (plane.w - plane.x * p.x - plane.z * p.y) / plane.y, plane.y))
@@ -233,7 +330,9 @@ pub fn release_particles(zone: &ReleaseZone, planes: &TerrainPlanes, max_radius:
     if columns.is_empty() {
         return Err(ReleaseError::Empty);
     }
-    let column_area = zone.shape.area_within(planes.origin, planes.origin + planes.size()) as f64 / sites.count() as f64;
+    let (t_lo, t_hi) = (planes.origin, planes.origin + planes.size());
+    let area = if identity { zone.shape.area_within(t_lo, t_hi) } else { zone.shape.area_placed(place, t_lo, t_hi) };
+    let column_area = area as f64 / sites.count() as f64;
     let mut out = Vec::new();
     for (p, ground, ny) in columns {
         let n = layers(ny);

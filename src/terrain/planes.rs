@@ -83,9 +83,10 @@ impl TerrainPlanes {
         }
         let fx = (x - self.origin.x) / self.cell_size;
         let fz = (z - self.origin.y) / self.cell_size;
-        let ix = (fx.floor() as u32).min(self.cells.x - 1);
-        let iz = (fz.floor() as u32).min(self.cells.y - 1);
-        let tri = if fx - fx.floor() >= fz - fz.floor() { 0 } else { 1 };
+        // Within the extent fx, fz ≥ 0, where truncation is the floor (and no libm call).
+        let (tx, tz) = (fx as u32, fz as u32);
+        let (ix, iz) = (tx.min(self.cells.x - 1), tz.min(self.cells.y - 1));
+        let tri = if fx - tx as f32 >= fz - tz as f32 { 0 } else { 1 };
         Some(self.plane(ix, iz, tri)).filter(|p| p.y > 0.0)
     }
 

@@ -84,7 +84,8 @@ impl BodyScene {
     pub fn candidates(&self, p: Vec3) -> &[u32] {
         let u = &self.uniform;
         let dims = UVec2::from_array(u.broad_dims);
-        let f = ((Vec2::new(p.x, p.z) - Vec2::from_array(u.broad_origin)) / u.broad_cell).floor();
+        // Checked before flooring: for f ≥ 0 truncation is the floor, with no libm call.
+        let f = (Vec2::new(p.x, p.z) - Vec2::from_array(u.broad_origin)) / u.broad_cell;
         if !(f.x >= 0.0 && f.y >= 0.0 && f.x < dims.x as f32 && f.y < dims.y as f32) {
             return &[];
         }

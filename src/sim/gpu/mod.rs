@@ -13,7 +13,7 @@ use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
-use super::layout::{CONTACT_GRANULAR, Particle, ParticleHistory, SimUniform, StepCounters};
+use super::layout::{Blast, CONTACT_GRANULAR, Particle, ParticleHistory, SimUniform, StepCounters};
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::bodies::layout::{BodyImpulse, CouplingUniform, GpuBody};
 use crate::sim::bodies::scene::BodyScene;
@@ -363,6 +363,22 @@ impl GpuSim {
             return;
         }
         self.cells.encode(pass, &self.kernels, &self.grid, n, self.max_groups);
+    }
+
+    /// Encodes this frame's blasts on the slots in use (before its substeps, after its new
+    /// particles are written).
+    pub fn encode_blasts(&self, device: &wgpu::Device, encoder: &mut wgpu::CommandEncoder, blasts: &[Blast]) {
+        if blasts.is_empty() || self.num_particles == 0 {
+            return;
+        }
+        let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("avalanche blasts"),
+            contents: cast_slice(blasts),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let group = bind(device, &self.kernels.blast, &[(0, &self.uniform), (1, &self.particles), (2, &buffer)]);
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche blasts"), timestamp_writes: None });
+        self.dispatch(&mut pass, &self.kernels.blast, &group, self.num_particles.div_ceil(WORKGROUP_SIZE));
     }
 
     /// Encodes `substeps` full substeps. Does nothing before a terrain is uploaded.
