@@ -19,6 +19,7 @@ mod presets;
 mod render;
 mod scenario;
 mod shaders;
+mod slots;
 mod terrain;
 mod triggers;
 #[cfg(feature = "ui")]

@@ -434,6 +434,14 @@ impl CpuSim {
         });
     }
 
+    /// Drops the removed particles at the end of the slots (where the sort puts them) and their
+    /// history, so the next particles take those slots.
+    pub fn trim_removed(&mut self) {
+        let kept = self.particles.iter().rposition(Particle::is_alive).map_or(0, |i| i + 1);
+        self.particles.truncate(kept);
+        self.history.truncate(kept);
+    }
+
     pub fn clear(&mut self) {
         self.particles.clear();
         self.history.clear();

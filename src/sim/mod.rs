@@ -13,6 +13,7 @@ pub mod layout;
 mod render_world;
 #[doc(hidden)]
 pub mod response;
+pub mod slots;
 pub mod spawn;
 pub mod stats;
 pub mod trigger;
@@ -88,19 +89,21 @@ pub struct ReleaseFailed {
 /// This frame's new particles and reset, handed to the render world.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct FrameSpawns {
+    /// The frame ([`ParticleSlots::frame`]); tags the removal counters read back after it.
+    pub frame: u32,
     /// Every particle is removed first.
     pub reset: bool,
-    /// Slot of `particles[0]`.
+    /// Slot of `particles[0]`: at or past every live particle (see [`ParticleSlots`]).
     pub first_slot: u32,
+    /// Slots the substeps cover after the releases.
+    pub slots: u32,
     /// The new particles.
     pub particles: Arc<Vec<Particle>>,
     /// This frame's valid blasts, applied after the new particles are placed.
     pub blasts: Arc<Vec<Blast>>,
 }
 
-/// Slots in use, authoritative on both paths (removed particles keep their slot until reset).
-#[derive(Resource, Clone, Copy, Debug, Default)]
-pub struct ParticleSlots(pub u32);
+pub use slots::ParticleSlots;
 
 /// The CPU path's state, present only when it simulates.
 #[derive(Resource, Deref, DerefMut)]
@@ -202,18 +205,27 @@ fn release_zones(
     mut stats: ResMut<SimStats>,
     mut cpu: Option<ResMut<CpuBackend>>,
 ) {
-    *spawns = FrameSpawns { first_slot: slots.0, ..default() };
+    slots.next_frame();
     let reset = resets.read().count() > 0;
     if reset {
-        spawns.reset = true;
-        spawns.first_slot = 0;
-        slots.0 = 0;
+        slots.reset();
         if let Some(cpu) = cpu.as_mut() {
             cpu.clear();
         }
         let backend = stats.backend;
         *stats = SimStats { backend, ..default() };
     }
+    // Releases overwrite removed particles: from the live count of the last sort on (exact on the
+    // CPU, where the removed ones sorted last are dropped first; bounded on the GPU).
+    let first = match cpu.as_mut() {
+        Some(cpu) => {
+            cpu.trim_removed();
+            cpu.particles.len() as u32
+        }
+        None => slots.first_free_on_gpu(),
+    };
+    slots.in_use = first;
+    *spawns = FrameSpawns { frame: slots.frame, reset, first_slot: first, slots: first, ..default() };
     let mut reject = |error: TriggerError| {
         warn!("trigger ignored: {error}");
         rejected.write(TriggerRejected { error });
@@ -246,7 +258,7 @@ fn release_zones(
         if !release {
             continue;
         }
-        let room = config.capacity.saturating_sub(slots.0 + batch.len() as u32) as u64;
+        let room = config.capacity.saturating_sub(first + batch.len() as u32) as u64;
         match release_particles_at(zone, zone_placement(transform), &planes, config.max_radius, room) {
             Ok(particles) => {
                 commands.entity(entity).insert(Released { particles: particles.len() as u32 });
@@ -268,7 +280,10 @@ fn release_zones(
         cpu.append(&batch);
         cpu.apply_blasts(&frame_blasts);
     }
-    slots.0 += batch.len() as u32;
+    slots.released += batch.len() as u64;
+    slots.in_use = first + batch.len() as u32;
+    stats.released = slots.released;
+    spawns.slots = slots.in_use;
     spawns.particles = Arc::new(batch);
     spawns.blasts = Arc::new(frame_blasts);
 }

@@ -39,6 +39,11 @@ pub struct GpuReadout {
 #[derive(Resource, Clone, Default)]
 pub struct ReadbackChannel(pub Arc<Mutex<Option<GpuReadout>>>);
 
+/// Mailbox for the latest removal counters, read back every frame the staging buffer is free,
+/// with the frame ([`FrameSpawns::frame`]) whose substeps they follow (shared by both worlds).
+#[derive(Resource, Clone, Default)]
+pub struct CounterChannel(pub Arc<Mutex<Option<(u32, StepCounters)>>>);
+
 /// What the render world needs from this frame's main world.
 #[derive(Resource, Clone)]
 struct ExtractedSim {
@@ -78,6 +83,8 @@ pub struct GpuSimState {
     bodies: Option<Arc<BodyScene>>,
     /// Body impulse sums; the metadata is the frame of the copy.
     impulse_readback: StagedReadback<u32>,
+    /// The removal counters; the metadata is the frame of the copy.
+    counter_readback: StagedReadback<u32>,
 }
 
 impl GpuSimState {
@@ -106,12 +113,17 @@ impl GpuSimState {
 pub(super) fn build(app: &mut App) {
     let channel = ReadbackChannel::default();
     let impulses = ImpulseChannel::default();
-    app.insert_resource(channel.clone()).insert_resource(impulses.clone()).add_systems(PostUpdate, collect_readback.in_set(AvalancheSystems::Readback));
+    let counters = CounterChannel::default();
+    app.insert_resource(channel.clone())
+        .insert_resource(impulses.clone())
+        .insert_resource(counters.clone())
+        .add_systems(PostUpdate, collect_readback.in_set(AvalancheSystems::Readback));
     let Some(render_app) = app.get_sub_app_mut(RenderApp) else { return };
     crate::configure_render_sets(render_app);
     render_app
         .insert_resource(channel)
         .insert_resource(impulses)
+        .insert_resource(counters)
         .init_resource::<PipelinesCreated>()
         .insert_resource(GpuSimState {
             sim: None,
@@ -123,6 +135,7 @@ pub(super) fn build(app: &mut App) {
             particle_readback: StagedReadback::new("avalanche particle readback"),
             bodies: None,
             impulse_readback: StagedReadback::new("avalanche impulse readback"),
+            counter_readback: StagedReadback::new("avalanche counter readback"),
         })
         .add_systems(RenderStartup, compile_kernels)
         .add_systems(ExtractSchedule, extract_sim)
@@ -193,6 +206,7 @@ fn prepare_sim(
         state.slots = 0;
         state.particle_readback.clear();
         state.impulse_readback.clear();
+        state.counter_readback.clear();
         state.bodies = None;
         state.instance += 1;
         state.generation += 1;
@@ -232,8 +246,9 @@ fn prepare_sim(
     let first = ext.spawns.first_slot.min(sim.capacity);
     let taken = new.len().min((sim.capacity - first) as usize);
     sim.write_particles(&queue, first, &new[..taken]);
-    if taken > 0 || ext.spawns.reset {
-        state.slots = first + taken as u32;
+    let slots = ext.spawns.slots.clamp(first + taken as u32, sim.capacity);
+    if taken > 0 || ext.spawns.reset || slots != state.slots {
+        state.slots = slots;
         state.generation += 1;
     }
     if let Err(err) = sim.write_uniform(device, &queue, &ext.uniform, state.slots) {
@@ -269,6 +284,10 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
             state.particle_readback.copied(bytes, ParticleCopy { slots: state.slots, substeps: ext.substeps_total });
         }
     }
+    if let Some(staging) = state.counter_readback.begin(&device, COUNTERS, COUNTERS) {
+        encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, COUNTERS);
+        state.counter_readback.copied(COUNTERS, ext.spawns.frame);
+    }
     let bytes = sim.bodies.impulse_bytes();
     if bytes > 0
         && let Some(staging) = state.impulse_readback.begin(&device, bytes, bytes)
@@ -283,7 +302,13 @@ const COUNTERS: u64 = std::mem::size_of::<StepCounters>() as u64;
 const PARTICLE: u64 = std::mem::size_of::<Particle>() as u64;
 
 /// After the frame's submit: start mapping fresh copies, or hand mapped ones to the main world.
-fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, channel: Res<ReadbackChannel>, impulses: Res<ImpulseChannel>) {
+fn map_readback(
+    mut state: ResMut<GpuSimState>,
+    device: Res<RenderDevice>,
+    channel: Res<ReadbackChannel>,
+    impulses: Res<ImpulseChannel>,
+    counters: Res<CounterChannel>,
+) {
     let _ = device.poll(wgpu::PollType::Poll);
     let readout = state.particle_readback.poll(|data, copy| GpuReadout {
         counters: pod_read_unaligned(&data[..COUNTERS as usize]),
@@ -293,6 +318,9 @@ fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, chann
     if let Some(readout) = readout {
         *channel.0.lock().unwrap() = Some(readout);
     }
+    if let Some(readout) = state.counter_readback.poll(|data, frame| (frame, pod_read_unaligned::<StepCounters>(&data[..COUNTERS as usize]))) {
+        *counters.0.lock().unwrap() = Some(readout);
+    }
     let readout = state.impulse_readback.poll(|data, frame| ImpulseReadout { impulses: pod_collect_to_vec::<u8, BodyImpulse>(data), frame });
     if let Some(readout) = readout {
         impulses.deliver(readout);
@@ -301,19 +329,25 @@ fn map_readback(mut state: ResMut<GpuSimState>, device: Res<RenderDevice>, chann
 
 fn collect_readback(
     channel: Res<ReadbackChannel>,
+    counters: Res<CounterChannel>,
     clock: Res<Time<AvalancheSim>>,
-    slots: Res<super::ParticleSlots>,
+    mut slots: ResMut<super::ParticleSlots>,
     mut stats: ResMut<SimStats>,
     mut snapshot: ResMut<ParticleSnapshot>,
 ) {
     if stats.backend == SimBackend::Gpu {
         stats.substeps += clock.context().substeps() as u64;
         stats.sim_time = clock.elapsed_secs();
+        stats.slots = slots.in_use;
+        if let Some((frame, c)) = counters.0.lock().unwrap().take()
+            && slots.removed_by(frame, c.removed_outside as u64 + c.removed_non_finite as u64)
+        {
+            stats.removed_outside = c.removed_outside;
+            stats.removed_non_finite = c.removed_non_finite;
+            stats.live = slots.live(c.removed_outside as u64 + c.removed_non_finite as u64) as u32;
+        }
     }
     let Some(readout) = channel.0.lock().unwrap().take() else {
-        if stats.backend == SimBackend::Gpu {
-            stats.slots = slots.0;
-        }
         return;
     };
     stats.measure(&readout.particles, readout.counters);

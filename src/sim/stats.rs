@@ -23,9 +23,12 @@ pub enum SimBackend {
 pub struct SimStats {
     /// The path the statistics come from.
     pub backend: SimBackend,
-    /// Slots in use (live and removed).
+    /// Slots the substeps cover (live particles and removed ones not yet overwritten).
     pub slots: u32,
-    /// Live particles.
+    /// Particles released since the last reset.
+    pub released: u64,
+    /// Live particles: released less removed (on the GPU path by the removal counters, read back
+    /// every frame a few frames late; by the particles themselves while [`SimReadback`] is on).
     pub live: u32,
     /// Removed for leaving the terrain (its extent, or onto a NODATA hole).
     pub removed_outside: u32,
