@@ -151,7 +151,7 @@ impl PluginGroup for AvalanchePlugins {
 /// The types most apps need.
 pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
-    pub use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowCoupling, SnowImpulse, SnowShape};
+    pub use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowContactEnded, SnowContactEvents, SnowContactStarted, SnowCoupling, SnowImpulse, SnowShape};
     #[cfg(feature = "rapier")]
     pub use crate::ice::{BreakableJoint, IcePlugin, IceSequence, IceShelf, IceSlate, JointBroken};
     pub use crate::mesher::{MesherSettings, MesherWindow};

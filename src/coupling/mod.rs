@@ -10,6 +10,7 @@
 //! [`SnowCoupling::two_way`] off is the paper's behaviour: moving bodies and snow pass through each
 //! other (static obstacles still deflect the snow).
 
+mod events;
 mod shape;
 mod slots;
 
@@ -25,6 +26,7 @@ use crate::sim::bodies::layout::{BODY_DYNAMIC, BodyImpulse, GpuBody};
 use crate::sim::bodies::scene::BodyScene;
 use crate::sim::bodies::{FrameBodies, ImpulseChannel, ImpulseReadout};
 use crate::sim::{CpuBackend, SimConfig};
+pub use events::{ImpulseDeliveries, SnowContactEnded, SnowContactEvents, SnowContactStarted};
 pub use shape::SnowShape;
 pub use slots::BodySlots;
 
@@ -134,8 +136,12 @@ impl Plugin for SnowCouplingPlugin {
             .register_type::<SnowCollider>()
             .register_type::<SnowBodyVelocity>()
             .register_type::<SnowImpulse>()
+            .register_type::<SnowContactEvents>()
+            .init_resource::<ImpulseDeliveries>()
+            .add_message::<SnowContactStarted>()
+            .add_message::<SnowContactEnded>()
             .add_systems(PostUpdate, build_bodies.in_set(AvalancheSystems::Bodies))
-            .add_systems(PostUpdate, deliver_impulses.in_set(AvalancheSystems::Readback));
+            .add_systems(PostUpdate, (deliver_impulses, events::contact_events).chain().in_set(AvalancheSystems::Readback));
     }
 }
 
@@ -197,6 +203,7 @@ pub fn build_bodies(
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn deliver_impulses(
     channel: Res<ImpulseChannel>,
     cpu: Option<ResMut<CpuBackend>>,
@@ -204,12 +211,18 @@ fn deliver_impulses(
     frame_bodies: Res<FrameBodies>,
     frame: Res<FrameCount>,
     mut targets: Query<&mut SnowImpulse>,
+    mut deliveries: ResMut<ImpulseDeliveries>,
+    clock: Res<Time<crate::clock::AvalancheSim>>,
 ) {
     let readout = match cpu {
         Some(mut cpu) => Some(ImpulseReadout { impulses: cpu.take_impulses(), frame: frame.0 }),
         None => channel.0.lock().unwrap().take(),
     };
     let Some(readout) = readout else { return };
+    // A paused clock delivers nothing the contact events should read as the snow leaving.
+    if clock.context().substeps() > 0 {
+        deliveries.0 += 1;
+    }
     let q = frame_bodies.uniform.impulse_quantum;
     for (slot, impulse) in readout.impulses.iter().enumerate() {
         if *impulse == BodyImpulse::default() {
