@@ -160,7 +160,7 @@ pub mod prelude {
     pub use crate::render::{SnowGlitter, SnowRendering};
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
-    pub use crate::sim::trigger::{Armed, SnowBlast, TriggerRejected, TriggerRelease};
+    pub use crate::sim::trigger::{Armed, ReleaseOnEntry, SnowBlast, TriggerRejected, TriggerRelease};
     pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};
     pub use crate::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain, TerrainPlanes};
     #[cfg(feature = "ui")]

@@ -199,3 +199,26 @@ fn a_blast_in_a_gpu_app_pushes_as_in_a_cpu_app() {
         assert!((g.velocity() - c.velocity()).length() < 1e-4 * c.velocity().length().max(1.0), "GPU {} vs CPU {}", g.velocity(), c.velocity());
     }
 }
+
+#[test]
+fn a_zone_that_releases_on_entry_waits_for_a_body_over_it() {
+    let mut app = app();
+    let zone = app.world_mut().spawn((ReleaseZone::rect(Vec2::new(30.0, 30.0), Vec2::splat(4.0), 1.0), Armed, ReleaseOnEntry)).id();
+    let other = app.world_mut().spawn((ReleaseZone::rect(Vec2::new(70.0, 30.0), Vec2::splat(4.0), 1.0), Armed)).id();
+    let body = app.world_mut().spawn((SnowCollider::new(SnowShape::Sphere { radius: 1.0 }), Transform::from_xyz(20.0, 5.0, 30.0))).id();
+    for _ in 0..3 {
+        app.update();
+    }
+    assert!(app.world().get::<Released>(zone).is_none(), "the body is 6 m outside the zone");
+    // Over the zone; then over the other zone, which does not release on entry.
+    app.world_mut().get_mut::<Transform>(body).unwrap().translation = Vec3::new(28.0, 5.0, 31.0);
+    app.update();
+    assert!(app.world().get::<Released>(zone).is_some_and(|r| r.particles > 0), "released on entry");
+    let slots = app.world().resource::<SimStats>().slots;
+    app.world_mut().get_mut::<Transform>(body).unwrap().translation = Vec3::new(70.0, 5.0, 30.0);
+    for _ in 0..3 {
+        app.update();
+    }
+    assert!(app.world().get::<Released>(other).is_none(), "a zone without ReleaseOnEntry waits");
+    assert_eq!(app.world().resource::<SimStats>().slots, slots, "released once");
+}

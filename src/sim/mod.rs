@@ -33,7 +33,7 @@ use layout::{Blast, Particle, SimUniform};
 pub use render_world::{GpuSimState, ReadbackChannel};
 use spawn::{ReleaseError, ReleaseZone, Released, release_particles_at, zone_placement};
 use stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
-use trigger::{Armed, SnowBlast, TriggerError, TriggerRejected, TriggerRelease};
+use trigger::{Armed, ReleaseOnEntry, SnowBlast, TriggerError, TriggerRejected, TriggerRelease};
 
 /// Which path to simulate on.
 #[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -145,7 +145,11 @@ impl Plugin for ParticleSimPlugin {
             .register_type::<SimReadback>()
             .register_type::<ReleaseZone>()
             .register_type::<Armed>()
-            .add_systems(PostUpdate, ((choose_backend, release_zones).chain().in_set(AvalancheSystems::Spawn), step_cpu.in_set(AvalancheSystems::Step)));
+            .register_type::<ReleaseOnEntry>()
+            .add_systems(
+                PostUpdate,
+                ((choose_backend, trigger::entry_triggers, release_zones).chain().in_set(AvalancheSystems::Spawn), step_cpu.in_set(AvalancheSystems::Step)),
+            );
         if app.is_plugin_added::<bevy::render::RenderPlugin>() {
             load_particle_library(app);
         }

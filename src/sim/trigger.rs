@@ -4,12 +4,38 @@
 use bevy::prelude::*;
 
 use super::layout::Blast;
+use super::spawn::{ReleaseZone, Released, zone_placement};
+use crate::coupling::SnowCollider;
 
 /// Keeps a [`super::spawn::ReleaseZone`] from releasing at spawn: it waits for a
 /// [`TriggerRelease`] or a [`SnowBlast`] that reaches it (then the marker is removed).
 #[derive(Component, Reflect, Clone, Copy, Debug, Default)]
 #[reflect(Component)]
 pub struct Armed;
+
+/// Makes an [`Armed`] zone release when a body the snow sees (an entity with a [`SnowCollider`])
+/// stands over its outline: the body's origin, horizontally, inside it.
+#[derive(Component, Reflect, Clone, Copy, Debug, Default)]
+#[reflect(Component)]
+pub struct ReleaseOnEntry;
+
+/// The zones [`entry_triggers`] watches.
+type WaitingForEntry = (With<Armed>, With<ReleaseOnEntry>, Without<Released>);
+
+/// Sends a [`TriggerRelease`] for each armed, unreleased [`ReleaseOnEntry`] zone a body stands
+/// over (runs before the zones are released, in the same frame).
+pub(super) fn entry_triggers(
+    zones: Query<(Entity, &ReleaseZone, Option<&GlobalTransform>), WaitingForEntry>,
+    bodies: Query<&GlobalTransform, With<SnowCollider>>,
+    mut triggers: MessageWriter<TriggerRelease>,
+) {
+    for (zone, shape, transform) in &zones {
+        let place = zone_placement(transform);
+        if bodies.iter().any(|b| shape.shape.contains(place.inverse_transform_point(b.translation().xz()))) {
+            triggers.write(TriggerRelease { zone });
+        }
+    }
+}
 
 /// Releases a zone this frame: an armed one, or a spent one again (its slab is laid anew, for
 /// snow that comes back between avalanches). Not a zone (despawned, say): a warning and a
