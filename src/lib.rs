@@ -32,7 +32,8 @@ use params::{ActiveParams, DemParams, ParamsRejected, SimSettings, TerrainContac
 ///    transform propagation (and, with the `ice` plugin, after rapier's writeback);
 /// 5. `Clock`: advance `Time<AvalancheSim>` and decide this frame's substeps;
 /// 6. `Step`: the CPU path simulates (the GPU path runs later, in the render world);
-/// 7. `Readback`: statistics and body impulses from the CPU path or the latest GPU readback.
+/// 7. `Readback`: statistics and body impulses from the CPU path or the latest GPU readback;
+/// 8. `Queries`: the depth queries and burial depths from this frame's particles.
 ///
 /// Edit coefficients and spawn zones in `Update` (or before `Params`) to take effect this frame.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -51,6 +52,8 @@ pub enum AvalancheSystems {
     Step,
     /// Statistics and body impulses from the CPU path or the latest GPU readback.
     Readback,
+    /// Depth queries and burial ([`sim::depth::SnowDepth`]) from this frame's particles.
+    Queries,
 }
 
 /// The crate's render-world systems, for ordering your own around them:
@@ -111,6 +114,7 @@ impl Plugin for AvalancheCorePlugin {
                 AvalancheSystems::Clock,
                 AvalancheSystems::Step,
                 AvalancheSystems::Readback,
+                AvalancheSystems::Queries,
             )
                 .chain(),
         )
@@ -158,6 +162,7 @@ pub mod prelude {
     pub use crate::params::{ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
     pub use crate::presets::{LoadPreset, PresetFailed, SavePreset};
     pub use crate::render::{SnowGlitter, SnowRendering};
+    pub use crate::sim::depth::{SnowBurial, SnowDepth};
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
     pub use crate::sim::trigger::{Armed, ReleaseOnEntry, SnowBlast, TriggerRejected, TriggerRelease};

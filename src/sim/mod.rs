@@ -5,6 +5,7 @@
 pub mod bodies;
 #[doc(hidden)]
 pub mod cpu;
+pub mod depth;
 #[doc(hidden)]
 pub mod gpu;
 pub mod grid;
@@ -135,6 +136,8 @@ impl Plugin for ParticleSimPlugin {
             .init_resource::<FrameSpawns>()
             .init_resource::<ParticleSlots>()
             .init_resource::<bodies::FrameBodies>()
+            .init_resource::<depth::SnowDepth>()
+            .register_type::<depth::SnowBurial>()
             .add_message::<ResetAvalanche>()
             .add_message::<ReleaseFailed>()
             .add_message::<TriggerRelease>()
@@ -154,6 +157,7 @@ impl Plugin for ParticleSimPlugin {
             load_particle_library(app);
         }
         render_world::build(app);
+        app.add_systems(PostUpdate, depth::update_snow_depth.in_set(AvalancheSystems::Queries));
     }
 }
 
