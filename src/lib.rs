@@ -5,6 +5,8 @@ pub mod clock;
 #[doc(hidden)]
 pub mod compute;
 pub mod coupling;
+#[cfg(feature = "debug")]
+pub mod debug;
 #[cfg(feature = "rapier")]
 pub mod ice;
 pub mod mesher;
@@ -156,6 +158,8 @@ impl PluginGroup for AvalanchePlugins {
 pub mod prelude {
     pub use crate::clock::{AvalancheSim, ClockMode};
     pub use crate::coupling::{SnowBodyVelocity, SnowCollider, SnowContactEnded, SnowContactEvents, SnowContactStarted, SnowCoupling, SnowImpulse, SnowShape};
+    #[cfg(feature = "debug")]
+    pub use crate::debug::{AvalancheDebug, AvalancheDebugPlugin};
     #[cfg(feature = "rapier")]
     pub use crate::ice::{BreakableJoint, IcePlugin, IceSequence, IceShelf, IceSlate, JointBroken};
     pub use crate::mesher::{MesherSettings, MesherWindow};

@@ -6,6 +6,7 @@ mod common;
 mod app;
 mod bad_input;
 mod coupling;
+mod debug;
 mod depth;
 mod events;
 mod flow_depth;

@@ -32,7 +32,7 @@ use cpu::CpuSim;
 use grid::SimGrid;
 use layout::{Blast, Particle, SimUniform};
 pub use render_world::{GpuSimState, ReadbackChannel};
-use spawn::{ReleaseError, ReleaseZone, Released, release_particles_at, zone_placement};
+use spawn::{ReleaseError, ReleaseZone, Released, ZoneState, release_particles_at, zone_placement};
 use stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
 use trigger::{Armed, ReleaseOnEntry, SnowBlast, TriggerError, TriggerRejected, TriggerRelease};
 
@@ -193,10 +193,6 @@ fn choose_backend(
     }
     info!("avalanche simulation backend: {:?}", stats.backend);
 }
-
-/// A release zone as `release_zones` reads it: whether it has released, waits for a trigger, and
-/// where its transform puts it.
-type ZoneState = (Entity, &'static ReleaseZone, Has<Released>, Has<Armed>, Option<&'static GlobalTransform>);
 
 #[allow(clippy::too_many_arguments)]
 fn release_zones(

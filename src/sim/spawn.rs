@@ -239,6 +239,10 @@ pub fn zone_placement(transform: Option<&GlobalTransform>) -> Isometry2d {
     Isometry2d::new(Vec2::new(translation.x, translation.z), Rot2::radians(-yaw))
 }
 
+/// A release zone as the systems read it: its entity, whether it has released, whether it waits
+/// for a trigger, and where its transform puts it.
+pub type ZoneState = (Entity, &'static ReleaseZone, Has<Released>, Has<crate::sim::trigger::Armed>, Option<&'static GlobalTransform>);
+
 /// Marks a zone whose snow has been released.
 #[derive(Component, Clone, Copy, Debug)]
 pub struct Released {

@@ -68,6 +68,12 @@ pub fn draw(world: &mut World) {
                     ui_for_resource::<MesherSettings>(world, ui);
                 });
             }
+            #[cfg(feature = "debug")]
+            if world.contains_resource::<crate::debug::AvalancheDebug>() {
+                ui.collapsing("Debug drawing", |ui| {
+                    ui_for_resource::<crate::debug::AvalancheDebug>(world, ui);
+                });
+            }
         });
     });
     apply(world, actions);
