@@ -7,6 +7,7 @@ use crate::AvalancheSystems;
 use crate::coupling::{SnowCollider, SnowShape};
 use crate::mesher::MesherSettings;
 use crate::mesher::cpu::window_origin;
+use crate::render::SnowRendering;
 use crate::sim::CpuBackend;
 use crate::sim::SimConfig;
 use crate::sim::spawn::{ReleaseShape, ZoneState, zone_placement};
@@ -25,11 +26,14 @@ pub struct AvalancheDebug {
     pub mesher_window: bool,
     /// The terrain's extent and the neighbour grid's wrap period from the terrain's corner.
     pub bounds: bool,
+    /// Sprites coloured by speed on every camera: orange at this speed (m/s); 0 off (sets
+    /// [`SnowRendering::speed_colors`] when changed).
+    pub speed_colors: f32,
 }
 
 impl Default for AvalancheDebug {
     fn default() -> Self {
-        Self { zones: true, colliders: true, mesher_window: true, bounds: true }
+        Self { zones: true, colliders: true, mesher_window: true, bounds: true, speed_colors: 0.0 }
     }
 }
 
@@ -40,7 +44,7 @@ impl Plugin for AvalancheDebugPlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<AvalancheDebug>()
             .register_type::<AvalancheDebug>()
-            .add_systems(PostUpdate, (draw_zones, draw_colliders, draw_bounds).after(AvalancheSystems::Queries));
+            .add_systems(PostUpdate, (draw_zones, draw_colliders, draw_bounds, colour_sprites).after(AvalancheSystems::Queries));
     }
 }
 
@@ -173,5 +177,13 @@ fn draw_bounds(
         let origin = window_origin(&u, particles);
         let size = settings.dims.as_vec3() * settings.voxel_size;
         gizmos.cube(Transform::from_translation(origin + 0.5 * size).with_scale(size), Color::srgb(0.3, 1.0, 1.0));
+    }
+}
+
+fn colour_sprites(debug: Res<AvalancheDebug>, mut cameras: Query<&mut SnowRendering>) {
+    if debug.is_changed() {
+        for mut rendering in &mut cameras {
+            rendering.speed_colors = debug.speed_colors;
+        }
     }
 }

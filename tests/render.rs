@@ -227,3 +227,26 @@ fn steady_frames_and_new_sizes_create_no_pipeline() {
     s.app.update();
     assert!(created(&mut s) > warm, "the draws' pipelines for 4× MSAA are counted");
 }
+
+/// Sprites coloured by speed: the snow that has started to flow (2 cm/s and more, 56 ms after
+/// its release) turns orange (red over blue); uncoloured it is white.
+#[test]
+fn sprites_coloured_by_speed_turn_the_flowing_snow_orange() {
+    let mut s = scene_with(None, AvalanchePlugins.build().disable::<bevy_avalanche::mesher::MesherPlugin>());
+    let white = capture(&mut s);
+    set_snow(&mut s, |r| r.sprites = false);
+    let bare = capture(&mut s);
+    set_snow(&mut s, |r| (r.sprites, r.speed_colors) = (true, 0.02));
+    let coloured = capture(&mut s);
+    let speeds: Vec<f32> = s.app.world().resource::<ParticleSnapshot>().particles.iter().filter(|p| p.is_alive()).map(|p| p.velocity().length()).collect();
+    let moving = speeds.iter().filter(|v| **v > 0.02).count();
+    assert!(moving as f32 > 0.5 * speeds.len() as f32, "{moving} of {} particles faster than 0.02 m/s", speeds.len());
+    let warmth = |img: &[[u8; 4]]| {
+        let snow: Vec<f32> = img.iter().zip(&bare).filter(|(a, b)| differs(**a, **b)).map(|(p, _)| p[0] as f32 - p[2] as f32).collect();
+        assert!(snow.len() > 100, "{} sprite pixels", snow.len());
+        snow.iter().sum::<f32>() / snow.len() as f32
+    };
+    let (w, c) = (warmth(&white), warmth(&coloured));
+    assert!(w.abs() < 30.0, "white sprites: red − blue {w}");
+    assert!(c > w + 60.0, "speed colours: red − blue {c} against {w}");
+}

@@ -291,6 +291,7 @@ fn view_uniform(
         surface_color: LinearRgba::from(settings.surface_color).to_vec4(),
         sparkle_size: glitter.map_or(0.06, |g| g.size.max(1e-3)),
         tonemap_in_shader: (!camera.hdr) as u32,
+        speed_colors: if settings.speed_colors.is_finite() { settings.speed_colors.max(0.0) } else { 0.0 },
         ..default()
     };
     u.set_fog(fog);

@@ -48,6 +48,9 @@ pub struct SnowRendering {
     pub sprite_color: Color,
     /// Surface colour (lit likewise).
     pub surface_color: Color,
+    /// Colours the sprites by speed when > 0: from `sprite_color` at rest to orange at this
+    /// speed (m/s) and above; 0 keeps them all `sprite_color`.
+    pub speed_colors: f32,
 }
 
 impl Default for SnowRendering {
@@ -59,6 +62,7 @@ impl Default for SnowRendering {
             sprite_lift: 0.15,
             sprite_color: Color::srgb(0.93, 0.95, 1.0),
             surface_color: Color::srgb(0.9, 0.93, 0.98),
+            speed_colors: 0.0,
         }
     }
 }

@@ -34,7 +34,8 @@ struct SnowView {
     sparkle_size: f32,
     // 1 when the view is not HDR: Bevy then tonemaps inside material shaders, so do we.
     tonemap_in_shader: u32,
-    _pad_a: u32,
+    // Speed (m/s) at which sprites are fully orange; 0: speed does not colour them.
+    speed_colors: f32,
     _pad_b: u32,
     _pad_c: u32,
 }

@@ -12,7 +12,11 @@ struct SpriteOut {
     @location(0) uv: vec2<f32>,
     @location(1) centre_view: vec3<f32>,
     @location(2) radius: f32,
+    @location(3) speed: f32,
 }
+
+// The colour of the fastest sprites when `speed_colors` is on (linear).
+const FAST = vec3<f32>(1.0, 0.25, 0.03);
 
 const CORNERS = array<vec2<f32>, 6>(
     vec2<f32>(-1.0, -1.0), vec2<f32>(1.0, -1.0), vec2<f32>(1.0, 1.0),
@@ -36,6 +40,7 @@ fn vertex(@builtin(vertex_index) vertex: u32, @builtin(instance_index) instance:
     out.uv = corner;
     out.centre_view = centre;
     out.radius = r;
+    out.speed = length(p.vel_inv_mass.xyz);
     return out;
 }
 
@@ -57,7 +62,11 @@ fn fragment(in: SpriteOut) -> SpriteFragment {
     let n = normalize((view.world_from_view * vec4<f32>(n_view, 0.0)).xyz);
     let p = (view.world_from_view * vec4<f32>(p_view, 1.0)).xyz;
     var out: SpriteFragment;
-    out.color = finish_color(apply_fog(shade_snow(view.sprite_color.rgb, n, p), p));
+    var base = view.sprite_color.rgb;
+    if view.speed_colors > 0.0 {
+        base = mix(base, FAST, clamp(in.speed / view.speed_colors, 0.0, 1.0));
+    }
+    out.color = finish_color(apply_fog(shade_snow(base, n, p), p));
     out.snow = snow_mask(n, p);
     out.depth = clip.z / clip.w;
     return out;

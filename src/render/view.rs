@@ -34,7 +34,7 @@ pub struct SnowView {
     pub fog_bi: Vec3,
     pub sparkle_size: f32,
     pub tonemap_in_shader: u32,
-    pub _pad_a: u32,
+    pub speed_colors: f32,
     pub _pad_b: u32,
     pub _pad_c: u32,
 }
