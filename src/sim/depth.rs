@@ -13,6 +13,9 @@ use crate::terrain::TerrainPlanes;
 /// The snow over the terrain, per terrain cell, from the particles: every frame on the CPU path;
 /// on the GPU path from [`super::stats::SimReadback`]'s copies, so only while it is on, and a frame
 /// or two behind the simulation. Never waits for the GPU.
+///
+/// Opt-in, as it costs a pass over the particles and the terrain's cells: insert it (or give an
+/// entity a [`SnowBurial`], which inserts it) to have it kept.
 #[derive(Resource, Clone, Debug, Default)]
 pub struct SnowDepth {
     /// The terrain grid the field lies on (origin, cell, cells) and the density that turns mass
@@ -99,8 +102,10 @@ pub struct SnowBurial {
 
 /// Rebuilds [`SnowDepth`] from the CPU path's particles or a fresh GPU readback, then the
 /// burial depths.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn update_snow_depth(
-    mut depth: ResMut<SnowDepth>,
+    mut commands: Commands,
+    depth: Option<ResMut<SnowDepth>>,
     cpu: Option<Res<CpuBackend>>,
     snapshot: Res<ParticleSnapshot>,
     stats: Res<super::stats::SimStats>,
@@ -108,10 +113,17 @@ pub(super) fn update_snow_depth(
     active: Res<ActiveParams>,
     mut buried: Query<(&GlobalTransform, &mut SnowBurial)>,
 ) {
+    let Some(mut depth) = depth else {
+        if !buried.is_empty() {
+            commands.insert_resource(SnowDepth::default());
+        }
+        return;
+    };
     let Some(planes) = planes else { return };
+    let fresh = depth.is_added();
     match &cpu {
-        Some(cpu) if cpu.is_changed() || planes.is_changed() => depth.rebuild(&active, &planes, &cpu.particles, stats.substeps),
-        None if snapshot.is_changed() || planes.is_changed() => depth.rebuild(&active, &planes, &snapshot.particles, snapshot.substeps),
+        Some(cpu) if fresh || cpu.is_changed() || planes.is_changed() => depth.rebuild(&active, &planes, &cpu.particles, stats.substeps),
+        None if fresh || snapshot.is_changed() || planes.is_changed() => depth.rebuild(&active, &planes, &snapshot.particles, snapshot.substeps),
         _ => return,
     }
     for (transform, mut burial) in &mut buried {

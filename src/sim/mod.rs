@@ -136,7 +136,6 @@ impl Plugin for ParticleSimPlugin {
             .init_resource::<FrameSpawns>()
             .init_resource::<ParticleSlots>()
             .init_resource::<bodies::FrameBodies>()
-            .init_resource::<depth::SnowDepth>()
             .register_type::<depth::SnowBurial>()
             .add_message::<ResetAvalanche>()
             .add_message::<ReleaseFailed>()
