@@ -50,8 +50,8 @@ pub enum BackendChoice {
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq)]
 #[reflect(Resource)]
 pub struct SimConfig {
-    /// Particle slots (GPU memory: about 80 bytes each, plus 256 for the granular law's contact
-    /// history).
+    /// Particle slots (GPU memory: about 92 bytes each with the cell table, plus 256 for the
+    /// granular law's contact history); removed particles' slots are taken by later releases.
     pub capacity: u32,
     /// Wrapped grid cells per axis; powers of two ≥ 4.
     pub grid_dims: UVec3,
