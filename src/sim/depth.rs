@@ -111,6 +111,7 @@ pub(super) fn update_snow_depth(
     stats: Res<super::stats::SimStats>,
     planes: Option<Res<TerrainPlanes>>,
     active: Res<ActiveParams>,
+    (readback, mut warned): (Res<super::stats::SimReadback>, Local<bool>),
     mut buried: Query<(&GlobalTransform, &mut SnowBurial)>,
 ) {
     let Some(mut depth) = depth else {
@@ -119,6 +120,10 @@ pub(super) fn update_snow_depth(
         }
         return;
     };
+    if stats.backend == super::stats::SimBackend::Gpu && !readback.enabled && !*warned {
+        warn!("SnowDepth and SnowBurial are built from the particle readback on the GPU path: turn SimReadback on, or they stay as they are");
+        *warned = true;
+    }
     let Some(planes) = planes else { return };
     let fresh = depth.is_added();
     match &cpu {
