@@ -10,7 +10,7 @@ use crate::mesher::cpu::window_origin;
 use crate::render::SnowRendering;
 use crate::sim::CpuBackend;
 use crate::sim::SimConfig;
-use crate::sim::spawn::{ReleaseShape, ZoneState, zone_placement};
+use crate::sim::spawn::{ReleaseShape, ZoneState, rect_corners, zone_placement};
 use crate::sim::stats::ParticleSnapshot;
 use crate::terrain::TerrainPlanes;
 
@@ -55,21 +55,14 @@ const LIFT: f32 = 0.3;
 /// polygon's corners placed by `place`, a mask's bounding rectangle.
 pub fn zone_outline(shape: &ReleaseShape, place: Isometry2d) -> Vec<Vec2> {
     let local = match shape {
-        ReleaseShape::Rect { center, half_size } => {
-            let h = half_size.abs();
-            [-h, Vec2::new(h.x, -h.y), h, Vec2::new(-h.x, h.y)].map(|c| *center + c).to_vec()
-        }
+        ReleaseShape::Rect { center, half_size } => rect_corners(*center, *half_size).to_vec(),
         ReleaseShape::Polygon(points) => points.clone(),
-        ReleaseShape::Mask { origin, cell, width, set } => {
-            let w = (*width).max(1);
-            let (lo, hi) = set.iter().enumerate().filter(|(_, s)| **s).fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), (i, _)| {
-                let p = *origin + Vec2::new((i as u32 % w) as f32, (i as u32 / w) as f32) * *cell;
-                (lo.min(p), hi.max(p))
-            });
+        ReleaseShape::Mask { .. } => {
+            let (lo, hi) = shape.set_samples().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(p), hi.max(p)));
             if lo.x > hi.x {
                 return Vec::new();
             }
-            vec![lo, Vec2::new(hi.x, lo.y), hi, Vec2::new(lo.x, hi.y)]
+            rect_corners(0.5 * (lo + hi), 0.5 * (hi - lo)).to_vec()
         }
     };
     let mut out: Vec<Vec2> = local.iter().map(|p| place.transform_point(*p)).collect();

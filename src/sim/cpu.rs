@@ -255,14 +255,14 @@ pub fn build_depth(u: &SimUniform, particles: &[Particle], depth: &mut Vec<u32>)
 }
 
 /// The terrain cell under a position, if within the extent (twin of `depth_cell`).
-fn depth_cell(u: &SimUniform, p: Vec3) -> Option<IVec2> {
+pub(crate) fn depth_cell(u: &SimUniform, p: Vec3) -> Option<IVec2> {
     // Checked before flooring: for f ≥ 0 truncation is the floor, with no libm call.
     let f = (Vec2::new(p.x, p.z) - Vec2::from_array(u.terrain_origin)) / u.terrain_cell;
     (f.x >= 0.0 && f.y >= 0.0 && f.x < u.terrain_dims[0] as f32 && f.y < u.terrain_dims[1] as f32).then(|| f.as_ivec2())
 }
 
 /// Index of a terrain cell, if on the terrain (twin of `depth_index`).
-fn depth_index(u: &SimUniform, c: IVec2) -> Option<usize> {
+pub(crate) fn depth_index(u: &SimUniform, c: IVec2) -> Option<usize> {
     let (w, d) = (u.terrain_dims[0] as i32, u.terrain_dims[1] as i32);
     (c.x >= 0 && c.y >= 0 && c.x < w && c.y < d).then(|| (c.y * w + c.x) as usize)
 }

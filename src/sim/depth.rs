@@ -4,8 +4,8 @@
 use bevy::prelude::*;
 
 use super::CpuBackend;
-use super::cpu::build_depth;
-use super::layout::{DEPTH_QUANTUM, Particle, SimUniform};
+use super::cpu::{build_depth, depth_cell, depth_index, flow_depth};
+use super::layout::{Particle, SimUniform};
 use super::stats::ParticleSnapshot;
 use crate::params::ActiveParams;
 use crate::terrain::TerrainPlanes;
@@ -34,8 +34,11 @@ impl SnowDepth {
     /// around the point, spread over their area (multiply by cos θ for the slope-normal flow
     /// thickness the depth-averaged friction laws use); 0 off the terrain or before any snow.
     pub fn at(&self, x: f32, z: f32) -> f32 {
-        let volume: f32 = self.around(x, z).map(|k| self.counts[k] as f32).sum();
-        volume * DEPTH_QUANTUM / (9.0 * self.uniform.terrain_cell * self.uniform.terrain_cell)
+        if self.counts.is_empty() {
+            return 0.0;
+        }
+        // The flow depth field's own read, vertical (cos θ = 1).
+        flow_depth(&self.uniform, &self.counts, Vec3::new(x, 0.0, z), 1.0)
     }
 
     /// Height (m) of the snow's highest point over the 3 × 3 terrain cells around world (x, z), if
@@ -50,20 +53,11 @@ impl SnowDepth {
         self.surface(point.x, point.z).map_or(0.0, |top| (top - point.y).max(0.0))
     }
 
-    fn cell(&self, x: f32, z: f32) -> Option<IVec2> {
-        let u = &self.uniform;
-        let f = (Vec2::new(x, z) - Vec2::from_array(u.terrain_origin)) / u.terrain_cell;
-        (f.x >= 0.0 && f.y >= 0.0 && f.x < u.terrain_dims[0] as f32 && f.y < u.terrain_dims[1] as f32 && !self.counts.is_empty()).then(|| f.as_ivec2())
-    }
-
+    /// The terrain cells of the 3 × 3 around world (x, z) that lie on the terrain.
     fn around(&self, x: f32, z: f32) -> impl Iterator<Item = usize> + '_ {
-        let (w, d) = (self.uniform.terrain_dims[0] as i32, self.uniform.terrain_dims[1] as i32);
-        let c = self.cell(x, z);
-        (-1..=1)
-            .flat_map(|dz| (-1..=1).map(move |dx| IVec2::new(dx, dz)))
-            .filter_map(move |o| c.map(|c| c + o))
-            .filter(move |c| c.x >= 0 && c.y >= 0 && c.x < w && c.y < d)
-            .map(move |c| (c.y * w + c.x) as usize)
+        let u = &self.uniform;
+        let c = depth_cell(u, Vec3::new(x, 0.0, z)).filter(|_| !self.tops.is_empty());
+        (-1..=1).flat_map(|dz| (-1..=1).map(move |dx| IVec2::new(dx, dz))).filter_map(move |o| c.and_then(|c| depth_index(u, c + o)))
     }
 
     /// Rebuilds the field from `particles` on the terrain `planes`.
@@ -82,8 +76,7 @@ impl SnowDepth {
         self.tops.clear();
         self.tops.resize(cells, f32::NEG_INFINITY);
         for p in particles.iter().filter(|p| p.is_alive()) {
-            if let Some(c) = self.cell(p.position().x, p.position().z) {
-                let k = (c.y * u.terrain_dims[0] as i32 + c.x) as usize;
+            if let Some(k) = depth_cell(&u, p.position()).and_then(|c| depth_index(&u, c)) {
                 self.tops[k] = self.tops[k].max(p.position().y + p.radius());
             }
         }

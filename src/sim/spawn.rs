@@ -50,7 +50,24 @@ pub enum ReleaseShape {
     },
 }
 
+/// The corners of the rectangle of `half_size` about `center`, counter-clockwise from the lowest.
+pub(crate) fn rect_corners(center: Vec2, half_size: Vec2) -> [Vec2; 4] {
+    let h = half_size.abs();
+    [-h, Vec2::new(h.x, -h.y), h, Vec2::new(-h.x, h.y)].map(|c| center + c)
+}
+
 impl ReleaseShape {
+    /// The positions of a mask's set samples (nothing for other shapes).
+    pub(crate) fn set_samples(&self) -> impl Iterator<Item = Vec2> + '_ {
+        let mask = match self {
+            Self::Mask { origin, cell, width, set } => Some((*origin, *cell, (*width).max(1), set)),
+            _ => None,
+        };
+        mask.into_iter().flat_map(|(origin, cell, w, set)| {
+            set.iter().enumerate().filter(|(_, s)| **s).map(move |(i, _)| origin + Vec2::new((i as u32 % w) as f32, (i as u32 / w) as f32) * cell)
+        })
+    }
+
     fn bounds(&self) -> (Vec2, Vec2) {
         match self {
             Self::Rect { center, half_size } => (*center - half_size.abs(), *center + half_size.abs()),
@@ -96,14 +113,7 @@ impl ReleaseShape {
                 let twice: f32 = poly.iter().enumerate().map(|(i, a)| a.perp_dot(poly[(i + 1) % poly.len()])).sum();
                 0.5 * twice.abs()
             }
-            Self::Mask { origin, cell, width, set } => {
-                let w = (*width).max(1);
-                let inside = set.iter().enumerate().filter(|(i, s)| {
-                    let p = *origin + Vec2::new((*i as u32 % w) as f32, (*i as u32 / w) as f32) * *cell;
-                    **s && p.cmpge(lo).all() && p.cmple(hi).all()
-                });
-                inside.count() as f32 * cell * cell
-            }
+            Self::Mask { cell, .. } => self.set_samples().filter(|p| p.cmpge(lo).all() && p.cmple(hi).all()).count() as f32 * cell * cell,
         }
     }
 
@@ -114,10 +124,7 @@ impl ReleaseShape {
         let moved = place.rotation == Rot2::IDENTITY;
         Some(match self {
             Self::Rect { center, half_size } if moved => Self::Rect { center: place.transform_point(*center), half_size: *half_size },
-            Self::Rect { center, half_size } => {
-                let h = half_size.abs();
-                Self::Polygon([-h, Vec2::new(h.x, -h.y), h, Vec2::new(-h.x, h.y)].map(|c| place.transform_point(*center + c)).to_vec())
-            }
+            Self::Rect { center, half_size } => Self::Polygon(rect_corners(*center, *half_size).map(|c| place.transform_point(c)).to_vec()),
             Self::Polygon(points) => Self::Polygon(points.iter().map(|p| place.transform_point(*p)).collect()),
             Self::Mask { origin, cell, width, set } if moved => {
                 Self::Mask { origin: place.transform_point(*origin), cell: *cell, width: *width, set: set.clone() }
@@ -142,12 +149,8 @@ impl ReleaseShape {
         if let Some(shape) = self.placed(place) {
             return shape.area_within(lo, hi);
         }
-        let Self::Mask { origin, cell, width, set } = self else { unreachable!("only a rotated mask has no placed shape") };
-        let w = (*width).max(1);
-        let inside = set.iter().enumerate().filter(|(i, s)| {
-            let p = place.transform_point(*origin + Vec2::new((*i as u32 % w) as f32, (*i as u32 / w) as f32) * *cell);
-            **s && p.cmpge(lo).all() && p.cmple(hi).all()
-        });
+        let Self::Mask { cell, .. } = self else { unreachable!("only a rotated mask has no placed shape") };
+        let inside = self.set_samples().map(|p| place.transform_point(p)).filter(|p| p.cmpge(lo).all() && p.cmple(hi).all());
         inside.count() as f32 * cell * cell
     }
 
@@ -166,16 +169,7 @@ impl ReleaseShape {
                     p.distance(a + (b - a) * t)
                 })
                 .fold(f32::INFINITY, f32::min),
-            Self::Mask { origin, cell, width, set } => {
-                let w = (*width).max(1);
-                let nearest = set
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, s)| **s)
-                    .map(|(i, _)| p.distance(*origin + Vec2::new((i as u32 % w) as f32, (i as u32 / w) as f32) * *cell))
-                    .fold(f32::INFINITY, f32::min);
-                (nearest - 0.5 * cell).max(0.0)
-            }
+            Self::Mask { cell, .. } => (self.set_samples().map(|s| p.distance(s)).fold(f32::INFINITY, f32::min) - 0.5 * cell).max(0.0),
         }
     }
 

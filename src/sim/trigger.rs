@@ -7,8 +7,10 @@ use super::layout::Blast;
 use super::spawn::{ReleaseZone, Released, zone_placement};
 use crate::coupling::SnowCollider;
 
-/// Keeps a [`super::spawn::ReleaseZone`] from releasing at spawn: it waits for a
-/// [`TriggerRelease`] or a [`SnowBlast`] that reaches it (then the marker is removed).
+/// Keeps a [`super::spawn::ReleaseZone`] from releasing at spawn, and again after a reset: it
+/// waits for a [`TriggerRelease`], a [`SnowBlast`] that reaches it, or a body over it with
+/// [`ReleaseOnEntry`]. The marker stays: it is how the zone is triggered, not whether it has
+/// released ([`Released`] says that).
 #[derive(Component, Reflect, Clone, Copy, Debug, Default)]
 #[reflect(Component)]
 pub struct Armed;
