@@ -33,8 +33,10 @@ use params::{ActiveParams, DemParams, ParamsRejected, SimSettings, TerrainContac
 /// 4. `Bodies`: rigid bodies with a [`coupling::SnowCollider`] become this frame's colliders, after
 ///    transform propagation (and, with the `ice` plugin, after rapier's writeback);
 /// 5. `Clock`: advance `Time<AvalancheSim>` and decide this frame's substeps;
-/// 6. `Step`: the CPU path simulates (the GPU path runs later, in the render world);
-/// 7. `Readback`: statistics and body impulses from the CPU path or the latest GPU readback;
+/// 6. `Step`: the CPU path simulates and bakes settled snow (the GPU path runs later, in the
+///    render world); the [`sim::deposit::SnowDeposit`] follows the CPU path's or the latest GPU copy;
+/// 7. `Readback`: statistics and body impulses from the CPU path or the latest GPU readback, and
+///    the terrain redrawn under a changed deposit;
 /// 8. `Queries`: the depth queries and burial depths from this frame's particles.
 ///
 /// Edit coefficients and spawn zones in `Update` (or before `Params`) to take effect this frame.
@@ -50,7 +52,8 @@ pub enum AvalancheSystems {
     Bodies,
     /// Advance `Time<AvalancheSim>` and decide this frame's substeps.
     Clock,
-    /// The CPU path simulates (the GPU path runs in the render world).
+    /// The CPU path simulates and bakes (the GPU path runs in the render world); the deposit is
+    /// collected.
     Step,
     /// Statistics and body impulses from the CPU path or the latest GPU readback.
     Readback,
@@ -166,6 +169,7 @@ pub mod prelude {
     pub use crate::params::{ContactModel, DemParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
     pub use crate::presets::{LoadPreset, PresetFailed, SavePreset};
     pub use crate::render::{SnowGlitter, SnowRendering};
+    pub use crate::sim::deposit::{ClearDeposit, SnowBaking, SnowDeposit};
     pub use crate::sim::depth::{SnowBurial, SnowDepth};
     pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};

@@ -5,6 +5,7 @@ mod common;
 
 mod app;
 mod bad_input;
+mod baking;
 mod coupling;
 mod debug;
 mod depth;

@@ -37,6 +37,12 @@ shared_constants! {
     SAMOSAT_B: f32 [f32] = 4.13;
     /// Volume (m³) of one count of the flow depth field: a terrain cell holds up to 4.3·10⁵ m³.
     DEPTH_QUANTUM: f32 [f32] = 1e-4;
+    /// Baking: particles whose centres lie within this many times their radii's sum are one
+    /// group for the rest clock (touching, or all but: a resting lattice's neighbours may not
+    /// overlap), so a resting pile bakes as one.
+    REST_REACH: f32 [f32] = 1.25;
+    /// Widest footprint of a baked particle on the deposit, in terrain samples from its centre.
+    BAKE_REACH: u32 [u32] = 8;
     /// Contact law, as stored in `SimUniform::contact_model`: the paper's.
     CONTACT_PAPER: u32 [u32] = 0;
     /// Contact law: the granular one.

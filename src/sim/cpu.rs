@@ -10,15 +10,18 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4, Vec4Swizzles};
 use rayon::prelude::*;
 
+use super::bake::{depth_counts, rest_time};
 use super::bodies::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use super::bodies::layout::BodyImpulse;
 use super::bodies::scene::BodyScene;
+use super::deposit::SnowDeposit;
 use super::grid::SimGrid;
 use super::layout::{
     Blast, CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
     ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters, TANGENTIAL_DAMPING,
 };
 use super::response::{CONTACT_SKIN, normal_response};
+use crate::compute::constants::REST_REACH;
 use crate::terrain::TerrainPlanes;
 
 /// Whether a particle takes part in contacts (twin of `in_grid` in common.wgsl).
@@ -249,7 +252,7 @@ pub fn build_depth(u: &SimUniform, particles: &[Particle], depth: &mut Vec<u32>)
     }
     for p in live() {
         if let Some(k) = depth_cell(u, p.position()).and_then(|c| depth_index(u, c)) {
-            depth[k] += (1.0 / (p.vel_inv_mass.w * u.flow_density * DEPTH_QUANTUM)).round() as u32;
+            depth[k] += depth_counts(u, p);
         }
     }
 }
@@ -383,6 +386,9 @@ pub struct CpuSim {
     pub bodies: std::sync::Arc<BodyScene>,
     /// Impulse sums per body slot since the last [`CpuSim::take_impulses`].
     pub impulses: Vec<BodyImpulse>,
+    /// The baked snow (see [`CpuSim::bake`]); the step collides with its surface while it lies on
+    /// the terrain it is given.
+    pub deposit: SnowDeposit,
     sorted: Vec<Particle>,
 }
 
@@ -402,6 +408,7 @@ impl CpuSim {
             contact_model: 0,
             bodies: Default::default(),
             impulses: Vec::new(),
+            deposit: SnowDeposit::default(),
             sorted: Vec::new(),
         }
     }
@@ -519,13 +526,15 @@ impl CpuSim {
 
     /// Sum of contact forces on the particle at sorted slot `j`; the particle itself adds exactly
     /// zero, as on the GPU. With the granular law, also the torque, what resists rolling and the
-    /// new contact history (its spin is set by the step).
+    /// new contact history (its spin is set by the step; its `rest` holds the least rest time of a
+    /// neighbour within [`REST_REACH`] in the last substep, `f32::MAX` for none, until the step
+    /// sets it).
     fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle) -> (Vec3, Vec3A, RollingSums, ParticleHistory) {
         let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
         let mut force = Vec3A::ZERO;
         let mut torque = Vec3A::ZERO;
         let mut rolling = RollingSums::default();
-        let mut next = ParticleHistory::default();
+        let mut next = ParticleHistory { rest: f32::MAX, ..ParticleHistory::default() };
         if u.contact_model == CONTACT_GRANULAR {
             let mine = &self.history[self.values[j] as usize];
             let wa = Vec3A::from_array(mine.spin);
@@ -533,7 +542,12 @@ impl CpuSim {
             self.for_each_candidate(p.position(), |k| {
                 let partner = self.values[k] + 1;
                 let b = &self.sorted[k];
-                let wb = Vec3A::from_array(self.history[self.values[k] as usize].spin);
+                let partner_history = &self.history[self.values[k] as usize];
+                let reach = REST_REACH * (ra + b.radius());
+                if k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
+                    next.rest = next.rest.min(partner_history.rest);
+                }
+                let wb = Vec3A::from_array(partner_history.spin);
                 let Some(c) = granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, b, wb, || remembered_xi(&mine.contacts, partner)) else {
                     return;
                 };
@@ -551,8 +565,11 @@ impl CpuSim {
         (force.into(), torque, rolling, next)
     }
 
-    /// One substep (`u.num_particles` is ignored: every stored particle is stepped).
+    /// One substep on `planes` raised by the deposit (`u.num_particles` is ignored: every stored
+    /// particle is stepped).
     pub fn step(&mut self, u: &SimUniform, planes: &TerrainPlanes) {
+        let surface = self.deposit.surface().filter(|s| s.generation == planes.generation).cloned();
+        let planes = surface.as_ref().unwrap_or(planes);
         if u.contact_model != self.contact_model {
             // Another law's entries (or none) are no history for this one.
             self.contact_model = u.contact_model;
@@ -591,8 +608,8 @@ impl CpuSim {
                     if let Some(here) = here {
                         rolling.add_ground(u, ground_support(u, here, p.position(), r, inv_mass), r);
                     }
-                    let spin = Vec3A::from_array(this.history[this.values[j] as usize].spin);
-                    history.spin = spin_response(u, spin, torque, &rolling, inv_mass, r).to_array();
+                    let before = &this.history[this.values[j] as usize];
+                    history.spin = spin_response(u, Vec3A::from_array(before.spin), torque, &rolling, inv_mass, r).to_array();
                 }
                 v = bodies_velocity(&this.bodies, &sums, u.dt, p.position(), v, r, inv_mass);
                 let c = p.position() + v * u.dt;
@@ -605,6 +622,9 @@ impl CpuSim {
                     return (removed(c, v), history);
                 };
                 let c = bodies_project(&this.bodies, terrain_project(there, c, r), r);
+                if u.contact_model == CONTACT_GRANULAR {
+                    history.rest = rest_time(u, this.history[this.values[j] as usize].rest.min(history.rest), v);
+                }
                 (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, history)
             })
             .unzip();

@@ -5,14 +5,16 @@ use bevy::prelude::*;
 
 use super::CpuBackend;
 use super::cpu::{build_depth, depth_cell, depth_index, flow_depth};
+use super::deposit::SnowDeposit;
 use super::layout::{Particle, SimUniform};
 use super::stats::ParticleSnapshot;
 use crate::params::ActiveParams;
 use crate::terrain::TerrainPlanes;
 
-/// The snow over the terrain, per terrain cell, from the particles: every frame on the CPU path;
-/// on the GPU path from [`super::stats::SimReadback`]'s copies, so only while it is on, and a frame
-/// or two behind the simulation. Never waits for the GPU.
+/// The snow over the terrain: the moving snow per terrain cell, from the particles (every frame on
+/// the CPU path; on the GPU path from [`super::stats::SimReadback`]'s copies, so only while it is
+/// on, and a frame or two behind the simulation), on top of the baked [`SnowDeposit`] (on the GPU
+/// path a few frames behind). Never waits for the GPU.
 ///
 /// Opt-in, as it costs a pass over the particles and the terrain's cells: insert it (or give an
 /// entity a [`SnowBurial`], which inserts it) to have it kept.
@@ -25,26 +27,33 @@ pub struct SnowDepth {
     counts: Vec<u32>,
     /// Highest particle top (m) per cell; −∞ where there is none.
     tops: Vec<f32>,
+    /// The baked snow under the moving snow.
+    deposit: SnowDeposit,
     /// Substeps simulated when the particles were taken.
     pub substeps: u64,
 }
 
 impl SnowDepth {
-    /// Vertical snow depth (m) at world (x, z): the snow's volume over the 3 × 3 terrain cells
-    /// around the point, spread over their area (multiply by cos θ for the slope-normal flow
-    /// thickness the depth-averaged friction laws use); 0 off the terrain or before any snow.
+    /// Vertical snow depth (m) at world (x, z): the deposit's there, plus the moving snow's
+    /// volume over the 3 × 3 terrain cells around the point spread over their area (multiply by
+    /// cos θ for the slope-normal flow thickness the depth-averaged friction laws use); 0 off the
+    /// terrain or before any snow.
     pub fn at(&self, x: f32, z: f32) -> f32 {
+        let baked = self.deposit.depth_at(x, z);
         if self.counts.is_empty() {
-            return 0.0;
+            return baked;
         }
         // The flow depth field's own read, vertical (cos θ = 1).
-        flow_depth(&self.uniform, &self.counts, Vec3::new(x, 0.0, z), 1.0)
+        baked + flow_depth(&self.uniform, &self.counts, Vec3::new(x, 0.0, z), 1.0)
     }
 
-    /// Height (m) of the snow's highest point over the 3 × 3 terrain cells around world (x, z), if
-    /// any snow is there.
+    /// Height (m) of the snow's highest point at world (x, z): the highest particle top over the
+    /// 3 × 3 terrain cells around it, or the deposit's surface there where it is higher; `None`
+    /// where there is no snow.
     pub fn surface(&self, x: f32, z: f32) -> Option<f32> {
-        self.around(x, z).map(|k| self.tops[k]).filter(|t| t.is_finite()).reduce(f32::max)
+        let moving = self.around(x, z).map(|k| self.tops[k]).filter(|t| t.is_finite()).reduce(f32::max);
+        let baked = (self.deposit.depth_at(x, z) > 0.0).then(|| self.deposit.surface().and_then(|s| s.height_at(x, z))).flatten();
+        moving.into_iter().chain(baked).reduce(f32::max)
     }
 
     /// Snow above a point (m): from its height up to the [`SnowDepth::surface`] there, 0 when the
@@ -60,8 +69,9 @@ impl SnowDepth {
         (-1..=1).flat_map(|dz| (-1..=1).map(move |dx| IVec2::new(dx, dz))).filter_map(move |o| c.and_then(|c| depth_index(u, c + o)))
     }
 
-    /// Rebuilds the field from `particles` on the terrain `planes`.
-    pub fn rebuild(&mut self, active: &ActiveParams, planes: &TerrainPlanes, particles: &[Particle], substeps: u64) {
+    /// Rebuilds the field from `particles` on the terrain `planes` over `deposit`.
+    pub fn rebuild(&mut self, active: &ActiveParams, planes: &TerrainPlanes, deposit: &SnowDeposit, particles: &[Particle], substeps: u64) {
+        self.deposit = if deposit.lies_on(planes) { deposit.clone() } else { SnowDeposit::default() };
         let mut u = SimUniform::default();
         active.write_uniform(&mut u);
         u.terrain_origin = planes.origin.to_array();
@@ -103,7 +113,7 @@ pub(super) fn update_snow_depth(
     snapshot: Res<ParticleSnapshot>,
     stats: Res<super::stats::SimStats>,
     planes: Option<Res<TerrainPlanes>>,
-    active: Res<ActiveParams>,
+    (active, deposit): (Res<ActiveParams>, Res<SnowDeposit>),
     (readback, mut warned): (Res<super::stats::SimReadback>, Local<bool>),
     mut buried: Query<(&GlobalTransform, &mut SnowBurial)>,
 ) {
@@ -118,10 +128,10 @@ pub(super) fn update_snow_depth(
         *warned = true;
     }
     let Some(planes) = planes else { return };
-    let fresh = depth.is_added();
+    let fresh = depth.is_added() || planes.is_changed() || deposit.is_changed();
     match &cpu {
-        Some(cpu) if fresh || cpu.is_changed() || planes.is_changed() => depth.rebuild(&active, &planes, &cpu.particles, stats.substeps),
-        None if fresh || snapshot.is_changed() || planes.is_changed() => depth.rebuild(&active, &planes, &snapshot.particles, snapshot.substeps),
+        Some(cpu) if fresh || cpu.is_changed() => depth.rebuild(&active, &planes, &deposit, &cpu.particles, stats.substeps),
+        None if fresh || snapshot.is_changed() => depth.rebuild(&active, &planes, &deposit, &snapshot.particles, snapshot.substeps),
         _ => return,
     }
     for (transform, mut burial) in &mut buried {

@@ -132,6 +132,33 @@ impl<'a> HeadlessSim<'a> {
         }
     }
 
+    /// The bake pass (after substeps): particles at rest for the uniform's `bake_time` join the
+    /// deposit and are removed.
+    pub fn bake(&mut self) {
+        match &mut self.engine {
+            Engine::Cpu(cpu) => {
+                cpu.bake(&self.uniform, self.planes);
+            }
+            Engine::Gpu { sim, device, queue } => {
+                let mut encoder = device.create_command_encoder(&Default::default());
+                sim.encode_bake(&mut encoder, &self.uniform);
+                queue.submit([encoder.finish()]);
+            }
+        }
+        // The next substeps read the deposit (the same law as before: this cannot fail).
+        self.set_uniform(self.uniform).ok();
+    }
+
+    /// The deposit's counts per height sample (see [`super::deposit::SnowDeposit`]).
+    pub fn deposit(&self) -> Vec<u32> {
+        let samples = self.planes.heights.len();
+        match &self.engine {
+            Engine::Cpu(cpu) if cpu.deposit.lies_on(self.planes) => cpu.deposit.counts().to_vec(),
+            Engine::Cpu(_) => vec![0; samples],
+            Engine::Gpu { sim, device, queue } => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.deposit, samples as u64 * 4)),
+        }
+    }
+
     /// The particles after the last substep, in the simulation's (grid) order.
     pub fn particles(&self) -> Vec<Particle> {
         match &self.engine {

@@ -13,8 +13,8 @@ pub use crate::compute::constants::{
 
 /// One simulated snow particle: 32 bytes.
 ///
-/// Invariants: a live particle has `radius > 0` and `inv_mass > 0`. A removed particle has
-/// `radius <= 0`; it keeps its slot (sorted to the end of the grid order) until the next reset.
+/// Invariants: a live particle has `radius > 0` and `inv_mass > 0`. A removed (or baked) particle
+/// has `radius <= 0`; the sort puts it after the live ones, and a later release takes its slot.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct Particle {
@@ -70,20 +70,20 @@ pub struct ContactSlot {
     pub xi: [f32; 3],
 }
 
-/// What the granular law carries from one substep to the next for one particle slot: its spin
-/// and its contacts (128 bytes). The paper's law keeps none of it.
+/// What the granular law carries from one substep to the next for one particle slot: its spin,
+/// how long it has been at rest and its contacts (128 bytes). The paper's law keeps none of it.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct ParticleHistory {
     /// Angular velocity ω (rad/s).
     pub spin: [f32; 3],
-    /// Padding to the WGSL layout.
-    pub _pad: u32,
+    /// Time (s) the particle has been slower than `SimUniform::bake_speed` without a break.
+    pub rest: f32,
     /// The remembered contacts, filled from the front.
     pub contacts: [ContactSlot; CONTACT_SLOTS],
 }
 
-/// Per-frame simulation constants (one uniform buffer, 128 bytes). Built from the validated
+/// Per-frame simulation constants (one uniform buffer, 144 bytes). Built from the validated
 /// authoring resources by [`crate::params::ActiveParams::write_uniform`]; never edited by hand.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -142,9 +142,17 @@ pub struct SimUniform {
     /// Granular: rolling resistance μ_r (dimensionless); the torque resisting rolling is at most
     /// μ_r·r_eff·F_n per contact.
     pub rolling_friction: f32,
+    /// Baking (granular law): a particle slower than this (m/s) is at rest.
+    pub bake_speed: f32,
+    /// Baking: rest time (s) after which a particle is folded into the deposit; 0: no baking.
+    pub bake_time: f32,
+    /// Nonzero while the deposit may hold snow: the step reads it (set by the GPU path).
+    pub deposit_laid: u32,
+    /// Padding to the WGSL layout.
+    pub _pad: u32,
 }
 
-/// Counters the step kernel increments atomically (one `array<atomic<u32>, 4>`).
+/// Counters the step and bake kernels increment atomically (one `array<atomic<u32>, 4>`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct StepCounters {
@@ -152,8 +160,17 @@ pub struct StepCounters {
     pub removed_outside: u32,
     /// Particles removed because their state became NaN or infinite.
     pub removed_non_finite: u32,
+    /// Particles folded into the deposit (baked).
+    pub baked: u32,
     /// Padding to the WGSL layout.
-    pub _pad: [u32; 2],
+    pub _pad: u32,
+}
+
+impl StepCounters {
+    /// Particles gone from the slots for any cause.
+    pub fn gone(&self) -> u64 {
+        self.removed_outside as u64 + self.removed_non_finite as u64 + self.baked as u64
+    }
 }
 
 /// One blast of a frame on the GPU (32 bytes; twin of `Blast` in blast.wgsl): every live particle

@@ -2,9 +2,12 @@
 //! (main world), and statistics.
 
 #[doc(hidden)]
+pub mod bake;
+#[doc(hidden)]
 pub mod bodies;
 #[doc(hidden)]
 pub mod cpu;
+pub mod deposit;
 pub mod depth;
 #[doc(hidden)]
 pub mod gpu;
@@ -102,6 +105,8 @@ pub struct FrameSpawns {
     pub particles: Arc<Vec<Particle>>,
     /// This frame's valid blasts, applied after the new particles are placed.
     pub blasts: Arc<Vec<Blast>>,
+    /// The deposit is emptied first ([`deposit::ClearDeposit`] or a reset).
+    pub clear_deposit: bool,
 }
 
 pub use slots::ParticleSlots;
@@ -142,6 +147,10 @@ impl Plugin for ParticleSimPlugin {
             .add_message::<TriggerRelease>()
             .add_message::<SnowBlast>()
             .add_message::<TriggerRejected>()
+            .add_message::<deposit::ClearDeposit>()
+            .init_resource::<deposit::SnowDeposit>()
+            .init_resource::<deposit::DepositChannel>()
+            .register_type::<deposit::SnowBaking>()
             .register_type::<SimConfig>()
             .register_type::<SimStats>()
             .register_type::<SimReadback>()
@@ -150,13 +159,19 @@ impl Plugin for ParticleSimPlugin {
             .register_type::<ReleaseOnEntry>()
             .add_systems(
                 PostUpdate,
-                ((choose_backend, trigger::entry_triggers, release_zones).chain().in_set(AvalancheSystems::Spawn), step_cpu.in_set(AvalancheSystems::Step)),
+                (
+                    (choose_backend, trigger::entry_triggers, release_zones).chain().in_set(AvalancheSystems::Spawn),
+                    (step_cpu, deposit::collect_deposit).chain().in_set(AvalancheSystems::Step),
+                ),
             );
         if app.is_plugin_added::<bevy::render::RenderPlugin>() {
             load_particle_library(app);
         }
         render_world::build(app);
-        app.add_systems(PostUpdate, depth::update_snow_depth.in_set(AvalancheSystems::Queries));
+        app.add_systems(PostUpdate, depth::update_snow_depth.in_set(AvalancheSystems::Queries)).add_systems(
+            PostUpdate,
+            (deposit::check_baking.in_set(AvalancheSystems::Spawn).before(release_zones), deposit::redraw_deposit.in_set(AvalancheSystems::Readback)),
+        );
     }
 }
 
@@ -196,7 +211,7 @@ fn choose_backend(
 #[allow(clippy::too_many_arguments)]
 fn release_zones(
     mut commands: Commands,
-    mut resets: MessageReader<ResetAvalanche>,
+    (mut resets, mut clears, mut deposit): (MessageReader<ResetAvalanche>, MessageReader<deposit::ClearDeposit>, ResMut<deposit::SnowDeposit>),
     mut failed: MessageWriter<ReleaseFailed>,
     (mut triggers, mut blasts, mut rejected): (MessageReader<TriggerRelease>, MessageReader<SnowBlast>, MessageWriter<TriggerRejected>),
     zones: Query<ZoneState>,
@@ -210,6 +225,13 @@ fn release_zones(
 ) {
     slots.next_frame();
     let reset = resets.read().count() > 0;
+    let clear_deposit = clears.read().count() > 0 || reset;
+    if clear_deposit {
+        deposit.clear();
+        if let Some(cpu) = cpu.as_mut() {
+            cpu.deposit.clear();
+        }
+    }
     if reset {
         slots.reset();
         if let Some(cpu) = cpu.as_mut() {
@@ -228,7 +250,7 @@ fn release_zones(
         None => slots.first_free_on_gpu(),
     };
     slots.in_use = first;
-    *spawns = FrameSpawns { frame: slots.frame, reset, first_slot: first, slots: first, ..default() };
+    *spawns = FrameSpawns { frame: slots.frame, reset, first_slot: first, slots: first, clear_deposit, ..default() };
     let mut reject = |error: TriggerError| {
         warn!("trigger ignored: {error}");
         rejected.write(TriggerRejected { error });
@@ -296,7 +318,7 @@ fn step_cpu(
     cpu: Option<ResMut<CpuBackend>>,
     bodies: Res<bodies::FrameBodies>,
     planes: Option<Res<TerrainPlanes>>,
-    active: Res<ActiveParams>,
+    (active, baking): (Res<ActiveParams>, Option<Res<deposit::SnowBaking>>),
     clock: Res<Time<AvalancheSim>>,
     readback: Res<SimReadback>,
     mut stats: ResMut<SimStats>,
@@ -306,12 +328,14 @@ fn step_cpu(
     if !Arc::ptr_eq(&cpu.bodies, &bodies.0) {
         cpu.bodies = bodies.0.clone();
     }
-    let u = build_uniform(&active, &cpu.grid, &planes, cpu.particles.len() as u32);
+    let mut u = build_uniform(&active, &cpu.grid, &planes, cpu.particles.len() as u32);
+    deposit::SnowBaking::write_uniform(baking.as_deref(), &mut u);
     let steps = clock.context().substeps();
-    if !cpu.particles.is_empty() {
+    if !cpu.particles.is_empty() && steps > 0 {
         for _ in 0..steps {
             cpu.step(&u, &planes);
         }
+        cpu.bake(&u, &planes);
         stats.substeps += steps as u64;
     }
     stats.sim_time = clock.elapsed_secs();

@@ -15,6 +15,7 @@ use bytemuck::{pod_collect_to_vec, pod_read_unaligned};
 use super::bodies::layout::BodyImpulse;
 use super::bodies::scene::BodyScene;
 use super::bodies::{FrameBodies, ImpulseChannel, ImpulseReadout};
+use super::deposit::{DepositChannel, SnowBaking};
 use super::gpu::GpuSim;
 use super::gpu::kernels::Kernels;
 use super::layout::{Particle, SimUniform, StepCounters};
@@ -56,6 +57,8 @@ struct ExtractedSim {
     readback: bool,
     bodies: Arc<BodyScene>,
     frame: u32,
+    /// Frames between deposit copies while baking; 0: no baking.
+    deposit_interval: u32,
 }
 
 /// What a particle readback holds: slots copied, substeps simulated by then.
@@ -85,6 +88,13 @@ pub struct GpuSimState {
     impulse_readback: StagedReadback<u32>,
     /// The removal counters; the metadata is the frame of the copy.
     counter_readback: StagedReadback<u32>,
+    /// The deposit; the metadata is the frame ([`FrameSpawns::frame`]) whose bake it follows.
+    deposit_readback: StagedReadback<u32>,
+    /// The baked count of the latest counters read back, and of the latest deposit copy.
+    baked_seen: u32,
+    baked_copied: u32,
+    /// The frame ([`FrameCount`]) of the latest deposit copy.
+    deposit_copied_at: u32,
 }
 
 impl GpuSimState {
@@ -114,6 +124,7 @@ pub(super) fn build(app: &mut App) {
     let channel = ReadbackChannel::default();
     let impulses = ImpulseChannel::default();
     let counters = CounterChannel::default();
+    let deposit = app.world().resource::<DepositChannel>().clone();
     app.insert_resource(channel.clone())
         .insert_resource(impulses.clone())
         .insert_resource(counters.clone())
@@ -124,6 +135,7 @@ pub(super) fn build(app: &mut App) {
         .insert_resource(channel)
         .insert_resource(impulses)
         .insert_resource(counters)
+        .insert_resource(deposit)
         .init_resource::<PipelinesCreated>()
         .insert_resource(GpuSimState {
             sim: None,
@@ -136,6 +148,10 @@ pub(super) fn build(app: &mut App) {
             bodies: None,
             impulse_readback: StagedReadback::new("avalanche impulse readback"),
             counter_readback: StagedReadback::new("avalanche counter readback"),
+            deposit_readback: StagedReadback::new("avalanche deposit readback"),
+            baked_seen: 0,
+            baked_copied: 0,
+            deposit_copied_at: 0,
         })
         .add_systems(RenderStartup, compile_kernels)
         .add_systems(ExtractSchedule, extract_sim)
@@ -156,12 +172,15 @@ fn extract_sim(
     readback: Extract<Res<SimReadback>>,
     frame: Extract<Res<FrameCount>>,
     bodies: Extract<Res<FrameBodies>>,
+    baking: Extract<Option<Res<SnowBaking>>>,
 ) {
     if stats.backend != SimBackend::Gpu {
         commands.remove_resource::<ExtractedSim>();
         return;
     }
-    let uniform = planes.as_ref().map(|p| build_uniform(&active, &config.grid(), p, 0)).unwrap_or_default();
+    let mut uniform = planes.as_ref().map(|p| build_uniform(&active, &config.grid(), p, 0)).unwrap_or_default();
+    SnowBaking::write_uniform(baking.as_deref(), &mut uniform);
+    let deposit_interval = if uniform.bake_time > 0.0 { baking.as_ref().map_or(1, |b| b.readback_interval.max(1)) } else { 0 };
     commands.insert_resource(ExtractedSim {
         config: **config,
         uniform,
@@ -172,6 +191,7 @@ fn extract_sim(
         readback: readback.enabled && frame.0.is_multiple_of(readback.interval.max(1)),
         bodies: bodies.0.clone(),
         frame: frame.0,
+        deposit_interval,
     });
 }
 
@@ -207,6 +227,8 @@ fn prepare_sim(
         state.particle_readback.clear();
         state.impulse_readback.clear();
         state.counter_readback.clear();
+        state.deposit_readback.clear();
+        (state.baked_seen, state.baked_copied) = (0, 0);
         state.bodies = None;
         state.instance += 1;
         state.generation += 1;
@@ -269,8 +291,14 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     let diagnostics = diagnostics.as_deref();
     let encoder = ctx.command_encoder();
     let span = diagnostics.time_span(encoder, "avalanche_simulation");
+    if ext.spawns.clear_deposit {
+        sim.clear_deposit(encoder);
+    }
     sim.encode_blasts(&device, encoder, &ext.spawns.blasts);
     sim.encode_substeps(encoder, ext.substeps);
+    if ext.substeps > 0 {
+        sim.encode_bake(encoder, &ext.uniform);
+    }
     span.end(encoder);
     if ext.substeps > 0 || !ext.spawns.blasts.is_empty() {
         state.generation += 1;
@@ -287,6 +315,16 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     if let Some(staging) = state.counter_readback.begin(&device, COUNTERS, COUNTERS) {
         encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, COUNTERS);
         state.counter_readback.copied(COUNTERS, ext.spawns.frame);
+    }
+    let samples = ext.planes.as_ref().map_or(0, |p| p.heights.len() as u64);
+    let due = ext.deposit_interval > 0 && state.baked_seen != state.baked_copied && ext.frame >= state.deposit_copied_at + ext.deposit_interval;
+    if due
+        && samples * 4 <= sim.deposit.size()
+        && let Some(staging) = state.deposit_readback.begin(&device, samples * 4, samples * 4)
+    {
+        encoder.copy_buffer_to_buffer(&sim.deposit, 0, staging, 0, samples * 4);
+        state.deposit_readback.copied(samples * 4, ext.spawns.frame);
+        (state.baked_copied, state.deposit_copied_at) = (state.baked_seen, ext.frame);
     }
     let bytes = sim.bodies.impulse_bytes();
     if bytes > 0
@@ -308,6 +346,7 @@ fn map_readback(
     channel: Res<ReadbackChannel>,
     impulses: Res<ImpulseChannel>,
     counters: Res<CounterChannel>,
+    deposit: Res<DepositChannel>,
 ) {
     let _ = device.poll(wgpu::PollType::Poll);
     let readout = state.particle_readback.poll(|data, copy| GpuReadout {
@@ -319,7 +358,11 @@ fn map_readback(
         *channel.0.lock().unwrap() = Some(readout);
     }
     if let Some(readout) = state.counter_readback.poll(|data, frame| (frame, pod_read_unaligned::<StepCounters>(&data[..COUNTERS as usize]))) {
+        state.baked_seen = readout.1.baked;
         *counters.0.lock().unwrap() = Some(readout);
+    }
+    if let Some(readout) = state.deposit_readback.poll(|data, frame| (frame, pod_collect_to_vec::<u8, u32>(data))) {
+        *deposit.0.lock().unwrap() = Some(readout);
     }
     let readout = state.impulse_readback.poll(|data, frame| ImpulseReadout { impulses: pod_collect_to_vec::<u8, BodyImpulse>(data), frame });
     if let Some(readout) = readout {
@@ -340,11 +383,12 @@ fn collect_readback(
         stats.sim_time = clock.elapsed_secs();
         stats.slots = slots.in_use;
         if let Some((frame, c)) = counters.0.lock().unwrap().take()
-            && slots.removed_by(frame, c.removed_outside as u64 + c.removed_non_finite as u64)
+            && slots.removed_by(frame, c.gone())
         {
             stats.removed_outside = c.removed_outside;
             stats.removed_non_finite = c.removed_non_finite;
-            stats.live = slots.live(c.removed_outside as u64 + c.removed_non_finite as u64) as u32;
+            stats.baked = c.baked;
+            stats.live = slots.live(c.gone()) as u32;
         }
     }
     let Some(readout) = channel.0.lock().unwrap().take() else {

@@ -27,13 +27,15 @@ pub struct SimStats {
     pub slots: u32,
     /// Particles released since the last reset.
     pub released: u64,
-    /// Live particles: released less removed (on the GPU path by the removal counters, read back
+    /// Live particles: released less removed and baked (on the GPU path by the counters, read back
     /// every frame a few frames late; by the particles themselves while [`SimReadback`] is on).
     pub live: u32,
     /// Removed for leaving the terrain (its extent, or onto a NODATA hole).
     pub removed_outside: u32,
     /// Removed for a NaN or infinite state.
     pub removed_non_finite: u32,
+    /// Baked into the deposit ([`super::deposit::SnowBaking`]).
+    pub baked: u32,
     /// Release zones that released nothing (invalid, empty, or past the capacity).
     pub rejected_releases: u32,
     /// Mass-weighted centre of the live particles (m).
@@ -56,6 +58,7 @@ impl SimStats {
         self.slots = particles.len() as u32;
         self.removed_outside = counters.removed_outside;
         self.removed_non_finite = counters.removed_non_finite;
+        self.baked = counters.baked;
         let (mut live, mut mass, mut moment, mut speed_sum, mut max_speed, mut ke) = (0u32, 0.0f64, DVec3::ZERO, 0.0f64, 0.0f32, 0.0f64);
         for p in particles.iter().filter(|p| p.is_alive()) {
             let (m, s) = (p.mass() as f64, p.velocity().length());

@@ -72,13 +72,20 @@ fn report_failed_loads(mut failed: MessageReader<AssetLoadFailedEvent<Heightmap>
 }
 
 /// A level-of-detail chunk mesh of the terrain: shown while the nearest camera's distance to
-/// `centre` lies in `range` (m).
+/// `centre` lies in `range` (m). Its mesh is [`mesh::chunk_mesh`] of `cells`, `step` and `skirt`
+/// (remade over the snow deposit as it grows).
 #[derive(Component, Clone, Copy, Debug)]
 pub struct TerrainChunk {
     /// Centre of the chunk (m).
     pub centre: Vec3,
     /// Camera distances (m) between which it shows.
     pub range: (f32, f32),
+    /// First and one-past-last cell (x, z).
+    pub cells: (UVec2, UVec2),
+    /// Cells per mesh quad.
+    pub step: u32,
+    /// How far the border drops (m; 0: no skirt).
+    pub skirt: f32,
 }
 
 /// Shows each chunk's level for the nearest camera and hides the others (the skirts cover the
@@ -133,13 +140,14 @@ fn rebuild_terrain(
             let skirt = 2.0 * map.cell_size * (1 << lod.distances.len()) as f32;
             for level in mesh::chunk_levels(map, &lod) {
                 let (lo, hi) = level.cells;
-                let chunk = mesh::chunk_mesh(map, lo.x, lo.y, hi.x, hi.y, level.step, if level.range.is_some() { skirt } else { 0.0 });
+                let skirt = if level.range.is_some() { skirt } else { 0.0 };
+                let chunk = mesh::chunk_mesh(map, lo.x, lo.y, hi.x, hi.y, level.step, skirt);
                 let mid = (lo + hi).as_vec2() * 0.5 * map.cell_size + map.origin;
                 let y = map.sample(((lo.x + hi.x) / 2).min(map.width - 1), ((lo.y + hi.y) / 2).min(map.depth - 1));
                 let y = if y.is_nan() { map.height_range().0 } else { y };
                 let centre = Vec3::new(mid.x, y, mid.y);
                 commands.spawn((
-                    TerrainChunk { centre, range: level.range.unwrap_or((0.0, f32::INFINITY)) },
+                    TerrainChunk { centre, range: level.range.unwrap_or((0.0, f32::INFINITY)), cells: level.cells, step: level.step, skirt },
                     Mesh3d(meshes.add(chunk)),
                     MeshMaterial3d(material.clone()),
                     ChildOf(entity),

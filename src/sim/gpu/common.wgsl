@@ -28,6 +28,26 @@ struct SimUniform {
     tangential_ratio: f32,
     flow_density: f32,
     rolling_friction: f32,
+    bake_speed: f32,
+    bake_time: f32,
+    deposit_laid: u32,
+    _pad: u32,
+}
+
+struct ContactSlot {
+    // The partner's slot + 1 in the order the entry was written in; 0: empty.
+    partner: u32,
+    // The tangential displacement ξ (m); an array keeps the entry at 16 bytes.
+    xi: array<f32, 3>,
+}
+
+// What the granular law carries over for one particle slot (128 bytes).
+struct ParticleHistory {
+    // Angular velocity ω (rad/s).
+    spin: vec3<f32>,
+    // Time (s) slower than sim.bake_speed without a break.
+    rest: f32,
+    contacts: array<ContactSlot, CONTACT_SLOTS>,
 }
 
 @group(0) @binding(0) var<uniform> sim: SimUniform;

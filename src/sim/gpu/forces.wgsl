@@ -3,21 +3,6 @@
 // particle sums its own force and writes its own history, so no atomics are needed. Twin of
 // `contact_force`, `granular_force`, `RollingSums`, `spin_response` and `gather_force` in cpu.rs.
 
-struct ContactSlot {
-    // The partner's slot + 1 in the order the entry was written in; 0: empty.
-    partner: u32,
-    // The tangential displacement ξ (m); an array keeps the entry at 16 bytes.
-    xi: array<f32, 3>,
-}
-
-// What the granular law carries over for one particle slot (128 bytes).
-struct ParticleHistory {
-    // Angular velocity ω (rad/s).
-    spin: vec3<f32>,
-    _pad: u32,
-    contacts: array<ContactSlot, CONTACT_SLOTS>,
-}
-
 @group(0) @binding(1) var<storage, read> sorted: array<Particle>;
 // The sorted values: sorted_values[k] is the slot particle k had in the previous substep's order.
 @group(0) @binding(13) var<storage, read> sorted_values: array<u32>;
@@ -57,15 +42,16 @@ fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, k: u32) -> vec3<f32> {
     return sim.spring * (reach - dist) * n + sim.damping * dv + sim.shear * dv_t - sim.attraction * d;
 }
 
-// What a particle's granular contacts add up to: force (N), torque (N·m), and what resists its
-// rolling: the budget Σ μ_r·r_eff·F_n (N·m), Σ F_n·ω_partner and Σ F_n (N). Twin of the gather's
-// sums and `RollingSums` in cpu.rs.
+// What a particle's granular contacts add up to: force (N), torque (N·m), what resists its
+// rolling: the budget Σ μ_r·r_eff·F_n (N·m), Σ F_n·ω_partner and Σ F_n (N), and the least rest
+// time of a neighbour within REST_REACH in the last substep (s). Twin of the gather's sums and `RollingSums` in cpu.rs.
 struct GranularSums {
     force: vec3<f32>,
     torque: vec3<f32>,
     budget: f32,
     weighted_spin: vec3<f32>,
     weight: f32,
+    partner_rest: f32,
 }
 
 // Granular contact of a (spin wa) with the particle b at sorted slot k: normal spring–dashpot
@@ -86,6 +72,10 @@ fn granular_force(
     sums: ptr<function, GranularSums>,
 ) {
     let pb = sorted[k].pos_radius;
+    let near = pa - pb.xyz;
+    if k != j && dot(near, near) < REST_REACH * REST_REACH * (ra + pb.w) * (ra + pb.w) {
+        (*sums).partner_rest = min((*sums).partner_rest, history_in[sorted_values[k]].rest);
+    }
     let t = touching(pa, ra, pb);
     if t.w < 0.0 {
         return;
@@ -193,7 +183,7 @@ fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -
     var remembered = history_in[sorted_values[j]];
     let wa = remembered.spin;
     var kept = 0u;
-    var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0);
+    var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38);
     let home = cell_coord(pa);
     let pieces = row_pieces(home);
     for (var dz = -1; dz <= 1; dz++) {

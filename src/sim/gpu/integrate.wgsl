@@ -37,6 +37,7 @@ fn step(
     }
     let here = plane_under(p.pos_radius.xyz);
     var force: vec3<f32>;
+    var rest = 0.0;
     if sim.contact_model == CONTACT_GRANULAR {
         var sums = gather_granular(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
         force = sums.force;
@@ -44,6 +45,7 @@ fn step(
             add_ground(&sums, ground_support(here, p.pos_radius.xyz, r, inv_mass), r);
         }
         history_out[j].spin = spin_response(history_in[sorted_values[j]].spin, sums, inv_mass, r);
+        rest = min(history_in[sorted_values[j]].rest, sums.partner_rest);
     } else {
         force = gather_paper(p.pos_radius.xyz, p.vel_inv_mass.xyz, r);
     }
@@ -64,5 +66,19 @@ fn step(
         particles[j] = removed(c, r, v, inv_mass);
         return;
     }
+    if sim.contact_model == CONTACT_GRANULAR {
+        history_out[j].rest = rest_time(rest, v);
+    }
     particles[j] = Particle(vec4<f32>(bodies_project(terrain_project(there, c, r), r), r), vec4<f32>(v, inv_mass));
+}
+
+// How long a particle moving at v after this substep has been at rest (s), given the least rest
+// time of it and its partners before it: a touching group of particles comes to rest as one, so
+// it bakes in one pass (baking part of it lifts the rest onto the new deposit and sets it moving).
+// Twin of `rest_time` in bake.rs.
+fn rest_time(rest: f32, v: vec3<f32>) -> f32 {
+    if dot(v, v) < sim.bake_speed * sim.bake_speed {
+        return rest + sim.dt;
+    }
+    return 0.0;
 }

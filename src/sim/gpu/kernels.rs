@@ -12,14 +12,16 @@ pub const FORCES_WGSL: &str = include_str!("forces.wgsl");
 pub const TERRAIN_WGSL: &str = include_str!("terrain.wgsl");
 pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
 pub const BLAST_WGSL: &str = include_str!("blast.wgsl");
+pub const BAKE_WGSL: &str = include_str!("bake.wgsl");
 pub use crate::sim::bodies::BODIES_WGSL;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
-pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
+pub const MODULES: [(&str, &[&str], &[&str]); 5] = [
     ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["clear_cells", "hash"]),
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["scatter", "order_cells"]),
     ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
     ("avalanche blast", &[DISPATCH_WGSL, COMMON_WGSL, BLAST_WGSL], &["blast"]),
+    ("avalanche bake", &[DISPATCH_WGSL, COMMON_WGSL, BAKE_WGSL], &["bake"]),
 ];
 
 /// Every compute pipeline of the simulation, with layouts derived from the shaders: compiled once
@@ -32,6 +34,7 @@ pub struct Kernels {
     pub order_cells: wgpu::ComputePipeline,
     pub step: wgpu::ComputePipeline,
     pub blast: wgpu::ComputePipeline,
+    pub bake: wgpu::ComputePipeline,
     pub scan: ScanKernels,
 }
 
@@ -39,6 +42,15 @@ impl Kernels {
     pub fn new(device: &wgpu::Device) -> Self {
         let mut it = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries));
         let mut next = || it.next().expect("one pipeline per entry point");
-        Self { clear_cells: next(), hash: next(), scatter: next(), order_cells: next(), step: next(), blast: next(), scan: ScanKernels::new(device) }
+        Self {
+            clear_cells: next(),
+            hash: next(),
+            scatter: next(),
+            order_cells: next(),
+            step: next(),
+            blast: next(),
+            bake: next(),
+            scan: ScanKernels::new(device),
+        }
     }
 }

@@ -23,7 +23,7 @@ use cells::{CellSort, SortInputs};
 use kernels::Kernels;
 
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
-pub const STEP_STORAGE_BUFFERS: u32 = 13;
+pub const STEP_STORAGE_BUFFERS: u32 = 14;
 
 /// Why the GPU simulation cannot be built as configured.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -76,8 +76,15 @@ pub struct GpuSim {
     /// The flow depth field (u32 counts of `DEPTH_QUANTUM` per terrain cell, built while the
     /// friction law is depth-averaged; a placeholder until a terrain is uploaded).
     pub depth: wgpu::Buffer,
+    /// The deposit of baked snow: u32 counts of `DEPTH_QUANTUM` m³ per terrain height sample
+    /// (zeroed with each terrain upload; a placeholder before).
+    pub deposit: wgpu::Buffer,
     /// The step's bind groups by history parity: `[p]` reads `history[p]`, writes `history[1 − p]`.
     step_groups: Option<[wgpu::BindGroup; 2]>,
+    /// The bake pass's bind groups by history parity: `[p]` reads `history[p]`.
+    bake_groups: Option<[wgpu::BindGroup; 2]>,
+    /// Whether a bake pass ran since the deposit was last emptied (the step then reads it).
+    deposit_laid: bool,
     /// The terrain's height samples (f32 bits), once uploaded.
     heights: Option<wgpu::Buffer>,
     /// The granular history (a [`ParticleHistory`] per slot), ping-ponged by the step; one entry
@@ -141,6 +148,7 @@ impl GpuSim {
         let counters = storage(device, "avalanche counters", 16, wgpu::BufferUsages::empty());
         let history = Self::history_buffers(device, 1);
         let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
+        let deposit = storage(device, "avalanche deposit", 16, wgpu::BufferUsages::empty());
         let cells = CellSort::new(device, &kernels, &grid, capacity, &SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth });
         Ok(Self {
             grid,
@@ -153,7 +161,10 @@ impl GpuSim {
             cells,
             counters,
             depth,
+            deposit,
             step_groups: None,
+            bake_groups: None,
+            deposit_laid: false,
             heights: None,
             history,
             history_allocated: false,
@@ -165,8 +176,8 @@ impl GpuSim {
         })
     }
 
-    /// Uploads the terrain's heights (the step derives its collision planes from them); `Err`
-    /// (and the previous terrain kept) if too large.
+    /// Uploads the terrain's heights (the step derives its collision planes from them, with the
+    /// deposit, which starts empty); `Err` (and the previous terrain kept) if too large.
     pub fn upload_terrain(&mut self, device: &wgpu::Device, planes: &TerrainPlanes) -> Result<(), GpuSimError> {
         let bytes = (planes.heights.len() * 4) as u64;
         let max = max_binding(device);
@@ -181,6 +192,8 @@ impl GpuSim {
         self.heights = Some(buffer);
         let cells = planes.cells.x as u64 * planes.cells.y as u64;
         self.depth = storage(device, "avalanche flow depth", cells * 4, wgpu::BufferUsages::empty());
+        self.deposit = storage(device, "avalanche deposit", bytes, wgpu::BufferUsages::empty());
+        self.deposit_laid = false;
         let inputs = SortInputs { uniform: &self.uniform, particles: &self.particles, sorted: &self.sorted, depth: &self.depth };
         self.cells.bind(device, &self.kernels, &inputs);
         self.rebind_step(device);
@@ -242,10 +255,19 @@ impl GpuSim {
                     (14, &self.history[p]),
                     (15, &self.history[1 - p]),
                     (16, &self.depth),
+                    (17, &self.deposit),
                 ],
             )
         };
         self.step_groups = Some([group(0), group(1)]);
+        let bake = |p: usize| {
+            bind(
+                device,
+                &self.kernels.bake,
+                &[(0, &self.uniform), (1, &self.particles), (2, &self.history[p]), (3, &self.deposit), (4, &self.counters), (5, heights)],
+            )
+        };
+        self.bake_groups = Some([bake(0), bake(1)]);
     }
 
     fn history_buffers(device: &wgpu::Device, slots: u32) -> [wgpu::Buffer; 2] {
@@ -334,6 +356,7 @@ impl GpuSim {
         let n = n.min(self.capacity);
         let mut u = *uniform;
         u.num_particles = n;
+        u.deposit_laid = self.deposit_laid as u32;
         let sort_grid = self.grid.for_slots(n);
         u.grid_dims = sort_grid.dims.to_array();
         u.num_cells = sort_grid.num_cells();
@@ -379,6 +402,27 @@ impl GpuSim {
         let group = bind(device, &self.kernels.blast, &[(0, &self.uniform), (1, &self.particles), (2, &buffer)]);
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche blasts"), timestamp_writes: None });
         self.dispatch(&mut pass, &self.kernels.blast, &group, self.num_particles.div_ceil(WORKGROUP_SIZE));
+    }
+
+    /// Encodes the bake pass (after a frame's substeps): particles at rest for the uniform's
+    /// `bake_time` join the deposit and are removed. Only for the granular law, whose history
+    /// keeps the rest times; does nothing with `bake_time` 0 or before a terrain is uploaded. The
+    /// substeps read the deposit from the next [`GpuSim::write_uniform`] on.
+    pub fn encode_bake(&mut self, encoder: &mut wgpu::CommandEncoder, uniform: &SimUniform) {
+        let Some(groups) = &self.bake_groups else { return };
+        if self.num_particles == 0 || !(uniform.bake_time > 0.0) || uniform.contact_model != CONTACT_GRANULAR || !self.history_allocated {
+            return;
+        }
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche bake"), timestamp_writes: None });
+        self.dispatch(&mut pass, &self.kernels.bake, &groups[self.parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
+        drop(pass);
+        self.deposit_laid = true;
+    }
+
+    /// Empties the deposit (the substeps stop reading it from the next uniform on).
+    pub fn clear_deposit(&mut self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.clear_buffer(&self.deposit, 0, None);
+        self.deposit_laid = false;
     }
 
     /// Encodes `substeps` full substeps. Does nothing before a terrain is uploaded.

@@ -17,6 +17,13 @@ fn basal_deceleration(u: f32, h: f32, g_n: f32) -> f32 {
 @group(0) @binding(4) var<storage, read> heights: array<u32>;
 // The flow depth field of this substep (see hash.wgsl and cells.wgsl).
 @group(0) @binding(16) var<storage, read> depth_field: array<u32>;
+// The deposit of baked snow on the height samples, in counts of DEPTH_QUANTUM m³ (bake.wgsl).
+@group(0) @binding(17) var<storage, read> deposit: array<u32>;
+
+// Height (m) one count of the deposit adds at a sample. Twin of `deposit_height` in cpu.rs.
+fn deposit_height(counts: u32) -> f32 {
+    return f32(counts) * (DEPTH_QUANTUM / (sim.terrain_cell * sim.terrain_cell));
+}
 
 // Slope-normal flow thickness (m) at p: the snow volume in the 3 × 3 terrain cells around p over
 // their area, times cos θ = n_y of the plane under p. Twin of `flow_depth` in cpu.rs.
@@ -64,7 +71,11 @@ fn cell_plane(c: vec2<u32>, tri: u32) -> vec4<f32> {
         return vec4<f32>(0.0);
     }
     // (h00, h10, h01, h11): the corners (0, 0), (1, 0), (0, 1), (1, 1) of the cell.
-    let h = bitcast<vec4<f32>>(bits);
+    var h = bitcast<vec4<f32>>(bits);
+    if sim.deposit_laid != 0u {
+        let snow = vec4<u32>(deposit[i], deposit[i + 1u], deposit[i + w], deposit[i + w + 1u]);
+        h += vec4<f32>(deposit_height(snow.x), deposit_height(snow.y), deposit_height(snow.z), deposit_height(snow.w));
+    }
     let s = sim.terrain_cell;
     var normal = vec3<f32>(-(h.y - h.x) / s, 1.0, -(h.w - h.y) / s);
     if tri == 1u {

@@ -176,6 +176,8 @@ pub const PASSES: [Pass; 4] = [
             granular("history_out", 0, H, Per::Particle),
             // The terrain planes under the particle before and after the move (4 corners each).
             access("heights", 2 * 4 * U32, 0, Per::Particle),
+            // Read while a deposit is laid, which baking (granular only) does.
+            granular("deposit", 2 * 4 * U32, 0, Per::Particle),
             access("depth_field", U32, 0, Per::DepthCell),
             // The bodies' broad phase: the column's range, before and after the move.
             access("body_broad", 2 * 2 * U32, 0, Per::Particle),
