@@ -1,10 +1,10 @@
 //! Throughput of the GPU pipeline and the CPU oracle on a dense, touching bed flowing down a 20°
 //! slope (12 contacts per particle at the start), for several particle counts.
 //!
-//! `cargo run --example bench -- --sizes 16384,131072,524288 [--json] [--slates 232]`
+//! `cargo run --example bench -- --sizes 16384,131072,524288 [--json] [--slates 232] [--baking 4096]`
 //! (the same as `cargo run -p avalanche-run -- --bench`).
 
-use avalanche_run::bench::{run_bench, run_coupling_bench, table, traffic_table};
+use avalanche_run::bench::{run_baking_bench, run_bench, run_coupling_bench, table, traffic_table};
 use bevy_avalanche::params::SnowPreset;
 use clap::Parser;
 
@@ -28,6 +28,10 @@ struct Args {
     /// The paper's contact law instead of the granular one.
     #[arg(long)]
     paper: bool,
+    /// Also time frames with slabs of this many particles: one alone, and beside nine earlier
+    /// ones baked into the deposit or resting as particles (what baking saves).
+    #[arg(long)]
+    baking: Option<u32>,
 }
 
 fn main() {
@@ -49,6 +53,16 @@ fn main() {
         print!("{}", traffic_table(&rows));
         if !args.paper {
             println!("granular contact history: {} B/particle more on the GPU", bevy_avalanche::sim::gpu::history_bytes_per_particle());
+        }
+    }
+    if let Some(slab) = args.baking {
+        let r = run_baking_bench(slab, args.seconds, !args.no_cpu).expect("baking benchmark");
+        let show = |ms: [f64; 3]| {
+            format!("{:.2} ms alone, {:.2} ms beside 9 baked ({:.2}×), {:.2} ms beside 9 resting ({:.2}×)", ms[0], ms[1], ms[1] / ms[0], ms[2], ms[2] / ms[0])
+        };
+        println!("frames of {} substeps with a {slab}-particle slab moving: GPU {}", r.substeps_per_frame, show(r.gpu_ms));
+        if let Some(cpu) = r.cpu_ms {
+            println!("  CPU {}", show(cpu));
         }
     }
     if let Some(slates) = args.slates {

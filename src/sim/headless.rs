@@ -149,6 +149,19 @@ impl<'a> HeadlessSim<'a> {
         self.set_uniform(self.uniform).ok();
     }
 
+    /// Gives up the slots past the last live particle, so the next [`HeadlessSim::add`] takes
+    /// them (as an app's releases do; run a substep after removals first, whose sort puts the
+    /// removed particles last). Waits for the GPU.
+    pub fn recycle(&mut self) {
+        let kept = self.particles().iter().rposition(Particle::is_alive).map_or(0, |i| i + 1) as u32;
+        if let Engine::Cpu(cpu) = &mut self.engine {
+            cpu.trim_removed();
+        }
+        self.slots = kept;
+        // The same law as before: this cannot fail.
+        self.set_uniform(self.uniform).ok();
+    }
+
     /// The deposit's counts per height sample (see [`super::deposit::SnowDeposit`]).
     pub fn deposit(&self) -> Vec<u32> {
         let samples = self.planes.heights.len();

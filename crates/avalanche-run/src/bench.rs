@@ -14,7 +14,7 @@ use bevy_avalanche::sim::gpu::state_bytes;
 use bevy_avalanche::sim::gpu::traffic::{PassTraffic, Workload, substep_traffic};
 use bevy_avalanche::sim::grid::SimGrid;
 use bevy_avalanche::sim::headless::HeadlessSim;
-use bevy_avalanche::sim::layout::Particle;
+use bevy_avalanche::sim::layout::{Particle, SimUniform};
 use bevy_avalanche::sim::spawn::{DEFAULT_DENSITY, particle_mass};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
@@ -276,4 +276,96 @@ pub fn dense_bed(n: u32, r: f32, slope_deg: f32) -> (Heightmap, Vec<Particle>) {
         }
     }
     (map, out)
+}
+
+/// What baking saves: the frame time with one slab moving beside nine earlier releases, baked
+/// into the deposit or left resting as particles, against one slab alone.
+#[derive(Debug, Clone, Serialize)]
+pub struct BakingRow {
+    /// Particles per slab.
+    pub slab: u32,
+    /// Substeps per frame (a 60 Hz frame).
+    pub substeps_per_frame: u32,
+    /// ms per frame: one release; ten with nine baked; ten with nine resting (no baking).
+    pub gpu_ms: [f64; 3],
+    pub cpu_ms: Option<[f64; 3]>,
+}
+
+/// A block of `n` particles of radius 0.5 (4 layers, spacing 1.002 m) with its near corner at
+/// `corner` on flat ground at y = 0.
+fn slab_at(n: u32, corner: Vec3) -> Vec<Particle> {
+    let side = ((n as f32 / 4.0).sqrt().ceil() as u32).max(1);
+    let mass = particle_mass(0.5, DEFAULT_DENSITY);
+    (0..n)
+        .map(|i| (i % side, i / side % side, i / (side * side)))
+        .map(|(x, z, y)| {
+            let at = corner + Vec3::new(x as f32, y as f32 + 0.501, z as f32) * 1.002;
+            Particle::new(at, Vec3::ZERO, 0.5, mass)
+        })
+        .collect()
+}
+
+/// Times frames of a slab of `slab` particles dropped 2 m onto flat ground, for about `seconds`
+/// per case: alone, beside nine settled slabs baked into the deposit, and beside the same nine
+/// resting as particles; on the GPU and (`with_cpu`) the CPU path. The nine are one settled slab
+/// copied, so preparing them costs one settling.
+pub fn run_baking_bench(slab: u32, seconds: f64, with_cpu: bool) -> Result<BakingRow, String> {
+    use bevy_avalanche::params::SnowPreset;
+    use bevy_avalanche::sim::deposit::SnowBaking;
+    let active = ActiveParams { dem: SnowPreset::DRY_ICY.dem, terrain: SnowPreset::DRY_ICY.terrain, ..ActiveParams::default() };
+    let side = ((slab as f32 / 4.0).sqrt().ceil() as u32).max(1) as f32 + 8.0;
+    let planes = TerrainPlanes::from_heightmap(&Heightmap::flat((5.0 * side) as u32 + 2, 1.0, 0.0), 1);
+    let corner = |k: u32| Vec3::new(1.0 + (k % 5) as f32 * side, 0.0, 1.0 + (k / 5) as f32 * side);
+    let grid = grid_for(10 * slab);
+    let mut u = build_uniform(&active, &grid, &planes, 10 * slab);
+    SnowBaking::write_uniform(Some(&SnowBaking::default()), &mut u);
+    let frame = ((1.0 / 60.0) / u.dt).round().max(1.0) as u32;
+    let (device, queue, _) = headless_device()?;
+    // One slab settled (3 s), copied to nine places.
+    let settled = {
+        let mut sim = HeadlessSim::cpu(grid, slab, &planes, SimUniform { bake_time: 0.0, ..u });
+        sim.add(&slab_at(slab, corner(0)));
+        sim.step((3.0 / u.dt) as u32);
+        sim.particles()
+    };
+    let resting: Vec<Particle> = (1..10u32)
+        .flat_map(|k| {
+            let shift = corner(k) - corner(0);
+            settled.iter().map(move |p| Particle { pos_radius: p.pos_radius + shift.extend(0.0), ..*p })
+        })
+        .collect();
+    let moving = slab_at(slab, corner(0) + Vec3::Y * 2.0);
+    let case = |mut sim: HeadlessSim, earlier: Option<bool>| -> f64 {
+        if let Some(bake) = earlier {
+            sim.add(&resting);
+            if bake {
+                // Long enough for the copies' rest clocks to run out.
+                sim.step((1.5 * u.bake_time / u.dt) as u32);
+                sim.bake();
+                assert_eq!(sim.counters().baked as usize, resting.len(), "the nine earlier slabs baked");
+                // A substep sorts the baked particles last; the moving slab takes their slots.
+                sim.step(1);
+                sim.recycle();
+            } else {
+                let mut plain = *sim.uniform();
+                plain.bake_time = 0.0;
+                sim.set_uniform(plain).ok();
+            }
+        }
+        sim.add(&moving);
+        time_per_step(seconds, |k| {
+            for _ in 0..k {
+                sim.step(frame);
+                sim.bake();
+            }
+            sim.counters();
+        })
+    };
+    let gpu = |earlier| -> Result<f64, String> {
+        let sim = HeadlessSim::gpu_on(device.clone(), queue.clone(), grid, 10 * slab, &planes, u).map_err(|e| e.to_string())?;
+        Ok(case(sim, earlier) * 1e3)
+    };
+    let gpu_ms = [gpu(None)?, gpu(Some(true))?, gpu(Some(false))?];
+    let cpu_ms = with_cpu.then(|| [None, Some(true), Some(false)].map(|earlier| case(HeadlessSim::cpu(grid, 10 * slab, &planes, u), earlier) * 1e3));
+    Ok(BakingRow { slab, substeps_per_frame: frame, gpu_ms, cpu_ms })
 }
