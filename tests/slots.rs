@@ -91,12 +91,22 @@ fn a_hundred_releases_at_nine_tenths_of_the_capacity_recycle_their_slots_on_the_
 }
 
 #[test]
-fn a_hundred_releases_at_nine_tenths_of_the_capacity_recycle_their_slots_on_the_gpu() {
+fn a_hundred_releases_at_nine_tenths_of_the_capacity_recycle_their_slots_on_the_gpu_as_on_the_cpu() {
     let mut app = App::new();
     app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins));
     let (per_release, staying, stats, most, left) = hundred_releases(app, BackendChoice::Auto);
     assert_eq!(stats.backend, SimBackend::Gpu);
     check(per_release, staying, &stats, most, &left);
+    // The CPU path ends the same: the same counts, and the staying snow where the GPU's is.
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default(), AvalanchePlugins));
+    let (_, _, cpu, _, cpu_left) = hundred_releases(app, BackendChoice::Cpu);
+    assert_eq!(
+        (stats.released, stats.live, stats.removed_outside, stats.removed_non_finite),
+        (cpu.released, cpu.live, cpu.removed_outside, cpu.removed_non_finite)
+    );
+    let worst = left.iter().map(|p| cpu_left.iter().map(|q| p.distance(*q)).fold(f32::INFINITY, f32::min)).fold(0.0, f32::max);
+    assert!(worst < 0.01, "a staying GPU particle lies {worst} m from every CPU one");
 }
 
 /// The GPU path's rule: counters read back after the last frame's substeps may miss particles
