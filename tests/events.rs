@@ -67,3 +67,30 @@ fn bodies_that_opt_in_hear_the_snow_start_and_stop_pushing_them_on_the_gpu() {
     app.add_plugins((headless_plugins().disable::<bevy::log::LogPlugin>(), AvalanchePlugins));
     check(&run(app, BackendChoice::Auto));
 }
+
+/// A body that opts in after the snow has pushed it hears only what comes after: its earlier
+/// totals are not one big first delivery.
+#[test]
+fn a_body_that_opts_in_late_starts_from_its_totals_then() {
+    use bevy_avalanche::coupling::ImpulseDeliveries;
+    let mut app = App::new();
+    app.add_plugins((MinimalPlugins, AssetPlugin::default(), bevy::transform::TransformPlugin, AvalanchePlugins));
+    app.world_mut().resource_mut::<Time<AvalancheSim>>().context_mut().paused = true;
+    finish_for_manual_updates(&mut app);
+    let pushed = SnowImpulse { total_linear: Vec3::new(900.0, 0.0, 0.0), contacts: 40, ..default() };
+    let body = app.world_mut().spawn((SnowCollider::new(SnowShape::Sphere { radius: 1.0 }), pushed)).id();
+    app.update();
+    app.world_mut().entity_mut(body).insert(SnowContactEvents::new(10.0));
+    // Deliveries of 5 N·s (under the threshold), then of 20 N·s.
+    let mut started = Vec::new();
+    for step in [5.0, 5.0, 20.0] {
+        app.world_mut().resource_mut::<ImpulseDeliveries>().0 += 1;
+        let mut impulse = app.world_mut().get_mut::<SnowImpulse>(body).unwrap();
+        impulse.total_linear.x += step;
+        impulse.contacts += 1;
+        app.update();
+        started.extend(app.world_mut().resource_mut::<Messages<SnowContactStarted>>().drain().map(|s| s.impulse));
+    }
+    assert_eq!(started.len(), 1, "one contact, from the 20 N·s delivery: {started:?}");
+    assert!((started[0] - 20.0).abs() < 1e-3, "{started:?}");
+}

@@ -59,7 +59,8 @@ pub struct SnowContactEnded {
 #[derive(Resource, Clone, Copy, Debug, Default)]
 pub struct ImpulseDeliveries(pub u64);
 
-/// Turns each delivery's impulses into contact events for the bodies that opted in.
+/// Turns each delivery's impulses into contact events for the bodies that opted in; a body that
+/// opts in later starts from its totals then (what it received before is no contact of its own).
 pub(super) fn contact_events(
     deliveries: Res<ImpulseDeliveries>,
     mut last: Local<u64>,
@@ -67,6 +68,11 @@ pub(super) fn contact_events(
     mut started: MessageWriter<SnowContactStarted>,
     mut ended: MessageWriter<SnowContactEnded>,
 ) {
+    for (_, impulse, mut events) in &mut bodies {
+        if events.is_added() {
+            events.seen = (impulse.total_linear, impulse.contacts);
+        }
+    }
     if deliveries.0 == *last {
         return;
     }

@@ -124,7 +124,9 @@ pub(super) fn update_snow_depth(
         return;
     };
     if stats.backend == super::stats::SimBackend::Gpu && !readback.enabled && !*warned {
-        warn!("SnowDepth and SnowBurial are built from the particle readback on the GPU path: turn SimReadback on, or they stay as they are");
+        warn!(
+            "SnowDepth and SnowBurial read the moving snow from the particle readback on the GPU path: turn SimReadback on, or they see only the baked deposit"
+        );
         *warned = true;
     }
     let Some(planes) = planes else { return };
