@@ -41,6 +41,9 @@ shared_constants! {
     /// group for the rest clock (touching, or all but: a resting lattice's neighbours may not
     /// overlap), so a resting pile bakes as one.
     REST_REACH: f32 [f32] = 1.25;
+    /// Baking: the longest a moving neighbour holds a resting particle's rest clock back, in rest
+    /// times, so a pile bakes even while a few of its particles keep jiggling.
+    REST_HOLD: f32 [f32] = 2.0;
     /// Widest footprint of a baked particle on the deposit, in terrain samples from its centre.
     BAKE_REACH: u32 [u32] = 8;
     /// Contact law, as stored in `SimUniform::contact_model`: the paper's.

@@ -8,7 +8,7 @@ use bevy::math::{IVec2, Vec2, Vec3};
 
 use super::cpu::{CpuSim, depth_cell, in_grid};
 use super::layout::{CONTACT_GRANULAR, DEPTH_QUANTUM, Particle, SimUniform};
-use crate::compute::constants::BAKE_REACH;
+use crate::compute::constants::{BAKE_REACH, REST_HOLD};
 use crate::terrain::TerrainPlanes;
 
 /// A particle's volume in counts of [`DEPTH_QUANTUM`] m³: its mass over the flow density (twin of
@@ -18,9 +18,16 @@ pub fn depth_counts(u: &SimUniform, p: &Particle) -> u32 {
     (1.0 / (p.vel_inv_mass.w * u.flow_density * DEPTH_QUANTUM)).round() as u32
 }
 
-/// How long a particle moving at `v` after a substep has been at rest (s), given the least rest
-/// time of it and its touching partners before it (so a touching group rests, and bakes, as one;
-/// twin of `rest_time` in integrate.wgsl).
+/// A particle's rest clock as its neighbours hold it (s): the least of its `own` and theirs, so a
+/// touching group rests, and bakes, as one, but never more than [`REST_HOLD`] rest times behind
+/// its own (twin of `held_rest` in integrate.wgsl).
+#[inline]
+pub fn held_rest(u: &SimUniform, own: f32, neighbours: f32) -> f32 {
+    own.min(neighbours).max(own - REST_HOLD * u.bake_time)
+}
+
+/// How long a particle moving at `v` after a substep has been at rest (s), `rest` (held) before
+/// it (twin of `rest_time` in integrate.wgsl).
 #[inline]
 pub fn rest_time(u: &SimUniform, rest: f32, v: Vec3) -> f32 {
     if v.dot(v) < u.bake_speed * u.bake_speed { rest + u.dt } else { 0.0 }

@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4, Vec4Swizzles};
 use rayon::prelude::*;
 
-use super::bake::{depth_counts, rest_time};
+use super::bake::{depth_counts, held_rest, rest_time};
 use super::bodies::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use super::bodies::layout::BodyImpulse;
 use super::bodies::scene::BodyScene;
@@ -623,7 +623,7 @@ impl CpuSim {
                 };
                 let c = bodies_project(&this.bodies, terrain_project(there, c, r), r);
                 if u.contact_model == CONTACT_GRANULAR {
-                    history.rest = rest_time(u, this.history[this.values[j] as usize].rest.min(history.rest), v);
+                    history.rest = rest_time(u, held_rest(u, this.history[this.values[j] as usize].rest, history.rest), v);
                 }
                 (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, history)
             })

@@ -45,7 +45,7 @@ fn step(
             add_ground(&sums, ground_support(here, p.pos_radius.xyz, r, inv_mass), r);
         }
         history_out[j].spin = spin_response(history_in[sorted_values[j]].spin, sums, inv_mass, r);
-        rest = min(history_in[sorted_values[j]].rest, sums.partner_rest);
+        rest = held_rest(history_in[sorted_values[j]].rest, sums.partner_rest);
     } else {
         force = gather_paper(p.pos_radius.xyz, p.vel_inv_mass.xyz, r);
     }
@@ -72,10 +72,16 @@ fn step(
     particles[j] = Particle(vec4<f32>(bodies_project(terrain_project(there, c, r), r), r), vec4<f32>(v, inv_mass));
 }
 
-// How long a particle moving at v after this substep has been at rest (s), given the least rest
-// time of it and its partners before it: a touching group of particles comes to rest as one, so
-// it bakes in one pass (baking part of it lifts the rest onto the new deposit and sets it moving).
-// Twin of `rest_time` in bake.rs.
+// A particle's rest clock as its neighbours hold it (s): the least of its own and theirs, so a
+// touching group comes to rest as one and bakes in one pass (baking part of it lifts the rest
+// onto the new deposit and sets it moving), but never more than REST_HOLD rest times behind its
+// own. Twin of `held_rest` in bake.rs.
+fn held_rest(own: f32, neighbours: f32) -> f32 {
+    return max(min(own, neighbours), own - REST_HOLD * sim.bake_time);
+}
+
+// How long a particle moving at v after this substep has been at rest (s), `rest` (held) before
+// it. Twin of `rest_time` in bake.rs.
 fn rest_time(rest: f32, v: vec3<f32>) -> f32 {
     if dot(v, v) < sim.bake_speed * sim.bake_speed {
         return rest + sim.dt;
