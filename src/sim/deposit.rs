@@ -248,7 +248,7 @@ pub(super) fn collect_deposit(
     channel: Res<DepositChannel>,
     spawns: Res<super::FrameSpawns>,
     baking: Option<Res<SnowBaking>>,
-    mut cleared: Local<u32>,
+    (mut cleared, mut copied): (Local<u32>, Local<u64>),
 ) {
     let Some(planes) = planes else { return };
     if !deposit.lies_on(&planes) {
@@ -261,7 +261,8 @@ pub(super) fn collect_deposit(
     match cpu {
         Some(cpu) => {
             let due = spawns.clear_deposit || spawns.frame.is_multiple_of(interval);
-            if due && cpu.deposit.lies_on(&planes) && cpu.deposit.counts != deposit.counts {
+            if due && cpu.deposit.lies_on(&planes) && cpu.deposit.generation != *copied {
+                *copied = cpu.deposit.generation;
                 let generation = deposit.generation + 1;
                 *deposit = SnowDeposit { generation, ..cpu.deposit.clone() };
             }
