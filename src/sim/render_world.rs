@@ -57,7 +57,7 @@ struct ExtractedSim {
     readback: bool,
     bodies: Arc<BodyScene>,
     frame: u32,
-    /// Frames between deposit copies while baking; 0: no baking.
+    /// Frames between deposit copies while particles bake ([`SnowBaking::readback_interval`]).
     deposit_interval: u32,
 }
 
@@ -180,7 +180,7 @@ fn extract_sim(
     }
     let mut uniform = planes.as_ref().map(|p| build_uniform(&active, &config.grid(), p, 0)).unwrap_or_default();
     SnowBaking::write_uniform(baking.as_deref(), &mut uniform);
-    let deposit_interval = if uniform.bake_time > 0.0 { baking.as_ref().map_or(1, |b| b.readback_interval.max(1)) } else { 0 };
+    let deposit_interval = baking.as_ref().map_or(1, |b| b.readback_interval.max(1));
     commands.insert_resource(ExtractedSim {
         config: **config,
         uniform,
@@ -317,7 +317,8 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
         state.counter_readback.copied(COUNTERS, ext.spawns.frame);
     }
     let samples = ext.planes.as_ref().map_or(0, |p| p.heights.len() as u64);
-    let due = ext.deposit_interval > 0 && state.baked_seen != state.baked_copied && ext.frame >= state.deposit_copied_at + ext.deposit_interval;
+    // A copy follows every change of the baked count, also the last one before baking is turned off.
+    let due = state.baked_seen != state.baked_copied && ext.frame >= state.deposit_copied_at + ext.deposit_interval;
     if due
         && samples * 4 <= sim.deposit.size()
         && let Some(staging) = state.deposit_readback.begin(&device, samples * 4, samples * 4)
