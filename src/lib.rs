@@ -171,7 +171,7 @@ pub mod prelude {
     pub use crate::render::{SnowGlitter, SnowRendering};
     pub use crate::sim::deposit::{ClearDeposit, SnowBaking, SnowDeposit};
     pub use crate::sim::depth::{SnowBurial, SnowDepth};
-    pub use crate::sim::spawn::{ReleaseShape, ReleaseZone, Released};
+    pub use crate::sim::spawn::{DepthAxis, ReleaseShape, ReleaseZone, Released};
     pub use crate::sim::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
     pub use crate::sim::trigger::{Armed, ReleaseOnEntry, SnowBlast, TriggerRejected, TriggerRelease};
     pub use crate::sim::{BackendChoice, ResetAvalanche, SimConfig};

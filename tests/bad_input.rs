@@ -120,7 +120,7 @@ fn missing_heightmap_file_reports_and_keeps_running() {
 #[test]
 fn zero_size_and_invalid_release_zones_release_nothing() {
     let planes = flat(32);
-    let zone = |shape, depth, radius| ReleaseZone { shape, depth, radius, density: 300.0, velocity: Vec3::ZERO };
+    let zone = |shape, depth, radius| ReleaseZone { shape, depth, radius, density: 300.0, ..ReleaseZone::rect(Vec2::ZERO, Vec2::ONE, 1.0) };
     let rect = |half: Vec2| ReleaseShape::Rect { center: Vec2::splat(16.0), half_size: half };
     let cases = [
         (zone(rect(Vec2::ZERO), 0.0, 0.5), "zero depth"),

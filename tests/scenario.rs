@@ -30,7 +30,7 @@ fn bad_scenarios_name_the_file_and_field() {
     let err = load(s).unwrap_err();
     assert!(err.contains("releases[0].polygon") && err.contains("outside the terrain"), "{err}");
     let mut s = sample();
-    s.releases[0].depth = 0.0;
+    s.releases[0].depth = Some(0.0);
     assert!(load(s).unwrap_err().contains("releases[0].depth"));
     let mut s = sample();
     s.stop_speed = Some(-0.1);
@@ -45,7 +45,7 @@ fn bad_scenarios_name_the_file_and_field() {
     s.friction = Some(avalanche_run::scenario::file::FrictionSpec::Coulomb { mu: f32::NAN });
     assert!(load(s).unwrap_err().contains("friction"));
     let mut s = sample();
-    s.terrain = avalanche_run::scenario::file::TerrainSpec::Asc { path: "missing.asc".into() };
+    s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Asc { path: "missing.asc".into() });
     let err = load(s).unwrap_err();
     assert!(err.contains("terrain.path") && err.contains("missing.asc"), "{err}");
 }
@@ -71,10 +71,12 @@ fn incline_runout_matches_the_coulomb_block() {
     let a = quadratic_coefficient(&pts) * 2.0;
     assert!((a - expected).abs() < 0.05 * expected, "acceleration {a} vs {expected}");
     // Travel angle within 1.5° of the friction angle.
-    let runout = s.runout.as_ref().unwrap();
+    let runout = s.fall_line_runout.as_ref().unwrap();
     assert!((runout.travel_angle_deg - mu.atan().to_degrees()).abs() < 1.5, "α = {}°", runout.travel_angle_deg);
     // Deposit depth integrates to the settled volume.
-    let volume: f32 = r.deposit.iter().sum::<f32>() * l.map.cell_size * l.map.cell_size;
+    // (The deposit raster is slope-normal: over each cell's horizontal area it stands thickness / cos θ.)
+    let cos = avalanche_run::scenario::rasters::RasterGrid::new(&l.map, &l.planes).cos_slope;
+    let volume: f32 = r.deposit.iter().zip(&cos).map(|(d, c)| d / c).sum::<f32>() * l.map.cell_size * l.map.cell_size;
     assert!((volume - (s.mass_deposited_kg / 300.0) as f32).abs() < 1e-3 * volume, "deposit {volume} m³ vs the settled mass's volume");
 }
 
@@ -141,7 +143,7 @@ fn a_thin_release_of_coarse_particles_balances_mass_and_volume() {
     let mut s = sample();
     // A slab 0.5 m thick (normal to the 22° slope) over the 4 m × 6 m polygon, resolved by
     // particles 1 m across: V = 0.5 m × 24 m² / cos 22° (the slope's true area).
-    s.releases[0].depth = 0.5;
+    s.releases[0].depth = Some(0.5);
     s.stop_energy = 0.0;
     s.duration = 0.2;
     s.stop_speed = Some(100.0);
@@ -153,7 +155,8 @@ fn a_thin_release_of_coarse_particles_balances_mass_and_volume() {
     assert!(l.particles.len() >= 24 && l.particles.iter().all(|p| p.radius() == 0.5), "one layer of 1 m particles");
     // The deposit gives the released volume back.
     let r = run(&l, &opts(Backend::Cpu)).unwrap();
-    let volume: f64 = r.deposit.iter().map(|&d| d as f64).sum::<f64>() * (l.map.cell_size * l.map.cell_size) as f64;
+    let cos = avalanche_run::scenario::rasters::RasterGrid::new(&l.map, &l.planes).cos_slope;
+    let volume: f64 = r.deposit.iter().zip(&cos).map(|(&d, &c)| (d / c) as f64).sum::<f64>() * (l.map.cell_size * l.map.cell_size) as f64;
     assert!((volume - released).abs() < 1e-4 * released, "deposit {volume} m³ vs released {released} m³");
     // The peak flow thickness is the slab's, where it lay.
     let slab = 0.5;
@@ -182,14 +185,14 @@ fn a_release_partly_off_the_terrain_carries_the_mass_of_the_part_on_it() {
 #[test]
 fn below_the_friction_angle_the_block_stays_put() {
     let mut s = sample();
-    s.terrain = avalanche_run::scenario::file::TerrainSpec::Incline {
+    s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Incline {
         angle_deg: 15.0,
         length: 60.0,
         runout_angle_deg: 15.0,
         runout: 10.0,
         width: 24.0,
         cell_size: 1.0,
-    };
+    });
     s.duration = 4.0;
     s.stop_energy = 0.0;
     let l = load(s).unwrap();
@@ -211,7 +214,7 @@ fn a_block_below_its_friction_angle_stays_put_at_any_elevation() {
         let heights: Vec<f32> = (0..w * d).map(|i| base + (60 - i % w) as f32 * 15f32.to_radians().tan()).collect();
         std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
         let mut s = sample();
-        s.terrain = avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
+        s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() });
         let (x, y) = (easting + 20.0, northing + 8.0);
         s.releases[0].polygon = vec![(x, y), (x + 4.0, y), (x + 4.0, y + 6.0), (x, y + 6.0)];
         s.duration = 20.0;
@@ -247,7 +250,7 @@ fn a_dem_clipped_with_nodata_loads_and_snow_leaving_it_is_removed_and_counted() 
         .collect();
     std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
     let mut s = sample();
-    s.terrain = avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() };
+    s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() });
     s.releases[0].polygon = vec![(505.0, 808.0), (515.0, 808.0), (515.0, 816.0), (505.0, 816.0)];
     s.friction = Some(avalanche_run::scenario::file::FrictionSpec::Coulomb { mu: 0.2 });
     s.duration = 6.0;
@@ -317,16 +320,16 @@ fn a_mask_grid_releases_over_its_set_samples() {
 #[test]
 fn a_release_of_too_many_particles_is_refused_before_allocating() {
     let mut s = sample();
-    s.terrain = avalanche_run::scenario::file::TerrainSpec::Incline {
+    s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Incline {
         angle_deg: 22.0,
         length: 4000.0,
         runout_angle_deg: 0.0,
         runout: 0.0,
         width: 4000.0,
         cell_size: 4.0,
-    };
+    });
     s.releases[0].polygon = vec![(1.0, 1.0), (3999.0, 1.0), (3999.0, 3999.0), (1.0, 3999.0)];
-    s.releases[0].depth = 3.0;
+    s.releases[0].depth = Some(3.0);
     let err = load(s).unwrap_err();
     assert!(err.contains("releases[0]") && err.contains("only 16777216 fit"), "{err}");
 }
@@ -340,7 +343,7 @@ fn the_avaframe_validation_scenarios_parse() {
         let s = Scenario::read(Path::new(&format!("assets/scenarios/validation/{name}.ron"))).unwrap_or_else(|e| panic!("{e}"));
         assert_eq!(s.friction, Some(FrictionSpec::SamosAt { mu: 0.155 }), "{name}");
         assert!(!s.cohesion && s.stop_energy == 0.01, "{name}");
-        assert_eq!((s.releases.len(), s.releases[0].depth, s.releases[0].density, s.releases[0].polygon.len()), (1, 1.0, 200.0, 4), "{name}");
+        assert_eq!((s.releases.len(), s.releases[0].depth, s.releases[0].density, s.releases[0].polygon.len()), (1, Some(1.0), 200.0, 4), "{name}");
     }
 }
 

@@ -206,9 +206,12 @@ impl ReleaseShape {
 pub struct ReleaseZone {
     /// Its outline, in the entity's local (x, z).
     pub shape: ReleaseShape,
-    /// Slab thickness (m), measured normal to the slope (as avalanche work and AvaFrame's
-    /// `relTh` measure it): over ground of slope θ the snow stands depth/cos θ high.
+    /// Slab thickness (m), measured as `depth_axis` says: by default normal to the slope (as
+    /// avalanche work and AvaFrame's `relTh` measure it), so that over ground of slope θ the snow
+    /// stands depth/cos θ high.
     pub depth: f32,
+    /// How `depth` is measured.
+    pub depth_axis: DepthAxis,
     /// Particle radius (m); at most `SimConfig::max_radius`.
     pub radius: f32,
     /// Snow density (kg/m³).
@@ -217,10 +220,35 @@ pub struct ReleaseZone {
     pub velocity: Vec3,
 }
 
+/// The direction a release thickness is measured in.
+#[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum DepthAxis {
+    /// Normal to the slope (avalanche practice).
+    #[default]
+    SlopeNormal,
+    /// Vertically: the snow stands `depth` high whatever the slope.
+    Vertical,
+}
+
 impl ReleaseZone {
-    /// A rectangle of `half_size` about `center` (m), `depth` thick (m).
+    /// A rectangle of `half_size` about `center` (m), `depth` thick (m, slope-normal).
     pub fn rect(center: Vec2, half_size: Vec2, depth: f32) -> Self {
-        Self { shape: ReleaseShape::Rect { center, half_size }, depth, radius: 0.5, density: DEFAULT_DENSITY, velocity: Vec3::ZERO }
+        Self {
+            shape: ReleaseShape::Rect { center, half_size },
+            depth,
+            depth_axis: DepthAxis::SlopeNormal,
+            radius: 0.5,
+            density: DEFAULT_DENSITY,
+            velocity: Vec3::ZERO,
+        }
+    }
+
+    /// The slab's vertical height (m) over ground whose normal has vertical component `ny`.
+    pub fn height_over(&self, ny: f32) -> f32 {
+        match self.depth_axis {
+            DepthAxis::SlopeNormal => self.depth / ny,
+            DepthAxis::Vertical => self.depth,
+        }
     }
 }
 
@@ -265,7 +293,7 @@ pub enum ReleaseError {
 }
 
 /// Lays the zone's particles: columns 2r apart inside the shape, each `max(1, round(h / 2r))`
-/// layers 2r apart where h = depth/cos θ is the slab's vertical height there, the lowest just
+/// layers 2r apart where h is the slab's vertical height there ([`ReleaseZone::height_over`]), the lowest just
 /// touching the surface (so the slab does not drop on release), a small deterministic jitter
 /// breaking the lattice's symmetry. A lattice site stands for an equal share of the shape's area
 /// within the terrain's extent (none is released over NODATA holes), and a column's particles
@@ -302,7 +330,7 @@ pub fn release_particles_at(zone: &ReleaseZone, place: Isometry2d, planes: &Terr
     if !(cols.x >= 0.0 && cols.y >= 0.0) {
         return Err(ReleaseError::Empty);
     }
-    let layers = |ny: f32| (zone.depth / ny / (2.0 * r)).round().max(1.0) as u64;
+    let layers = |ny: f32| (zone.height_over(ny) / (2.0 * r)).round().max(1.0) as u64;
     // Lattice sites inside the shape and the terrain's extent; each stands for an equal share of
     // the area. Columns rise from the sites over terrain (not over NODATA holes, whose share of
     // the area is not released), with their ground height and plane normal.
@@ -334,7 +362,7 @@ pub fn release_particles_at(zone: &ReleaseZone, place: Isometry2d, planes: &Terr
     let mut out = Vec::new();
     for (p, ground, ny) in columns {
         let n = layers(ny);
-        let mass = (zone.density as f64 * column_area * (zone.depth / ny) as f64 / n as f64) as f32;
+        let mass = (zone.density as f64 * column_area * zone.height_over(ny) as f64 / n as f64) as f32;
         for k in 0..n {
             let seed = (out.len() as u32).wrapping_mul(2654435761);
             let jitter = Vec2::new((seed & 0xff) as f32, ((seed >> 8) & 0xff) as f32) / 255.0 - 0.5;

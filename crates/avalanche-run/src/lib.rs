@@ -3,4 +3,5 @@
 //! program in `main.rs` is its command line.
 
 pub mod bench;
+pub mod gis;
 pub mod scenario;

@@ -7,15 +7,22 @@ use std::process::ExitCode;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use avalanche_run::scenario::{Backend, LoadedScenario, Progress, RunOptions, run, write_outputs};
+use avalanche_run::scenario::batch::{self, Probability};
+use avalanche_run::scenario::{Backend, LoadedScenario, Progress, RunOptions, Summary, run, write_outputs};
 use clap::Parser;
 
 #[derive(Parser)]
-#[command(about = "Run an avalanche scenario headless: summary.json, deposit and peak-speed grids and maps")]
+#[command(
+    about = "Run an avalanche scenario headless: summary.json, report.md, and peak thickness, speed and pressure and deposit rasters (.asc, GeoTIFF, PNG)"
+)]
 struct Args {
-    /// The scenario file (RON).
+    /// The scenario file (RON), or a folder of them (a batch).
     #[arg(required_unless_present = "bench")]
     scenario: Option<PathBuf>,
+    /// Run only shard i of n of the batch (1 ≤ i ≤ n): every n-th run from the i-th, into the
+    /// same folders the whole batch would use; `merge` the folders afterwards.
+    #[arg(long, value_parser = batch::parse_shard)]
+    shard: Option<(usize, usize)>,
     /// Output folder.
     #[arg(long, default_value = "out")]
     out: PathBuf,
@@ -34,7 +41,64 @@ struct Args {
     sizes: Vec<u32>,
 }
 
+/// `avalanche-run merge`: run folders (or folders of them) into one table and probability maps.
+#[derive(Parser)]
+#[command(name = "avalanche-run merge", about = "Merge batch run folders into summary.csv and probability maps")]
+struct MergeArgs {
+    /// Run folders, or folders holding them.
+    #[arg(required = true)]
+    folders: Vec<PathBuf>,
+    #[arg(long, default_value = "merged")]
+    out: PathBuf,
+    /// Peak pressure (kPa) a cell must exceed to count in `probability_pressure`.
+    #[arg(long, default_value_t = 1.0)]
+    pressure: f32,
+    /// Peak flow thickness (m) a cell must exceed to count in `probability_thickness`.
+    #[arg(long, default_value_t = 0.1)]
+    thickness: f32,
+}
+
+fn merge(args: MergeArgs) -> ExitCode {
+    let p = Probability { pressure_kpa: args.pressure, thickness_m: args.thickness };
+    match batch::run_folders(&args.folders).and_then(|f| batch::merge(&f, &args.out, p)) {
+        Ok(n) => {
+            println!("merged {n} runs into {}", args.out.display());
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn print_summary(s: &Summary) {
+    println!(
+        "{} particles: {} deposited, {} moving, {} removed; t = {:.2} s ({})",
+        s.particles_released,
+        s.deposited,
+        s.moving,
+        s.removed_outside + s.removed_non_finite,
+        s.simulated_time_s,
+        s.stop_reason
+    );
+    if let Some(r) = &s.thalweg_runout {
+        println!(
+            "runout {:.1} m along the path ({:?} > {}), drop {:.1} m, travel angle α {:.2}°",
+            r.runout_s_m, r.measure, r.threshold, r.drop_m, r.travel_angle_deg
+        );
+    } else if let Some(r) = &s.fall_line_runout {
+        println!("runout {:.1} m along the fall line, drop {:.1} m, travel angle {:.2}°", r.distance_m, r.drop_m, r.travel_angle_deg);
+    }
+    for w in &s.warnings {
+        eprintln!("warning: {w}");
+    }
+}
+
 fn main() -> ExitCode {
+    if std::env::args().nth(1).as_deref() == Some("merge") {
+        return merge(MergeArgs::parse_from(std::env::args().skip(1)));
+    }
     let args = Args::parse();
     if args.bench {
         return match avalanche_run::bench::run_bench(&args.sizes, 2.0, true, bevy_avalanche::params::SnowPreset::DRY_ICY) {
@@ -60,31 +124,51 @@ fn main() -> ExitCode {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
-    let result = LoadedScenario::load(&scenario).and_then(|l| {
-        let opts = RunOptions {
-            backend: if args.cpu { Backend::Cpu } else { Backend::Gpu },
-            progress: if args.quiet { Progress::Quiet } else { Progress::Auto },
-            stop,
+    let opts =
+        RunOptions { backend: if args.cpu { Backend::Cpu } else { Backend::Gpu }, progress: if args.quiet { Progress::Quiet } else { Progress::Auto }, stop };
+    let jobs = match batch::jobs(&scenario) {
+        Ok(jobs) => jobs,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    // One scenario as written: its outputs in `out` itself.
+    if jobs.len() == 1 && jobs[0].variation.is_none() && !scenario.is_dir() && args.shard.is_none() {
+        let result = LoadedScenario::from_scenario(jobs[0].scenario.clone(), &scenario).and_then(|l| {
+            let r = run(&l, &opts)?;
+            write_outputs(&args.out, &l, &r)?;
+            Ok(r.summary)
+        });
+        return match result {
+            Ok(s) => {
+                print_summary(&s);
+                println!("wrote {}", args.out.display());
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("error: {e}");
+                ExitCode::FAILURE
+            }
         };
-        let r = run(&l, &opts)?;
-        write_outputs(&args.out, &l, &r)?;
-        Ok(r.summary)
+    }
+    let total = jobs.len();
+    let mine = match args.shard {
+        Some(s) => batch::shard(jobs, s),
+        None => jobs,
+    };
+    let result = batch::run_jobs(&mine, &args.out, &opts).and_then(|folders| match args.shard {
+        Some(_) => Ok(folders.len()),
+        None => batch::merge(&folders, &args.out, Probability::default()),
     });
     match result {
-        Ok(s) => {
-            println!(
-                "{} particles: {} deposited, {} moving, {} removed; t = {:.2} s ({})",
-                s.particles_released,
-                s.deposited,
-                s.moving,
-                s.removed_outside + s.removed_non_finite,
-                s.simulated_time_s,
-                s.stop_reason
-            );
-            if let Some(r) = &s.runout {
-                println!("runout {:.1} m along the fall line, drop {:.1} m, travel angle {:.2}°", r.distance_m, r.drop_m, r.travel_angle_deg);
+        Ok(n) => {
+            match args.shard {
+                Some((i, k)) => {
+                    println!("shard {i}/{k}: {n} of the batch's {total} runs in {}; merge the folders when every shard is done", args.out.display())
+                }
+                None => println!("{n} runs in {}: summary.csv and probability maps", args.out.display()),
             }
-            println!("wrote {}", args.out.display());
             ExitCode::SUCCESS
         }
         Err(e) => {

@@ -11,8 +11,11 @@ use bevy_avalanche::params::{DemParams, SnowPreset};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub enum TerrainSpec {
-    /// An ESRI ASCII grid; release polygons are in its easting/northing.
+    /// An ESRI ASCII grid (its `.prj` beside it, if any, names the CRS); release polygons are in
+    /// its easting/northing.
     Asc { path: PathBuf },
+    /// A single-band GeoTIFF, north up; as `Asc`.
+    GeoTiff { path: PathBuf },
     /// A 16-bit grayscale PNG: black at `min_height`, white at `max_height` (m).
     Png { path: PathBuf, cell_size: f32, min_height: f32, max_height: f32 },
     /// The seeded procedural mountain.
@@ -22,7 +25,8 @@ pub enum TerrainSpec {
     Incline { angle_deg: f32, length: f32, runout_angle_deg: f32, runout: f32, width: f32, cell_size: f32 },
 }
 
-/// One release area: a polygon, or a mask grid of the terrain's shape.
+/// One release area: a polygon, a mask grid of the terrain's shape, or the polygon features of
+/// a shapefile (one of the three).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ReleaseSpec {
@@ -33,8 +37,23 @@ pub struct ReleaseSpec {
     /// whose value is above zero.
     #[serde(default)]
     pub mask: Option<PathBuf>,
-    /// Release thickness (m), measured normal to the slope (AvaFrame's `relTh`).
-    pub depth: f32,
+    /// An ESRI shapefile of polygons in the terrain's CRS; each feature releases its
+    /// `thickness_attribute` (m) unless `depth` is given. A feature with holes is released over
+    /// the terrain samples inside it.
+    #[serde(default)]
+    pub shapefile: Option<PathBuf>,
+    /// The shapefile attribute holding each feature's thickness (m); default `thickness`
+    /// (AvaFrame's).
+    #[serde(default)]
+    pub thickness_attribute: Option<String>,
+    /// Release thickness (m); required for a polygon or a mask, and for a shapefile it replaces
+    /// the features' own.
+    #[serde(default)]
+    pub depth: Option<f32>,
+    /// `false` (the default): thicknesses are measured normal to the slope (AvaFrame's `relTh`);
+    /// `true`: vertically.
+    #[serde(default)]
+    pub vertical: bool,
     /// Snow density (kg/m³); the flow depth field counts the released snow at this density.
     #[serde(default = "default_density")]
     pub density: f32,
@@ -79,19 +98,32 @@ pub enum FrictionSpec {
     SamosAt { mu: f32 },
 }
 
-/// What to write besides `summary.json`.
+/// What to write besides `summary.json`: the rasters on the DEM's grid, each as `.asc` (with a
+/// `.prj` when the CRS is known) and GeoTIFF, plus a PNG map.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OutputSpec {
-    /// Deposit depth grid (`deposit.asc`, `deposit.png`).
+    /// Deposit thickness, slope-normal (m): `deposit`.
     #[serde(default = "yes")]
     pub deposit: bool,
-    /// Peak speed grid (`peak_speed.asc`, `peak_speed.png`).
+    /// Peak flow velocity (m/s): `peak_speed`.
     #[serde(default = "yes")]
     pub peak_speed: bool,
-    /// Peak slope-normal flow thickness grid (`peak_thickness.asc`, `peak_thickness.png`).
+    /// Peak slope-normal flow thickness (m): `peak_thickness`.
     #[serde(default = "yes")]
     pub peak_thickness: bool,
+    /// Peak pressure ρ·v² (kPa): `peak_pressure`.
+    #[serde(default = "yes")]
+    pub peak_pressure: bool,
+    /// Write the `.asc` grids.
+    #[serde(default = "yes")]
+    pub asc: bool,
+    /// Write the GeoTIFFs.
+    #[serde(default = "yes")]
+    pub geotiff: bool,
+    /// How often the peaks are taken (s, simulated): default 0.05; 0 takes them every substep.
+    #[serde(default)]
+    pub peak_interval: Option<f32>,
     /// Write every particle every K substeps to `snapshots.bin` (layout in `outputs.rs`).
     #[serde(default)]
     pub snapshots_every: Option<u32>,
@@ -103,7 +135,16 @@ fn yes() -> bool {
 
 impl Default for OutputSpec {
     fn default() -> Self {
-        Self { deposit: true, peak_speed: true, peak_thickness: true, snapshots_every: None }
+        Self {
+            deposit: true,
+            peak_speed: true,
+            peak_thickness: true,
+            peak_pressure: true,
+            asc: true,
+            geotiff: true,
+            peak_interval: None,
+            snapshots_every: None,
+        }
     }
 }
 
@@ -111,7 +152,16 @@ impl Default for OutputSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
-    pub terrain: TerrainSpec,
+    /// An AvaFrame avalanche folder (`Inputs/` with one DEM, `REL/`, `RES/`, `LINES/`), relative
+    /// to the scenario file: it gives the terrain, the release areas (every `REL/` shapefile, each
+    /// feature's `thickness`) and the runout path (`LINES/path_aimec.shp`) where those fields are
+    /// left out.
+    #[serde(default)]
+    pub avaframe: Option<PathBuf>,
+    /// Required unless `avaframe` gives it.
+    #[serde(default)]
+    pub terrain: Option<TerrainSpec>,
+    #[serde(default)]
     pub releases: Vec<ReleaseSpec>,
     /// Particle radius (m).
     pub particle_radius: f32,
@@ -140,6 +190,105 @@ pub struct Scenario {
     pub dt: Option<f32>,
     #[serde(default)]
     pub outputs: OutputSpec,
+    /// The thalweg runout and its threshold.
+    #[serde(default)]
+    pub runout: RunoutSpec,
+    /// Runs of this scenario with some values changed, one after another (see `batch.rs`);
+    /// empty: the scenario as written.
+    #[serde(default)]
+    pub variations: Vec<Variation>,
+    /// Every combination of these values, after `variations`.
+    #[serde(default)]
+    pub sweep: Sweep,
+}
+
+/// One run's changes to its scenario; what is left out stays as written.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variation {
+    /// Its folder's name; default: made from the values.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Replaces the friction law and its coefficients.
+    #[serde(default)]
+    pub friction: Option<FrictionSpec>,
+    /// Replaces μ (tan δ) of the scenario's friction law (Coulomb, Voellmy, samosAT).
+    #[serde(default)]
+    pub mu: Option<f32>,
+    /// Replaces Voellmy's ξ (m/s²).
+    #[serde(default)]
+    pub xi: Option<f32>,
+    /// Replaces every release's thickness (m).
+    #[serde(default)]
+    pub depth: Option<f32>,
+    #[serde(default)]
+    pub particle_radius: Option<f32>,
+    #[serde(default)]
+    pub preset: Option<PresetSpec>,
+}
+
+/// Lists of values whose every combination is run (μ varying slowest).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sweep {
+    #[serde(default)]
+    pub mu: Vec<f32>,
+    #[serde(default)]
+    pub xi: Vec<f32>,
+    #[serde(default)]
+    pub depth: Vec<f32>,
+    #[serde(default)]
+    pub particle_radius: Vec<f32>,
+}
+
+/// Which peak raster the runout's threshold applies to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum RunoutMeasure {
+    /// Peak pressure (kPa).
+    Pressure,
+    /// Peak flow thickness (m).
+    Thickness,
+}
+
+/// The path the runout is measured along, as practitioners measure it (AvaFrame's AIMEC): the
+/// farthest point along the path whose cross-section has a peak above the threshold.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunoutSpec {
+    /// The thalweg, top to bottom, in the terrain's coordinates (m).
+    #[serde(default)]
+    pub path: Vec<(f64, f64)>,
+    /// Or the first polyline of a shapefile.
+    #[serde(default)]
+    pub shapefile: Option<PathBuf>,
+    #[serde(default = "pressure")]
+    pub measure: RunoutMeasure,
+    /// The threshold: default 1 kPa for pressure, 0.1 m for thickness.
+    #[serde(default)]
+    pub threshold: Option<f32>,
+    /// Half-width (m) of the band about the path whose cells count; default: the whole domain.
+    #[serde(default)]
+    pub half_width: Option<f32>,
+}
+
+fn pressure() -> RunoutMeasure {
+    RunoutMeasure::Pressure
+}
+
+impl Default for RunoutSpec {
+    fn default() -> Self {
+        Self { path: Vec::new(), shapefile: None, measure: RunoutMeasure::Pressure, threshold: None, half_width: None }
+    }
+}
+
+impl RunoutSpec {
+    /// The threshold in the measure's unit.
+    pub fn threshold(&self) -> f32 {
+        self.threshold.unwrap_or(match self.measure {
+            RunoutMeasure::Pressure => 1.0,
+            RunoutMeasure::Thickness => 0.1,
+        })
+    }
 }
 
 fn stop_energy() -> f32 {
@@ -167,7 +316,9 @@ impl ScenarioError {
 impl Scenario {
     /// Parses scenario text; `file` names it in errors.
     pub fn parse(text: &str, file: &Path) -> Result<Self, ScenarioError> {
-        ron::from_str(text).map_err(|e| ScenarioError::new(file, e.to_string()))
+        // Optional fields may be written bare (`dt: 0.002`) as well as `Some(0.002)`.
+        let options = ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME);
+        options.from_str(text).map_err(|e| ScenarioError::new(file, e.to_string()))
     }
 
     /// Reads and parses a scenario file.

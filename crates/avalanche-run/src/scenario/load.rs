@@ -4,10 +4,12 @@ use std::path::{Path, PathBuf};
 
 use bevy::math::{DVec2, Vec2};
 
-use super::file::{FrictionSpec, Scenario, ScenarioError, TerrainSpec};
+use super::file::{FrictionSpec, ReleaseSpec, Scenario, ScenarioError, TerrainSpec};
+use crate::gis::shp::{read_line, read_polygons};
+use crate::gis::{Crs, Georef, read_dem};
 use bevy_avalanche::params::{ActiveParams, FrictionLaw, SimSettings};
 use bevy_avalanche::sim::layout::Particle;
-use bevy_avalanche::sim::spawn::{ReleaseError, ReleaseShape, ReleaseZone, release_particles};
+use bevy_avalanche::sim::spawn::{DepthAxis, ReleaseError, ReleaseShape, ReleaseZone, release_particles};
 use bevy_avalanche::terrain::asc::{AscHeader, parse_asc};
 use bevy_avalanche::terrain::png::parse_png;
 use bevy_avalanche::terrain::{Heightmap, ProceduralMountain, TerrainPlanes};
@@ -21,8 +23,14 @@ pub struct LoadedScenario {
     pub file: PathBuf,
     pub scenario: Scenario,
     pub map: Heightmap,
-    /// The grid header outputs are written with (the input's for `.asc`).
-    pub header: AscHeader,
+    /// The grid and CRS outputs are written with (the DEM's for `.asc` and GeoTIFF).
+    pub georef: Georef,
+    /// Terrain coordinates ↔ world (x, z).
+    pub frame: MapFrame,
+    /// The runout path in world (x, z), top first, if the scenario gives one.
+    pub path: Option<Vec<Vec2>>,
+    /// Inputs the run does not use, and other notes for the summary.
+    pub warnings: Vec<String>,
     pub planes: TerrainPlanes,
     pub particles: Vec<Particle>,
     pub params: ActiveParams,
@@ -48,8 +56,40 @@ pub fn incline_heightmap(angle_deg: f32, length: f32, runout_angle_deg: f32, run
     Heightmap::new(nx, nz, cell, Vec2::ZERO, heights).expect("valid incline")
 }
 
-/// Maps terrain coordinates (easting, northing) to world (x, z).
-type ToWorld = Box<dyn Fn(DVec2) -> Vec2>;
+/// Where the world's (x, z) lie in the terrain's coordinates: for a DEM x = easting − `west`,
+/// z = `north` − northing (the north-west sample at the origin); other terrains are in world
+/// coordinates already.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapFrame {
+    pub west: f64,
+    pub north: f64,
+    /// Whether terrain coordinates are a DEM's easting/northing.
+    pub geographic: bool,
+}
+
+impl MapFrame {
+    pub const WORLD: Self = Self { west: 0.0, north: 0.0, geographic: false };
+
+    /// The frame of a DEM's grid.
+    pub fn of(header: &AscHeader) -> Self {
+        Self { west: header.lower_left_center.x, north: header.lower_left_center.y + (header.nrows - 1) as f64 * header.cellsize, geographic: true }
+    }
+
+    pub fn to_world(&self, p: DVec2) -> Vec2 {
+        if self.geographic { Vec2::new((p.x - self.west) as f32, (self.north - p.y) as f32) } else { p.as_vec2() }
+    }
+
+    pub fn to_map(&self, p: Vec2) -> DVec2 {
+        if self.geographic { DVec2::new(self.west + p.x as f64, self.north - p.y as f64) } else { p.as_dvec2() }
+    }
+}
+
+/// A release area ready to lay: where it came from (for errors), its outline and thickness.
+struct Area {
+    field: String,
+    shape: ReleaseShape,
+    depth: f32,
+}
 
 impl LoadedScenario {
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
@@ -57,29 +97,30 @@ impl LoadedScenario {
     }
 
     /// Builds everything a run needs; every error names the file and the field.
-    pub fn from_scenario(s: Scenario, file: &Path) -> Result<Self, ScenarioError> {
+    pub fn from_scenario(mut s: Scenario, file: &Path) -> Result<Self, ScenarioError> {
         let err = |field: &str, msg: String| ScenarioError::new(file, format!("{field}: {msg}"));
+        let mut warnings = super::avaframe::resolve(&mut s, file)?;
         let base = file.parent().unwrap_or(Path::new("."));
         let read = |p: &Path| std::fs::read(base.join(p)).map_err(|e| err("terrain.path", format!("{}: {e}", base.join(p).display())));
-        // `to_world` maps terrain coordinates to world (x, z).
-        let (map, header, to_world): (Heightmap, Option<AscHeader>, ToWorld) = match &s.terrain {
-            TerrainSpec::Asc { path } => {
-                let text = String::from_utf8(read(path)?).map_err(|e| err("terrain.path", e.to_string()))?;
-                let (h, map) = parse_asc(&text).map_err(|e| err("terrain", e.to_string()))?;
-                let north = h.lower_left_center.y + (h.nrows - 1) as f64 * h.cellsize;
-                let west = h.lower_left_center.x;
-                (map, Some(h), Box::new(move |p: DVec2| Vec2::new((p.x - west) as f32, (north - p.y) as f32)))
+        let Some(terrain) = &s.terrain else {
+            return Err(err("terrain", "missing: give a terrain or an avaframe folder".into()));
+        };
+        let (map, georef, frame): (Heightmap, Option<Georef>, MapFrame) = match terrain {
+            TerrainSpec::Asc { path } | TerrainSpec::GeoTiff { path } => {
+                let (georef, map) = read_dem(&base.join(path)).map_err(|e| err("terrain.path", e.to_string()))?;
+                let frame = MapFrame::of(&georef.header);
+                (map, Some(georef), frame)
             }
             TerrainSpec::Png { path, cell_size, min_height, max_height } => {
                 let map = parse_png(&read(path)?, *cell_size, *min_height, *max_height).map_err(|e| err("terrain", e.to_string()))?;
-                (map, None, Box::new(|p: DVec2| p.as_vec2()))
+                (map, None, MapFrame::WORLD)
             }
             TerrainSpec::Procedural { cells, cell_size, height, seed } => {
                 if !(1..=8192).contains(cells) || !(*cell_size > 0.0) || !height.is_finite() {
                     return Err(err("terrain", "procedural cells must be 1..=8192, cell_size > 0, height finite".into()));
                 }
                 let map = ProceduralMountain { cells: *cells, cell_size: *cell_size, height: *height, seed: *seed }.build();
-                (map, None, Box::new(|p: DVec2| p.as_vec2()))
+                (map, None, MapFrame::WORLD)
             }
             TerrainSpec::Incline { angle_deg, length, runout_angle_deg, runout, width, cell_size } => {
                 let ok = (0.0..89.0).contains(angle_deg)
@@ -92,19 +133,16 @@ impl LoadedScenario {
                     return Err(err("terrain", "incline angles must be in 0..89°, lengths and cell size positive, at most 16384 cells a side".into()));
                 }
                 let map = incline_heightmap(*angle_deg, *length, *runout_angle_deg, *runout, *width, *cell_size);
-                (map, None, Box::new(|p: DVec2| p.as_vec2()))
+                (map, None, MapFrame::WORLD)
             }
         };
         // Heights relative to the lowest sample (x and z already start at the terrain's corner).
         let mut map = map;
         let elevation_origin = map.height_range().0;
         map.heights.iter_mut().for_each(|h| *h -= elevation_origin);
-        let header = header.unwrap_or(AscHeader {
-            ncols: map.width,
-            nrows: map.depth,
-            lower_left_center: DVec2::ZERO,
-            cellsize: map.cell_size as f64,
-            nodata: Some(-9999.0),
+        let georef = georef.unwrap_or(Georef {
+            header: AscHeader { ncols: map.width, nrows: map.depth, lower_left_center: DVec2::ZERO, cellsize: map.cell_size as f64, nodata: Some(-9999.0) },
+            crs: Crs::default(),
         });
         let planes = TerrainPlanes::from_heightmap(&map, 1);
 
@@ -151,54 +189,66 @@ impl LoadedScenario {
         let mut volume = 0.0f64;
         let mut release_top = bevy::math::Vec3::NEG_INFINITY;
         for (i, r) in s.releases.iter().enumerate() {
-            let field = format!("releases[{i}]");
-            let shape = match (&r.mask, r.polygon.len()) {
-                (Some(path), 0) => {
-                    let mfield = format!("{field}.mask");
-                    let text = std::fs::read_to_string(base.join(path)).map_err(|e| err(&mfield, format!("{}: {e}", base.join(path).display())))?;
-                    let (_, mask) = parse_asc(&text).map_err(|e| err(&mfield, e.to_string()))?;
-                    if (mask.width, mask.depth) != (map.width, map.depth) {
-                        return Err(err(&mfield, format!("{} × {} samples; the terrain has {} × {}", mask.width, mask.depth, map.width, map.depth)));
+            let ground = Ground { map: &map, planes: &planes, frame: &frame, crs: &georef.crs, radius: s.particle_radius };
+            let areas = release_areas(r, &format!("releases[{i}]"), base, &ground, &err)?;
+            for area in areas {
+                let highest = match &area.shape {
+                    ReleaseShape::Polygon(corners) => corners.clone(),
+                    shape => shape_samples(shape),
+                };
+                for p in highest {
+                    let h = planes.height_at(p.x, p.y).unwrap_or(f32::NEG_INFINITY);
+                    if h > release_top.y {
+                        release_top = bevy::math::Vec3::new(p.x, h, p.y);
                     }
-                    let set: Vec<bool> = mask.heights.iter().map(|&v| v > 0.0).collect();
-                    for (k, _) in set.iter().enumerate().filter(|(_, s)| **s) {
-                        let (ix, iz) = (k as u32 % map.width, k as u32 / map.width);
-                        let h = map.sample(ix, iz);
-                        if h > release_top.y {
-                            release_top = bevy::math::Vec3::new(map.origin.x + ix as f32 * map.cell_size, h, map.origin.y + iz as f32 * map.cell_size);
-                        }
-                    }
-                    ReleaseShape::Mask { origin: map.origin, cell: map.cell_size, width: map.width, set: std::sync::Arc::new(set) }
                 }
-                (None, n) if n >= 3 => {
-                    let polygon: Vec<Vec2> = r.polygon.iter().map(|&(x, y)| to_world(DVec2::new(x, y))).collect();
-                    if let Some(p) = polygon.iter().find(|p| !planes.contains(p.x, p.y)) {
-                        return Err(err(&format!("{field}.polygon"), format!("corner at world ({}, {}) lies outside the terrain", p.x, p.y)));
-                    }
-                    for p in &polygon {
-                        let h = planes.height_at(p.x, p.y).unwrap_or(f32::NEG_INFINITY);
-                        if h > release_top.y {
-                            release_top = bevy::math::Vec3::new(p.x, h, p.y);
-                        }
-                    }
-                    ReleaseShape::Polygon(polygon)
-                }
-                (Some(_), _) => {
-                    return Err(err(&field, "give a polygon or a mask, not both".into()));
-                }
-                (None, _) => {
-                    return Err(err(&format!("{field}.polygon"), "a polygon needs at least 3 corners".into()));
-                }
-            };
-            let zone = ReleaseZone { shape, depth: r.depth, radius: s.particle_radius, density: r.density, velocity: Default::default() };
-            let room = MAX_PARTICLES - particles.len() as u64;
-            let released = release_particles(&zone, &planes, s.particle_radius, room).map_err(|e| match e {
-                ReleaseError::BadDepth(_) | ReleaseError::Empty => err(&format!("{field}.depth"), format!("{e}: it releases no particles")),
-                ReleaseError::TooMany(..) => err(&field, format!("{e} (the limit is {MAX_PARTICLES})")),
-                other => err(&field, other.to_string()),
-            })?;
-            volume += released.iter().map(|p| f64::from(p.mass() / r.density)).sum::<f64>();
-            particles.extend(released);
+                let depth_axis = if r.vertical { DepthAxis::Vertical } else { DepthAxis::SlopeNormal };
+                let zone = ReleaseZone {
+                    shape: area.shape,
+                    depth: area.depth,
+                    depth_axis,
+                    radius: s.particle_radius,
+                    density: r.density,
+                    velocity: Default::default(),
+                };
+                let room = MAX_PARTICLES - particles.len() as u64;
+                let field = &area.field;
+                let released = release_particles(&zone, &planes, s.particle_radius, room).map_err(|e| match e {
+                    ReleaseError::BadDepth(_) | ReleaseError::Empty => err(&format!("{field}.depth"), format!("{e}: it releases no particles")),
+                    ReleaseError::TooMany(..) => err(field, format!("{e} (the limit is {MAX_PARTICLES})")),
+                    other => err(field, other.to_string()),
+                })?;
+                volume += released.iter().map(|p| f64::from(p.mass() / r.density)).sum::<f64>();
+                particles.extend(released);
+            }
+        }
+        let path = match (&s.runout.path, &s.runout.shapefile) {
+            (p, None) if p.is_empty() => None,
+            (p, None) => Some(p.iter().map(|&(x, y)| frame.to_world(DVec2::new(x, y))).collect::<Vec<_>>()),
+            (p, Some(shp)) if p.is_empty() => {
+                let (line, crs) = read_line(&base.join(shp)).map_err(|e| err("runout.shapefile", e.to_string()))?;
+                check_crs(&georef.crs, &crs, "runout.shapefile", &err)?;
+                Some(line.into_iter().map(|p| frame.to_world(p)).collect())
+            }
+            _ => return Err(err("runout", "give a path or a shapefile, not both".into())),
+        };
+        if let Some(path) = &path {
+            if path.len() < 2 {
+                return Err(err("runout.path", "a path needs at least 2 points".into()));
+            }
+            if let Some(p) = path.iter().find(|p| !planes.contains(p.x, p.y)) {
+                let m = frame.to_map(*p);
+                return Err(err("runout.path", format!("point ({}, {}) lies outside the terrain", m.x, m.y)));
+            }
+        }
+        if !s.runout.threshold().is_finite() || s.runout.threshold() < 0.0 || s.runout.half_width.is_some_and(|w| !(w > 0.0)) {
+            return Err(err("runout", "threshold must be >= 0 and half_width > 0".into()));
+        }
+        if s.outputs.peak_interval.is_some_and(|t| !(t.is_finite() && t >= 0.0)) {
+            return Err(err("outputs.peak_interval", "must be >= 0 s".into()));
+        }
+        if !georef.crs.is_known() && frame.geographic {
+            warnings.push("the DEM has no CRS (no .prj beside it, no GeoKeys): outputs carry none".into());
         }
         params.min_mass = particles.iter().map(Particle::mass).fold(f32::INFINITY, f32::min);
         let mass: f64 = particles.iter().map(|p| f64::from(p.mass())).sum();
@@ -209,7 +259,10 @@ impl LoadedScenario {
             file: file.to_path_buf(),
             scenario: s,
             map,
-            header,
+            georef,
+            frame,
+            path,
+            warnings,
             planes,
             particles,
             params,
@@ -217,5 +270,120 @@ impl LoadedScenario {
             elevation_origin: f64::from(elevation_origin),
             deposit_density,
         })
+    }
+}
+
+/// The positions of a mask's set samples.
+fn shape_samples(shape: &ReleaseShape) -> Vec<Vec2> {
+    match shape {
+        ReleaseShape::Mask { origin, cell, width, set } => set
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| **s)
+            .map(|(i, _)| *origin + Vec2::new((i as u32 % width) as f32, (i as u32 / width) as f32) * *cell)
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+type ErrFn<'a> = dyn Fn(&str, String) -> ScenarioError + 'a;
+
+/// A shapefile's CRS against the DEM's: refused when both are known and differ (we do not
+/// reproject).
+fn check_crs(dem: &Crs, other: &Crs, field: &str, err: &ErrFn) -> Result<(), ScenarioError> {
+    if dem.same_as(other) == Some(false) {
+        return Err(err(field, format!("its CRS ({}) is not the DEM's ({}); reproject it to the DEM's CRS", other.name(), dem.name())));
+    }
+    Ok(())
+}
+
+/// Even-odd point in polygon.
+fn in_ring(ring: &[Vec2], p: Vec2) -> bool {
+    let mut inside = false;
+    for (i, a) in ring.iter().enumerate() {
+        let b = ring[(i + 1) % ring.len()];
+        if (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x) {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+/// What release areas are laid on: the terrain, its frame and CRS, and the particle radius (m).
+struct Ground<'a> {
+    map: &'a Heightmap,
+    planes: &'a TerrainPlanes,
+    frame: &'a MapFrame,
+    crs: &'a Crs,
+    radius: f32,
+}
+
+/// The areas one release entry lays, each with its field name for errors.
+fn release_areas(r: &ReleaseSpec, field: &str, base: &Path, g: &Ground, err: &ErrFn) -> Result<Vec<Area>, ScenarioError> {
+    let (map, planes, frame, crs) = (g.map, g.planes, g.frame, g.crs);
+    let corners_on_terrain = |ring: &[Vec2], f: &str| match ring.iter().find(|p| !planes.contains(p.x, p.y)) {
+        Some(p) => {
+            let m = frame.to_map(*p);
+            Err(err(f, format!("corner at ({}, {}) lies outside the terrain", m.x, m.y)))
+        }
+        None => Ok(()),
+    };
+    let need_depth = |what: &str| r.depth.ok_or_else(|| err(&format!("{field}.depth"), format!("a {what} release needs a depth (m)")));
+    match (&r.mask, r.polygon.len(), &r.shapefile) {
+        (Some(path), 0, None) => {
+            let mfield = format!("{field}.mask");
+            let text = std::fs::read_to_string(base.join(path)).map_err(|e| err(&mfield, format!("{}: {e}", base.join(path).display())))?;
+            let (_, mask) = parse_asc(&text).map_err(|e| err(&mfield, e.to_string()))?;
+            if (mask.width, mask.depth) != (map.width, map.depth) {
+                return Err(err(&mfield, format!("{} × {} samples; the terrain has {} × {}", mask.width, mask.depth, map.width, map.depth)));
+            }
+            let set: Vec<bool> = mask.heights.iter().map(|&v| v > 0.0).collect();
+            let shape = ReleaseShape::Mask { origin: map.origin, cell: map.cell_size, width: map.width, set: std::sync::Arc::new(set) };
+            Ok(vec![Area { field: field.into(), shape, depth: need_depth("mask")? }])
+        }
+        (None, n, None) if n >= 3 => {
+            let polygon: Vec<Vec2> = r.polygon.iter().map(|&(x, y)| frame.to_world(DVec2::new(x, y))).collect();
+            corners_on_terrain(&polygon, &format!("{field}.polygon"))?;
+            Ok(vec![Area { field: field.into(), shape: ReleaseShape::Polygon(polygon), depth: need_depth("polygon")? }])
+        }
+        (None, 0, Some(path)) => {
+            let sfield = format!("{field}.shapefile");
+            let (features, shp_crs) = read_polygons(&base.join(path)).map_err(|e| err(&sfield, e.to_string()))?;
+            check_crs(crs, &shp_crs, &sfield, err)?;
+            let attribute = r.thickness_attribute.as_deref().unwrap_or("thickness");
+            let mut areas = Vec::new();
+            for (k, f) in features.iter().enumerate() {
+                let ffield = format!("{sfield} feature {k}");
+                let depth = match r.depth {
+                    Some(d) => d,
+                    None => f.number(attribute).map_err(|m| err(&ffield, format!("{m}; or give the release a depth")))? as f32,
+                };
+                let rings: Vec<Vec<Vec2>> = f.outer.iter().map(|ring| ring.iter().map(|&p| frame.to_world(p)).collect()).collect();
+                for ring in &rings {
+                    corners_on_terrain(ring, &ffield)?;
+                }
+                if f.holes.is_empty() {
+                    areas.extend(rings.into_iter().map(|ring| Area { field: ffield.clone(), shape: ReleaseShape::Polygon(ring), depth }));
+                    continue;
+                }
+                // Holes: the samples of a fine mask (a particle radius or a DEM cell, whichever is
+                // finer) inside an outer ring and no hole.
+                let holes: Vec<Vec<Vec2>> = f.holes.iter().map(|ring| ring.iter().map(|&p| frame.to_world(p)).collect()).collect();
+                let (lo, hi) = rings.iter().flatten().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+                let cell = map.cell_size.min(g.radius);
+                let size = ((hi - lo) / cell).ceil().as_uvec2() + 1;
+                let set: Vec<bool> = (0..size.x * size.y)
+                    .map(|i| {
+                        let p = lo + Vec2::new((i % size.x) as f32, (i / size.x) as f32) * cell;
+                        rings.iter().any(|r| in_ring(r, p)) && !holes.iter().any(|h| in_ring(h, p))
+                    })
+                    .collect();
+                areas.push(Area { field: ffield, shape: ReleaseShape::Mask { origin: lo, cell, width: size.x, set: std::sync::Arc::new(set) }, depth });
+            }
+            Ok(areas)
+        }
+        (None, 0, None) => Err(err(field, "give a polygon, a mask or a shapefile".into())),
+        (None, n, None) => Err(err(&format!("{field}.polygon"), format!("a polygon needs at least 3 corners, it has {n}"))),
+        _ => Err(err(field, "give one of a polygon, a mask or a shapefile".into())),
     }
 }

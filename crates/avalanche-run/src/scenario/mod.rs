@@ -2,10 +2,14 @@
 //! figures, a summary and deposit and peak-speed maps out. Run them with the `avalanche-run`
 //! program, on the GPU pipeline or (`--cpu`) the CPU oracle.
 
+pub mod avaframe;
+pub mod batch;
 pub mod file;
 pub mod load;
 pub mod outputs;
+pub mod rasters;
 pub mod run;
+pub mod thalweg;
 
 pub use file::{Scenario, ScenarioError};
 pub use load::LoadedScenario;

@@ -8,10 +8,14 @@ use std::time::Instant;
 use bevy::math::{Vec2, Vec3};
 use serde::Serialize;
 
+use super::file::RunoutMeasure;
 use super::file::ScenarioError;
 use super::load::LoadedScenario;
+use super::rasters::{RasterGrid, pressure_kpa, raise};
+use super::thalweg::{Thalweg, ThalwegRunout};
+use bevy_avalanche::compute::headless_device;
+use bevy_avalanche::params::{DemParams, TerrainContact};
 use bevy_avalanche::sim::build_uniform;
-use bevy_avalanche::sim::cpu::{build_depth, flow_depth};
 use bevy_avalanche::sim::grid::SimGrid;
 use bevy_avalanche::sim::headless::{HeadlessError, HeadlessSim};
 use bevy_avalanche::sim::layout::{Particle, StepCounters};
@@ -48,7 +52,7 @@ pub struct Sample {
     pub max_speed: f32,
 }
 
-/// How far the snow ran, along the fall line from the highest release point.
+/// How far the snow ran, along the fall line from the highest release point (without a path).
 #[derive(Debug, Clone, Serialize)]
 pub struct Runout {
     /// Horizontal unit direction of steepest descent at the highest release point (x, z).
@@ -66,11 +70,37 @@ pub struct Runout {
     pub travel_angle_deg: f32,
 }
 
+/// The coefficients and steps a run used, after defaults and validation.
+#[derive(Debug, Clone, Serialize)]
+pub struct Resolved {
+    pub dem: DemParams,
+    pub terrain: TerrainContact,
+    pub particle_radius_m: f32,
+    /// The substep (s), after the contact time's bound.
+    pub dt_s: f32,
+    pub substeps: u64,
+    /// How often the peak rasters were taken (s).
+    pub peak_interval_s: f32,
+    /// The density (kg/m³) the thickness rasters count the snow at, and pressure uses.
+    pub snow_density: f32,
+}
+
 /// Everything `summary.json` holds.
 #[derive(Debug, Clone, Serialize)]
 pub struct Summary {
     pub scenario: String,
+    /// `avalanche-run`'s version.
+    pub version: String,
     pub backend: Backend,
+    /// The GPU adapter (name and driver), or `cpu`.
+    pub adapter: String,
+    /// Wall time of the simulation (s); not part of what a repeated run reproduces.
+    pub wall_time_s: f64,
+    pub parameters: Resolved,
+    /// Inputs the run ignored and other notes.
+    pub warnings: Vec<String>,
+    /// Its place in a batch, if it ran in one.
+    pub job: Option<super::batch::JobInfo>,
     pub particles_released: u32,
     pub removed_outside: u32,
     pub removed_non_finite: u32,
@@ -101,21 +131,30 @@ pub struct Summary {
     pub max_speed_m_s: f32,
     /// The largest slope-normal flow thickness (m) of the run.
     pub max_flow_thickness_m: f32,
-    pub runout: Option<Runout>,
+    /// The largest peak pressure (kPa).
+    pub max_pressure_kpa: f32,
+    /// The runout along the fall line from the highest release point to the farthest deposited
+    /// particle.
+    pub fall_line_runout: Option<Runout>,
+    /// The runout along the scenario's path (AIMEC's measure), when it gives one.
+    pub thalweg_runout: Option<ThalwegRunout>,
     pub time_series: Vec<Sample>,
 }
 
-/// A finished run: its summary and grids on the heightmap's samples (row-major, z rows).
+/// A finished run: its summary and rasters on the heightmap's samples (row-major, z rows; see
+/// `rasters.rs` for how particles are binned).
 pub struct RunResult {
     pub summary: Summary,
-    /// Deposited snow depth (m): each settled particle's volume (its mass over the released
-    /// density) over the cell area.
+    /// Deposit thickness, slope-normal (m): the settled particles at the end.
     pub deposit: Vec<f32>,
-    /// Highest speed seen over each sample (m/s).
+    /// Highest depth-averaged speed seen over each cell (m/s), every `peak_interval_s`.
     pub peak_speed: Vec<f32>,
-    /// Highest slope-normal flow thickness seen over each sample (m), from the flow depth field
-    /// at the particles (every 0.05 s).
+    /// Highest slope-normal flow thickness seen over each cell (m), every `peak_interval_s`.
     pub peak_thickness: Vec<f32>,
+    /// Highest pressure ρ·v² over each cell (kPa), from the peak speed.
+    pub peak_pressure: Vec<f32>,
+    /// The runout along the path, with its profile.
+    pub thalweg: Option<ThalwegRunout>,
     pub particles: Vec<Particle>,
     /// (simulated time, substep, particles) every `snapshots_every` substeps, when asked for.
     pub snapshots: Vec<(f32, u64, Vec<Particle>)>,
@@ -129,28 +168,27 @@ pub fn grid_for(l: &LoadedScenario) -> SimGrid {
     SimGrid::for_particles(Vec3::new(size.x, hi - lo + 16.0, size.y), 2.0 * l.scenario.particle_radius, l.particles.len() as u64)
 }
 
-/// The sample of the heightmap nearest (x, z).
-fn nearest_sample(l: &LoadedScenario, p: Vec3) -> Option<usize> {
-    let f = ((Vec2::new(p.x, p.z) - l.map.origin) / l.map.cell_size).round();
-    (f.x >= 0.0 && f.y >= 0.0 && (f.x as u32) < l.map.width && (f.y as u32) < l.map.depth).then(|| (f.y as u32 * l.map.width + f.x as u32) as usize)
-}
-
 pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioError> {
     let n = l.particles.len() as u32;
     let grid = grid_for(l);
     let u = build_uniform(&l.params, &grid, &l.planes, n);
-    let mut stepper = match opts.backend {
-        Backend::Cpu => HeadlessSim::cpu(grid, n, &l.planes, u),
-        Backend::Gpu => HeadlessSim::gpu(grid, n, &l.planes, u).map_err(|e| match e {
-            HeadlessError::Device(e) => ScenarioError::new(&l.file, format!("GPU path: {e} (use --cpu)")),
-            e => ScenarioError::new(&l.file, format!("GPU path: {e}")),
-        })?,
+    let (mut stepper, adapter) = match opts.backend {
+        Backend::Cpu => (HeadlessSim::cpu(grid, n, &l.planes, u), "cpu".to_string()),
+        Backend::Gpu => {
+            let (device, queue, info) = headless_device().map_err(|e| ScenarioError::new(&l.file, format!("GPU path: {e} (use --cpu)")))?;
+            let sim = HeadlessSim::gpu_on(device, queue, grid, n, &l.planes, u).map_err(|e| match e {
+                HeadlessError::Device(e) => ScenarioError::new(&l.file, format!("GPU path: {e} (use --cpu)")),
+                e => ScenarioError::new(&l.file, format!("GPU path: {e}")),
+            })?;
+            (sim, format!("{} ({:?}, {} {})", info.name, info.backend, info.driver, info.driver_info))
+        }
     };
     stepper.add(&l.particles);
 
     let s = &l.scenario;
     let dt = u.dt;
-    let mut chunk = ((0.05 / dt).round() as u32).max(1);
+    let peak_interval = s.outputs.peak_interval.unwrap_or(0.05);
+    let mut chunk = ((peak_interval / dt).round() as u32).max(1);
     let snapshot_every = s.outputs.snapshots_every.filter(|&k| k > 0);
     if let Some(k) = snapshot_every {
         // A chunk that divides K, so snapshots fall on chunk boundaries.
@@ -164,9 +202,9 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         bar
     });
     let started = Instant::now();
-    let mut peak_speed = vec![0.0f32; l.map.heights.len()];
-    let mut peak_thickness = vec![0.0f32; l.map.heights.len()];
-    let mut field = Vec::new();
+    let raster = RasterGrid::new(&l.map, &l.planes);
+    let mut peak_speed = vec![0.0f32; raster.len()];
+    let mut peak_thickness = vec![0.0f32; raster.len()];
     let mut series = Vec::new();
     let (mut t, mut steps, mut stop_time, mut reason) = (0.0f32, 0u64, None, "duration reached".to_string());
     let mut next_line = 0.1;
@@ -177,14 +215,9 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
             snapshots.push((t, steps, particles.clone()));
         }
         let sample = measure(&particles, t);
-        build_depth(&u, &particles, &mut field);
-        for p in particles.iter().filter(|p| p.is_alive()) {
-            if let Some(i) = nearest_sample(l, p.position()) {
-                peak_speed[i] = peak_speed[i].max(p.velocity().length());
-                let n_y = l.planes.plane_at(p.position().x, p.position().z).map_or(1.0, |n| n.y);
-                peak_thickness[i] = peak_thickness[i].max(flow_depth(&u, &field, p.position(), n_y));
-            }
-        }
+        let live = || particles.iter().filter(|p| p.is_alive());
+        raise(&mut peak_speed, &raster.speed(live()));
+        raise(&mut peak_thickness, &raster.thickness(live(), l.deposit_density));
         let energy = sample.kinetic_energy_j;
         if energy > peak_energy {
             (peak_energy, peak_time) = (energy, t);
@@ -227,8 +260,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         bar.finish_and_clear();
     }
 
-    let cell_area = l.map.cell_size * l.map.cell_size;
-    let mut deposit = vec![0.0f32; l.map.heights.len()];
+    let wall_time_s = started.elapsed().as_secs_f64();
     let (mut deposited, mut moving, mut mass_dep, mut mass_mov, mut mass_removed) = (0u32, 0u32, 0.0f64, 0.0f64, 0.0f64);
     let mut still_moving = 0.0f64;
     let deposit_speed = if stop_time.is_some() { f32::INFINITY } else { settle_speed };
@@ -241,17 +273,57 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         } else if p.velocity().length() < deposit_speed {
             deposited += 1;
             mass_dep += p.mass() as f64;
-            if let Some(i) = nearest_sample(l, p.position()) {
-                deposit[i] += p.mass() / l.deposit_density / cell_area;
-            }
         } else {
             moving += 1;
             mass_mov += p.mass() as f64;
         }
     }
+    let deposit = raster.thickness(particles.iter().filter(|p| p.is_alive() && p.velocity().length() < deposit_speed), l.deposit_density);
+    // Holes have no values.
+    let holes = |grid: &mut Vec<f32>| grid.iter_mut().zip(&raster.cos_slope).filter(|(_, c)| c.is_nan()).for_each(|(v, _)| *v = f32::NAN);
+    let peak_pressure: Vec<f32> = peak_speed.iter().map(|&v| pressure_kpa(l.deposit_density, v)).collect();
+    let (mut peak_speed, mut peak_pressure) = (peak_speed, peak_pressure);
+    holes(&mut peak_speed);
+    holes(&mut peak_pressure);
+    let max = |g: &[f32]| g.iter().copied().filter(|v| !v.is_nan()).fold(0.0, f32::max);
+    let mut warnings = l.warnings.clone();
+    let thalweg = l.path.as_ref().and_then(|points| {
+        let values = match s.runout.measure {
+            RunoutMeasure::Pressure => &peak_pressure,
+            RunoutMeasure::Thickness => &peak_thickness,
+        };
+        let r = super::thalweg::measure(&Thalweg::new(points.clone()), &raster, values, &l.planes, s.runout.measure, s.runout.threshold(), s.runout.half_width);
+        match r {
+            Some(mut r) => {
+                r.runout_point = l.frame.to_map(Vec2::new(r.runout_point[0] as f32, r.runout_point[1] as f32)).to_array();
+                if r.reaches_path_end {
+                    warnings.push("the runout reaches the path's end: extend the path".into());
+                }
+                Some(r)
+            }
+            None => {
+                warnings.push(format!("no cell's peak exceeds the runout threshold {} along the path", s.runout.threshold()));
+                None
+            }
+        }
+    });
     let summary = Summary {
         scenario: l.file.display().to_string(),
+        version: env!("CARGO_PKG_VERSION").to_string(),
         backend: opts.backend,
+        adapter,
+        wall_time_s,
+        parameters: Resolved {
+            dem: l.params.dem,
+            terrain: l.params.terrain,
+            particle_radius_m: s.particle_radius,
+            dt_s: dt,
+            substeps: steps,
+            peak_interval_s: chunk as f32 * dt,
+            snow_density: l.deposit_density,
+        },
+        warnings,
+        job: None,
         particles_released: n,
         removed_outside: counters.removed_outside,
         removed_non_finite: counters.removed_non_finite,
@@ -272,11 +344,13 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         peak_time_s: peak_time,
         stop_reason: reason,
         max_speed_m_s: series.iter().map(|s| s.max_speed).fold(0.0, f32::max),
-        max_flow_thickness_m: peak_thickness.iter().copied().fold(0.0, f32::max),
-        runout: runout(l, &particles, deposit_speed),
+        max_flow_thickness_m: max(&peak_thickness),
+        max_pressure_kpa: max(&peak_pressure),
+        fall_line_runout: runout(l, &particles, deposit_speed),
+        thalweg_runout: thalweg.clone(),
         time_series: series,
     };
-    Ok(RunResult { summary, deposit, peak_speed, peak_thickness, particles, snapshots })
+    Ok(RunResult { summary, deposit, peak_speed, peak_thickness, peak_pressure, thalweg, particles, snapshots })
 }
 
 fn measure(particles: &[Particle], t: f32) -> Sample {

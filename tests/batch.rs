@@ -1,0 +1,125 @@
+//! Batches of runs: variations and sweeps into folders and `summary.csv`, repeatability, and
+//! sharding and merging.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use avalanche_run::scenario::batch::{Probability, jobs, merge, parse_shard, run_folders, run_jobs, shard};
+use avalanche_run::scenario::file::Sweep;
+use avalanche_run::scenario::{Backend, Progress, RunOptions, Scenario};
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("avalanche_batch_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn opts() -> RunOptions {
+    RunOptions { backend: Backend::Cpu, progress: Progress::Quiet, stop: Arc::default() }
+}
+
+/// The sample incline with a 2 × 2 sweep of μ and release depth, written beside its copy.
+fn sweep_file(dir: &Path) -> PathBuf {
+    let mut s = Scenario::read(Path::new("assets/scenarios/incline.ron")).unwrap();
+    s.duration = 8.0;
+    s.sweep = Sweep { mu: vec![0.3, 0.35], depth: vec![1.0, 2.0], ..Default::default() };
+    let file = dir.join("sweep.ron");
+    std::fs::write(&file, ron::ser::to_string_pretty(&s, Default::default()).unwrap()).unwrap();
+    file
+}
+
+/// Every file under `dir` (relative path → bytes), `summary.json` without its wall time.
+fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for e in std::fs::read_dir(&d).unwrap().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+                continue;
+            }
+            let mut bytes = std::fs::read(&p).unwrap();
+            if p.file_name().unwrap() == "summary.json" {
+                let mut v: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+                v.as_object_mut().unwrap().remove("wall_time_s");
+                bytes = v.to_string().into_bytes();
+            }
+            out.push((p.strip_prefix(dir).unwrap().to_path_buf(), bytes));
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn a_sweep_runs_into_folders_and_a_table_repeatably_and_sharded_alike() {
+    let dir = scratch("sweep");
+    let file = sweep_file(&dir);
+    let all = jobs(&file).unwrap();
+    let names: Vec<&str> = all.iter().map(|j| j.name.as_str()).collect();
+    assert_eq!(names, ["mu0.3_depth1", "mu0.3_depth2", "mu0.35_depth1", "mu0.35_depth2"]);
+
+    // The whole batch.
+    let whole = dir.join("whole");
+    let folders = run_jobs(&all, &whole, &opts()).unwrap();
+    assert_eq!(merge(&folders, &whole, Probability::default()).unwrap(), 4);
+    let csv = std::fs::read_to_string(whole.join("summary.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().collect();
+    assert_eq!(rows.len(), 5, "{csv}");
+    assert!(rows[0].starts_with("index,run,backend,friction_law,mu,"));
+    for (k, name) in names.iter().enumerate() {
+        assert!(rows[k + 1].starts_with(&format!("{k},{name},Cpu,Coulomb,")), "{}", rows[k + 1]);
+        assert!(whole.join(name).join("peak_pressure.tif").is_file());
+    }
+    // The values are the variations': μ in its column, twice the mass for twice the depth.
+    let col = |row: &str, name: &str| -> f64 {
+        let i = rows[0].split(',').position(|c| c == name).unwrap();
+        row.split(',').nth(i).unwrap().parse().unwrap()
+    };
+    assert!((col(rows[3], "mu") - 0.35).abs() < 1e-6);
+    assert!((col(rows[2], "mass_released_kg") / col(rows[1], "mass_released_kg") - 2.0).abs() < 0.05);
+    // A probability map: every run's peak pressure exceeds 1 kPa somewhere; shares are k/4.
+    let (_, p) = avalanche_run::gis::read_dem(&whole.join("probability_pressure.tif")).unwrap();
+    assert!(p.heights.contains(&1.0) && p.heights.iter().all(|&v| v.is_nan() || [0.0, 0.25, 0.5, 0.75, 1.0].contains(&v)));
+
+    // Repeated: the same files (the summaries' wall time aside).
+    let again = dir.join("again");
+    let folders = run_jobs(&all, &again, &opts()).unwrap();
+    merge(&folders, &again, Probability::default()).unwrap();
+    assert!(files(&whole) == files(&again), "a repeated batch writes the same files");
+
+    // As two shards into one folder, then merged.
+    let sharded = dir.join("sharded");
+    for i in 1..=2 {
+        let part = shard(jobs(&file).unwrap(), parse_shard(&format!("{i}/2")).unwrap());
+        assert_eq!(part.len(), 2);
+        run_jobs(&part, &sharded, &opts()).unwrap();
+    }
+    let merged = dir.join("merged");
+    merge(&run_folders(std::slice::from_ref(&sharded)).unwrap(), &merged, Probability::default()).unwrap();
+    for name in ["summary.csv", "probability_pressure.tif", "probability_thickness.asc"] {
+        assert_eq!(std::fs::read(merged.join(name)).unwrap(), std::fs::read(whole.join(name)).unwrap(), "{name}");
+    }
+    // Merging a run twice is refused.
+    let twice = [sharded.join(names[0]), sharded.join(names[0])];
+    assert!(merge(&twice, &dir.join("twice"), Probability::default()).unwrap_err().to_string().contains("merge each run once"));
+    let _ = std::fs::remove_dir_all(dir);
+}
+
+#[test]
+fn bad_batches_are_refused() {
+    for bad in ["0/2", "3/2", "1-2", "x/2"] {
+        assert!(parse_shard(bad).is_err(), "{bad}");
+    }
+    let dir = scratch("bad");
+    let mut s = Scenario::read(Path::new("assets/scenarios/incline.ron")).unwrap();
+    s.sweep = Sweep { xi: vec![1000.0, 2000.0], ..Default::default() };
+    let file = dir.join("xi.ron");
+    std::fs::write(&file, ron::ser::to_string_pretty(&s, Default::default()).unwrap()).unwrap();
+    let e = jobs(&file).unwrap_err().to_string();
+    assert!(e.contains("xi.ron") && e.contains("variations[0].xi") && e.contains("Voellmy"), "{e}");
+    assert!(jobs(&scratch("empty")).unwrap_err().to_string().contains("no scenario"));
+    let _ = std::fs::remove_dir_all(dir);
+}
