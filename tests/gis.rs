@@ -189,7 +189,7 @@ fn bad_gis_inputs_are_refused_naming_file_and_field() {
     let mut s = shapefile_scenario(&dir);
     s.releases[0].thickness_attribute = Some("relTh".into());
     let e = load(s);
-    assert!(e.contains("no `relTh` attribute") && e.contains("thickness, name"), "{e}");
+    assert!(e.contains("no `relTh` attribute") && e.contains("(it has: name, thickness)"), "{e}");
     // A shapefile of lines where polygons are needed.
     line_shapefile(&dir.join("line.shp"), &[(E0 + 2.0, N0 + 2.0), (E0 + 9.0, N0 + 9.0)]);
     let mut s = shapefile_scenario(&dir);
@@ -323,7 +323,9 @@ fn the_thalweg_runout_lies_where_the_threshold_says() {
 #[test]
 fn an_avaframe_folder_runs_as_it_stands() {
     let file = Path::new("assets/scenarios/avaframe_sample.ron");
-    let l = LoadedScenario::load(file).unwrap();
+    let mut s = Scenario::read(file).unwrap();
+    s.outputs.time_steps = vec![0.0, 10.0];
+    let l = LoadedScenario::from_scenario(s, file).unwrap();
     assert_eq!(l.georef.crs.name(), "MGI_Austria_Lambert");
     assert!(l.path.is_some(), "the AIMEC path is found");
     let density = avalanche_run::scenario::avaframe::AVAFRAME_DENSITY as f64;
@@ -345,6 +347,13 @@ fn an_avaframe_folder_runs_as_it_stands() {
         assert_eq!(g.crs.wkt, l.georef.crs.wkt, "{name}.tif names the DEM's CRS");
         assert_eq!(std::fs::read_to_string(out.join(format!("{name}.prj"))).unwrap().trim(), l.georef.crs.wkt.as_deref().unwrap());
     }
+    // The time steps: at 0 s the release itself, 1 m thick (slope-normal) in cells 2.5
+    // particle diameters wide; at 10 s it has moved on.
+    assert_eq!(r.time_steps.iter().map(|t| t.0).collect::<Vec<_>>(), [0.0, r.time_steps[1].0]);
+    let at_rest = r.time_steps[0].1.iter().copied().fold(0.0, f32::max);
+    assert!((at_rest - 1.0).abs() < 0.03, "{at_rest} m");
+    assert!((10.0..10.1).contains(&r.time_steps[1].0) && r.time_steps[1].2.iter().any(|&v| v > 5.0));
+    assert!(out.join("thickness_t0.00.tif").is_file() && out.join(format!("speed_t{:.2}.asc", r.time_steps[1].0)).is_file());
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("travel angle α") && report.contains("α–β model"), "{report}");
     let profile = std::fs::read_to_string(out.join("profile.csv")).unwrap();

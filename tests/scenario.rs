@@ -123,8 +123,14 @@ fn sample_runs_on_both_paths_and_they_agree() {
     for (name, grid) in [("deposit", &gpu.deposit), ("peak_speed", &gpu.peak_speed), ("peak_thickness", &gpu.peak_thickness)] {
         let (_, back) = parse_asc(&std::fs::read_to_string(dir.join(format!("{name}.asc"))).unwrap()).unwrap();
         assert_eq!(&back.heights, grid, "{name}.asc round trip");
-        let png = image::open(dir.join(format!("{name}.png"))).unwrap();
-        assert_eq!((png.width(), png.height()), (l.map.width, l.map.depth));
+        // The map: k × k pixels a cell above a 64 px legend; the largest value in viridis' yellow.
+        let png = image::open(dir.join(format!("{name}.png"))).unwrap().to_rgb8();
+        let k = (png.height() - 64) / l.map.depth;
+        assert!(k >= 1 && png.height() == l.map.depth * k + 64 && png.width() >= (l.map.width * k).max(520), "{name}.png");
+        let top = (0..grid.len()).max_by(|&a, &b| grid[a].total_cmp(&grid[b])).unwrap();
+        let (x, z) = (top as u32 % l.map.width, top as u32 / l.map.width);
+        let [r, _, b] = png.get_pixel(x * k + k / 2, z * k + k / 2).0;
+        assert!(grid[top] <= 0.0 || (r > 150 && b < 120), "{name}.png at its maximum: {:?}", (r, b));
     }
     assert!(gpu.peak_speed.iter().any(|&v| v > 0.5), "the peak-speed map records the motion");
     let bin = std::fs::read(dir.join("snapshots.bin")).unwrap();

@@ -23,7 +23,8 @@ impl PolygonFeature {
         let field = self.record.as_ref().iter().find(|(k, _)| k.eq_ignore_ascii_case(name));
         let value = match field.map(|(_, v)| v) {
             None => {
-                let names: Vec<&str> = self.record.as_ref().keys().map(String::as_str).collect();
+                let mut names: Vec<&str> = self.record.as_ref().keys().map(String::as_str).collect();
+                names.sort_unstable();
                 return Err(format!("has no `{name}` attribute (it has: {})", names.join(", ")));
             }
             Some(FieldValue::Numeric(v)) => *v,

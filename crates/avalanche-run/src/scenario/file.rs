@@ -124,6 +124,10 @@ pub struct OutputSpec {
     /// How often the peaks are taken (s, simulated): default 0.05; 0 takes them every substep.
     #[serde(default)]
     pub peak_interval: Option<f32>,
+    /// Simulated times (s) at which the flow thickness and speed rasters are written as well
+    /// (`thickness_t<t>`, `speed_t<t>`, at the first peak sample at or after each).
+    #[serde(default)]
+    pub time_steps: Vec<f32>,
     /// Write every particle every K substeps to `snapshots.bin` (layout in `outputs.rs`).
     #[serde(default)]
     pub snapshots_every: Option<u32>,
@@ -143,6 +147,7 @@ impl Default for OutputSpec {
             asc: true,
             geotiff: true,
             peak_interval: None,
+            time_steps: Vec::new(),
             snapshots_every: None,
         }
     }

@@ -244,6 +244,9 @@ impl LoadedScenario {
         if !s.runout.threshold().is_finite() || s.runout.threshold() < 0.0 || s.runout.half_width.is_some_and(|w| !(w > 0.0)) {
             return Err(err("runout", "threshold must be >= 0 and half_width > 0".into()));
         }
+        if let Some(t) = s.outputs.time_steps.iter().find(|t| !(t.is_finite() && **t >= 0.0 && **t <= s.duration)) {
+            return Err(err("outputs.time_steps", format!("{t} s must lie within 0..={} s (the duration)", s.duration)));
+        }
         if s.outputs.peak_interval.is_some_and(|t| !(t.is_finite() && t >= 0.0)) {
             return Err(err("outputs.peak_interval", "must be >= 0 s".into()));
         }

@@ -6,6 +6,7 @@ pub mod avaframe;
 pub mod batch;
 pub mod file;
 pub mod load;
+pub mod maps;
 pub mod outputs;
 pub mod rasters;
 pub mod run;

@@ -9,63 +9,29 @@
 
 use std::path::Path;
 
-use bevy::math::Vec3;
-
 use super::file::ScenarioError;
 use super::load::LoadedScenario;
+use super::maps::map_image;
 use super::run::RunResult;
 use crate::gis::raster::{Formats, write_raster};
-use bevy_avalanche::terrain::Heightmap;
 
-/// Lambertian shade of each sample, lit from the north-west at 45° (0 where there is no data; a
-/// sample beside a hole is shaded as flat towards it).
-pub fn hillshade(map: &Heightmap) -> Vec<f32> {
-    let light = Vec3::new(-1.0, 1.4, -1.0).normalize();
-    let (w, d) = (map.width as i64, map.depth as i64);
-    let raw = |x: i64, z: i64| map.sample(x.clamp(0, w - 1) as u32, z.clamp(0, d - 1) as u32);
-    (0..w * d)
-        .map(|i| {
-            let (x, z) = (i % w, i / w);
-            let centre = raw(x, z);
-            if centre.is_nan() {
-                return 0.0; // no data: black
-            }
-            let h = |x, z| Some(raw(x, z)).filter(|v| !v.is_nan()).unwrap_or(centre);
-            let dx = (h(x + 1, z) - h(x - 1, z)) / (2.0 * map.cell_size);
-            let dz = (h(x, z + 1) - h(x, z - 1)) / (2.0 * map.cell_size);
-            Vec3::new(-dx, 1.0, -dz).normalize().dot(light).clamp(0.1, 1.0)
-        })
-        .collect()
+/// A result raster: its file name, title and unit, whether the scenario asks for it, its values.
+pub struct Raster<'a> {
+    pub name: &'static str,
+    pub title: &'static str,
+    pub unit: &'static str,
+    pub on: bool,
+    pub values: &'a [f32],
 }
 
-/// Blue → cyan → yellow → red for t in 0..1.
-fn ramp(t: f32) -> [f32; 3] {
-    let stops = [[0.1, 0.2, 0.9], [0.0, 0.8, 0.9], [1.0, 0.9, 0.1], [0.9, 0.1, 0.1]];
-    let x = t.clamp(0.0, 1.0) * 3.0;
-    let (i, f) = ((x as usize).min(2), x - (x as usize).min(2) as f32);
-    std::array::from_fn(|k| stops[i][k] + (stops[i + 1][k] - stops[i][k]) * f)
-}
-
-/// The grid over the hillshade: grey where the value is zero, coloured by value / max elsewhere.
-pub fn map_image(map: &Heightmap, values: &[f32]) -> image::RgbImage {
-    let shade = hillshade(map);
-    let max = values.iter().copied().fold(0.0f32, f32::max).max(1e-6);
-    image::RgbImage::from_fn(map.width, map.depth, |x, z| {
-        let i = (z * map.width + x) as usize;
-        let s = shade[i];
-        let c = if values[i] > 0.0 { ramp(values[i] / max).map(|c| 0.35 * s + 0.65 * c) } else { [s * 0.9; 3] };
-        image::Rgb(c.map(|v| (v.clamp(0.0, 1.0) * 255.0) as u8))
-    })
-}
-
-/// The result rasters a run writes: file name, whether the scenario asks for it, its values.
-pub fn rasters<'a>(l: &LoadedScenario, result: &'a RunResult) -> Vec<(&'static str, bool, &'a [f32])> {
+/// The result rasters a run writes.
+pub fn rasters<'a>(l: &LoadedScenario, result: &'a RunResult) -> [Raster<'a>; 4] {
     let o = &l.scenario.outputs;
-    vec![
-        ("deposit", o.deposit, &result.deposit),
-        ("peak_speed", o.peak_speed, &result.peak_speed),
-        ("peak_thickness", o.peak_thickness, &result.peak_thickness),
-        ("peak_pressure", o.peak_pressure, &result.peak_pressure),
+    [
+        Raster { name: "deposit", title: "deposit thickness", unit: "m", on: o.deposit, values: &result.deposit },
+        Raster { name: "peak_speed", title: "peak flow velocity", unit: "m/s", on: o.peak_speed, values: &result.peak_speed },
+        Raster { name: "peak_thickness", title: "peak flow thickness", unit: "m", on: o.peak_thickness, values: &result.peak_thickness },
+        Raster { name: "peak_pressure", title: "peak pressure", unit: "kPa", on: o.peak_pressure, values: &result.peak_pressure },
     ]
 }
 
@@ -76,12 +42,16 @@ pub fn write_outputs(dir: &Path, l: &LoadedScenario, result: &RunResult) -> Resu
     let json = serde_json::to_string_pretty(&result.summary).map_err(|e| io("summary.json", &e))?;
     std::fs::write(dir.join("summary.json"), json).map_err(|e| io("summary.json", &e))?;
     let formats = Formats { asc: l.scenario.outputs.asc, geotiff: l.scenario.outputs.geotiff };
-    for (name, on, grid) in rasters(l, result) {
-        if !on {
-            continue;
+    for r in rasters(l, result).iter().filter(|r| r.on) {
+        write_raster(dir, r.name, &l.georef, r.values, formats).map_err(|e| io(r.name, &e))?;
+        map_image(&l.map, r.values, r.title, r.unit).save(dir.join(format!("{}.png", r.name))).map_err(|e| io(r.name, &e))?;
+    }
+    for (t, thickness, speed) in &result.time_steps {
+        for (name, title, unit, values) in [("thickness", "flow thickness", "m", thickness), ("speed", "flow velocity", "m/s", speed)] {
+            let name = format!("{name}_t{t:.2}");
+            write_raster(dir, &name, &l.georef, values, formats).map_err(|e| io(&name, &e))?;
+            map_image(&l.map, values, &format!("{title} at {t:.2} s"), unit).save(dir.join(format!("{name}.png"))).map_err(|e| io(&name, &e))?;
         }
-        write_raster(dir, name, &l.georef, grid, formats).map_err(|e| io(name, &e))?;
-        map_image(&l.map, grid).save(dir.join(format!("{name}.png"))).map_err(|e| io(name, &e))?;
     }
     if let Some(t) = &result.thalweg {
         let mut csv = String::from("s_m,z_m,cross_section_peak\n");

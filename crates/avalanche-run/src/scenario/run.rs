@@ -155,6 +155,9 @@ pub struct RunResult {
     pub peak_pressure: Vec<f32>,
     /// The runout along the path, with its profile.
     pub thalweg: Option<ThalwegRunout>,
+    /// At each of the scenario's `time_steps`: the time sampled (s), flow thickness (m) and
+    /// speed (m/s) rasters.
+    pub time_steps: Vec<(f32, Vec<f32>, Vec<f32>)>,
     pub particles: Vec<Particle>,
     /// (simulated time, substep, particles) every `snapshots_every` substeps, when asked for.
     pub snapshots: Vec<(f32, u64, Vec<Particle>)>,
@@ -205,6 +208,9 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let raster = RasterGrid::new(&l.map, &l.planes);
     let mut peak_speed = vec![0.0f32; raster.len()];
     let mut peak_thickness = vec![0.0f32; raster.len()];
+    let mut pending_steps: Vec<f32> = s.outputs.time_steps.clone();
+    pending_steps.sort_by(f32::total_cmp);
+    let mut time_steps = Vec::new();
     let mut series = Vec::new();
     let (mut t, mut steps, mut stop_time, mut reason) = (0.0f32, 0u64, None, "duration reached".to_string());
     let mut next_line = 0.1;
@@ -216,8 +222,13 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         }
         let sample = measure(&particles, t);
         let live = || particles.iter().filter(|p| p.is_alive());
-        raise(&mut peak_speed, &raster.speed(live()));
-        raise(&mut peak_thickness, &raster.thickness(live(), l.deposit_density));
+        let (speed, thickness) = (raster.speed(live()), raster.thickness(live(), l.deposit_density));
+        raise(&mut peak_speed, &speed);
+        raise(&mut peak_thickness, &thickness);
+        if pending_steps.first().is_some_and(|&at| at <= t + 0.5 * dt) {
+            pending_steps.remove(0);
+            time_steps.push((t, thickness, speed));
+        }
         let energy = sample.kinetic_energy_j;
         if energy > peak_energy {
             (peak_energy, peak_time) = (energy, t);
@@ -350,7 +361,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         thalweg_runout: thalweg.clone(),
         time_series: series,
     };
-    Ok(RunResult { summary, deposit, peak_speed, peak_thickness, peak_pressure, thalweg, particles, snapshots })
+    Ok(RunResult { summary, deposit, peak_speed, peak_thickness, peak_pressure, thalweg, time_steps, particles, snapshots })
 }
 
 fn measure(particles: &[Particle], t: f32) -> Sample {
