@@ -93,3 +93,41 @@ fn the_same_run_twice_gives_identical_particles() {
     let (cpu_first, cpu_second) = (cpu_steps(g, &planes, &u, &particles, steps), cpu_steps(g, &planes, &u, &particles, steps));
     assert!(bits(&cpu_first.particles) == bits(&cpu_second.particles), "the CPU path reproduces itself bit for bit");
 }
+
+/// Tags follow their particles through the reorders: on both paths the particle tagged k after
+/// 40 substeps is the same one (the same position), and, run in small steps, the one whose path
+/// from its release position is continuous.
+#[test]
+fn tags_follow_their_particles_on_both_paths() {
+    use bevy_avalanche::sim::headless::HeadlessSim;
+    let (planes, particles) = dense_flow(12.0);
+    let g = grid(UVec3::new(64, 32, 64));
+    let a = ActiveParams::try_new(SnowPreset::DRY_ICY.dem, SnowPreset::DRY_ICY.terrain, Default::default(), 157.0).unwrap();
+    let u = uniform(&a, &g, &planes, particles.len() as u32);
+    let mut by_tag = Vec::new();
+    for gpu in [false, true] {
+        let mut sim =
+            if gpu { HeadlessSim::gpu(g, particles.len() as u32, &planes, u).unwrap() } else { HeadlessSim::cpu(g, particles.len() as u32, &planes, u) };
+        let half = particles.len() / 2;
+        sim.add(&particles[..half]);
+        sim.add(&particles[half..]);
+        let mut last: Vec<bevy::math::Vec3> = particles.iter().map(Particle::position).collect();
+        let mut largest_jump = 0.0f32;
+        for _ in 0..10 {
+            sim.step(4);
+            let (now, tags) = (sim.particles(), sim.tags());
+            let mut sorted_tags = tags.clone();
+            sorted_tags.sort_unstable();
+            assert!(sorted_tags.iter().copied().eq(0..particles.len() as u32), "the tags stay a permutation");
+            for (p, &t) in now.iter().zip(&tags) {
+                largest_jump = largest_jump.max(p.position().distance(last[t as usize]));
+                last[t as usize] = p.position();
+            }
+        }
+        // 4 substeps at a few m/s move a particle millimetres; a wrong tag would jump a spacing.
+        assert!(largest_jump < 0.1, "gpu {gpu}: a tagged particle jumped {largest_jump} m in 4 substeps");
+        by_tag.push(last);
+    }
+    let worst = by_tag[0].iter().zip(&by_tag[1]).map(|(a, b)| a.distance(*b)).fold(0.0, f32::max);
+    assert!(worst < 1e-3, "the particle of each tag on the GPU is the CPU's: {worst} m apart");
+}

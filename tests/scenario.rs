@@ -73,6 +73,12 @@ fn incline_runout_matches_the_coulomb_block() {
     // Travel angle within 1.5° of the friction angle.
     let runout = s.fall_line_runout.as_ref().unwrap();
     assert!((runout.travel_angle_deg - mu.atan().to_degrees()).abs() < 1.5, "α = {}°", runout.travel_angle_deg);
+    // The peak travel angle where the farthest particle stopped: it arrived there with little
+    // speed left, so its energy line's angle is the friction angle (Δz = μ·s).
+    let far = r.particles.iter().filter(|p| p.is_alive()).max_by(|a, b| a.position().x.total_cmp(&b.position().x)).unwrap().position();
+    let cell = ((far.z / l.map.cell_size).round() as u32 * l.map.width + (far.x / l.map.cell_size).round() as u32) as usize;
+    let gamma = r.peak_travel_angle[cell];
+    assert!((gamma - mu.atan().to_degrees()).abs() < 2.0, "peak travel angle {gamma}° at the tip, atan μ = {}°", mu.atan().to_degrees());
     // Deposit depth integrates to the settled volume.
     // (The deposit raster is slope-normal: over each cell's horizontal area it stands thickness / cos θ.)
     let cos = avalanche_run::scenario::rasters::RasterGrid::new(&l.map, &l.planes).cos_slope;

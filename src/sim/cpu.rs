@@ -380,6 +380,9 @@ pub struct CpuSim {
     pub depth: Vec<u32>,
     /// The granular law's history (spin and contacts), one per slot of `particles`.
     pub history: Vec<ParticleHistory>,
+    /// A u32 tag per slot of `particles` that follows its particle through the reorder (0 unless
+    /// given to [`CpuSim::append_tagged`]; twin of the GPU's `tags.wgsl`).
+    pub tags: Vec<u32>,
     /// The contact law the history belongs to.
     contact_model: u32,
     /// The rigid bodies of this frame (empty: none).
@@ -405,6 +408,7 @@ impl CpuSim {
             counters: StepCounters::default(),
             depth: Vec::new(),
             history: Vec::new(),
+            tags: Vec::new(),
             contact_model: 0,
             bodies: Default::default(),
             impulses: Vec::new(),
@@ -424,6 +428,15 @@ impl CpuSim {
         let taken = room.min(new.len());
         self.particles.extend_from_slice(&new[..taken]);
         self.history.resize(self.particles.len(), ParticleHistory::default());
+        self.tags.resize(self.particles.len(), 0);
+        taken
+    }
+
+    /// As [`CpuSim::append`], with a tag for each particle.
+    pub fn append_tagged(&mut self, new: &[Particle], tags: &[u32]) -> usize {
+        let first = self.particles.len();
+        let taken = self.append(&new[..new.len().min(tags.len())]);
+        self.tags[first..first + taken].copy_from_slice(&tags[..taken]);
         taken
     }
 
@@ -447,11 +460,13 @@ impl CpuSim {
         let kept = self.particles.iter().rposition(Particle::is_alive).map_or(0, |i| i + 1);
         self.particles.truncate(kept);
         self.history.truncate(kept);
+        self.tags.truncate(kept);
     }
 
     pub fn clear(&mut self) {
         self.particles.clear();
         self.history.clear();
+        self.tags.clear();
         self.counters = StepCounters::default();
     }
 
@@ -632,6 +647,8 @@ impl CpuSim {
         if u.contact_model == CONTACT_GRANULAR {
             self.history = history;
         }
+        self.tags.resize(self.particles.len(), 0);
+        self.tags = self.values.iter().map(|&i| self.tags[i as usize]).collect();
         self.counters.removed_outside += outside.into_inner();
         self.counters.removed_non_finite += non_finite.into_inner();
         BodyImpulse::accumulate(&mut self.impulses, &sums.take());

@@ -35,12 +35,15 @@ pub struct HeadlessSim<'a> {
     planes: &'a TerrainPlanes,
     uniform: SimUniform,
     slots: u32,
+    /// The tag the next added particle gets: particles are tagged 0, 1, 2, … in the order they
+    /// were added, and keep their tag through every reorder ([`HeadlessSim::tags`]).
+    next_tag: u32,
 }
 
 impl<'a> HeadlessSim<'a> {
     /// The CPU oracle, for `capacity` particles.
     pub fn cpu(grid: SimGrid, capacity: u32, planes: &'a TerrainPlanes, uniform: SimUniform) -> Self {
-        Self { engine: Engine::Cpu(Box::new(CpuSim::new(grid, capacity))), planes, uniform, slots: 0 }
+        Self { engine: Engine::Cpu(Box::new(CpuSim::new(grid, capacity))), planes, uniform, slots: 0, next_tag: 0 }
     }
 
     /// The GPU pipeline on a device of its own ([`headless_device`]).
@@ -60,23 +63,28 @@ impl<'a> HeadlessSim<'a> {
     ) -> Result<Self, HeadlessError> {
         let mut sim = GpuSim::new(&device, grid, capacity)?;
         sim.upload_terrain(&device, planes)?;
+        sim.enable_tags(&device)?;
         sim.reset_counters(&queue);
-        let mut out = Self { engine: Engine::Gpu { sim: Box::new(sim), device, queue }, planes, uniform, slots: 0 };
+        let mut out = Self { engine: Engine::Gpu { sim: Box::new(sim), device, queue }, planes, uniform, slots: 0, next_tag: 0 };
         out.set_uniform(uniform)?;
         Ok(out)
     }
 
-    /// Adds particles after the ones there; returns how many fitted.
+    /// Adds particles after the ones there, tagged in order from the next tag; returns how many
+    /// fitted.
     pub fn add(&mut self, particles: &[Particle]) -> usize {
+        let tags: Vec<u32> = (0..particles.len() as u32).map(|k| self.next_tag + k).collect();
         let taken = match &mut self.engine {
-            Engine::Cpu(cpu) => cpu.append(particles),
+            Engine::Cpu(cpu) => cpu.append_tagged(particles, &tags),
             Engine::Gpu { sim, queue, .. } => {
                 let taken = particles.len().min((sim.capacity - self.slots) as usize);
                 sim.write_particles(queue, self.slots, &particles[..taken]);
+                sim.write_tags(queue, self.slots, &tags[..taken]);
                 taken
             }
         };
         self.slots += taken as u32;
+        self.next_tag += taken as u32;
         // The same law as before, so its history (if any) is in place: this cannot fail.
         self.set_uniform(self.uniform).ok();
         taken
@@ -180,6 +188,18 @@ impl<'a> HeadlessSim<'a> {
                 let bytes = self.slots as u64 * std::mem::size_of::<Particle>() as u64;
                 bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.particles, bytes))
             }
+        }
+    }
+
+    /// Each slot's tag, in the order of [`HeadlessSim::particles`]: the particle's place in the
+    /// order of [`HeadlessSim::add`] calls (0 for the first particle added).
+    pub fn tags(&self) -> Vec<u32> {
+        match &self.engine {
+            Engine::Cpu(cpu) => cpu.tags.clone(),
+            Engine::Gpu { sim, device, queue } => match sim.tags_buffer() {
+                Some(b) => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, b, self.slots as u64 * 4)),
+                None => vec![0; self.slots as usize],
+            },
         }
     }
 

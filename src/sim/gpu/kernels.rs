@@ -13,15 +13,17 @@ pub const TERRAIN_WGSL: &str = include_str!("terrain.wgsl");
 pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
 pub const BLAST_WGSL: &str = include_str!("blast.wgsl");
 pub const BAKE_WGSL: &str = include_str!("bake.wgsl");
+pub const TAGS_WGSL: &str = include_str!("tags.wgsl");
 pub use crate::sim::bodies::BODIES_WGSL;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
-pub const MODULES: [(&str, &[&str], &[&str]); 5] = [
+pub const MODULES: [(&str, &[&str], &[&str]); 6] = [
     ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["clear_cells", "hash"]),
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["scatter", "order_cells"]),
     ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
     ("avalanche blast", &[DISPATCH_WGSL, COMMON_WGSL, BLAST_WGSL], &["blast"]),
     ("avalanche bake", &[DISPATCH_WGSL, COMMON_WGSL, BAKE_WGSL], &["bake"]),
+    ("avalanche tags", &[DISPATCH_WGSL, COMMON_WGSL, TAGS_WGSL], &["carry_tags"]),
 ];
 
 /// Every compute pipeline of the simulation, with layouts derived from the shaders: compiled once
@@ -35,6 +37,7 @@ pub struct Kernels {
     pub step: wgpu::ComputePipeline,
     pub blast: wgpu::ComputePipeline,
     pub bake: wgpu::ComputePipeline,
+    pub carry_tags: wgpu::ComputePipeline,
     pub scan: ScanKernels,
 }
 
@@ -50,6 +53,7 @@ impl Kernels {
             step: next(),
             blast: next(),
             bake: next(),
+            carry_tags: next(),
             scan: ScanKernels::new(device),
         }
     }

@@ -102,6 +102,9 @@ pub struct GpuSim {
     pub bodies: GpuBodies,
     /// Slots in use, as last written by [`GpuSim::set_num_particles`].
     num_particles: u32,
+    /// Particle tags (a u32 per slot, `tags[parity]` in the particles' order), once
+    /// [`GpuSim::enable_tags`] made them, with the carry pass's bind groups by parity.
+    tags: Option<([wgpu::Buffer; 2], [wgpu::BindGroup; 2])>,
 }
 
 impl GpuSim {
@@ -173,6 +176,7 @@ impl GpuSim {
             contact_model: 0,
             bodies: GpuBodies::new(device, 1, 1, 1),
             num_particles: 0,
+            tags: None,
         })
     }
 
@@ -268,6 +272,39 @@ impl GpuSim {
             )
         };
         self.bake_groups = Some([bake(0), bake(1)]);
+    }
+
+    /// Keeps a u32 tag per particle that follows it through every substep's reorder (4 B per
+    /// slot, twice); tags start at 0 and are set by [`GpuSim::write_tags`]. `Err` if they do not
+    /// fit one buffer.
+    pub fn enable_tags(&mut self, device: &wgpu::Device) -> Result<(), GpuSimError> {
+        if self.tags.is_some() {
+            return Ok(());
+        }
+        let (bytes, max) = (self.capacity as u64 * 4, max_binding(device));
+        if bytes > max {
+            return Err(GpuSimError::BufferTooLarge { what: "the particle tags", bytes, max });
+        }
+        let none = wgpu::BufferUsages::empty();
+        let buffers = [storage(device, "avalanche particle tags a", bytes, none), storage(device, "avalanche particle tags b", bytes, none)];
+        let group = |p: usize| bind(device, &self.kernels.carry_tags, &[(0, &self.uniform), (1, &self.cells.values), (2, &buffers[p]), (3, &buffers[1 - p])]);
+        let groups = [group(0), group(1)];
+        self.tags = Some((buffers, groups));
+        Ok(())
+    }
+
+    /// Writes the tags of slots `first..first + tags.len()` (after [`GpuSim::enable_tags`]).
+    pub fn write_tags(&self, queue: &wgpu::Queue, first: u32, tags: &[u32]) {
+        if let Some((buffers, _)) = &self.tags
+            && !tags.is_empty()
+        {
+            queue.write_buffer(&buffers[self.parity], first as u64 * 4, cast_slice(tags));
+        }
+    }
+
+    /// The buffer holding the latest tags (`array<u32>`, one per slot in the particles' order).
+    pub fn tags_buffer(&self) -> Option<&wgpu::Buffer> {
+        self.tags.as_ref().map(|(b, _)| &b[self.parity])
     }
 
     fn history_buffers(device: &wgpu::Device, slots: u32) -> [wgpu::Buffer; 2] {
@@ -445,6 +482,9 @@ impl GpuSim {
         for _ in 0..substeps {
             self.encode_grid(&mut pass);
             self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
+            if let Some((_, groups)) = &self.tags {
+                self.dispatch(&mut pass, &self.kernels.carry_tags, &groups[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
+            }
             parity = 1 - parity;
         }
         drop(pass);

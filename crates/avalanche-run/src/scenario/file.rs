@@ -115,6 +115,9 @@ pub struct OutputSpec {
     /// Peak pressure ρ·v² (kPa): `peak_pressure`.
     #[serde(default = "yes")]
     pub peak_pressure: bool,
+    /// Peak travel angle (degrees): `peak_travel_angle`.
+    #[serde(default = "yes")]
+    pub travel_angle: bool,
     /// Write the `.asc` grids.
     #[serde(default = "yes")]
     pub asc: bool,
@@ -144,6 +147,7 @@ impl Default for OutputSpec {
             peak_speed: true,
             peak_thickness: true,
             peak_pressure: true,
+            travel_angle: true,
             asc: true,
             geotiff: true,
             peak_interval: None,

@@ -25,13 +25,14 @@ pub struct Raster<'a> {
 }
 
 /// The result rasters a run writes.
-pub fn rasters<'a>(l: &LoadedScenario, result: &'a RunResult) -> [Raster<'a>; 4] {
+pub fn rasters<'a>(l: &LoadedScenario, result: &'a RunResult) -> [Raster<'a>; 5] {
     let o = &l.scenario.outputs;
     [
         Raster { name: "deposit", title: "deposit thickness", unit: "m", on: o.deposit, values: &result.deposit },
         Raster { name: "peak_speed", title: "peak flow velocity", unit: "m/s", on: o.peak_speed, values: &result.peak_speed },
         Raster { name: "peak_thickness", title: "peak flow thickness", unit: "m", on: o.peak_thickness, values: &result.peak_thickness },
         Raster { name: "peak_pressure", title: "peak pressure", unit: "kPa", on: o.peak_pressure, values: &result.peak_pressure },
+        Raster { name: "peak_travel_angle", title: "peak travel angle", unit: "deg", on: o.travel_angle, values: &result.peak_travel_angle },
     ]
 }
 

@@ -90,6 +90,58 @@ impl RasterGrid {
         }
         sums.iter().map(|(mv, m)| if *m > 0.0 { (*mv / *m).length() } else { 0.0 }).collect()
     }
+
+    /// Each cell's mean of a per-particle value, the particles weighted by the mass their
+    /// footprints put there; 0 where none.
+    pub fn mean<'a>(&self, items: impl Iterator<Item = (&'a Particle, f32)>) -> Vec<f32> {
+        let mut sums = vec![(0.0f32, 0.0f32); self.len()];
+        for (p, value) in items {
+            let m = p.mass();
+            self.footprint(xz(p.position()), release_spacing(p.radius()), |i, share| {
+                sums[i].0 += value * m * share;
+                sums[i].1 += m * share;
+            });
+        }
+        sums.iter().map(|(vm, m)| if *m > 0.0 { vm / m } else { 0.0 }).collect()
+    }
+}
+
+/// Each particle's travel angle γ = atan((z₀ − z) / s) (degrees), with z₀ its release height and
+/// s the horizontal length of its path so far, followed through the run by its tag (the
+/// particle's index in the release).
+pub struct TravelAngles {
+    start_height: Vec<f32>,
+    last: Vec<Vec2>,
+    path: Vec<f32>,
+}
+
+impl TravelAngles {
+    pub fn new(released: &[Particle]) -> Self {
+        Self {
+            start_height: released.iter().map(|p| p.position().y).collect(),
+            last: released.iter().map(|p| xz(p.position())).collect(),
+            path: vec![0.0; released.len()],
+        }
+    }
+
+    /// Advances every live particle's path to where it is now and returns its γ (None before it
+    /// has moved).
+    pub fn update<'a>(&mut self, particles: &'a [Particle], tags: &[u32]) -> Vec<(&'a Particle, f32)> {
+        let mut out = Vec::new();
+        for (p, &t) in particles.iter().zip(tags) {
+            let t = t as usize;
+            if !p.is_alive() || t >= self.path.len() {
+                continue;
+            }
+            let here = xz(p.position());
+            self.path[t] += here.distance(self.last[t]);
+            self.last[t] = here;
+            if self.path[t] > 1e-3 {
+                out.push((p, (self.start_height[t] - p.position().y).atan2(self.path[t]).to_degrees()));
+            }
+        }
+        out
+    }
 }
 
 fn xz(p: Vec3) -> Vec2 {

@@ -11,7 +11,7 @@ use serde::Serialize;
 use super::file::RunoutMeasure;
 use super::file::ScenarioError;
 use super::load::LoadedScenario;
-use super::rasters::{RasterGrid, pressure_kpa, raise};
+use super::rasters::{RasterGrid, TravelAngles, pressure_kpa, raise};
 use super::thalweg::{Thalweg, ThalwegRunout};
 use bevy_avalanche::compute::headless_device;
 use bevy_avalanche::params::{DemParams, TerrainContact};
@@ -153,6 +153,10 @@ pub struct RunResult {
     pub peak_thickness: Vec<f32>,
     /// Highest pressure ρ·v² over each cell (kPa), from the peak speed.
     pub peak_pressure: Vec<f32>,
+    /// Highest travel angle over each cell (degrees): the mass-weighted mean over the cell of
+    /// γ = atan((z₀ − z) / s), z₀ a particle's release height and s the horizontal length of its
+    /// path (sampled every peak interval), as AvaFrame's `pta`.
+    pub peak_travel_angle: Vec<f32>,
     /// The runout along the path, with its profile.
     pub thalweg: Option<ThalwegRunout>,
     /// At each of the scenario's `time_steps`: the time sampled (s), flow thickness (m) and
@@ -208,6 +212,8 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let raster = RasterGrid::new(&l.map, &l.planes);
     let mut peak_speed = vec![0.0f32; raster.len()];
     let mut peak_thickness = vec![0.0f32; raster.len()];
+    let mut peak_travel_angle = vec![0.0f32; raster.len()];
+    let mut travel = TravelAngles::new(&l.particles);
     let mut pending_steps: Vec<f32> = s.outputs.time_steps.clone();
     pending_steps.sort_by(f32::total_cmp);
     let mut time_steps = Vec::new();
@@ -225,6 +231,9 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         let (speed, thickness) = (raster.speed(live()), raster.thickness(live(), l.deposit_density));
         raise(&mut peak_speed, &speed);
         raise(&mut peak_thickness, &thickness);
+        if s.outputs.travel_angle {
+            raise(&mut peak_travel_angle, &raster.mean(travel.update(&particles, &stepper.tags()).into_iter()));
+        }
         if pending_steps.first().is_some_and(|&at| at <= t + 0.5 * dt) {
             pending_steps.remove(0);
             time_steps.push((t, thickness, speed));
@@ -296,6 +305,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let (mut peak_speed, mut peak_pressure) = (peak_speed, peak_pressure);
     holes(&mut peak_speed);
     holes(&mut peak_pressure);
+    holes(&mut peak_travel_angle);
     let max = |g: &[f32]| g.iter().copied().filter(|v| !v.is_nan()).fold(0.0, f32::max);
     let mut warnings = l.warnings.clone();
     let thalweg = l.path.as_ref().and_then(|points| {
@@ -361,7 +371,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         thalweg_runout: thalweg.clone(),
         time_series: series,
     };
-    Ok(RunResult { summary, deposit, peak_speed, peak_thickness, peak_pressure, thalweg, time_steps, particles, snapshots })
+    Ok(RunResult { summary, deposit, peak_speed, peak_thickness, peak_pressure, peak_travel_angle, thalweg, time_steps, particles, snapshots })
 }
 
 fn measure(particles: &[Particle], t: f32) -> Sample {
