@@ -118,3 +118,55 @@ fn samosat_flow_reaches_its_steady_speed_for_the_measured_depth() {
     let steady = samosat_steady(theta as f64, mu as f64, depth as f64) as f32;
     assert!((speed - steady).abs() < 0.1 * steady, "mean speed {speed} m/s, samosAT steady {steady} m/s at h = {depth} m");
 }
+
+/// A resistance area over the whole slope adds c_res·u²/h to Voellmy's deceleration, so the
+/// steady speed falls to sqrt(g·h·(sin θ − μ cos θ) / (g/ξ + c_res)); and the GPU's substeps
+/// over a patch of resistance match the CPU's.
+#[test]
+fn resistance_areas_slow_the_flow_to_their_steady_speed_on_both_paths() {
+    let (theta, mu, xi, c_res) = (35f32.to_radians(), 0.155f32, 200.0f32, 0.05f32);
+    let (planes, particles) = slab(640, 40.0, Vec2::new(10.0, 10.0), 2.0);
+    let g = grid(UVec3::new(256, 64, 64));
+    let a = voellmy(mu, xi);
+    let u = uniform(&a, &g, &planes, particles.len() as u32);
+    let cells = (planes.cells.x * planes.cells.y) as usize;
+    let mut cpu = CpuSim::new(g, particles.len() as u32);
+    cpu.append(&particles);
+    cpu.resistance = vec![c_res; cells];
+    for _ in 0..(12.0 / u.dt) as u32 {
+        cpu.step(&u, &planes);
+    }
+    let live: Vec<&Particle> = cpu.particles.iter().filter(|p| p.is_alive()).collect();
+    assert_eq!(live.len(), particles.len());
+    let speed = live.iter().map(|p| p.velocity().length()).sum::<f32>() / live.len() as f32;
+    let depth = live.iter().map(|p| flow_depth(&u, &cpu.depth, p.position(), theta.cos())).sum::<f32>() / live.len() as f32;
+    let steady = (9.81 * depth * (theta.sin() - mu * theta.cos()) / (9.81 / xi + c_res)).sqrt();
+    assert!((speed - steady).abs() < 0.1 * steady, "mean speed {speed} m/s, steady {steady} m/s at h = {depth} m with c_res {c_res}");
+
+    // A patch across the slab's path, on both paths.
+    let patch: Vec<f32> = (0..cells).map(|k| if (45..60).contains(&(k as u32 % planes.cells.x)) { 0.2 } else { 0.0 }).collect();
+    let on = |gpu_path: bool| {
+        let mut sim = if gpu_path {
+            let g_ = gpu();
+            HeadlessSim::gpu_on(g_.device.clone(), g_.queue.clone(), g, particles.len() as u32, &planes, u).unwrap()
+        } else {
+            HeadlessSim::cpu(g, particles.len() as u32, &planes, u)
+        };
+        sim.add(&particles);
+        assert!(sim.set_resistance(&patch[1..]).is_err(), "one coefficient per terrain cell");
+        sim.set_resistance(&patch).unwrap();
+        sim.step(600);
+        sim.particles()
+    };
+    let (c, gp) = (on(false), on(true));
+    let worst = c.iter().zip(&gp).map(|(a, b)| a.position().distance(b.position())).fold(0.0, f32::max);
+    assert!(worst < 1e-3, "GPU and CPU {worst} m apart after 600 substeps through the patch");
+    // The patch held the flow back against the same run without it.
+    let mut free = CpuSim::new(g, particles.len() as u32);
+    free.append(&particles);
+    for _ in 0..600 {
+        free.step(&u, &planes);
+    }
+    let front = |ps: &[Particle]| ps.iter().map(|p| p.position().x).fold(f32::MIN, f32::max);
+    assert!(front(&c) < front(&free.particles) - 1.0, "front {} m with the patch, {} m without", front(&c), front(&free.particles));
+}

@@ -209,6 +209,11 @@ fn bad_gis_inputs_are_refused_naming_file_and_field() {
     s.runout.path.push((E0 + 300.0, N0 + 15.0));
     let e = load(s);
     assert!(e.contains("runout.path") && e.contains("outside the terrain"), "{e}");
+    // Resistance needs a depth-averaged law.
+    let mut s = shapefile_scenario(&dir);
+    s.resistance = vec![avalanche_run::scenario::file::ResistanceSpec { shapefile: "rel.shp".into(), coefficient: None }];
+    let e = load(s);
+    assert!(e.contains("resistance") && e.contains("Voellmy or SamosAt"), "{e}");
     // A missing file; a DEM that is not one.
     let mut s = shapefile_scenario(&dir);
     s.releases[0].shapefile = Some("nothing.shp".into());
@@ -332,7 +337,17 @@ fn an_avaframe_folder_runs_as_it_stands() {
     let mass: f64 = l.particles.iter().map(|p| p.mass() as f64).sum();
     let expected = density * 1.0 * 60.0 * 60.0 / 30f64.to_radians().cos();
     assert!((mass / expected - 1.0).abs() < 1e-3, "{mass} kg of {expected} kg");
+    // The forest in RES/: 8 × 12 terrain cells of 10 m at AvaFrame's cResH.
+    assert_eq!(l.resistance.iter().filter(|&&c| c == 0.01).count(), 96);
+    assert_eq!(l.resistance.iter().filter(|&&c| c != 0.0).count(), 96);
     let r = run(&l, &opts()).unwrap();
+    let mut bare = l.clone();
+    bare.resistance.clear();
+    let without = run(&bare, &opts()).unwrap();
+    let forest: Vec<usize> =
+        (0..l.map.heights.len()).filter(|&i| (34..=40).contains(&(i as u32 % l.map.width)) && (5..=15).contains(&(i as u32 / l.map.width))).collect();
+    let mean = |v: &[f32]| forest.iter().map(|&i| v[i]).sum::<f32>() / forest.len() as f32;
+    assert!(mean(&r.peak_speed) < 0.95 * mean(&without.peak_speed), "the forest slows the flow: {} vs {} m/s", mean(&r.peak_speed), mean(&without.peak_speed));
     let out = scratch("avaframe_out");
     write_outputs(&out, &l, &r).unwrap();
     let t = r.summary.thalweg_runout.as_ref().expect("a thalweg runout");

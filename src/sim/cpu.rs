@@ -297,11 +297,22 @@ pub fn basal_deceleration(u: &SimUniform, speed: f32, h: f32, g_n: f32) -> f32 {
     u.coulomb_mu * (1.0 + SAMOSAT_RS0 / (SAMOSAT_RS0 + rs)) * g_n + speed * speed / (hr * log_law * log_law)
 }
 
+/// The resistance coefficient (c_res, dimensionless) of the terrain cell under `p` in a field of
+/// one per terrain cell (empty: none). Twin of `resistance_at` in terrain.wgsl.
+pub fn resistance_at(u: &SimUniform, resistance: &[f32], p: Vec3) -> f32 {
+    if resistance.is_empty() {
+        return 0.0;
+    }
+    depth_cell(u, p).and_then(|c| depth_index(u, c)).map_or(0.0, |k| resistance[k])
+}
+
 /// Terrain velocity response (Eqs. 14–15) against `plane`, the terrain's plane under the
 /// particle's current position; `before` is the velocity at the start of the substep. Voellmy
 /// and samosAT act on every particle within the flow depth (see `terrain_velocity` in
-/// terrain.wgsl).
-pub fn terrain_velocity(u: &SimUniform, plane: Vec4, depth: &[u32], pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
+/// terrain.wgsl); `fields` are the flow depth field and the resistance areas' coefficients (see
+/// [`resistance_at`]).
+pub fn terrain_velocity(u: &SimUniform, plane: Vec4, fields: (&[u32], &[f32]), pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
+    let (depth, resistance) = fields;
     let (n, dist) = signed_distance(plane, pos);
     let mut v = vel;
     if dist < r + u.attraction_range {
@@ -331,7 +342,8 @@ pub fn terrain_velocity(u: &SimUniform, plane: Vec4, depth: &[u32], pos: Vec3, v
             let mut vt = v - vn * n;
             let speed = vt.length();
             let g_n = (-u.gravity.dot(n)).max(0.0);
-            let loss = basal_deceleration(u, speed, h, g_n) * u.dt;
+            let drag = resistance_at(u, resistance, pos) * speed * speed / h.max(1e-3);
+            let loss = (basal_deceleration(u, speed, h, g_n) + drag) * u.dt;
             if speed > 0.0 {
                 vt *= (speed - loss).max(0.0) / speed;
             }
@@ -380,6 +392,9 @@ pub struct CpuSim {
     pub depth: Vec<u32>,
     /// The granular law's history (spin and contacts), one per slot of `particles`.
     pub history: Vec<ParticleHistory>,
+    /// Resistance areas: a drag coefficient c_res per terrain cell (empty: none), adding
+    /// c_res·u²/h to the depth-averaged laws' basal deceleration.
+    pub resistance: Vec<f32>,
     /// A u32 tag per slot of `particles` that follows its particle through the reorder (0 unless
     /// given to [`CpuSim::append_tagged`]; twin of the GPU's `tags.wgsl`).
     pub tags: Vec<u32>,
@@ -409,6 +424,7 @@ impl CpuSim {
             depth: Vec::new(),
             history: Vec::new(),
             tags: Vec::new(),
+            resistance: Vec::new(),
             contact_model: 0,
             bodies: Default::default(),
             impulses: Vec::new(),
@@ -617,7 +633,7 @@ impl CpuSim {
                 let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
                 let here = planes.plane_at(p.position().x, p.position().z);
                 if let Some(here) = here {
-                    v = terrain_velocity(u, here, &this.depth, p.position(), v, p.velocity(), r);
+                    v = terrain_velocity(u, here, (&this.depth, &this.resistance), p.position(), v, p.velocity(), r);
                 }
                 if u.contact_model == CONTACT_GRANULAR {
                     if let Some(here) = here {

@@ -111,6 +111,23 @@ impl<'a> HeadlessSim<'a> {
         Ok(())
     }
 
+    /// Lays resistance areas: a drag coefficient c_res per terrain cell (row-major, the terrain's
+    /// cells; see `cpu::resistance_at`) that the depth-averaged laws add as c_res·u²/h; `Err` if
+    /// the length is not the terrain's cell count.
+    pub fn set_resistance(&mut self, coefficients: &[f32]) -> Result<(), String> {
+        let cells = self.planes.cells.x as usize * self.planes.cells.y as usize;
+        if coefficients.len() != cells {
+            return Err(format!("{} resistance coefficients for {cells} terrain cells", coefficients.len()));
+        }
+        match &mut self.engine {
+            Engine::Cpu(cpu) => cpu.resistance = if coefficients.iter().any(|&c| c > 0.0) { coefficients.to_vec() } else { Vec::new() },
+            Engine::Gpu { sim, queue, .. } => sim.write_resistance(queue, coefficients),
+        }
+        // The next substeps read them.
+        self.set_uniform(self.uniform).ok();
+        Ok(())
+    }
+
     /// Applies blasts to the particles added so far (before the next substeps).
     pub fn blast(&mut self, blasts: &[Blast]) {
         match &mut self.engine {

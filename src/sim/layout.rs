@@ -148,8 +148,9 @@ pub struct SimUniform {
     pub bake_time: f32,
     /// Nonzero while the deposit may hold snow: the step reads it (set by the GPU path).
     pub deposit_laid: u32,
-    /// Padding to the WGSL layout.
-    pub _pad: u32,
+    /// Nonzero while resistance areas are laid: the depth-averaged laws read their
+    /// coefficients (set by the GPU path).
+    pub resistance_laid: u32,
 }
 
 /// Counters the step and bake kernels increment atomically (one `array<atomic<u32>, 4>`).

@@ -1,8 +1,9 @@
 """Writes this small AvaFrame-style avalanche folder (needs numpy and pyshp, which AvaFrame's
 environment has): a 30° slope 300 m long onto a flat run-out, 10 m cells, in MGI Austria Lambert
-(AvaFrame's test CRS); one 60 × 60 m release 1 m thick (slope-normal) and the AIMEC path down the
-middle. `avaframe_sample.ron` beside this folder runs it."""
+(AvaFrame's test CRS); one 60 × 60 m release 1 m thick (slope-normal), a forest (resistance area)
+on the run-out and the AIMEC path down the middle. `avaframe_sample.ron` beside this folder runs it."""
 import pathlib
+import shutil
 
 import numpy as np
 import shapefile
@@ -24,6 +25,7 @@ def height(x):
 
 
 inputs = HERE / "Inputs"
+shutil.rmtree(inputs, ignore_errors=True)  # pyshp would open existing files in place
 for sub in ["REL", "RES", "ENT", "LINES"]:
     (inputs / sub).mkdir(parents=True, exist_ok=True)
 x = np.arange(NX) * CELL
@@ -41,6 +43,13 @@ with shapefile.Writer(str(inputs / "REL" / "release1"), shapeType=shapefile.POLY
     w.poly([[(X0 + 20, mid - 30), (X0 + 20, mid + 30), (X0 + 80, mid + 30), (X0 + 80, mid - 30), (X0 + 20, mid - 30)]])
     w.record("rel1", 1.0)
 (inputs / "REL" / "release1.prj").write_text(WKT)
+
+# A forest on the run-out, 80 m long across the path.
+with shapefile.Writer(str(inputs / "RES" / "forest1"), shapeType=shapefile.POLYGON) as w:
+    w.field("name", "C", 20)
+    w.poly([[(X0 + 330, mid - 60), (X0 + 330, mid + 60), (X0 + 410, mid + 60), (X0 + 410, mid - 60), (X0 + 330, mid - 60)]])
+    w.record("forest")
+(inputs / "RES" / "forest1.prj").write_text(WKT)
 
 with shapefile.Writer(str(inputs / "LINES" / "path_aimec"), shapeType=shapefile.POLYLINE) as w:
     w.field("name", "C", 20)

@@ -18,6 +18,7 @@ import pathlib
 import re
 import shutil
 import sys
+import time
 
 import numpy as np
 
@@ -152,13 +153,16 @@ def reference(case):
     cfg = cfgUtils.getModuleConfig(com1DFA, str(ava), toPrint=False)
     # samosAT with AvaFrame's standard (large avalanche) calibration, tan δ = 0.155.
     cfg["GENERAL"]["frictModel"] = "samosAT"
+    started = time.perf_counter()
     com1DFA.com1DFAMain(main, cfgInfo=cfg)
+    wall = time.perf_counter() - started
     peaks = ava / "Outputs" / "com1DFA" / "peakFiles"
     pft = next(peaks.glob("*_pft.asc"))
     pfv = next(peaks.glob("*_pfv.asc"))
     result = metrics(case, pft, pfv, ava / CASES[case]["dem"])
     mass = next((ava / "Outputs" / "com1DFA").glob("mass_*.txt")).read_text().splitlines()[1]
     result["released_mass_kg"] = float(mass.split(",")[1])
+    result["com1dfa_wall_s"] = wall
     (ava / "reference.json").write_text(json.dumps(result, indent=2))
     print(case, result)
 
@@ -180,6 +184,10 @@ def table(runs):
         print(f"| {case} | {out.name} | released mass | {a / 1e6:.2f} kt | {b / 1e6:.2f} kt | ± 1 % | {'pass' if abs(a - b) <= 0.01 * a else 'fail'} |")
         a, b = ref["max_thickness_m"], ours["max_thickness_m"]
         print(f"| {case} | {out.name} | peak flow thickness | {a:.2f} m | {b:.2f} m | (shown) | |")
+        wall = out / "process_wall_s"
+        if "com1dfa_wall_s" in ref and wall.exists():
+            a, b = ref["com1dfa_wall_s"], float(wall.read_text())
+            print(f"| {case} | {out.name} | wall time, this machine | {a:.0f} s | {b:.0f} s | (shown) | |")
 
 
 if __name__ == "__main__":

@@ -22,7 +22,10 @@ for case in "${cases[@]}"; do
     out="avaframe/$case/$backend"
     flag=()
     [ "$backend" = cpu ] && flag=(--cpu)
+    started=$(date +%s.%N)
     "$CARGO_TARGET_DIR/debug/avalanche-run" "$case.ron" --out "$out" --quiet "${flag[@]}"
+    # The whole program's wall time (loading, running, writing), as com1DFA's is timed.
+    awk "BEGIN { print $(date +%s.%N) - $started }" > "$out/process_wall_s"
     runs+=("$case:$out")
 done
 "$venv/bin/python" compare_avaframe.py table "${runs[@]}"

@@ -31,7 +31,7 @@ struct SimUniform {
     bake_speed: f32,
     bake_time: f32,
     deposit_laid: u32,
-    _pad: u32,
+    resistance_laid: u32,
 }
 
 struct ContactSlot {

@@ -23,7 +23,7 @@ use cells::{CellSort, SortInputs};
 use kernels::Kernels;
 
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
-pub const STEP_STORAGE_BUFFERS: u32 = 14;
+pub const STEP_STORAGE_BUFFERS: u32 = 15;
 
 /// Why the GPU simulation cannot be built as configured.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -85,6 +85,10 @@ pub struct GpuSim {
     bake_groups: Option<[wgpu::BindGroup; 2]>,
     /// Whether a bake pass ran since the deposit was last emptied (the step then reads it).
     deposit_laid: bool,
+    /// Resistance areas: a drag coefficient per terrain cell (f32; zeroed with each terrain
+    /// upload, a placeholder before), read while `resistance_laid`.
+    pub resistance: wgpu::Buffer,
+    resistance_laid: bool,
     /// The terrain's height samples (f32 bits), once uploaded.
     heights: Option<wgpu::Buffer>,
     /// The granular history (a [`ParticleHistory`] per slot), ping-ponged by the step; one entry
@@ -152,6 +156,7 @@ impl GpuSim {
         let history = Self::history_buffers(device, 1);
         let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
         let deposit = storage(device, "avalanche deposit", 16, wgpu::BufferUsages::empty());
+        let resistance = storage(device, "avalanche resistance", 16, wgpu::BufferUsages::empty());
         let cells = CellSort::new(device, &kernels, &grid, capacity, &SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth });
         Ok(Self {
             grid,
@@ -168,6 +173,8 @@ impl GpuSim {
             step_groups: None,
             bake_groups: None,
             deposit_laid: false,
+            resistance,
+            resistance_laid: false,
             heights: None,
             history,
             history_allocated: false,
@@ -198,6 +205,8 @@ impl GpuSim {
         self.depth = storage(device, "avalanche flow depth", cells * 4, wgpu::BufferUsages::empty());
         self.deposit = storage(device, "avalanche deposit", bytes, wgpu::BufferUsages::empty());
         self.deposit_laid = false;
+        self.resistance = storage(device, "avalanche resistance", cells * 4, wgpu::BufferUsages::empty());
+        self.resistance_laid = false;
         let inputs = SortInputs { uniform: &self.uniform, particles: &self.particles, sorted: &self.sorted, depth: &self.depth };
         self.cells.bind(device, &self.kernels, &inputs);
         self.rebind_step(device);
@@ -260,6 +269,7 @@ impl GpuSim {
                     (15, &self.history[1 - p]),
                     (16, &self.depth),
                     (17, &self.deposit),
+                    (18, &self.resistance),
                 ],
             )
         };
@@ -272,6 +282,20 @@ impl GpuSim {
             )
         };
         self.bake_groups = Some([bake(0), bake(1)]);
+    }
+
+    /// Writes the resistance areas' coefficients, one per terrain cell (row-major, as the flow
+    /// depth field), read by the depth-averaged laws from the next [`GpuSim::write_uniform`] on;
+    /// all zero (or empty) lays none. Does nothing before a terrain is uploaded or when the length
+    /// is not the terrain's cell count.
+    pub fn write_resistance(&mut self, queue: &wgpu::Queue, coefficients: &[f32]) {
+        if self.heights.is_none() || coefficients.len() as u64 * 4 > self.resistance.size() {
+            return;
+        }
+        self.resistance_laid = coefficients.iter().any(|&c| c > 0.0);
+        if self.resistance_laid {
+            queue.write_buffer(&self.resistance, 0, cast_slice(coefficients));
+        }
     }
 
     /// Keeps a u32 tag per particle that follows it through every substep's reorder (4 B per
@@ -394,6 +418,7 @@ impl GpuSim {
         let mut u = *uniform;
         u.num_particles = n;
         u.deposit_laid = self.deposit_laid as u32;
+        u.resistance_laid = self.resistance_laid as u32;
         let sort_grid = self.grid.for_slots(n);
         u.grid_dims = sort_grid.dims.to_array();
         u.num_cells = sort_grid.num_cells();

@@ -19,6 +19,19 @@ fn basal_deceleration(u: f32, h: f32, g_n: f32) -> f32 {
 @group(0) @binding(16) var<storage, read> depth_field: array<u32>;
 // The deposit of baked snow on the height samples, in counts of DEPTH_QUANTUM m³ (bake.wgsl).
 @group(0) @binding(17) var<storage, read> deposit: array<u32>;
+// Resistance areas (forest): a drag coefficient c_res per terrain cell (read while
+// sim.resistance_laid), adding c_res·u²/h to the depth-averaged laws' deceleration.
+@group(0) @binding(18) var<storage, read> resistance: array<f32>;
+
+// The resistance coefficient of the terrain cell under p (0 outside the areas). Twin of
+// `resistance_at` in cpu.rs.
+fn resistance_at(p: vec3<f32>) -> f32 {
+    let k = depth_index(depth_cell(p.xz));
+    if sim.resistance_laid == 0u || k < 0 {
+        return 0.0;
+    }
+    return resistance[k];
+}
 
 // Height (m) one count of the deposit adds at a sample. Twin of `deposit_height` in cpu.rs.
 fn deposit_height(counts: u32) -> f32 {
@@ -155,7 +168,8 @@ fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: ve
             var vt = v - vn * n;
             let speed = length(vt);
             let g_n = max(-dot(sim.gravity, n), 0.0);
-            let loss = basal_deceleration(speed, h, g_n) * sim.dt;
+            let drag = resistance_at(pos) * speed * speed / max(h, 1e-3);
+            let loss = (basal_deceleration(speed, h, g_n) + drag) * sim.dt;
             if speed > 0.0 {
                 vt *= max(speed - loss, 0.0) / speed;
             }

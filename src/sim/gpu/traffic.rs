@@ -179,6 +179,8 @@ pub const PASSES: [Pass; 4] = [
             // Read while a deposit is laid, which baking (granular only) does.
             granular("deposit", 2 * 4 * U32, 0, Per::Particle),
             access("depth_field", U32, 0, Per::DepthCell),
+            // Read only where resistance areas are laid (not counted).
+            access("resistance", 0, 0, Per::Particle),
             // The bodies' broad phase: the column's range, before and after the move.
             access("body_broad", 2 * 2 * U32, 0, Per::Particle),
             // Only touched by particles near a body or leaving the terrain (not counted).

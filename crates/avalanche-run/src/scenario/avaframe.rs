@@ -1,10 +1,11 @@
 //! An AvaFrame avalanche folder as a scenario's inputs: `Inputs/` with one DEM (`.asc` or
-//! `.tif`), `REL/` release shapefiles, `RES/` resistance and `ENT/` entrainment shapefiles,
-//! `LINES/path_aimec.shp` (the path AIMEC measures the runout along).
+//! `.tif`), `REL/` release shapefiles, `RES/` resistance shapefiles, `LINES/path_aimec.shp`
+//! (the path AIMEC measures the runout along); `ENT/` entrainment and `SECREL/` secondary
+//! releases are not modelled (a warning says so).
 
 use std::path::{Path, PathBuf};
 
-use super::file::{ReleaseSpec, Scenario, ScenarioError, TerrainSpec};
+use super::file::{ReleaseSpec, ResistanceSpec, Scenario, ScenarioError, TerrainSpec};
 
 /// com1DFA's snow density (kg/m³), used for releases taken from the folder.
 pub const AVAFRAME_DENSITY: f32 = 200.0;
@@ -67,8 +68,11 @@ pub fn resolve(s: &mut Scenario, file: &Path) -> Result<Vec<String>, ScenarioErr
             s.runout.shapefile = Some(relative(&aimec));
         }
     }
+    if s.resistance.is_empty() {
+        s.resistance = files(&base.join(&inputs).join("RES"), &["shp"]).iter().map(|p| ResistanceSpec { shapefile: relative(p), coefficient: None }).collect();
+    }
     let mut warnings = Vec::new();
-    for (sub, what) in [("RES", "resistance"), ("ENT", "entrainment"), ("SECREL", "secondary release")] {
+    for (sub, what) in [("ENT", "entrainment"), ("SECREL", "secondary release")] {
         let found = files(&base.join(&inputs).join(sub), &["shp"]);
         if !found.is_empty() {
             warnings.push(format!("{}: {what} areas are not modelled; the run ignores them", relative(&found[0]).display()));

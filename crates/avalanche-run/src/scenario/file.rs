@@ -63,6 +63,21 @@ fn default_density() -> f32 {
     bevy_avalanche::sim::spawn::DEFAULT_DENSITY
 }
 
+/// A resistance area (forest): the polygons of a shapefile where the depth-averaged friction
+/// laws decelerate the flow by a further c_res·u²/h (per unit mass; AvaFrame com1DFA's `cResH`
+/// drag, a force ρ·A·c_res·u² on a column of base A), h the flow depth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResistanceSpec {
+    pub shapefile: PathBuf,
+    /// c_res (dimensionless); default 0.01, AvaFrame's `cResH`.
+    #[serde(default)]
+    pub coefficient: Option<f32>,
+}
+
+/// AvaFrame com1DFA's default resistance coefficient `cResH`.
+pub const DEFAULT_RESISTANCE: f32 = 0.01;
+
 /// The coefficient preset the scenario starts from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum PresetSpec {
@@ -172,6 +187,9 @@ pub struct Scenario {
     pub terrain: Option<TerrainSpec>,
     #[serde(default)]
     pub releases: Vec<ReleaseSpec>,
+    /// Resistance areas (forest), each adding a drag where it lies.
+    #[serde(default)]
+    pub resistance: Vec<ResistanceSpec>,
     /// Particle radius (m).
     pub particle_radius: f32,
     #[serde(default = "dry")]

@@ -31,6 +31,8 @@ pub struct LoadedScenario {
     pub path: Option<Vec<Vec2>>,
     /// Inputs the run does not use, and other notes for the summary.
     pub warnings: Vec<String>,
+    /// The resistance areas' coefficient per terrain cell (row-major; empty: none).
+    pub resistance: Vec<f32>,
     pub planes: TerrainPlanes,
     pub particles: Vec<Particle>,
     pub params: ActiveParams,
@@ -250,6 +252,10 @@ impl LoadedScenario {
         if s.outputs.peak_interval.is_some_and(|t| !(t.is_finite() && t >= 0.0)) {
             return Err(err("outputs.peak_interval", "must be >= 0 s".into()));
         }
+        let resistance = resistance_field(&s, base, &planes, &frame, &georef.crs, &err)?;
+        if !resistance.is_empty() && !matches!(params.terrain.friction_law, FrictionLaw::Voellmy | FrictionLaw::SamosAt) {
+            return Err(err("resistance", "resistance areas act through the depth-averaged friction laws: choose Voellmy or SamosAt".into()));
+        }
         if !georef.crs.is_known() && frame.geographic {
             warnings.push("the DEM has no CRS (no .prj beside it, no GeoKeys): outputs carry none".into());
         }
@@ -266,6 +272,7 @@ impl LoadedScenario {
             frame,
             path,
             warnings,
+            resistance,
             planes,
             particles,
             params,
@@ -389,4 +396,36 @@ fn release_areas(r: &ReleaseSpec, field: &str, base: &Path, g: &Ground, err: &Er
         (None, n, None) => Err(err(&format!("{field}.polygon"), format!("a polygon needs at least 3 corners, it has {n}"))),
         _ => Err(err(field, "give one of a polygon, a mask or a shapefile".into())),
     }
+}
+
+/// The resistance areas' coefficient per terrain cell: a cell whose centre lies in a feature
+/// (in an outer ring and none of its holes) takes the area's coefficient (the largest, where
+/// areas overlap). Empty when the scenario has none.
+fn resistance_field(s: &Scenario, base: &Path, planes: &TerrainPlanes, frame: &MapFrame, crs: &Crs, err: &ErrFn) -> Result<Vec<f32>, ScenarioError> {
+    if s.resistance.is_empty() {
+        return Ok(Vec::new());
+    }
+    let (w, d) = (planes.cells.x, planes.cells.y);
+    let mut field = vec![0.0f32; (w * d) as usize];
+    for (i, r) in s.resistance.iter().enumerate() {
+        let field_name = format!("resistance[{i}]");
+        let c = r.coefficient.unwrap_or(super::file::DEFAULT_RESISTANCE);
+        if !(c.is_finite() && c >= 0.0) {
+            return Err(err(&format!("{field_name}.coefficient"), format!("{c} must be >= 0")));
+        }
+        let path = base.join(&r.shapefile);
+        let (features, shp_crs) = read_polygons(&path).map_err(|e| err(&format!("{field_name}.shapefile"), e.to_string()))?;
+        check_crs(crs, &shp_crs, &format!("{field_name}.shapefile"), err)?;
+        let world = |ring: &Vec<DVec2>| ring.iter().map(|&p| frame.to_world(p)).collect::<Vec<Vec2>>();
+        for f in &features {
+            let (outer, holes): (Vec<Vec<Vec2>>, Vec<Vec<Vec2>>) = (f.outer.iter().map(world).collect(), f.holes.iter().map(world).collect());
+            for (k, cell) in field.iter_mut().enumerate() {
+                let p = planes.origin + (Vec2::new((k as u32 % w) as f32, (k as u32 / w) as f32) + 0.5) * planes.cell_size;
+                if outer.iter().any(|r| in_ring(r, p)) && !holes.iter().any(|h| in_ring(h, p)) {
+                    *cell = cell.max(c);
+                }
+            }
+        }
+    }
+    Ok(field)
 }

@@ -110,6 +110,11 @@ pub fn report(l: &LoadedScenario, result: &RunResult) -> String {
     );
     let _ = writeln!(out, "| terrain friction | {:?}, μ {}, ξ {} m/s² |", p.terrain.friction_law, p.terrain.coulomb_mu, p.terrain.voellmy_xi);
     let _ = writeln!(out, "| contacts | {:?} |", p.dem.model);
+    let forest = l.resistance.iter().filter(|&&c| c > 0.0).count();
+    if forest > 0 {
+        let c = l.resistance.iter().copied().fold(0.0, f32::max);
+        let _ = writeln!(out, "| resistance areas | {forest} terrain cells, c_res up to {c} |");
+    }
     let _ = writeln!(out, "| substep | {} s, {} substeps; peaks every {:.3} s |\n", p.dt_s, p.substeps, p.peak_interval_s);
     let _ = writeln!(out, "## Results\n");
     let _ = writeln!(out, "| | |\n|---|---|");

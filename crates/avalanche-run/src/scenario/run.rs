@@ -191,6 +191,9 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         }
     };
     stepper.add(&l.particles);
+    if !l.resistance.is_empty() {
+        stepper.set_resistance(&l.resistance).map_err(|e| ScenarioError::new(&l.file, format!("resistance: {e}")))?;
+    }
 
     let s = &l.scenario;
     let dt = u.dt;
