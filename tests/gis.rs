@@ -371,6 +371,11 @@ fn an_avaframe_folder_runs_as_it_stands() {
     assert!(out.join("thickness_t0.00.tif").is_file() && out.join(format!("speed_t{:.2}.asc", r.time_steps[1].0)).is_file());
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(report.contains("travel angle α") && report.contains("α–β model"), "{report}");
+    // The profile's picture: the runout marker (red) lies at the runout's s along the axis.
+    let png = image::open(out.join("profile.png")).unwrap().to_rgb8();
+    let x = 48.0 + t.runout_s_m / t.path_length_m * (png.width() - 96) as f32;
+    let red = (0..png.height()).filter(|&y| png.get_pixel(x as u32, y).0 == [200, 30, 30]).count();
+    assert!(red >= 7, "the runout marker at s = {} m ({red} red pixels in its column)", t.runout_s_m);
     let profile = std::fs::read_to_string(out.join("profile.csv")).unwrap();
     assert!(profile.lines().count() > 50);
     let _ = std::fs::remove_dir_all(out);

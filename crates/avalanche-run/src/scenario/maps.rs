@@ -122,3 +122,69 @@ pub fn map_image(map: &Heightmap, values: &[f32], title: &str, unit: &str) -> Rg
     text(&mut img, ax + 1, h + 26, 2, "N", BLACK);
     img
 }
+
+/// Draws a line of `width` px from a to b (pixel coordinates).
+fn line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), width: u32, c: Rgb<u8>) {
+    let steps = ((b.0 - a.0).abs().max((b.1 - a.1).abs()).ceil() as u32).max(1);
+    for k in 0..=steps {
+        let t = k as f32 / steps as f32;
+        let (x, y) = (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t);
+        if x >= 0.0 && y >= 0.0 {
+            fill(img, (x as u32).saturating_sub(width / 2), (y as u32).saturating_sub(width / 2), width, width, c);
+        }
+    }
+}
+
+/// The thalweg's profile: the terrain along the path (black) with the cross-sections whose peak
+/// exceeds the threshold shaded, the energy line of the measured travel angle from the release
+/// to the runout point (red) and the α–β model's from the path's top (blue). Heights are the
+/// DEM's (`elevation_origin` added).
+pub fn profile_image(t: &super::thalweg::ThalwegRunout, elevation_origin: f64) -> RgbImage {
+    let (w, h, margin) = (900u32, 420u32, 48u32);
+    let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
+    let p = &t.profile;
+    if p.len() < 2 {
+        return img;
+    }
+    let (s_max, z_lo, z_hi) = p.iter().fold((0.0f32, f32::MAX, f32::MIN), |(s, lo, hi), &(ps, z, _)| (s.max(ps), lo.min(z), hi.max(z)));
+    let span = (z_hi - z_lo).max(1.0);
+    let (pw, ph) = ((w - 2 * margin) as f32, (h - 2 * margin) as f32);
+    let at = |s: f32, z: f32| (margin as f32 + s / s_max.max(1.0) * pw, margin as f32 + (1.0 - (z - z_lo) / span) * ph);
+    // Where the flow exceeded the threshold: each cross-section shaded down to the axis.
+    let column = (pw / (p.len() - 1) as f32).ceil() as u32;
+    for &(s, z, peak) in p {
+        if peak > t.threshold {
+            let (x, y) = at(s, z);
+            fill(&mut img, (x as u32).saturating_sub(column / 2), y as u32, column, (h - margin).saturating_sub(y as u32), Rgb([200, 220, 255]));
+        }
+    }
+    for pair in p.windows(2) {
+        line(&mut img, at(pair[0].0, pair[0].1), at(pair[1].0, pair[1].1), 2, BLACK);
+    }
+    let red = Rgb([200, 30, 30]);
+    line(&mut img, at(t.release_s_m, t.release_z_m), at(t.runout_s_m, t.runout_z_m), 2, red);
+    let (rx, ry) = at(t.runout_s_m, t.runout_z_m);
+    fill(&mut img, rx as u32 - 4, ry as u32 - 4, 9, 9, red);
+    let mut legend = vec![(format!("travel angle {:.1} deg: runout s = {:.0} m", t.travel_angle_deg, t.runout_s_m), red)];
+    if let Some(ab) = &t.alpha_beta {
+        let blue = Rgb([30, 60, 200]);
+        let (s0, z0) = (p[0].0, p[0].1);
+        let end = ab.runout_s_m.unwrap_or(s_max);
+        line(&mut img, at(s0, z0), at(end, z0 - (end - s0) * ab.alpha_deg.to_radians().tan()), 1, blue);
+        let (bx, by) = at(ab.beta_point_s_m, p.iter().find(|q| q.0 >= ab.beta_point_s_m).map_or(z0, |q| q.1));
+        fill(&mut img, bx as u32 - 3, by as u32 - 3, 7, 7, blue);
+        legend.push((format!("alpha-beta {:.1} deg (beta {:.1} deg at s = {:.0} m)", ab.alpha_deg, ab.beta_deg, ab.beta_point_s_m), blue));
+    }
+    // Axes and labels.
+    line(&mut img, (margin as f32, (h - margin) as f32), ((w - margin) as f32, (h - margin) as f32), 1, BLACK);
+    line(&mut img, (margin as f32, margin as f32), (margin as f32, (h - margin) as f32), 1, BLACK);
+    text(&mut img, margin, h - margin + 8, 1, "0", BLACK);
+    let s_label = format!("s = {s_max:.0} m along the path");
+    text(&mut img, w - margin - 8 * s_label.len() as u32, h - margin + 8, 1, &s_label, BLACK);
+    text(&mut img, 4, margin - 12, 1, &format!("z {:.0} m", z_hi as f64 + elevation_origin), BLACK);
+    text(&mut img, 4, h - margin - 10, 1, &format!("{:.0}", z_lo as f64 + elevation_origin), BLACK);
+    for (k, (s, c)) in legend.iter().enumerate() {
+        text(&mut img, w - margin - 8 * s.len() as u32, margin + 4 + 12 * k as u32, 1, s, *c);
+    }
+    img
+}

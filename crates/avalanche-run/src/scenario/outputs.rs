@@ -60,6 +60,7 @@ pub fn write_outputs(dir: &Path, l: &LoadedScenario, result: &RunResult) -> Resu
             csv += &format!("{s},{},{peak}\n", *z as f64 + l.elevation_origin);
         }
         std::fs::write(dir.join("profile.csv"), csv).map_err(|e| io("profile.csv", &e))?;
+        super::maps::profile_image(t, l.elevation_origin).save(dir.join("profile.png")).map_err(|e| io("profile.png", &e))?;
     }
     std::fs::write(dir.join("report.md"), report(l, result)).map_err(|e| io("report.md", &e))?;
     if !result.snapshots.is_empty() {
@@ -151,7 +152,7 @@ pub fn report(l: &LoadedScenario, result: &RunResult) -> String {
             let _ =
                 writeln!(out, "| α–β model | β {:.2}° (β point s = {:.1} m), α {:.2}° ± 2.3°, runout {reach} |", ab.beta_deg, ab.beta_point_s_m, ab.alpha_deg);
         }
-        let _ = writeln!(out, "\nThe profile (s, z, cross-section peak) is in `profile.csv`.");
+        let _ = writeln!(out, "\n![The path's profile, with the energy lines](profile.png)\n\nThe profile (s, z, cross-section peak) is in `profile.csv`.");
     } else if let Some(r) = &s.fall_line_runout {
         let _ = writeln!(
             out,
