@@ -2,22 +2,12 @@
 //! sharding and merging.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
+use avalanche_run::scenario::Scenario;
 use avalanche_run::scenario::batch::{Probability, jobs, merge, parse_shard, run_folders, run_jobs, shard};
 use avalanche_run::scenario::file::Sweep;
-use avalanche_run::scenario::{Backend, Progress, RunOptions, Scenario};
 
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("avalanche_batch_{name}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn opts() -> RunOptions {
-    RunOptions { backend: Backend::Cpu, progress: Progress::Quiet, stop: Arc::default() }
-}
+use crate::common::{cpu_run, scratch};
 
 /// The sample incline with a 2 × 2 sweep of μ and release depth, written beside its copy.
 fn sweep_file(dir: &Path) -> PathBuf {
@@ -55,7 +45,7 @@ fn files(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 
 #[test]
 fn a_sweep_runs_into_folders_and_a_table_repeatably_and_sharded_alike() {
-    let dir = scratch("sweep");
+    let dir = scratch("batch_sweep");
     let file = sweep_file(&dir);
     let all = jobs(&file).unwrap();
     let names: Vec<&str> = all.iter().map(|j| j.name.as_str()).collect();
@@ -63,7 +53,7 @@ fn a_sweep_runs_into_folders_and_a_table_repeatably_and_sharded_alike() {
 
     // The whole batch.
     let whole = dir.join("whole");
-    let folders = run_jobs(&all, &whole, &opts()).unwrap();
+    let folders = run_jobs(&all, &whole, &cpu_run()).unwrap();
     assert_eq!(merge(&folders, &whole, Probability::default()).unwrap(), 4);
     let csv = std::fs::read_to_string(whole.join("summary.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().collect();
@@ -86,7 +76,7 @@ fn a_sweep_runs_into_folders_and_a_table_repeatably_and_sharded_alike() {
 
     // Repeated: the same files (the summaries' wall time aside).
     let again = dir.join("again");
-    let folders = run_jobs(&all, &again, &opts()).unwrap();
+    let folders = run_jobs(&all, &again, &cpu_run()).unwrap();
     merge(&folders, &again, Probability::default()).unwrap();
     assert!(files(&whole) == files(&again), "a repeated batch writes the same files");
 
@@ -95,7 +85,7 @@ fn a_sweep_runs_into_folders_and_a_table_repeatably_and_sharded_alike() {
     for i in 1..=2 {
         let part = shard(jobs(&file).unwrap(), parse_shard(&format!("{i}/2")).unwrap());
         assert_eq!(part.len(), 2);
-        run_jobs(&part, &sharded, &opts()).unwrap();
+        run_jobs(&part, &sharded, &cpu_run()).unwrap();
     }
     let merged = dir.join("merged");
     merge(&run_folders(std::slice::from_ref(&sharded)).unwrap(), &merged, Probability::default()).unwrap();
@@ -113,13 +103,13 @@ fn bad_batches_are_refused() {
     for bad in ["0/2", "3/2", "1-2", "x/2"] {
         assert!(parse_shard(bad).is_err(), "{bad}");
     }
-    let dir = scratch("bad");
+    let dir = scratch("batch_bad");
     let mut s = Scenario::read(Path::new("assets/scenarios/incline.ron")).unwrap();
     s.sweep = Sweep { xi: vec![1000.0, 2000.0], ..Default::default() };
     let file = dir.join("xi.ron");
     std::fs::write(&file, ron::ser::to_string_pretty(&s, Default::default()).unwrap()).unwrap();
     let e = jobs(&file).unwrap_err().to_string();
     assert!(e.contains("xi.ron") && e.contains("variations[0].xi") && e.contains("Voellmy"), "{e}");
-    assert!(jobs(&scratch("empty")).unwrap_err().to_string().contains("no scenario"));
+    assert!(jobs(&scratch("batch_empty")).unwrap_err().to_string().contains("no scenario"));
     let _ = std::fs::remove_dir_all(dir);
 }

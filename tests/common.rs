@@ -146,3 +146,20 @@ pub fn block(origin: Vec3, nx: u32, ny: u32, nz: u32, rng: &mut Rng) -> Vec<Part
     }
     out
 }
+
+/// An empty scratch folder for a test's files, `<temp>/avalanche_<name>_<pid>`.
+pub fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("avalanche_{name}_{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The runner's options for a quiet run on the CPU oracle.
+pub fn cpu_run() -> avalanche_run::scenario::RunOptions {
+    avalanche_run::scenario::RunOptions {
+        backend: avalanche_run::scenario::Backend::Cpu,
+        progress: avalanche_run::scenario::Progress::Quiet,
+        stop: Default::default(),
+    }
+}

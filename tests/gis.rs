@@ -2,8 +2,7 @@
 //! carried to every output, rasters right at any cell size, the thalweg runout, the AvaFrame
 //! folder, and bad input.
 
-use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::path::Path;
 
 use avalanche_run::gis::crs::{GeoKeys, key};
 use avalanche_run::gis::raster::{Formats, write_raster};
@@ -11,7 +10,9 @@ use avalanche_run::gis::{Crs, Georef, read_dem};
 use avalanche_run::scenario::file::{ReleaseSpec, RunoutMeasure, TerrainSpec};
 use avalanche_run::scenario::rasters::RasterGrid;
 use avalanche_run::scenario::thalweg::{Thalweg, alpha_beta, measure};
-use avalanche_run::scenario::{Backend, LoadedScenario, Progress, RunOptions, Scenario, run, write_outputs};
+use avalanche_run::scenario::{LoadedScenario, Scenario, run, write_outputs};
+
+use crate::common::{cpu_run, scratch};
 use bevy::math::{DVec2, Vec2, Vec3};
 use bevy_avalanche::sim::layout::Particle;
 use bevy_avalanche::terrain::asc::{AscHeader, write_asc};
@@ -21,17 +22,6 @@ use shapefile::{Point, Polygon, PolygonRing, Polyline};
 /// AvaFrame's test CRS, as its `.prj` files give it.
 const WKT: &str = r#"PROJCS["MGI_Austria_Lambert",GEOGCS["GCS_MGI",DATUM["D_MGI",SPHEROID["Bessel_1841",6377397.155,299.1528128]],PRIMEM["Greenwich",0],UNIT["Degree",0.017453292519943295]],PROJECTION["Lambert_Conformal_Conic"],PARAMETER["standard_parallel_1",49],PARAMETER["standard_parallel_2",46],PARAMETER["latitude_of_origin",47.5],PARAMETER["central_meridian",13.33333333333333],PARAMETER["false_easting",400000],PARAMETER["false_northing",400000],UNIT["Meter",1]]"#;
 const UTM32: &str = r#"PROJCS["WGS_1984_UTM_Zone_32N",GEOGCS["GCS_WGS_1984",DATUM["D_WGS_1984",SPHEROID["WGS_1984",6378137.0,298.257223563]],PRIMEM["Greenwich",0.0],UNIT["Degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["False_Easting",500000.0],PARAMETER["False_Northing",0.0],PARAMETER["Central_Meridian",9.0],PARAMETER["Scale_Factor",0.9996],PARAMETER["Latitude_Of_Origin",0.0],UNIT["Meter",1.0]]"#;
-
-fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("avalanche_gis_{name}_{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn opts() -> RunOptions {
-    RunOptions { backend: Backend::Cpu, progress: Progress::Quiet, stop: Arc::default() }
-}
 
 /// A 25° incline falling to the east for 60 m then flat for 40 m, 30 m wide, 1 m cells, its
 /// south-west sample at (`E0`, `N0`).
@@ -99,7 +89,7 @@ fn shapefile_scenario(dir: &Path) -> Scenario {
 
 #[test]
 fn geotiff_round_trips_values_and_georeference() {
-    let dir = scratch("tiff");
+    let dir = scratch("gis_tiff");
     let header = AscHeader { ncols: 7, nrows: 5, lower_left_center: DVec2::new(E0 + 0.5, N0 - 2.5), cellsize: 2.5, nodata: Some(-9999.0) };
     let values: Vec<f32> = (0..35).map(|i| if i == 17 { f32::NAN } else { 1000.0 + i as f32 * 0.25 }).collect();
     // A registered CRS as GeoKeys (EPSG:31287), and one known only by its WKT.
@@ -129,7 +119,7 @@ fn geotiff_round_trips_values_and_georeference() {
 
 #[test]
 fn a_geotiff_dem_runs_like_the_same_asc() {
-    let dir = scratch("tiffdem");
+    let dir = scratch("gis_tiffdem");
     let (header, heights) = incline_dem(&dir, Some(WKT));
     let georef = Georef { header, crs: Crs::from_wkt(WKT) };
     write_raster(&dir, "dem_tif", &georef, &heights, Formats { asc: false, geotiff: true }).unwrap();
@@ -146,7 +136,7 @@ fn a_geotiff_dem_runs_like_the_same_asc() {
 
 #[test]
 fn shapefile_features_release_their_own_thickness() {
-    let dir = scratch("shp");
+    let dir = scratch("gis_shp");
     incline_dem(&dir, Some(WKT));
     // Two rectangles on the 25° slope, 1 m and 2 m thick (slope-normal).
     let rects = [((E0 + 5.0, N0 + 4.0), (E0 + 11.0, N0 + 12.0), Some(1.0)), ((E0 + 20.0, N0 + 16.0), (E0 + 28.0, N0 + 26.0), Some(2.0))];
@@ -179,7 +169,7 @@ fn shapefile_features_release_their_own_thickness() {
 
 #[test]
 fn bad_gis_inputs_are_refused_naming_file_and_field() {
-    let dir = scratch("bad");
+    let dir = scratch("gis_bad");
     incline_dem(&dir, Some(WKT));
     let load = |s: Scenario| LoadedScenario::from_scenario(s, &dir.join("scenario.ron")).map(|_| ()).unwrap_err().to_string();
     // A feature without its thickness.
@@ -196,6 +186,12 @@ fn bad_gis_inputs_are_refused_naming_file_and_field() {
     s.releases[0].shapefile = Some("line.shp".into());
     let e = load(s);
     assert!(e.contains("line.shp") && e.contains("polygons are needed"), "{e}");
+    // A polygon shapefile with no features.
+    release_shapefile(&dir.join("empty.shp"), &[], Some(WKT));
+    let mut s = shapefile_scenario(&dir);
+    s.releases[0].shapefile = Some("empty.shp".into());
+    let e = load(s);
+    assert!(e.contains("empty.shp") && e.contains("no polygon features"), "{e}");
     // A shapefile in another CRS is refused, not reprojected.
     release_shapefile(&dir.join("rel.shp"), &[((E0 + 5.0, N0 + 4.0), (E0 + 11.0, N0 + 12.0), Some(1.0))], Some(UTM32));
     let e = load(shapefile_scenario(&dir));
@@ -340,15 +336,15 @@ fn an_avaframe_folder_runs_as_it_stands() {
     // The forest in RES/: 8 × 12 terrain cells of 10 m at AvaFrame's cResH.
     assert_eq!(l.resistance.iter().filter(|&&c| c == 0.01).count(), 96);
     assert_eq!(l.resistance.iter().filter(|&&c| c != 0.0).count(), 96);
-    let r = run(&l, &opts()).unwrap();
+    let r = run(&l, &cpu_run()).unwrap();
     let mut bare = l.clone();
     bare.resistance.clear();
-    let without = run(&bare, &opts()).unwrap();
+    let without = run(&bare, &cpu_run()).unwrap();
     let forest: Vec<usize> =
         (0..l.map.heights.len()).filter(|&i| (34..=40).contains(&(i as u32 % l.map.width)) && (5..=15).contains(&(i as u32 / l.map.width))).collect();
     let mean = |v: &[f32]| forest.iter().map(|&i| v[i]).sum::<f32>() / forest.len() as f32;
     assert!(mean(&r.peak_speed) < 0.95 * mean(&without.peak_speed), "the forest slows the flow: {} vs {} m/s", mean(&r.peak_speed), mean(&without.peak_speed));
-    let out = scratch("avaframe_out");
+    let out = scratch("gis_avaframe_out");
     write_outputs(&out, &l, &r).unwrap();
     let t = r.summary.thalweg_runout.as_ref().expect("a thalweg runout");
     assert!(t.runout_s_m > 290.0 && t.travel_angle_deg > 10.0 && t.travel_angle_deg < 30.0, "{t:?}");

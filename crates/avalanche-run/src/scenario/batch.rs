@@ -304,10 +304,10 @@ pub fn merge(folders: &[PathBuf], out: &Path, p: Probability) -> Result<usize, S
         if !folders.iter().all(|f| f.join(format!("{name}.tif")).is_file() || f.join(format!("{name}.asc")).is_file()) {
             continue;
         }
-        let mut count: Option<(Georef, Vec<u32>)> = None;
+        let mut count: Option<(Georef, Vec<u32>, Vec<bool>)> = None;
         for f in folders {
             let (g, values) = read_run_raster(f, name)?;
-            let (grid, counts) = count.get_or_insert_with(|| (g.clone(), vec![0; values.len()]));
+            let (grid, counts, _) = count.get_or_insert_with(|| (g.clone(), vec![0; values.len()], values.iter().map(|v| v.is_nan()).collect()));
             if (grid.header.ncols, grid.header.nrows, grid.header.cellsize, grid.header.lower_left_center)
                 != (g.header.ncols, g.header.nrows, g.header.cellsize, g.header.lower_left_center)
             {
@@ -315,9 +315,10 @@ pub fn merge(folders: &[PathBuf], out: &Path, p: Probability) -> Result<usize, S
             }
             counts.iter_mut().zip(&values).filter(|(_, v)| **v > threshold).for_each(|(c, _)| *c += 1);
         }
-        if let Some((grid, counts)) = count {
+        if let Some((grid, counts, holes)) = count {
             let n = folders.len() as f32;
-            let share: Vec<f32> = counts.iter().map(|&c| c as f32 / n).collect();
+            // No terrain, no probability (NODATA, as in the runs' rasters).
+            let share: Vec<f32> = counts.iter().zip(&holes).map(|(&c, &hole)| if hole { f32::NAN } else { c as f32 / n }).collect();
             let probability = name.replace("peak_", "probability_");
             write_raster(out, &probability, &grid, &share, Formats { asc: true, geotiff: true }).map_err(|e| io(out, &e))?;
         }
