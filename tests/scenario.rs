@@ -197,6 +197,7 @@ fn a_release_partly_off_the_terrain_carries_the_mass_of_the_part_on_it() {
 #[test]
 fn below_the_friction_angle_the_block_stays_put() {
     let mut s = sample();
+    s.runout.path.clear(); // the sample's path lies on its own incline
     s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Incline {
         angle_deg: 15.0,
         length: 60.0,
@@ -227,6 +228,8 @@ fn a_block_below_its_friction_angle_stays_put_at_any_elevation() {
         std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
         let mut s = sample();
         s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() });
+
+        s.runout.path.clear(); // the sample's path lies on its own incline
         let (x, y) = (easting + 20.0, northing + 8.0);
         s.releases[0].polygon = vec![(x, y), (x + 4.0, y), (x + 4.0, y + 6.0), (x, y + 6.0)];
         s.duration = 20.0;
@@ -263,6 +266,8 @@ fn a_dem_clipped_with_nodata_loads_and_snow_leaving_it_is_removed_and_counted() 
     std::fs::write(dir.join("dem.asc"), write_asc(&header, &heights)).unwrap();
     let mut s = sample();
     s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Asc { path: "dem.asc".into() });
+
+    s.runout.path.clear(); // the sample's path lies on its own incline
     s.releases[0].polygon = vec![(505.0, 808.0), (515.0, 808.0), (515.0, 816.0), (505.0, 816.0)];
     s.friction = Some(avalanche_run::scenario::file::FrictionSpec::Coulomb { mu: 0.2 });
     s.duration = 6.0;
@@ -277,6 +282,11 @@ fn a_dem_clipped_with_nodata_loads_and_snow_leaving_it_is_removed_and_counted() 
         assert!(s.removed_outside > n / 2, "{backend:?}: most of the {n} particles slid into the hole: {} removed", s.removed_outside);
         assert!(r.particles.iter().filter(|p| p.is_alive()).all(|p| l.planes.contains(p.position().x, p.position().z)), "none left over the hole");
         assert_eq!(s.deposited + s.moving + s.removed_outside + s.removed_non_finite, n, "every particle is accounted for");
+        // Every raster has no data over the hole.
+        for (i, _) in l.map.heights.iter().enumerate().filter(|(_, h)| h.is_nan()) {
+            let values = [r.deposit[i], r.peak_speed[i], r.peak_thickness[i], r.peak_pressure[i], r.peak_travel_angle[i]];
+            assert!(values.iter().all(|v| v.is_nan()), "{backend:?}: NODATA at sample {i}: {values:?}");
+        }
         removed.push(s.removed_outside);
     }
     assert_eq!(removed[0], removed[1], "CPU and GPU remove the same particles");

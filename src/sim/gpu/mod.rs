@@ -286,8 +286,9 @@ impl GpuSim {
 
     /// Writes the resistance areas' coefficients, one per terrain cell (row-major, as the flow
     /// depth field), read by the depth-averaged laws from the next [`GpuSim::write_uniform`] on;
-    /// all zero (or empty) lays none. Does nothing before a terrain is uploaded or when the length
-    /// is not the terrain's cell count.
+    /// all zero (or empty) lays none. Does nothing before a terrain is uploaded or when there are
+    /// more coefficients than the terrain has cells (`HeadlessSim::set_resistance` checks the
+    /// count exactly).
     pub fn write_resistance(&mut self, queue: &wgpu::Queue, coefficients: &[f32]) {
         if self.heights.is_none() || coefficients.len() as u64 * 4 > self.resistance.size() {
             return;

@@ -304,11 +304,10 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let deposit = raster.thickness(particles.iter().filter(|p| p.is_alive() && p.velocity().length() < deposit_speed), l.deposit_density);
     // Holes have no values.
     let holes = |grid: &mut Vec<f32>| grid.iter_mut().zip(&raster.cos_slope).filter(|(_, c)| c.is_nan()).for_each(|(v, _)| *v = f32::NAN);
-    let peak_pressure: Vec<f32> = peak_speed.iter().map(|&v| pressure_kpa(l.deposit_density, v)).collect();
-    let (mut peak_speed, mut peak_pressure) = (peak_speed, peak_pressure);
-    holes(&mut peak_speed);
-    holes(&mut peak_pressure);
-    holes(&mut peak_travel_angle);
+    let mut peak_pressure: Vec<f32> = peak_speed.iter().map(|&v| pressure_kpa(l.deposit_density, v)).collect();
+    for grid in [&mut peak_speed, &mut peak_thickness, &mut peak_pressure, &mut peak_travel_angle] {
+        holes(grid);
+    }
     let max = |g: &[f32]| g.iter().copied().filter(|v| !v.is_nan()).fold(0.0, f32::max);
     let mut warnings = l.warnings.clone();
     let thalweg = l.path.as_ref().and_then(|points| {
