@@ -419,10 +419,17 @@ fn resistance_field(s: &Scenario, base: &Path, planes: &TerrainPlanes, frame: &M
         let world = |ring: &Vec<DVec2>| ring.iter().map(|&p| frame.to_world(p)).collect::<Vec<Vec2>>();
         for f in &features {
             let (outer, holes): (Vec<Vec<Vec2>>, Vec<Vec<Vec2>>) = (f.outer.iter().map(world).collect(), f.holes.iter().map(world).collect());
-            for (k, cell) in field.iter_mut().enumerate() {
-                let p = planes.origin + (Vec2::new((k as u32 % w) as f32, (k as u32 / w) as f32) + 0.5) * planes.cell_size;
-                if outer.iter().any(|r| in_ring(r, p)) && !holes.iter().any(|h| in_ring(h, p)) {
-                    *cell = cell.max(c);
+            // Only the cells within the feature's bounds can lie in it.
+            let (lo, hi) = outer.iter().flatten().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+            let to_cell = |p: Vec2| ((p - planes.origin) / planes.cell_size - 0.5).clamp(Vec2::ZERO, Vec2::new(w as f32 - 1.0, d as f32 - 1.0));
+            let (lo, hi) = (to_cell(lo).floor().as_uvec2(), to_cell(hi).ceil().as_uvec2());
+            for z in lo.y..=hi.y {
+                for x in lo.x..=hi.x {
+                    let p = planes.origin + (Vec2::new(x as f32, z as f32) + 0.5) * planes.cell_size;
+                    if outer.iter().any(|r| in_ring(r, p)) && !holes.iter().any(|h| in_ring(h, p)) {
+                        let cell = &mut field[(z * w + x) as usize];
+                        *cell = cell.max(c);
+                    }
                 }
             }
         }
