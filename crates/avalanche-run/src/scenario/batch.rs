@@ -217,7 +217,6 @@ const COLUMNS: [(&str, &str); 22] = [
 fn csv_field(v: Option<&Value>) -> String {
     match v {
         None | Some(Value::Null) => String::new(),
-        Some(Value::String(s)) if s.contains([',', '"', '\n']) => format!("\"{}\"", s.replace('"', "\"\"")),
         Some(Value::String(s)) => s.clone(),
         Some(other) => other.to_string(),
     }
@@ -228,11 +227,13 @@ fn csv_field(v: Option<&Value>) -> String {
 pub fn summary_csv(summaries: &[Value]) -> String {
     let mut rows: Vec<&Value> = summaries.iter().collect();
     rows.sort_by_key(|s| s.pointer("/job/index").and_then(Value::as_u64).unwrap_or(u64::MAX));
-    let mut out = COLUMNS.iter().map(|c| c.0).collect::<Vec<_>>().join(",") + "\n";
+    let mut w = csv::Writer::from_writer(Vec::new());
+    // Writing to memory cannot fail.
+    w.write_record(COLUMNS.iter().map(|c| c.0)).expect("in memory");
     for s in rows {
-        out += &(COLUMNS.iter().map(|c| csv_field(s.pointer(c.1))).collect::<Vec<_>>().join(",") + "\n");
+        w.write_record(COLUMNS.iter().map(|c| csv_field(s.pointer(c.1)))).expect("in memory");
     }
-    out
+    String::from_utf8(w.into_inner().expect("in memory")).expect("UTF-8 fields")
 }
 
 /// Thresholds of the probability maps.

@@ -307,16 +307,9 @@ fn check_crs(dem: &Crs, other: &Crs, field: &str, err: &ErrFn) -> Result<(), Sce
     Ok(())
 }
 
-/// Even-odd point in polygon.
-fn in_ring(ring: &[Vec2], p: Vec2) -> bool {
-    let mut inside = false;
-    for (i, a) in ring.iter().enumerate() {
-        let b = ring[(i + 1) % ring.len()];
-        if (a.y > p.y) != (b.y > p.y) && p.x < a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x) {
-            inside = !inside;
-        }
-    }
-    inside
+/// Whether `p` lies in one of `outer` and none of `holes` (even-odd, as a release polygon).
+fn in_feature(outer: &[ReleaseShape], holes: &[ReleaseShape], p: Vec2) -> bool {
+    outer.iter().any(|r| r.contains(p)) && !holes.iter().any(|h| h.contains(p))
 }
 
 /// What release areas are laid on: the terrain, its frame and CRS, and the particle radius (m).
@@ -378,16 +371,13 @@ fn release_areas(r: &ReleaseSpec, field: &str, base: &Path, g: &Ground, err: &Er
                 }
                 // Holes: the samples of a fine mask (a particle radius or a DEM cell, whichever is
                 // finer) inside an outer ring and no hole.
-                let holes: Vec<Vec<Vec2>> = f.holes.iter().map(|ring| ring.iter().map(|&p| frame.to_world(p)).collect()).collect();
                 let (lo, hi) = rings.iter().flatten().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+                let outer: Vec<ReleaseShape> = rings.into_iter().map(ReleaseShape::Polygon).collect();
+                let holes: Vec<ReleaseShape> = f.holes.iter().map(|ring| ReleaseShape::Polygon(ring.iter().map(|&p| frame.to_world(p)).collect())).collect();
                 let cell = map.cell_size.min(g.radius);
                 let size = ((hi - lo) / cell).ceil().as_uvec2() + 1;
-                let set: Vec<bool> = (0..size.x * size.y)
-                    .map(|i| {
-                        let p = lo + Vec2::new((i % size.x) as f32, (i / size.x) as f32) * cell;
-                        rings.iter().any(|r| in_ring(r, p)) && !holes.iter().any(|h| in_ring(h, p))
-                    })
-                    .collect();
+                let set: Vec<bool> =
+                    (0..size.x * size.y).map(|i| in_feature(&outer, &holes, lo + Vec2::new((i % size.x) as f32, (i / size.x) as f32) * cell)).collect();
                 areas.push(Area { field: ffield, shape: ReleaseShape::Mask { origin: lo, cell, width: size.x, set: std::sync::Arc::new(set) }, depth });
             }
             Ok(areas)
@@ -416,17 +406,18 @@ fn resistance_field(s: &Scenario, base: &Path, planes: &TerrainPlanes, frame: &M
         let path = base.join(&r.shapefile);
         let (features, shp_crs) = read_polygons(&path).map_err(|e| err(&format!("{field_name}.shapefile"), e.to_string()))?;
         check_crs(crs, &shp_crs, &format!("{field_name}.shapefile"), err)?;
-        let world = |ring: &Vec<DVec2>| ring.iter().map(|&p| frame.to_world(p)).collect::<Vec<Vec2>>();
+        let world = |ring: &Vec<DVec2>| ReleaseShape::Polygon(ring.iter().map(|&p| frame.to_world(p)).collect());
         for f in &features {
-            let (outer, holes): (Vec<Vec<Vec2>>, Vec<Vec<Vec2>>) = (f.outer.iter().map(world).collect(), f.holes.iter().map(world).collect());
+            let (outer, holes): (Vec<ReleaseShape>, Vec<ReleaseShape>) = (f.outer.iter().map(world).collect(), f.holes.iter().map(world).collect());
             // Only the cells within the feature's bounds can lie in it.
-            let (lo, hi) = outer.iter().flatten().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(*p), hi.max(*p)));
+            let (lo, hi) =
+                f.outer.iter().flatten().fold((Vec2::INFINITY, Vec2::NEG_INFINITY), |(lo, hi), p| (lo.min(frame.to_world(*p)), hi.max(frame.to_world(*p))));
             let to_cell = |p: Vec2| ((p - planes.origin) / planes.cell_size - 0.5).clamp(Vec2::ZERO, Vec2::new(w as f32 - 1.0, d as f32 - 1.0));
             let (lo, hi) = (to_cell(lo).floor().as_uvec2(), to_cell(hi).ceil().as_uvec2());
             for z in lo.y..=hi.y {
                 for x in lo.x..=hi.x {
                     let p = planes.origin + (Vec2::new(x as f32, z as f32) + 0.5) * planes.cell_size;
-                    if outer.iter().any(|r| in_ring(r, p)) && !holes.iter().any(|h| in_ring(h, p)) {
+                    if in_feature(&outer, &holes, p) {
                         let cell = &mut field[(z * w + x) as usize];
                         *cell = cell.max(c);
                     }

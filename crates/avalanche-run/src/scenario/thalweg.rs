@@ -182,7 +182,7 @@ pub fn measure(
         drop_m: drop,
         travel_angle_deg: drop.atan2(s_low - s_up).to_degrees(),
         reaches_path_end: s_low >= path.length() - step,
-        alpha_beta: alpha_beta(&profile.iter().map(|&(s, z)| (s, z)).collect::<Vec<_>>(), step),
+        alpha_beta: alpha_beta(&profile, step),
         profile: profile.iter().zip(&cross).map(|(&(s, z), &c)| (s, z, c)).collect(),
     })
 }
