@@ -80,29 +80,30 @@ impl RasterGrid {
     /// The magnitude of each cell's mean velocity (m/s), the particles weighted by the mass
     /// their footprints put there: the depth-averaged speed models report. 0 where none.
     pub fn speed<'a>(&self, particles: impl Iterator<Item = &'a Particle>) -> Vec<f32> {
-        let mut sums = vec![(Vec3::ZERO, 0.0f32); self.len()];
-        for p in particles {
-            let (m, v) = (p.mass(), p.velocity());
-            self.footprint(xz(p.position()), release_spacing(p.radius()), |i, share| {
-                sums[i].0 += v * m * share;
-                sums[i].1 += m * share;
-            });
-        }
-        sums.iter().map(|(mv, m)| if *m > 0.0 { (*mv / *m).length() } else { 0.0 }).collect()
+        self.weighted_mean(particles.map(|p| (p, p.velocity()))).into_iter().map(|v| v.map_or(0.0, Vec3::length)).collect()
     }
 
     /// Each cell's mean of a per-particle value, the particles weighted by the mass their
     /// footprints put there; 0 where none.
     pub fn mean<'a>(&self, items: impl Iterator<Item = (&'a Particle, f32)>) -> Vec<f32> {
-        let mut sums = vec![(0.0f32, 0.0f32); self.len()];
+        self.weighted_mean(items).into_iter().map(|v| v.unwrap_or(0.0)).collect()
+    }
+
+    /// Each cell's footprint- and mass-weighted mean of a per-particle value; `None` where no
+    /// footprint reaches.
+    fn weighted_mean<'a, T>(&self, items: impl Iterator<Item = (&'a Particle, T)>) -> Vec<Option<T>>
+    where
+        T: Copy + Default + std::ops::Add<Output = T> + std::ops::Mul<f32, Output = T>,
+    {
+        let mut sums = vec![(T::default(), 0.0f32); self.len()];
         for (p, value) in items {
             let m = p.mass();
             self.footprint(xz(p.position()), release_spacing(p.radius()), |i, share| {
-                sums[i].0 += value * m * share;
+                sums[i].0 = sums[i].0 + value * (m * share);
                 sums[i].1 += m * share;
             });
         }
-        sums.iter().map(|(vm, m)| if *m > 0.0 { vm / m } else { 0.0 }).collect()
+        sums.into_iter().map(|(vm, m)| (m > 0.0).then(|| vm * (1.0 / m))).collect()
     }
 }
 
