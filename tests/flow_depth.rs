@@ -170,3 +170,104 @@ fn resistance_areas_slow_the_flow_to_their_steady_speed_on_both_paths() {
     let front = |ps: &[Particle]| ps.iter().map(|p| p.position().x).fold(f32::MIN, f32::max);
     assert!(front(&c) < front(&free.particles) - 1.0, "front {} m with the patch, {} m without", front(&c), front(&free.particles));
 }
+
+/// The slope-normal thickness of AvaFrame's dam break at distance `s` down the slope from the
+/// dam's front and time `t` (Faccanoni & Mangeney 2013, test 2, case 1.2, as AvaFrame's
+/// `ana1Tests/damBreak.py` solves it): a dam `h0` thick released from rest on a slope `phi` with
+/// basal friction angle `delta` onto a dry bed. Valid ahead of the fan from the dam's back.
+fn dam_break_thickness(s: f64, t: f64, h0: f64, phi: f64, delta: f64) -> f64 {
+    let g_z = 9.81 * phi.cos();
+    let m0 = g_z * (phi.tan() - delta.tan());
+    let c = (g_z * h0).sqrt();
+    if s <= (0.5 * m0 * t - c) * t {
+        h0
+    } else if s <= (2.0 * c + 0.5 * m0 * t) * t {
+        (2.0 * c - s / t + 0.5 * m0 * t).powi(2) / (9.0 * g_z)
+    } else {
+        0.0
+    }
+}
+
+/// AvaFrame's dam break (its `avaDamBreak`: a dam 1 m thick on 22°, basal friction angle 21°,
+/// onto a dry bed) in a 4 m channel between smooth walls, with frictionless contacts (the
+/// shallow-water solution's isotropic pressure) and depth-averaged Coulomb friction (Voellmy at
+/// its largest ξ, 10⁵ m/s²). The dam is laid 40 m long (the fan from its back does not reach the
+/// compared part within 5 s), settles behind a gate with the basal friction at μ 0.8, then the gate
+/// goes and μ drops to tan 21°. Prints the centre of mass's advance against m0·t²/2 (exact for any
+/// internal forces), the front (thickness 0.1 m) and the thickness profile's relative L2 error at
+/// 5 s: `cargo test -- --ignored dam_break_table --nocapture` (about a minute).
+#[test]
+#[ignore = "prints a table; about a minute"]
+fn dam_break_table() {
+    use bevy_avalanche::coupling::SnowShape;
+    use bevy_avalanche::params::DemParams;
+    use bevy_avalanche::sim::bodies::scene::BodyScene;
+    use bevy_avalanche::sim::grid::SimGrid;
+    let (phi, delta, h0, length, t_end, r) = (22f32.to_radians(), 21f32.to_radians(), 1.0f32, 40.0f32, 5.0f32, 0.125f32);
+    let map = Heightmap::inclined(128, 1.0, phi);
+    let planes = TerrainPlanes::from_heightmap(&Heightmap { depth: 17, heights: map.heights[..129 * 17].to_vec(), ..map }, 1);
+    let (front_x, z0, width) = (50.0f32, 6.0f32, 4.0f32);
+    let half = Vec2::new(0.5 * length * phi.cos(), 0.5 * width);
+    let zone = ReleaseZone { radius: r, ..ReleaseZone::rect(Vec2::new(front_x - half.x, z0), half, h0) };
+    let particles = release_particles(&zone, &planes, r, u64::MAX).unwrap();
+    let scene = |gate: bool| {
+        let mut shape_planes = Vec::new();
+        let mut wall = |centre: Vec3, half: Vec3| {
+            let mut b = SnowShape::Cuboid { half_extents: half }.gpu_body(&mut shape_planes);
+            (b.position, b.rotation, b.friction, b.restitution) = (centre, bevy::math::Quat::IDENTITY.into(), 0.0, 0.0);
+            b
+        };
+        let mut bodies = vec![
+            wall(Vec3::new(64.0, 30.0, z0 - 0.5 * width - 1.0), Vec3::new(64.0, 40.0, 1.0)),
+            wall(Vec3::new(64.0, 30.0, z0 + 0.5 * width + 1.0), Vec3::new(64.0, 40.0, 1.0)),
+        ];
+        if gate {
+            bodies.push(wall(Vec3::new(front_x + 1.0, 30.0, z0), Vec3::new(1.0, 40.0, 0.5 * width + 2.0)));
+        }
+        std::sync::Arc::new(BodyScene::build(bodies, shape_planes, r, 1.0, 1e-3))
+    };
+    let dem = DemParams { friction: 0.0, rolling_friction: 0.0, ..SnowPreset::DRY_ICY.dem };
+    let terrain =
+        TerrainContact { friction_law: FrictionLaw::Voellmy, coulomb_mu: delta.tan(), voellmy_xi: 1e5, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let active = |mu: f32| ActiveParams::try_new(dem, TerrainContact { coulomb_mu: mu, ..terrain }, SimSettings::default(), particles[0].mass()).unwrap();
+    let n = particles.len() as u32;
+    let g = SimGrid::for_particles(Vec3::new(128.0, 64.0, 16.0), 2.0 * r, n as u64);
+    let u = uniform(&active(delta.tan()), &g, &planes, n);
+    let mut path = HeadlessSim::cpu(g, n, &planes, uniform(&active(0.8), &g, &planes, n));
+    path.add(&particles);
+    path.set_bodies(scene(true)).unwrap();
+    for _ in 0..40 {
+        path.step((0.25 / u.dt) as u32);
+        if path.particles().iter().map(|p| p.velocity().length()).fold(0.0, f32::max) < 0.05 {
+            break;
+        }
+    }
+    let released = path.particles();
+    path.set_bodies(scene(false)).unwrap();
+    path.set_uniform(u).unwrap();
+    path.step((t_end / u.dt).round() as u32);
+    let live: Vec<Particle> = path.particles().into_iter().filter(|p| p.is_alive()).collect();
+    // Distance down the slope from the dam's front; thickness as released volume per area.
+    let s = |p: &Particle| (p.position().x - front_x) / phi.cos();
+    let mean_s = |ps: &[Particle]| ps.iter().map(|p| s(p) * p.mass()).sum::<f32>() / ps.iter().map(|p| p.mass()).sum::<f32>();
+    let m0 = 9.81 * phi.cos() * (phi.tan() - delta.tan());
+    let mut bins = vec![0.0f32; 80];
+    for p in &live {
+        let k = (s(p) + 30.0).floor();
+        if (0.0..80.0).contains(&k) {
+            bins[k as usize] += p.mass() / zone.density / width;
+        }
+    }
+    let analytic = |s: f32| dam_break_thickness(s as f64, t_end as f64, h0 as f64, phi as f64, delta as f64) as f32;
+    let centres = (0..80).map(|k| k as f32 - 29.5);
+    let front = centres.clone().zip(&bins).filter(|(_, h)| **h >= 0.1).map(|(s, _)| s + 0.5).fold(f32::MIN, f32::max);
+    let front_analytic = centres.clone().filter(|&s| analytic(s) >= 0.1).map(|s| s + 0.5).fold(f32::MIN, f32::max);
+    let (err, norm) =
+        centres.zip(&bins).filter(|(s, _)| *s > -20.0).fold((0.0, 0.0), |(e, m), (s, h)| (e + (h - analytic(s)).powi(2), m + analytic(s).powi(2)));
+    println!("{n} particles of {r} m radius, t = {t_end} s after the release");
+    println!("| quantity | analytic | ours |");
+    println!("|---|---|---|");
+    println!("| centre of mass advance (m) | {:.2} | {:.2} |", 0.5 * m0 * t_end * t_end, mean_s(&live) - mean_s(&released));
+    println!("| front, h ≥ 0.1 m (m from the dam) | {front_analytic:.1} | {front:.1} |");
+    println!("| thickness profile, relative L2 error (s > −20 m) | — | {:.3} |", (err / norm).sqrt());
+}
