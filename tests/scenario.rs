@@ -392,3 +392,50 @@ fn a_release_over_a_nodata_hole_leaves_out_the_hole() {
     let expected = 300.0 * (256.0 - 36.0);
     assert!((mass - expected).abs() < 0.05 * expected, "{mass} kg, ρ·(A − hole) = {expected} kg");
 }
+
+/// The output the writer in [`atomic_write_child`] rewrites: 16 MiB of one byte value a version.
+const ATOMIC_LEN: usize = 16 << 20;
+
+/// Run only by [`an_output_killed_mid_write_is_old_or_new_never_truncated`] (in a child process
+/// that it kills): rewrites the file named by `AVALANCHE_ATOMIC_TARGET` with a new version, over
+/// and over, as the runner writes its outputs.
+#[test]
+#[ignore = "a helper process of the atomic-write test"]
+fn atomic_write_child() {
+    let Some(target) = std::env::var_os("AVALANCHE_ATOMIC_TARGET") else {
+        return;
+    };
+    for version in 0u32.. {
+        avalanche_run::atomic::write(Path::new(&target), vec![(version % 250) as u8 + 1; ATOMIC_LEN]).unwrap();
+    }
+}
+
+#[test]
+fn an_output_killed_mid_write_is_old_or_new_never_truncated() {
+    let dir = crate::common::scratch("atomic");
+    let target = dir.join("summary.json");
+    for trial in 0..4u64 {
+        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
+            .args(["--exact", "scenario::atomic_write_child", "--ignored", "--test-threads=1", "--quiet"])
+            .env("AVALANCHE_ATOMIC_TARGET", &target)
+            .stdout(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let started = std::time::Instant::now();
+        while !target.exists() && started.elapsed().as_secs() < 30 {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+        }
+        // SIGKILL at a moment that falls in the middle of some write.
+        std::thread::sleep(std::time::Duration::from_millis(40 + 37 * trial));
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let bytes = std::fs::read(&target).unwrap();
+        assert_eq!(bytes.len(), ATOMIC_LEN, "trial {trial}: a truncated output");
+        assert!(bytes.iter().all(|&b| b == bytes[0]) && bytes[0] != 0, "trial {trial}: a mixed output");
+    }
+    // What a kill can leave besides the output: temporary files, never another name.
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let name = entry.unwrap().file_name().into_string().unwrap();
+        assert!(name == "summary.json" || name.starts_with(".tmp"), "left behind: {name}");
+    }
+}

@@ -106,7 +106,7 @@ fn main() -> ExitCode {
                 print!("{}", avalanche_run::bench::table(&rows));
                 print!("{}", avalanche_run::bench::traffic_table(&rows));
                 let json = serde_json::to_string_pretty(&rows).expect("rows serialise");
-                match std::fs::create_dir_all(&args.out).and_then(|_| std::fs::write(args.out.join("bench.json"), json)) {
+                match std::fs::create_dir_all(&args.out).and_then(|_| avalanche_run::atomic::write(&args.out.join("bench.json"), json)) {
                     Ok(()) => ExitCode::SUCCESS,
                     Err(e) => {
                         eprintln!("error: writing bench.json: {e}");

@@ -83,23 +83,23 @@ pub fn write_raster(dir: &Path, name: &str, georef: &Georef, values: &[f32], for
     let filled: Vec<f32> = values.iter().map(|&v| if v.is_nan() { NODATA as f32 } else { v }).collect();
     if formats.asc {
         let path = dir.join(format!("{name}.asc"));
-        std::fs::write(&path, write_asc(&header, &filled)).map_err(|e| GisError::new(&path, e.to_string()))?;
+        crate::atomic::write(&path, write_asc(&header, &filled)).map_err(|e| GisError::new(&path, e.to_string()))?;
         written.push(path);
         if let Some(wkt) = &georef.crs.wkt {
             let prj = dir.join(format!("{name}.prj"));
-            std::fs::write(&prj, wkt).map_err(|e| GisError::new(&prj, e.to_string()))?;
+            crate::atomic::write(&prj, wkt).map_err(|e| GisError::new(&prj, e.to_string()))?;
             written.push(prj);
         }
     }
     if formats.geotiff {
         let path = dir.join(format!("{name}.tif"));
         let bytes = geotiff::write(&Georef { header, crs: georef.crs.clone() }, &filled).map_err(|m| GisError::new(&path, m))?;
-        std::fs::write(&path, bytes).map_err(|e| GisError::new(&path, e.to_string()))?;
+        crate::atomic::write(&path, bytes).map_err(|e| GisError::new(&path, e.to_string()))?;
         written.push(path);
         if let (None, Some(wkt)) = (&georef.crs.geokeys, &georef.crs.wkt) {
             let aux = dir.join(format!("{name}.tif.aux.xml"));
             let xml = format!("<PAMDataset>\n  <SRS>{}</SRS>\n</PAMDataset>\n", xml_escape(wkt));
-            std::fs::write(&aux, xml).map_err(|e| GisError::new(&aux, e.to_string()))?;
+            crate::atomic::write(&aux, xml).map_err(|e| GisError::new(&aux, e.to_string()))?;
             written.push(aux);
         }
     }

@@ -300,7 +300,7 @@ pub fn merge(folders: &[PathBuf], out: &Path, p: Probability) -> Result<usize, S
         }
         summaries.push(v);
     }
-    std::fs::write(out.join("summary.csv"), summary_csv(&summaries)).map_err(|e| io(out, &e))?;
+    crate::atomic::write(&out.join("summary.csv"), summary_csv(&summaries)).map_err(|e| io(out, &e))?;
     for (name, threshold) in [("peak_pressure", p.pressure_kpa), ("peak_thickness", p.thickness_m)] {
         if !folders.iter().all(|f| f.join(format!("{name}.tif")).is_file() || f.join(format!("{name}.asc")).is_file()) {
             continue;

@@ -41,17 +41,18 @@ pub fn write_outputs(dir: &Path, l: &LoadedScenario, result: &RunResult) -> Resu
     let io = |what: &str, e: &dyn std::fmt::Display| ScenarioError::new(dir, format!("writing {what}: {e}"));
     std::fs::create_dir_all(dir).map_err(|e| io("the output folder", &e))?;
     let json = serde_json::to_string_pretty(&result.summary).map_err(|e| io("summary.json", &e))?;
-    std::fs::write(dir.join("summary.json"), json).map_err(|e| io("summary.json", &e))?;
+    crate::atomic::write(&dir.join("summary.json"), json).map_err(|e| io("summary.json", &e))?;
     let formats = Formats { asc: l.scenario.outputs.asc, geotiff: l.scenario.outputs.geotiff };
     for r in rasters(l, result).iter().filter(|r| r.on) {
         write_raster(dir, r.name, &l.georef, r.values, formats).map_err(|e| io(r.name, &e))?;
-        map_image(&l.map, r.values, r.title, r.unit).save(dir.join(format!("{}.png", r.name))).map_err(|e| io(r.name, &e))?;
+        crate::atomic::write_png(&dir.join(format!("{}.png", r.name)), &map_image(&l.map, r.values, r.title, r.unit)).map_err(|e| io(r.name, &e))?;
     }
     for (t, thickness, speed) in &result.time_steps {
         for (name, title, unit, values) in [("thickness", "flow thickness", "m", thickness), ("speed", "flow velocity", "m/s", speed)] {
             let name = format!("{name}_t{t:.2}");
             write_raster(dir, &name, &l.georef, values, formats).map_err(|e| io(&name, &e))?;
-            map_image(&l.map, values, &format!("{title} at {t:.2} s"), unit).save(dir.join(format!("{name}.png"))).map_err(|e| io(&name, &e))?;
+            crate::atomic::write_png(&dir.join(format!("{name}.png")), &map_image(&l.map, values, &format!("{title} at {t:.2} s"), unit))
+                .map_err(|e| io(&name, &e))?;
         }
     }
     if let Some(t) = &result.thalweg {
@@ -59,12 +60,12 @@ pub fn write_outputs(dir: &Path, l: &LoadedScenario, result: &RunResult) -> Resu
         for (s, z, peak) in &t.profile {
             csv += &format!("{s},{},{peak}\n", *z as f64 + l.elevation_origin);
         }
-        std::fs::write(dir.join("profile.csv"), csv).map_err(|e| io("profile.csv", &e))?;
-        super::maps::profile_image(t, l.elevation_origin).save(dir.join("profile.png")).map_err(|e| io("profile.png", &e))?;
+        crate::atomic::write(&dir.join("profile.csv"), csv).map_err(|e| io("profile.csv", &e))?;
+        crate::atomic::write_png(&dir.join("profile.png"), &super::maps::profile_image(t, l.elevation_origin)).map_err(|e| io("profile.png", &e))?;
     }
-    std::fs::write(dir.join("report.md"), report(l, result)).map_err(|e| io("report.md", &e))?;
+    crate::atomic::write(&dir.join("report.md"), report(l, result)).map_err(|e| io("report.md", &e))?;
     if !result.snapshots.is_empty() {
-        std::fs::write(dir.join("snapshots.bin"), snapshot_bytes(&result.snapshots)).map_err(|e| io("snapshots.bin", &e))?;
+        crate::atomic::write(&dir.join("snapshots.bin"), snapshot_bytes(&result.snapshots)).map_err(|e| io("snapshots.bin", &e))?;
     }
     Ok(())
 }
