@@ -211,8 +211,9 @@ pub enum FrictionLaw {
     Viscous,
     /// Coulomb: tangential impulse up to `coulomb_mu` × normal impulse, sticking below it.
     Coulomb,
-    /// Voellmy, depth-averaged: every particle within the flow depth h of the surface decelerates
-    /// by μ·g·cos θ + g·|v|²/(ξ·h), h from the flow depth field.
+    /// Voellmy, depth-averaged: every particle of the column (within the thickest flow depth of the
+    /// 3 × 3 cells below it) decelerates by μ·g·cos θ + g·|u|²/(ξ·h) against the column's velocity
+    /// u (its neighbourhood's mean), h from the flow depth field.
     Voellmy,
     /// samosAT (Sampl 2007; AvaFrame com1DFA's default), depth-averaged like `Voellmy`: per unit
     /// mass tan δ·(1 + R_s⁰/(R_s⁰ + R_s))·g·cos θ + u²/(h·((1/κ)·ln(h/R) + B)²), R_s = u²/(g·h·cos θ),

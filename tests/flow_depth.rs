@@ -75,6 +75,7 @@ fn voellmy_flow_reaches_its_steady_speed_for_the_measured_depth() {
     let speed = live.iter().map(|p| p.velocity().length()).sum::<f32>() / live.len() as f32;
     let depth = live.iter().map(|p| flow_depth(&u, &cpu.depth, p.position(), n_y)).sum::<f32>() / live.len() as f32;
     let steady = (xi * depth * (theta.sin() - mu * theta.cos())).sqrt();
+    println!("Voellmy: mean speed {speed:.2} m/s, steady {steady:.2} m/s at h = {depth:.2} m");
     assert!((speed - steady).abs() < 0.1 * steady, "mean speed {speed} m/s, sqrt(ξ·h·(sin θ − μ cos θ)) = {steady} m/s at h = {depth} m");
 }
 
@@ -116,6 +117,7 @@ fn samosat_flow_reaches_its_steady_speed_for_the_measured_depth() {
     let speed = middle.iter().map(|p| p.velocity().length()).sum::<f32>() / middle.len() as f32;
     let depth = middle.iter().map(|p| flow_depth(&u, &cpu.depth, p.position(), theta.cos())).sum::<f32>() / middle.len() as f32;
     let steady = samosat_steady(theta as f64, mu as f64, depth as f64) as f32;
+    println!("samosAT: mean speed {speed:.2} m/s, steady {steady:.2} m/s at h = {depth:.2} m");
     assert!((speed - steady).abs() < 0.1 * steady, "mean speed {speed} m/s, samosAT steady {steady} m/s at h = {depth} m");
 }
 
@@ -192,13 +194,15 @@ fn dam_break_thickness(s: f64, t: f64, h0: f64, phi: f64, delta: f64) -> f64 {
 /// onto a dry bed) in a 4 m channel between smooth walls, with frictionless contacts (the
 /// shallow-water solution's isotropic pressure) and depth-averaged Coulomb friction (Voellmy at
 /// its largest ξ, 10⁵ m/s²). The dam is laid 40 m long (the fan from its back does not reach the
-/// compared part within 5 s), settles behind a gate with the basal friction at μ 0.8, then the gate
-/// goes and μ drops to tan 21°. Prints the centre of mass's advance against m0·t²/2 (exact for any
-/// internal forces), the front (thickness 0.1 m) and the thickness profile's relative L2 error at
-/// 5 s: `cargo test -- --ignored dam_break_table --nocapture` (about a minute).
+/// compared part within 5 s), settles behind a gate with the basal friction at μ 0.42 (just above
+/// tan 22°, so it holds the dam without freezing stresses into it), then the gate goes and μ drops
+/// to tan 21°. Prints the centre of mass's advance against m0·t²/2 (exact for any internal
+/// forces) and the mean basal friction coefficient that advance implies, the front (thickness
+/// 0.1 m) and the thickness profile's relative L2 error at 5 s (`cargo test dam_break --
+/// --nocapture`; about two minutes). The advance magnifies any shortfall of the friction: tan 22°
+/// and tan 21° differ by 5 %.
 #[test]
-#[ignore = "prints a table; about a minute"]
-fn dam_break_table() {
+fn dam_break_runs_out_as_far_as_its_basal_friction_allows() {
     use bevy_avalanche::coupling::SnowShape;
     use bevy_avalanche::params::DemParams;
     use bevy_avalanche::sim::bodies::scene::BodyScene;
@@ -233,7 +237,7 @@ fn dam_break_table() {
     let n = particles.len() as u32;
     let g = SimGrid::for_particles(Vec3::new(128.0, 64.0, 16.0), 2.0 * r, n as u64);
     let u = uniform(&active(delta.tan()), &g, &planes, n);
-    let mut path = HeadlessSim::cpu(g, n, &planes, uniform(&active(0.8), &g, &planes, n));
+    let mut path = HeadlessSim::cpu(g, n, &planes, uniform(&active(0.42), &g, &planes, n));
     path.add(&particles);
     path.set_bodies(scene(true)).unwrap();
     for _ in 0..40 {
@@ -267,7 +271,14 @@ fn dam_break_table() {
     println!("{n} particles of {r} m radius, t = {t_end} s after the release");
     println!("| quantity | analytic | ours |");
     println!("|---|---|---|");
-    println!("| centre of mass advance (m) | {:.2} | {:.2} |", 0.5 * m0 * t_end * t_end, mean_s(&live) - mean_s(&released));
+    let advance = mean_s(&live) - mean_s(&released);
+    println!("| centre of mass advance (m) | {:.2} | {advance:.2} |", 0.5 * m0 * t_end * t_end);
+    let g_z = 9.81 * phi.cos();
+    println!("| mean basal friction coefficient it implies | {:.4} | {:.4} |", delta.tan(), phi.tan() - 2.0 * advance / (g_z * t_end * t_end));
     println!("| front, h ≥ 0.1 m (m from the dam) | {front_analytic:.1} | {front:.1} |");
-    println!("| thickness profile, relative L2 error (s > −20 m) | — | {:.3} |", (err / norm).sqrt());
+    let l2 = (err / norm).sqrt();
+    println!("| thickness profile, relative L2 error (s > −20 m) | — | {l2:.3} |");
+    let mu = phi.tan() - 2.0 * advance / (g_z * t_end * t_end);
+    assert!((mu - delta.tan()).abs() < 0.02 * delta.tan(), "mean basal friction {mu}, tan δ {}", delta.tan());
+    assert!(l2 < 0.2, "thickness profile's relative L2 error {l2}");
 }

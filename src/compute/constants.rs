@@ -37,10 +37,11 @@ shared_constants! {
     SAMOSAT_B: f32 [f32] = 4.13;
     /// Volume (m³) of one count of the flow depth field: a terrain cell holds up to 4.3·10⁵ m³.
     DEPTH_QUANTUM: f32 [f32] = 1e-4;
-    /// Baking: particles whose centres lie within this many times their radii's sum are one
-    /// group for the rest clock (touching, or all but: a resting lattice's neighbours may not
-    /// overlap), so a resting pile bakes as one.
-    REST_REACH: f32 [f32] = 1.25;
+    /// A particle's neighbourhood: the particles whose centres lie within this many times their
+    /// radii's sum (touching, or all but: a resting lattice's neighbours may not overlap). Baking
+    /// holds a group's rest clocks as one over it, so a resting pile bakes as one; the
+    /// depth-averaged basal friction opposes its mean velocity.
+    NEIGHBOUR_REACH: f32 [f32] = 1.25;
     /// Baking: the longest a moving neighbour holds a resting particle's rest clock back, in rest
     /// times, so a pile bakes even while a few of its particles keep jiggling.
     REST_HOLD: f32 [f32] = 2.0;

@@ -21,7 +21,7 @@ use super::layout::{
     ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters, TANGENTIAL_DAMPING,
 };
 use super::response::{CONTACT_SKIN, normal_response};
-use crate::compute::constants::REST_REACH;
+use crate::compute::constants::NEIGHBOUR_REACH;
 use crate::terrain::TerrainPlanes;
 
 /// Whether a particle takes part in contacts (twin of `in_grid` in common.wgsl).
@@ -271,18 +271,27 @@ pub(crate) fn depth_index(u: &SimUniform, c: IVec2) -> Option<usize> {
 }
 
 /// Slope-normal flow thickness (m) at `p` on a plane with `n_y` = cos θ (twin of `flow_depth`
-/// in terrain.wgsl).
+/// in terrain.wgsl): the mean over the 3 × 3 terrain cells around it.
 pub fn flow_depth(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> f32 {
+    flow_depths(u, depth, p, n_y).0
+}
+
+/// The mean slope-normal flow thickness (m) over the 3 × 3 terrain cells around `p` (as
+/// [`flow_depth`]) and the thickest of them: the column's reach, which the mean understates at
+/// the flow's edges and beside walls. Twin of `flow_depths` in terrain.wgsl.
+pub fn flow_depths(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> (f32, f32) {
     let Some(c) = depth_cell(u, p) else {
-        return 0.0;
+        return (0.0, 0.0);
     };
-    let mut volume = 0.0f32;
+    let (mut volume, mut deepest) = (0.0f32, 0.0f32);
     for (dx, dz) in (-1..=1).flat_map(|dz| (-1..=1).map(move |dx| (dx, dz))) {
         if let Some(k) = depth_index(u, c + IVec2::new(dx, dz)) {
             volume += depth[k] as f32;
+            deepest = deepest.max(depth[k] as f32);
         }
     }
-    volume * DEPTH_QUANTUM / (9.0 * u.terrain_cell * u.terrain_cell) * n_y
+    let thickness = DEPTH_QUANTUM / (u.terrain_cell * u.terrain_cell) * n_y;
+    (volume / 9.0 * thickness, deepest * thickness)
 }
 
 /// Basal deceleration (m/s²) of the depth-averaged laws (Voellmy, samosAT) at speed `speed`,
@@ -307,12 +316,14 @@ pub fn resistance_at(u: &SimUniform, resistance: &[f32], p: Vec3) -> f32 {
 }
 
 /// Terrain velocity response (Eqs. 14–15) against `plane`, the terrain's plane under the
-/// particle's current position; `before` is the velocity at the start of the substep. Voellmy
-/// and samosAT act on every particle within the flow depth (see `terrain_velocity` in
-/// terrain.wgsl); `fields` are the flow depth field and the resistance areas' coefficients (see
-/// [`resistance_at`]).
-pub fn terrain_velocity(u: &SimUniform, plane: Vec4, fields: (&[u32], &[f32]), pos: Vec3, vel: Vec3, before: Vec3, r: f32) -> Vec3 {
+/// particle's current position. `past` holds the particle's velocity at the start of the substep
+/// and its neighbourhood's mean velocity then (see [`NEIGHBOUR_REACH`]). Voellmy and samosAT act
+/// on every particle of the column, against the neighbourhood's motion (see `terrain_velocity`
+/// in terrain.wgsl); `fields` are the flow depth field and the resistance areas' coefficients
+/// (see [`resistance_at`]).
+pub fn terrain_velocity(u: &SimUniform, plane: Vec4, fields: (&[u32], &[f32]), pos: Vec3, vel: Vec3, past: (Vec3, Vec3), r: f32) -> Vec3 {
     let (depth, resistance) = fields;
+    let (before, flow) = past;
     let (n, dist) = signed_distance(plane, pos);
     let mut v = vel;
     if dist < r + u.attraction_range {
@@ -336,18 +347,19 @@ pub fn terrain_velocity(u: &SimUniform, plane: Vec4, fields: (&[u32], &[f32]), p
         v = vt + vn_out * n;
     }
     if depth_averaged(u) {
-        let h = flow_depth(u, depth, pos, n.y);
-        if dist < h + r {
-            let vn = v.dot(n);
-            let mut vt = v - vn * n;
-            let speed = vt.length();
+        let (h, reach) = flow_depths(u, depth, pos, n.y);
+        if dist < reach + r {
+            // The column's velocity: its neighbourhood's mean, moved on by this particle's own
+            // change this substep (so a column that friction holds stays exactly at rest).
+            let mean = flow + (v - before);
+            let mean_t = mean - mean.dot(n) * n;
+            let speed = mean_t.length();
             let g_n = (-u.gravity.dot(n)).max(0.0);
             let drag = resistance_at(u, resistance, pos) * speed * speed / h.max(1e-3);
-            let loss = (basal_deceleration(u, speed, h, g_n) + drag) * u.dt;
+            let loss = ((basal_deceleration(u, speed, h, g_n) + drag) * u.dt).min(speed);
             if speed > 0.0 {
-                vt *= (speed - loss).max(0.0) / speed;
+                v -= mean_t * (loss / speed);
             }
-            v = vt + vn * n;
         }
     }
     v
@@ -558,10 +570,20 @@ impl CpuSim {
     /// Sum of contact forces on the particle at sorted slot `j`; the particle itself adds exactly
     /// zero, as on the GPU. With the granular law, also the torque, what resists rolling and the
     /// new contact history (its spin is set by the step; its `rest` holds the least rest time of a
-    /// neighbour within [`REST_REACH`] in the last substep, `f32::MAX` for none, until the step
-    /// sets it).
-    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle) -> (Vec3, Vec3A, RollingSums, ParticleHistory) {
+    /// neighbour within [`NEIGHBOUR_REACH`] in the last substep, `f32::MAX` for none, until the step
+    /// sets it). Last, for the depth-averaged laws, the mean velocity of the particle and its
+    /// neighbours within [`NEIGHBOUR_REACH`] in the last substep (else its own).
+    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle) -> (Vec3, Vec3A, RollingSums, ParticleHistory, Vec3) {
         let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
+        let averaged = depth_averaged(u);
+        let mut flow = (Vec3A::ZERO, 0.0f32);
+        let mut add_flow = |b: &Particle| {
+            let reach = NEIGHBOUR_REACH * (ra + b.radius());
+            if averaged && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
+                flow.0 += Vec3A::from_vec4(b.vel_inv_mass);
+                flow.1 += 1.0;
+            }
+        };
         let mut force = Vec3A::ZERO;
         let mut torque = Vec3A::ZERO;
         let mut rolling = RollingSums::default();
@@ -574,10 +596,11 @@ impl CpuSim {
                 let partner = self.values[k] + 1;
                 let b = &self.sorted[k];
                 let partner_history = &self.history[self.values[k] as usize];
-                let reach = REST_REACH * (ra + b.radius());
+                let reach = NEIGHBOUR_REACH * (ra + b.radius());
                 if k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
                     next.rest = next.rest.min(partner_history.rest);
                 }
+                add_flow(b);
                 let wb = Vec3A::from_array(partner_history.spin);
                 let Some(c) = granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, b, wb, || remembered_xi(&mine.contacts, partner)) else {
                     return;
@@ -591,9 +614,14 @@ impl CpuSim {
                 }
             });
         } else {
-            self.for_each_candidate(p.position(), |k| force += contact_force(u, pa, va, ra, &self.sorted[k]));
+            self.for_each_candidate(p.position(), |k| {
+                force += contact_force(u, pa, va, ra, &self.sorted[k]);
+                add_flow(&self.sorted[k]);
+            });
         }
-        (force.into(), torque, rolling, next)
+        // The particle is among its own candidates, so a depth-averaged law counts at least one.
+        let mean = if flow.1 > 0.0 { flow.0 / flow.1 } else { va };
+        (force.into(), torque, rolling, next, mean.into())
     }
 
     /// One substep on `planes` raised by the deposit (`u.num_particles` is ignored: every stored
@@ -629,11 +657,11 @@ impl CpuSim {
                     non_finite.fetch_add(1, Ordering::Relaxed);
                     return (removed(Vec3::ZERO, Vec3::ZERO), none);
                 }
-                let (force, torque, mut rolling, mut history) = this.gather_force(u, j, &p);
+                let (force, torque, mut rolling, mut history, flow) = this.gather_force(u, j, &p);
                 let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
                 let here = planes.plane_at(p.position().x, p.position().z);
                 if let Some(here) = here {
-                    v = terrain_velocity(u, here, (&this.depth, &this.resistance), p.position(), v, p.velocity(), r);
+                    v = terrain_velocity(u, here, (&this.depth, &this.resistance), p.position(), v, (p.velocity(), flow), r);
                 }
                 if u.contact_model == CONTACT_GRANULAR {
                     if let Some(here) = here {

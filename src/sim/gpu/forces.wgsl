@@ -43,8 +43,9 @@ fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, k: u32) -> vec3<f32> {
 }
 
 // What a particle's granular contacts add up to: force (N), torque (N·m), what resists its
-// rolling: the budget Σ μ_r·r_eff·F_n (N·m), Σ F_n·ω_partner and Σ F_n (N), and the least rest
-// time of a neighbour within REST_REACH in the last substep (s). Twin of the gather's sums and `RollingSums` in cpu.rs.
+// rolling: the budget Σ μ_r·r_eff·F_n (N·m), Σ F_n·ω_partner and Σ F_n (N), the least rest
+// time of a neighbour within NEIGHBOUR_REACH in the last substep (s), and their velocities'
+// sum with their count (see `flow_of`). Twin of the gather's sums and `RollingSums` in cpu.rs.
 struct GranularSums {
     force: vec3<f32>,
     torque: vec3<f32>,
@@ -52,6 +53,19 @@ struct GranularSums {
     weighted_spin: vec3<f32>,
     weight: f32,
     partner_rest: f32,
+    flow: vec4<f32>,
+}
+
+// For the depth-averaged laws, what the particle at sorted slot k (position pb) adds to a's
+// neighbourhood flow (xyz: its velocity, w: one) when it lies within NEIGHBOUR_REACH of a (the
+// particle itself included), for the basal friction's column velocity; else nothing. Twin of
+// the `add_flow` closure in `CpuSim::gather_force`.
+fn flow_of(pa: vec3<f32>, ra: f32, k: u32, pb: vec4<f32>) -> vec4<f32> {
+    let near = pa - pb.xyz;
+    if depth_averaged() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w) {
+        return vec4<f32>(sorted[k].vel_inv_mass.xyz, 1.0);
+    }
+    return vec4<f32>(0.0);
 }
 
 // Granular contact of a (spin wa) with the particle b at sorted slot k: normal spring–dashpot
@@ -73,9 +87,10 @@ fn granular_force(
 ) {
     let pb = sorted[k].pos_radius;
     let near = pa - pb.xyz;
-    if k != j && dot(near, near) < REST_REACH * REST_REACH * (ra + pb.w) * (ra + pb.w) {
+    if k != j && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w) {
         (*sums).partner_rest = min((*sums).partner_rest, history_in[sorted_values[k]].rest);
     }
+    (*sums).flow += flow_of(pa, ra, k, pb);
     let t = touching(pa, ra, pb);
     if t.w < 0.0 {
         return;
@@ -157,8 +172,9 @@ fn spin_response(spin: vec3<f32>, sums: GranularSums, inv_mass: f32, r: f32) -> 
 }
 
 // Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y,
-// then x; within a cell by sorted slot), read as 9 rows of three cells (grid.wgsl).
-fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
+// then x; within a cell by sorted slot), read as 9 rows of three cells (grid.wgsl); adds the
+// neighbourhood's velocities to `flow` (see `flow_of`).
+fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<f32>>) -> vec3<f32> {
     let home = cell_coord(pa);
     let pieces = row_pieces(home);
     var force = vec3<f32>(0.0);
@@ -169,6 +185,7 @@ fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32) -> vec3<f32> {
                 for (var k = range.x; k < range.y; k++) {
                     // The particle itself is among the candidates and adds exactly zero.
                     force += contact_force(pa, va, ra, k);
+                    *flow += flow_of(pa, ra, k, sorted[k].pos_radius);
                 }
             }
         }
@@ -183,7 +200,7 @@ fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -
     var remembered = history_in[sorted_values[j]];
     let wa = remembered.spin;
     var kept = 0u;
-    var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38);
+    var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38, vec4<f32>(0.0));
     let home = cell_coord(pa);
     let pieces = row_pieces(home);
     for (var dz = -1; dz <= 1; dz++) {

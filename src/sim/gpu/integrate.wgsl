@@ -38,6 +38,7 @@ fn step(
     let here = plane_under(p.pos_radius.xyz);
     var force: vec3<f32>;
     var rest = 0.0;
+    var flow = vec4<f32>(0.0);
     if sim.contact_model == CONTACT_GRANULAR {
         var sums = gather_granular(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
         force = sums.force;
@@ -46,12 +47,18 @@ fn step(
         }
         history_out[j].spin = spin_response(history_in[sorted_values[j]].spin, sums, inv_mass, r);
         rest = held_rest(history_in[sorted_values[j]].rest, sums.partner_rest);
+        flow = sums.flow;
     } else {
-        force = gather_paper(p.pos_radius.xyz, p.vel_inv_mass.xyz, r);
+        force = gather_paper(p.pos_radius.xyz, p.vel_inv_mass.xyz, r, &flow);
+    }
+    // The neighbourhood's mean velocity (the particle counts itself) for the depth-averaged laws.
+    var mean_flow = p.vel_inv_mass.xyz;
+    if flow.w > 0.0 {
+        mean_flow = flow.xyz / flow.w;
     }
     var v = p.vel_inv_mass.xyz + (force * inv_mass + sim.gravity) * sim.dt;
     if is_terrain(here) {
-        v = terrain_velocity(here, p.pos_radius.xyz, v, p.vel_inv_mass.xyz, r);
+        v = terrain_velocity(here, p.pos_radius.xyz, v, p.vel_inv_mass.xyz, mean_flow, r);
     }
     v = bodies_velocity(p.pos_radius.xyz, v, r, inv_mass);
     let c = p.pos_radius.xyz + v * sim.dt;

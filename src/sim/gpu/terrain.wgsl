@@ -38,23 +38,27 @@ fn deposit_height(counts: u32) -> f32 {
     return f32(counts) * (DEPTH_QUANTUM / (sim.terrain_cell * sim.terrain_cell));
 }
 
-// Slope-normal flow thickness (m) at p: the snow volume in the 3 × 3 terrain cells around p over
-// their area, times cos θ = n_y of the plane under p. Twin of `flow_depth` in cpu.rs.
-fn flow_depth(p: vec3<f32>, n_y: f32) -> f32 {
+// Slope-normal flow thickness (m) at p, cos θ = n_y of the plane under p: the mean over the
+// 3 × 3 terrain cells around p, and the thickest of them (the column's reach, which the mean
+// understates at the flow's edges and beside walls). Twin of `flow_depths` in cpu.rs.
+fn flow_depths(p: vec3<f32>, n_y: f32) -> vec2<f32> {
     let c = depth_cell(p.xz);
     if c.x < 0 {
-        return 0.0;
+        return vec2<f32>(0.0);
     }
     var volume = 0.0;
+    var deepest = 0.0;
     for (var dz = -1; dz <= 1; dz++) {
         for (var dx = -1; dx <= 1; dx++) {
             let k = depth_index(c + vec2<i32>(dx, dz));
             if k >= 0 {
                 volume += f32(depth_field[k]);
+                deepest = max(deepest, f32(depth_field[k]));
             }
         }
     }
-    return volume * DEPTH_QUANTUM / (9.0 * sim.terrain_cell * sim.terrain_cell) * n_y;
+    let thickness = DEPTH_QUANTUM / (sim.terrain_cell * sim.terrain_cell) * n_y;
+    return vec2<f32>(volume / 9.0 * thickness, deepest * thickness);
 }
 
 // The plane (n̂, d) under p, or all zeros off the terrain: outside its extent or over a hole (a
@@ -135,8 +139,12 @@ fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32) -> vec2<f
 // tangential friction by the chosen law: at the contact (viscous, Coulomb), or, for Voellmy and
 // samosAT, as depth-averaged models apply it: the basal shear (for Voellmy τ_b = μ·ρgh·cos θ +
 // ρg·u²/ξ) spread over the whole column, a deceleration τ_b/(ρh) of every particle within the
-// flow depth h of the surface. `before` is the velocity at the start of the substep.
-fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, r: f32) -> vec3<f32> {
+// column's reach of the surface, against the column's velocity: the mean velocity `flow` of the
+// particle's neighbourhood (NEIGHBOUR_REACH), moved on by the particle's own change this substep
+// (so a column that friction holds stays exactly at rest). Against each particle's own velocity,
+// velocity fluctuations would point the friction every way. `before` is the particle's velocity
+// at the start of the substep.
+fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, flow: vec3<f32>, r: f32) -> vec3<f32> {
     let n = plane.xyz;
     let dist = dot(n, pos) - plane.w;
     var v = vel;
@@ -162,18 +170,18 @@ fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: ve
         v = vt + vn_out * n;
     }
     if depth_averaged() {
-        let h = flow_depth(pos, n.y);
-        if dist < h + r {
-            let vn = dot(v, n);
-            var vt = v - vn * n;
-            let speed = length(vt);
+        let depths = flow_depths(pos, n.y);
+        let h = depths.x;
+        if dist < depths.y + r {
+            let mean = flow + (v - before);
+            let mean_t = mean - dot(mean, n) * n;
+            let speed = length(mean_t);
             let g_n = max(-dot(sim.gravity, n), 0.0);
             let drag = resistance_at(pos) * speed * speed / max(h, 1e-3);
-            let loss = (basal_deceleration(speed, h, g_n) + drag) * sim.dt;
+            let loss = min((basal_deceleration(speed, h, g_n) + drag) * sim.dt, speed);
             if speed > 0.0 {
-                vt *= max(speed - loss, 0.0) / speed;
+                v -= mean_t * (loss / speed);
             }
-            v = vt + vn * n;
         }
     }
     return v;
