@@ -12,6 +12,7 @@ mod debug;
 mod depth;
 mod events;
 mod flow_depth;
+mod fuzz;
 mod gis;
 mod gpu_grid;
 mod gpu_scan;

@@ -74,7 +74,9 @@ pub fn parse_asc(text: &str) -> Result<(AscHeader, Heightmap), HeightmapError> {
     let header = AscHeader { ncols, nrows, lower_left_center: DVec2::new(x, y), cellsize, nodata };
 
     let expected = ncols as usize * nrows as usize;
-    let mut heights = Vec::with_capacity(expected);
+    // A header may claim more cells than the text holds (10⁹ × 10⁹ is a valid header): reserve
+    // no more than the values the text can have, one in every two bytes at most.
+    let mut heights = Vec::with_capacity(expected.min(text.len() / 2 + 1));
     let mut last_line = 1;
     for (no, line) in lines {
         last_line = no + 1;
