@@ -199,8 +199,9 @@ fn dam_break_thickness(s: f64, t: f64, h0: f64, phi: f64, delta: f64) -> f64 {
 /// to tan 21°. Prints the centre of mass's advance against m0·t²/2 (exact for any internal
 /// forces) and the mean basal friction coefficient that advance implies, the front (thickness
 /// 0.1 m) and the thickness profile's relative L2 error at 5 s (`cargo test dam_break --
-/// --nocapture`; about two minutes). The advance magnifies any shortfall of the friction: tan 22°
-/// and tan 21° differ by 5 %.
+/// --nocapture`; about two minutes), and holds the friction within 2 % of tan δ and the L2 error
+/// under 0.2. The advance magnifies any shortfall of the friction: tan 22° and tan 21° differ by
+/// 5 %.
 #[test]
 fn dam_break_runs_out_as_far_as_its_basal_friction_allows() {
     use bevy_avalanche::coupling::SnowShape;
