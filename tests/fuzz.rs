@@ -46,7 +46,8 @@ enum Mutation {
     Flip(f64, u8),
     /// Insert a hostile token here.
     Insert(f64, usize),
-    /// Replace the whitespace-separated token at this fraction of the tokens.
+    /// In the space-separated token at this fraction of the tokens, replace its first number by a
+    /// hostile token (punctuation kept).
     Replace(f64, usize),
 }
 
