@@ -113,3 +113,45 @@ fn bad_batches_are_refused() {
     assert!(jobs(&scratch("batch_empty")).unwrap_err().to_string().contains("no scenario"));
     let _ = std::fs::remove_dir_all(dir);
 }
+
+/// `--resume` on a batch: a run whose outputs are written is not run again, the run that was
+/// interrupted continues from its checkpoint, one never started starts; the batch then holds
+/// what it would have held uninterrupted.
+#[test]
+fn a_resumed_batch_skips_finished_runs_and_continues_the_interrupted_one() {
+    use avalanche_run::scenario::{Checkpoints, RunOptions};
+    use std::sync::atomic::Ordering;
+    let dir = scratch("batch_resume");
+    let mut s = Scenario::read(Path::new("assets/scenarios/incline.ron")).unwrap();
+    s.duration = 8.0;
+    s.sweep = Sweep { mu: vec![0.3, 0.35, 0.4], ..Default::default() };
+    let file = dir.join("sweep.ron");
+    std::fs::write(&file, ron::ser::to_string_pretty(&s, Default::default()).unwrap()).unwrap();
+    let all = jobs(&file).unwrap();
+    let whole = dir.join("whole");
+    run_jobs(&all, &whole, &cpu_run()).unwrap();
+
+    let out = dir.join("resumed");
+    let checkpoints = |resume| Some(Checkpoints { dir: out.clone(), every: Some(std::time::Duration::ZERO), resume });
+    let opts = RunOptions { checkpoints: checkpoints(false), ..cpu_run() };
+    // Ctrl-C once the second run has written a checkpoint.
+    let (stop, watch) = (opts.stop.clone(), Checkpoints::dir_for(&out.join(&all[1].name)));
+    let interrupter = std::thread::spawn(move || {
+        while !std::fs::read_dir(&watch).is_ok_and(|mut d| d.next().is_some()) {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        stop.store(true, Ordering::Relaxed);
+    });
+    let folders = run_jobs(&all, &out, &opts).unwrap();
+    interrupter.join().unwrap();
+    assert_eq!(folders.len(), 2, "the batch stops after the interrupted run");
+    let first = std::fs::read(out.join(&all[0].name).join("summary.json")).unwrap();
+    let interrupted: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join(&all[1].name).join("summary.json")).unwrap()).unwrap();
+    assert_eq!(interrupted["stop_reason"], "interrupted");
+
+    let folders = run_jobs(&all, &out, &RunOptions { checkpoints: checkpoints(true), ..cpu_run() }).unwrap();
+    assert_eq!(folders.len(), 3);
+    // The finished run was not run again: its summary, wall time included, is as it was.
+    assert_eq!(std::fs::read(out.join(&all[0].name).join("summary.json")).unwrap(), first);
+    assert_eq!(files(&out), files(&whole), "the resumed batch's folders are the uninterrupted batch's");
+}

@@ -161,5 +161,6 @@ pub fn cpu_run() -> avalanche_run::scenario::RunOptions {
         backend: avalanche_run::scenario::Backend::Cpu,
         progress: avalanche_run::scenario::Progress::Quiet,
         stop: Default::default(),
+        checkpoints: None,
     }
 }

@@ -7,6 +7,7 @@ mod app;
 mod bad_input;
 mod baking;
 mod batch;
+mod checkpoint;
 mod coupling;
 mod debug;
 mod depth;

@@ -17,7 +17,7 @@ fn load(s: Scenario) -> Result<LoadedScenario, String> {
 }
 
 fn opts(backend: Backend) -> RunOptions {
-    RunOptions { backend, progress: Progress::Quiet, stop: Arc::default() }
+    RunOptions { backend, progress: Progress::Quiet, stop: Arc::default(), checkpoints: None }
 }
 
 #[test]

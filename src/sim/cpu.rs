@@ -460,6 +460,29 @@ impl CpuSim {
         taken
     }
 
+    /// Replaces the whole state with one taken from a run with contact law `contact_model` (see
+    /// [`super::headless::SimState`]): particles, history and tags of equal length (`Err`
+    /// otherwise, nothing replaced), within the capacity, and the counters.
+    pub fn restore(
+        &mut self,
+        contact_model: u32,
+        particles: &[Particle],
+        history: &[ParticleHistory],
+        tags: &[u32],
+        counters: StepCounters,
+    ) -> Result<(), String> {
+        let n = particles.len();
+        if n > self.capacity as usize || tags.len() != n || !(history.len() == n || history.is_empty()) {
+            return Err(format!("{n} particles, {} history entries and {} tags for {} slots", history.len(), tags.len(), self.capacity));
+        }
+        self.particles = particles.to_vec();
+        self.history = if history.is_empty() { vec![ParticleHistory::default(); n] } else { history.to_vec() };
+        self.tags = tags.to_vec();
+        self.counters = counters;
+        self.contact_model = contact_model;
+        Ok(())
+    }
+
     /// As [`CpuSim::append`], with a tag for each particle.
     pub fn append_tagged(&mut self, new: &[Particle], tags: &[u32]) -> usize {
         let first = self.particles.len();

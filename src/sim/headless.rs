@@ -6,7 +6,7 @@ use super::bodies::scene::BodyScene;
 use super::cpu::CpuSim;
 use super::gpu::{GpuSim, GpuSimError};
 use super::grid::SimGrid;
-use super::layout::{Blast, Particle, SimUniform, StepCounters};
+use super::layout::{Blast, CONTACT_GRANULAR, Particle, ParticleHistory, SimUniform, StepCounters};
 use crate::compute::{headless_device, read_buffer_blocking};
 use crate::terrain::TerrainPlanes;
 
@@ -24,6 +24,23 @@ pub enum HeadlessError {
 enum Engine {
     Cpu(Box<CpuSim>),
     Gpu { sim: Box<GpuSim>, device: wgpu::Device, queue: wgpu::Queue },
+}
+
+/// What a headless simulation's next substeps depend on besides its constants, terrain,
+/// resistance and bodies: what a checkpoint keeps. Restored into a simulation set up the same
+/// way, the CPU path continues bit for bit as if never stopped.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimState {
+    /// Every slot in use, in the simulation's (grid) order.
+    pub particles: Vec<Particle>,
+    /// The granular law's history per slot, in the same order (empty with the paper's law).
+    pub history: Vec<ParticleHistory>,
+    /// Each slot's tag, in the same order.
+    pub tags: Vec<u32>,
+    /// The removal counters so far.
+    pub counters: StepCounters,
+    /// The tag the next added particle gets.
+    pub next_tag: u32,
 }
 
 /// Particles on a terrain, simulated on the CPU oracle or a GPU device of its own.
@@ -195,6 +212,47 @@ impl<'a> HeadlessSim<'a> {
             Engine::Cpu(_) => vec![0; samples],
             Engine::Gpu { sim, device, queue } => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.deposit, samples as u64 * 4)),
         }
+    }
+
+    /// The whole state after the last substep (waits for the GPU).
+    pub fn state(&self) -> SimState {
+        let history = match &self.engine {
+            _ if self.uniform.contact_model != CONTACT_GRANULAR => Vec::new(),
+            Engine::Cpu(cpu) => cpu.history.clone(),
+            Engine::Gpu { sim, device, queue } => {
+                let bytes = self.slots as u64 * std::mem::size_of::<ParticleHistory>() as u64;
+                bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.history_buffer(), bytes))
+            }
+        };
+        SimState { particles: self.particles(), history, tags: self.tags(), counters: self.counters(), next_tag: self.next_tag }
+    }
+
+    /// Replaces everything added so far with `state` (taken from a simulation set up with the
+    /// same grid, capacity, terrain and constants); `Err`, and nothing replaced, when it does not
+    /// fit the capacity or its parts disagree in length.
+    pub fn restore(&mut self, state: &SimState) -> Result<(), String> {
+        let n = state.particles.len();
+        let history_fits = state.history.len() == n || (state.history.is_empty() && self.uniform.contact_model != CONTACT_GRANULAR);
+        if state.tags.len() != n || !history_fits {
+            return Err(format!("{n} particles with {} history entries and {} tags", state.history.len(), state.tags.len()));
+        }
+        match &mut self.engine {
+            Engine::Cpu(cpu) => cpu.restore(self.uniform.contact_model, &state.particles, &state.history, &state.tags, state.counters)?,
+            Engine::Gpu { sim, device, queue } => {
+                if n > sim.capacity as usize {
+                    return Err(format!("{n} particles for {} slots", sim.capacity));
+                }
+                // The law's history is allocated (and its contact model set) before it is written.
+                sim.write_uniform(device, queue, &SimUniform { num_particles: n as u32, ..self.uniform }, n as u32).map_err(|e| e.to_string())?;
+                sim.write_particles(queue, 0, &state.particles);
+                sim.write_tags(queue, 0, &state.tags);
+                sim.write_history(queue, &state.history);
+                sim.write_counters(queue, &state.counters);
+            }
+        }
+        self.slots = n as u32;
+        self.next_tag = state.next_tag;
+        self.set_uniform(self.uniform).map_err(|e| e.to_string())
     }
 
     /// The particles after the last substep, in the simulation's (grid) order.

@@ -8,7 +8,8 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use avalanche_run::scenario::batch::{self, Probability};
-use avalanche_run::scenario::{Backend, LoadedScenario, Progress, RunOptions, Summary, run, write_outputs};
+use avalanche_run::scenario::run::INTERRUPTED;
+use avalanche_run::scenario::{Backend, Checkpoints, LoadedScenario, Progress, RunOptions, Summary, checkpoint, run, write_outputs};
 use clap::Parser;
 
 #[derive(Parser)]
@@ -23,9 +24,17 @@ struct Args {
     /// same folders the whole batch would use; `merge` the folders afterwards.
     #[arg(long, value_parser = batch::parse_shard)]
     shard: Option<(usize, usize)>,
-    /// Output folder.
-    #[arg(long, default_value = "out")]
-    out: PathBuf,
+    /// Output folder [default: out, or the --resume folder].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Write a checkpoint (atomically, with a checksum) into `<out>/checkpoints` after every
+    /// SECONDS of wall time and when interrupted, so that --resume can continue the run.
+    #[arg(long, value_name = "SECONDS", value_parser = parse_interval)]
+    checkpoint_every: Option<std::time::Duration>,
+    /// Continue the run (or batch) whose outputs and checkpoints are in DIR from its last good
+    /// checkpoint; give the same scenario. It keeps checkpointing at --checkpoint-every.
+    #[arg(long, value_name = "DIR")]
+    resume: Option<PathBuf>,
     /// Simulate on the CPU oracle instead of the GPU.
     #[arg(long)]
     cpu: bool,
@@ -39,6 +48,13 @@ struct Args {
     /// With --bench: particle counts, comma separated.
     #[arg(long, value_delimiter = ',', default_values_t = [16_384u32, 131_072, 524_288, 1_048_576])]
     sizes: Vec<u32>,
+}
+
+fn parse_interval(s: &str) -> Result<std::time::Duration, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v > 0.0 && v.is_finite() => Ok(std::time::Duration::from_secs_f64(v)),
+        _ => Err(format!("{s:?} is not a positive number of seconds")),
+    }
 }
 
 /// `avalanche-run merge`: run folders (or folders of them) into one table and probability maps.
@@ -100,13 +116,14 @@ fn main() -> ExitCode {
         return merge(MergeArgs::parse_from(std::env::args().skip(1)));
     }
     let args = Args::parse();
+    let out = args.out.clone().or_else(|| args.resume.clone()).unwrap_or_else(|| PathBuf::from("out"));
     if args.bench {
         return match avalanche_run::bench::run_bench(&args.sizes, 2.0, true, bevy_avalanche::params::SnowPreset::DRY_ICY) {
             Ok(rows) => {
                 print!("{}", avalanche_run::bench::table(&rows));
                 print!("{}", avalanche_run::bench::traffic_table(&rows));
                 let json = serde_json::to_string_pretty(&rows).expect("rows serialise");
-                match std::fs::create_dir_all(&args.out).and_then(|_| avalanche_run::atomic::write(&args.out.join("bench.json"), json)) {
+                match std::fs::create_dir_all(&out).and_then(|_| avalanche_run::atomic::write(&out.join("bench.json"), json)) {
                     Ok(()) => ExitCode::SUCCESS,
                     Err(e) => {
                         eprintln!("error: writing bench.json: {e}");
@@ -124,8 +141,17 @@ fn main() -> ExitCode {
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
     let _ = ctrlc::set_handler(move || flag.store(true, Ordering::Relaxed));
-    let opts =
-        RunOptions { backend: if args.cpu { Backend::Cpu } else { Backend::Gpu }, progress: if args.quiet { Progress::Quiet } else { Progress::Auto }, stop };
+    let checkpoints = (args.checkpoint_every.is_some() || args.resume.is_some()).then(|| Checkpoints {
+        dir: Checkpoints::dir_for(args.resume.as_ref().unwrap_or(&out)),
+        every: args.checkpoint_every,
+        resume: args.resume.is_some(),
+    });
+    let opts = RunOptions {
+        backend: if args.cpu { Backend::Cpu } else { Backend::Gpu },
+        progress: if args.quiet { Progress::Quiet } else { Progress::Auto },
+        stop,
+        checkpoints,
+    };
     let jobs = match batch::jobs(&scenario) {
         Ok(jobs) => jobs,
         Err(e) => {
@@ -137,13 +163,16 @@ fn main() -> ExitCode {
     if jobs.len() == 1 && jobs[0].variation.is_none() && !scenario.is_dir() && args.shard.is_none() {
         let result = LoadedScenario::from_scenario(jobs[0].scenario.clone(), &scenario).and_then(|l| {
             let r = run(&l, &opts)?;
-            write_outputs(&args.out, &l, &r)?;
+            write_outputs(&out, &l, &r)?;
+            if let Some(c) = &opts.checkpoints {
+                checkpoint::finish(c, r.summary.stop_reason == INTERRUPTED);
+            }
             Ok(r.summary)
         });
         return match result {
             Ok(s) => {
                 print_summary(&s);
-                println!("wrote {}", args.out.display());
+                println!("wrote {}", out.display());
                 ExitCode::SUCCESS
             }
             Err(e) => {
@@ -157,17 +186,17 @@ fn main() -> ExitCode {
         Some(s) => batch::shard(jobs, s),
         None => jobs,
     };
-    let result = batch::run_jobs(&mine, &args.out, &opts).and_then(|folders| match args.shard {
+    let result = batch::run_jobs(&mine, &out, &opts).and_then(|folders| match args.shard {
         Some(_) => Ok(folders.len()),
-        None => batch::merge(&folders, &args.out, Probability::default()),
+        None => batch::merge(&folders, &out, Probability::default()),
     });
     match result {
         Ok(n) => {
             match args.shard {
                 Some((i, k)) => {
-                    println!("shard {i}/{k}: {n} of the batch's {total} runs in {}; merge the folders when every shard is done", args.out.display())
+                    println!("shard {i}/{k}: {n} of the batch's {total} runs in {}; merge the folders when every shard is done", out.display())
                 }
-                None => println!("{n} runs in {}: summary.csv and probability maps", args.out.display()),
+                None => println!("{n} runs in {}: summary.csv and probability maps", out.display()),
             }
             ExitCode::SUCCESS
         }

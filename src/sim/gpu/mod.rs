@@ -402,6 +402,24 @@ impl GpuSim {
         }
     }
 
+    /// Writes the granular history of slots `0..history.len()` (in the particles' order, after a
+    /// uniform with the granular law allocated it; otherwise nothing is written), so that those
+    /// slots keep it instead of starting empty.
+    pub fn write_history(&mut self, queue: &wgpu::Queue, history: &[ParticleHistory]) {
+        if !self.history_allocated || history.is_empty() {
+            return;
+        }
+        let n = (history.len() as u32).min(self.capacity);
+        queue.write_buffer(&self.history[self.parity], 0, cast_slice(&history[..n as usize]));
+        // Only what lies beyond the written slots is still to be emptied.
+        self.stale_history = self.stale_history.take().map(|r| r.start.max(n)..r.end).filter(|r| r.start < r.end);
+    }
+
+    /// Sets the removal counters (a restored run's).
+    pub fn write_counters(&self, queue: &wgpu::Queue, counters: &StepCounters) {
+        queue.write_buffer(&self.counters, 0, bytes_of(counters));
+    }
+
     /// Zeroes the removal counters.
     pub fn reset_counters(&self, queue: &wgpu::Queue) {
         queue.write_buffer(&self.counters, 0, bytes_of(&StepCounters::default()));

@@ -4,6 +4,7 @@
 
 pub mod avaframe;
 pub mod batch;
+pub mod checkpoint;
 pub mod file;
 pub mod load;
 pub mod maps;
@@ -12,6 +13,7 @@ pub mod rasters;
 pub mod run;
 pub mod thalweg;
 
+pub use checkpoint::Checkpoints;
 pub use file::{Scenario, ScenarioError};
 pub use load::LoadedScenario;
 pub use outputs::write_outputs;

@@ -110,9 +110,11 @@ impl RasterGrid {
 /// Each particle's travel angle γ = atan((z₀ − z) / s) (degrees), with z₀ its release height and
 /// s the horizontal length of its path so far, followed through the run by its tag (the
 /// particle's index in the release).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct TravelAngles {
     start_height: Vec<f32>,
-    last: Vec<Vec2>,
+    /// Where each particle was at the last update (x, z).
+    last: Vec<[f32; 2]>,
     path: Vec<f32>,
 }
 
@@ -120,7 +122,7 @@ impl TravelAngles {
     pub fn new(released: &[Particle]) -> Self {
         Self {
             start_height: released.iter().map(|p| p.position().y).collect(),
-            last: released.iter().map(|p| xz(p.position())).collect(),
+            last: released.iter().map(|p| xz(p.position()).to_array()).collect(),
             path: vec![0.0; released.len()],
         }
     }
@@ -135,8 +137,8 @@ impl TravelAngles {
                 continue;
             }
             let here = xz(p.position());
-            self.path[t] += here.distance(self.last[t]);
-            self.last[t] = here;
+            self.path[t] += here.distance(Vec2::from_array(self.last[t]));
+            self.last[t] = here.to_array();
             if self.path[t] > 1e-3 {
                 out.push((p, (self.start_height[t] - p.position().y).atan2(self.path[t]).to_degrees()));
             }

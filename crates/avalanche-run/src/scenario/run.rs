@@ -6,8 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use bevy::math::{Vec2, Vec3};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
+use super::checkpoint::{self, Checkpoints, Fingerprint, SavedParticles};
 use super::file::RunoutMeasure;
 use super::file::ScenarioError;
 use super::load::LoadedScenario;
@@ -21,7 +22,7 @@ use bevy_avalanche::sim::headless::{HeadlessError, HeadlessSim};
 use bevy_avalanche::sim::layout::{Particle, StepCounters};
 
 /// Which path simulates.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Backend {
     Gpu,
     Cpu,
@@ -38,12 +39,18 @@ pub enum Progress {
 pub struct RunOptions {
     pub backend: Backend,
     pub progress: Progress,
-    /// Set (by Ctrl-C, say) to stop early; what was simulated is still measured and written.
+    /// Set (by Ctrl-C, say) to stop early; what was simulated is still measured and written
+    /// (and checkpointed, when checkpoints are on).
     pub stop: Arc<AtomicBool>,
+    /// Where checkpoints go and whether to resume from one (None: no checkpoints).
+    pub checkpoints: Option<Checkpoints>,
 }
 
+/// The stop reason of a run stopped by [`RunOptions::stop`].
+pub const INTERRUPTED: &str = "interrupted";
+
 /// One row of the time series.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Sample {
     pub t: f32,
     pub kinetic_energy_j: f64,
@@ -175,6 +182,51 @@ pub fn grid_for(l: &LoadedScenario) -> SimGrid {
     SimGrid::for_particles(Vec3::new(size.x, hi - lo + 16.0, size.y), 2.0 * l.scenario.particle_radius, l.particles.len() as u64)
 }
 
+/// The run loop's measurements so far: with the simulation's state, all that the rest of a run
+/// depends on (what a checkpoint keeps).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunState {
+    /// Simulated time (s) and substeps so far.
+    pub t: f32,
+    pub steps: u64,
+    /// The largest kinetic energy so far (J) and when (s).
+    pub peak_energy: f64,
+    pub peak_time: f32,
+    pub peak_speed: Vec<f32>,
+    pub peak_thickness: Vec<f32>,
+    pub peak_travel_angle: Vec<f32>,
+    pub travel: TravelAngles,
+    /// The scenario's `time_steps` not yet sampled, earliest first, and those sampled.
+    pub pending_steps: Vec<f32>,
+    pub time_steps: Vec<(f32, Vec<f32>, Vec<f32>)>,
+    pub series: Vec<Sample>,
+    pub snapshots: Vec<(f32, u64, SavedParticles)>,
+    /// Wall time (s) spent simulating before this process took the run up.
+    pub wall_time_s: f64,
+}
+
+impl RunState {
+    fn new(l: &LoadedScenario, cells: usize) -> Self {
+        let mut pending_steps = l.scenario.outputs.time_steps.clone();
+        pending_steps.sort_by(f32::total_cmp);
+        Self {
+            t: 0.0,
+            steps: 0,
+            peak_energy: 0.0,
+            peak_time: 0.0,
+            peak_speed: vec![0.0; cells],
+            peak_thickness: vec![0.0; cells],
+            peak_travel_angle: vec![0.0; cells],
+            travel: TravelAngles::new(&l.particles),
+            pending_steps,
+            time_steps: Vec::new(),
+            series: Vec::new(),
+            snapshots: Vec::new(),
+            wall_time_s: 0.0,
+        }
+    }
+}
+
 pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioError> {
     let n = l.particles.len() as u32;
     let grid = grid_for(l);
@@ -190,10 +242,29 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
             (sim, format!("{} ({:?}, {} {})", info.name, info.backend, info.driver, info.driver_info))
         }
     };
-    stepper.add(&l.particles);
     if !l.resistance.is_empty() {
         stepper.set_resistance(&l.resistance).map_err(|e| ScenarioError::new(&l.file, format!("resistance: {e}")))?;
     }
+    let raster = RasterGrid::new(&l.map, &l.planes);
+    let fingerprint = Fingerprint::of(l, opts.backend, &u);
+    let mut warnings = l.warnings.clone();
+    let mut st = match opts.checkpoints.as_ref().filter(|c| c.resume) {
+        Some(c) => {
+            let r = checkpoint::latest(&c.dir, &fingerprint, &l.file)?;
+            stepper.restore(&r.sim).map_err(|e| ScenarioError::new(&l.file, format!("--resume {}: {e}", r.file.display())))?;
+            for why in &r.refused {
+                warnings.push(format!("checkpoint refused: {why}"));
+            }
+            if opts.progress == Progress::Auto {
+                eprintln!("resumed from {} at t = {:.2} s", r.file.display(), r.run.t);
+            }
+            r.run
+        }
+        None => {
+            stepper.add(&l.particles);
+            RunState::new(l, raster.len())
+        }
+    };
 
     let s = &l.scenario;
     let dt = u.dt;
@@ -204,7 +275,6 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         // A chunk that divides K, so snapshots fall on chunk boundaries.
         chunk = (1..=chunk.min(k)).rev().find(|c| k % c == 0).unwrap_or(1);
     }
-    let mut snapshots = Vec::new();
     let settle_speed = s.stop_speed.unwrap_or(0.1);
     let bar = (opts.progress == Progress::Auto && std::io::stderr().is_terminal()).then(|| {
         let bar = indicatif::ProgressBar::new((s.duration * 1000.0) as u64);
@@ -212,46 +282,52 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         bar
     });
     let started = Instant::now();
-    let raster = RasterGrid::new(&l.map, &l.planes);
-    let mut peak_speed = vec![0.0f32; raster.len()];
-    let mut peak_thickness = vec![0.0f32; raster.len()];
-    let mut peak_travel_angle = vec![0.0f32; raster.len()];
-    let mut travel = TravelAngles::new(&l.particles);
-    let mut pending_steps: Vec<f32> = s.outputs.time_steps.clone();
-    pending_steps.sort_by(f32::total_cmp);
-    let mut time_steps = Vec::new();
-    let mut series = Vec::new();
-    let (mut t, mut steps, mut stop_time, mut reason) = (0.0f32, 0u64, None, "duration reached".to_string());
+    let mut checkpointed = (Instant::now(), st.steps);
+    let (mut stop_time, mut reason) = (None, "duration reached".to_string());
     let mut next_line = 0.1;
-    let (mut peak_energy, mut peak_time) = (0.0f64, 0.0f32);
+    let (start_t, start_steps) = (st.t, st.steps);
     let (mut particles, mut counters) = (stepper.particles(), stepper.counters());
     loop {
-        if snapshot_every.is_some_and(|k| steps % k as u64 == 0) {
-            snapshots.push((t, steps, particles.clone()));
+        let stopping = opts.stop.load(Ordering::Relaxed);
+        if let Some(c) = &opts.checkpoints
+            && let Some(every) = c.every
+            && st.steps > checkpointed.1
+            && (stopping || checkpointed.0.elapsed() >= every)
+        {
+            let at = RunState { wall_time_s: st.wall_time_s + started.elapsed().as_secs_f64(), ..st.clone() };
+            // A checkpoint that cannot be written loses no work of this run: it goes on.
+            if let Err(e) = checkpoint::write(&c.dir, &fingerprint, stepper.state(), &at) {
+                warnings.push(format!("checkpoint at t = {:.2} s not written: {e}", st.t));
+            }
+            checkpointed = (Instant::now(), st.steps);
+        }
+        let t = st.t;
+        if snapshot_every.is_some_and(|k| st.steps % k as u64 == 0) {
+            st.snapshots.push((t, st.steps, SavedParticles(particles.clone())));
         }
         let sample = measure(&particles, t);
         let live = || particles.iter().filter(|p| p.is_alive());
         let (speed, thickness) = (raster.speed(live()), raster.thickness(live(), l.deposit_density));
-        raise(&mut peak_speed, &speed);
-        raise(&mut peak_thickness, &thickness);
+        raise(&mut st.peak_speed, &speed);
+        raise(&mut st.peak_thickness, &thickness);
         if s.outputs.travel_angle {
-            raise(&mut peak_travel_angle, &raster.mean(travel.update(&particles, &stepper.tags()).into_iter()));
+            raise(&mut st.peak_travel_angle, &raster.mean(st.travel.update(&particles, &stepper.tags()).into_iter()));
         }
-        if pending_steps.first().is_some_and(|&at| at <= t + 0.5 * dt) {
-            pending_steps.remove(0);
-            time_steps.push((t, thickness, speed));
+        if st.pending_steps.first().is_some_and(|&at| at <= t + 0.5 * dt) {
+            st.pending_steps.remove(0);
+            st.time_steps.push((t, thickness, speed));
         }
         let energy = sample.kinetic_energy_j;
-        if energy > peak_energy {
-            (peak_energy, peak_time) = (energy, t);
+        if energy > st.peak_energy {
+            (st.peak_energy, st.peak_time) = (energy, t);
         }
-        series.push(sample);
-        if opts.stop.load(Ordering::Relaxed) {
-            reason = "interrupted".into();
+        st.series.push(sample);
+        if stopping {
+            reason = INTERRUPTED.into();
             break;
         }
         // After the release started moving: the energy has peaked and fallen since.
-        if s.stop_energy > 0.0 && peak_energy > 0.0 && energy < s.stop_energy as f64 * peak_energy {
+        if s.stop_energy > 0.0 && st.peak_energy > 0.0 && energy < s.stop_energy as f64 * st.peak_energy {
             stop_time = Some(t);
             reason = format!("kinetic energy below {} % of its peak", s.stop_energy * 100.0);
             break;
@@ -262,9 +338,10 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         let k = chunk.min(((s.duration - t) / dt).ceil().max(1.0) as u32);
         stepper.step(k);
         (particles, counters) = (stepper.particles(), stepper.counters());
-        steps += k as u64;
-        t += k as f32 * dt;
-        let rate = steps as f64 / started.elapsed().as_secs_f64().max(1e-9);
+        st.steps += k as u64;
+        st.t += k as f32 * dt;
+        let t = st.t;
+        let rate = (st.steps - start_steps) as f64 / started.elapsed().as_secs_f64().max(1e-9);
         let eta = (s.duration - t).max(0.0) as f64 / dt as f64 / rate;
         let msg = format!("t = {t:6.2} / {:.2} s  {rate:7.0} steps/s  ETA {eta:4.0} s", s.duration);
         match &bar {
@@ -272,7 +349,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
                 bar.set_position((t * 1000.0) as u64);
                 bar.set_message(msg);
             }
-            None if opts.progress == Progress::Auto && t >= next_line * s.duration => {
+            None if opts.progress == Progress::Auto && t - start_t >= next_line * (s.duration - start_t) => {
                 eprintln!("{msg}");
                 next_line += 0.1;
             }
@@ -282,8 +359,10 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     if let Some(bar) = bar {
         bar.finish_and_clear();
     }
+    let wall_time_s = st.wall_time_s + started.elapsed().as_secs_f64();
+    let RunState { t, steps, peak_energy, peak_time, mut peak_speed, mut peak_thickness, mut peak_travel_angle, time_steps, series, snapshots, .. } = st;
+    let snapshots = snapshots.into_iter().map(|(t, k, p)| (t, k, p.0)).collect();
 
-    let wall_time_s = started.elapsed().as_secs_f64();
     let (mut deposited, mut moving, mut mass_dep, mut mass_mov, mut mass_removed) = (0u32, 0u32, 0.0f64, 0.0f64, 0.0f64);
     let mut still_moving = 0.0f64;
     let deposit_speed = if stop_time.is_some() { f32::INFINITY } else { settle_speed };
@@ -309,7 +388,6 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         holes(grid);
     }
     let max = |g: &[f32]| g.iter().copied().filter(|v| !v.is_nan()).fold(0.0, f32::max);
-    let mut warnings = l.warnings.clone();
     let thalweg = l.path.as_ref().and_then(|points| {
         let values = match s.runout.measure {
             RunoutMeasure::Pressure => &peak_pressure,
