@@ -127,6 +127,12 @@ impl TravelAngles {
         }
     }
 
+    /// How many particles are followed (None if its parts disagree, as in a damaged file).
+    pub fn followed(&self) -> Option<usize> {
+        let n = self.start_height.len();
+        (self.last.len() == n && self.path.len() == n).then_some(n)
+    }
+
     /// Advances every live particle's path to where it is now and returns its γ (None before it
     /// has moved).
     pub fn update<'a>(&mut self, particles: &'a [Particle], tags: &[u32]) -> Vec<(&'a Particle, f32)> {

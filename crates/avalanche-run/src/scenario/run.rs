@@ -18,7 +18,7 @@ use bevy_avalanche::compute::headless_device;
 use bevy_avalanche::params::{DemParams, TerrainContact};
 use bevy_avalanche::sim::build_uniform;
 use bevy_avalanche::sim::grid::SimGrid;
-use bevy_avalanche::sim::headless::{HeadlessError, HeadlessSim};
+use bevy_avalanche::sim::headless::{HeadlessError, HeadlessSim, SimState};
 use bevy_avalanche::sim::layout::{Particle, StepCounters};
 
 /// Which path simulates.
@@ -225,6 +225,25 @@ impl RunState {
             wall_time_s: 0.0,
         }
     }
+
+    /// Why this state (read back with `sim`) cannot continue a run of `released` particles
+    /// measured on `cells` raster cells, if it cannot.
+    fn inconsistency(&self, sim: &SimState, released: usize, cells: usize) -> Option<String> {
+        let removed = sim.counters.gone();
+        let rasters = [&self.peak_speed, &self.peak_thickness, &self.peak_travel_angle].into_iter().chain(self.time_steps.iter().flat_map(|(_, a, b)| [a, b]));
+        let problems = [
+            (!(self.t.is_finite() && self.t >= 0.0), format!("simulated time {}", self.t)),
+            (rasters.into_iter().any(|r| r.len() != cells), format!("rasters not of the terrain's {cells} cells")),
+            (self.travel.followed() != Some(released), format!("travel angles not of the {released} released particles")),
+            (sim.particles.len() != released, format!("{} particles of {released} released", sim.particles.len())),
+            (
+                sim.particles.iter().filter(|p| !p.is_alive()).count() as u64 != removed,
+                format!("{removed} removed by the counters, other particles by their slots"),
+            ),
+            (self.snapshots.iter().any(|(_, _, p)| p.0.len() > released), "a snapshot with more particles than released".into()),
+        ];
+        problems.into_iter().find(|(bad, _)| *bad).map(|(_, why)| why)
+    }
 }
 
 pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioError> {
@@ -251,6 +270,9 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let mut st = match opts.checkpoints.as_ref().filter(|c| c.resume) {
         Some(c) => {
             let r = checkpoint::latest(&c.dir, &fingerprint, &l.file)?;
+            if let Some(why) = r.run.inconsistency(&r.sim, l.particles.len(), raster.len()) {
+                return Err(ScenarioError::new(&l.file, format!("--resume {}: not this run's state: {why}", r.file.display())));
+            }
             stepper.restore(&r.sim).map_err(|e| ScenarioError::new(&l.file, format!("--resume {}: {e}", r.file.display())))?;
             for why in &r.refused {
                 warnings.push(format!("checkpoint refused: {why}"));
