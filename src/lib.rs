@@ -1,6 +1,9 @@
 #![doc = include_str!("../README.md")]
 #![warn(missing_docs)]
+// Nothing that user data or the GPU can reach may panic: errors are returned or logged.
+#![cfg_attr(not(test), deny(clippy::unwrap_used, clippy::expect_used))]
 
+pub mod atomic;
 pub mod clock;
 #[doc(hidden)]
 pub mod compute;

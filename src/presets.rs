@@ -45,6 +45,7 @@ impl SnowPreset {
     }
 
     /// The file's text.
+    #[allow(clippy::expect_used, reason = "plain numbers and enums always serialise")]
     pub fn to_ron(&self) -> String {
         ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default()).expect("presets serialise")
     }
@@ -175,6 +176,17 @@ fn apply_presets(
     }
 }
 
+/// Writes `bytes` to `path` through an asset source's writer as a whole: into `<path>.tmp`, then
+/// renamed over `path`, so a crash while saving leaves the old preset or the new, never a
+/// truncated one.
+async fn write_replacing(writer: &dyn bevy::asset::io::ErasedAssetWriter, path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    writer.write_bytes(&tmp, bytes).await.map_err(|e| e.to_string())?;
+    writer.rename(&tmp, path).await.map_err(|e| e.to_string())
+}
+
 fn save_presets(
     mut saves: MessageReader<SavePreset>,
     server: Res<AssetServer>,
@@ -189,7 +201,7 @@ fn save_presets(
                 .get_source(bevy::asset::io::AssetSourceId::Default)
                 .map_err(|e| e.to_string())
                 .and_then(|source| source.writer().map_err(|e| e.to_string()))
-                .and_then(|writer| bevy::tasks::block_on(writer.write_bytes(path, text.as_bytes())).map_err(|e| e.to_string()))
+                .and_then(|writer| bevy::tasks::block_on(write_replacing(writer, path, text.as_bytes())))
         });
         match written {
             Ok(()) => info!("saved preset {}", path.display()),

@@ -79,7 +79,7 @@ fn drop_and_bake(on_gpu: bool) -> Baked {
         sim.step(frame);
         sim.bake();
         t += frame as f32 * u.dt;
-        let live: Vec<Particle> = sim.particles().into_iter().filter(Particle::is_alive).collect();
+        let live: Vec<Particle> = sim.particles().unwrap().into_iter().filter(Particle::is_alive).collect();
         if live.len() < heap.len() {
             first_bake_s.get_or_insert(t);
         }
@@ -90,8 +90,8 @@ fn drop_and_bake(on_gpu: bool) -> Baked {
             all_slow_s = t;
         }
     }
-    assert_eq!(sim.counters().baked as usize, heap.len(), "every particle of the heap baked within 15 s");
-    Baked { counts: sim.deposit(), all_slow_s, all_baked_s: t, first_bake_s: first_bake_s.unwrap() }
+    assert_eq!(sim.counters().unwrap().baked as usize, heap.len(), "every particle of the heap baked within 15 s");
+    Baked { counts: sim.deposit().unwrap(), all_slow_s, all_baked_s: t, first_bake_s: first_bake_s.unwrap() }
 }
 
 fn check_heap(b: &Baked) {
@@ -140,8 +140,8 @@ fn later_snow_lands_on_the_deposit_not_in_it() {
             sim.step(frame);
             sim.bake();
         }
-        assert_eq!(sim.counters().baked as usize, heap.len(), "the heap baked (GPU: {on_gpu})");
-        let deposit = SnowDeposit::from_counts(&planes, sim.deposit()).unwrap();
+        assert_eq!(sim.counters().unwrap().baked as usize, heap.len(), "the heap baked (GPU: {on_gpu})");
+        let deposit = SnowDeposit::from_counts(&planes, sim.deposit().unwrap()).unwrap();
         let surface = deposit.surface().unwrap().clone();
         let top = deposit.depth_at(16.0, 16.0);
         assert!(top > 1.5, "a deposit {top} m deep under the second slab");
@@ -151,7 +151,7 @@ fn later_snow_lands_on_the_deposit_not_in_it() {
         sim.set_uniform(u).unwrap();
         sim.add(&slab);
         sim.step((3.0 / u.dt) as u32);
-        let live: Vec<Particle> = sim.particles().into_iter().filter(Particle::is_alive).collect();
+        let live: Vec<Particle> = sim.particles().unwrap().into_iter().filter(Particle::is_alive).collect();
         assert_eq!(live.len(), slab.len(), "the second slab stays on the terrain");
         for p in &live {
             let ground = surface.height_at(p.position().x, p.position().z).unwrap();
@@ -204,13 +204,16 @@ fn check_app(app: &mut App, body: Entity) {
     let buried = app.world().get::<SnowBurial>(body).unwrap().depth;
     assert!((buried - 1.5).abs() <= 1.0, "buried {buried} m under 2 m of deposit, 0.5 m up");
     // Saved as a grid that reads back as the same depths.
-    let dir = std::env::temp_dir().join(format!("bevy_avalanche_deposit_{:?}", stats.backend));
+    let dir = std::env::temp_dir().join(format!("bevy_avalanche_deposit_{:?}_{}", stats.backend, std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     deposit.save_asc(&dir.join("deposit.asc")).unwrap();
     let (_, map) = bevy_avalanche::terrain::asc::parse_asc(&std::fs::read_to_string(dir.join("deposit.asc")).unwrap()).unwrap();
     let depths = deposit.depths();
     assert_eq!(map.heights.len(), depths.len());
     assert!(map.heights.iter().zip(&depths).all(|(a, b)| (a - b).abs() <= 1e-5 * b.max(1.0)), "the saved grid holds the depths");
+    let names: Vec<String> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert_eq!(names, ["deposit.asc"], "written whole, through a temporary file renamed over it");
     // Cleared on request, on the path and in the app.
     app.world_mut().write_message(ClearDeposit);
     for _ in 0..6 {

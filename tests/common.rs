@@ -75,7 +75,7 @@ pub struct GridArrays {
 
 fn read_u32s(buffer: &wgpu::Buffer, count: usize) -> Vec<u32> {
     let g = gpu();
-    bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, buffer, count as u64 * 4))
+    bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, buffer, count as u64 * 4).unwrap())
 }
 
 pub fn cpu_grid(grid: SimGrid, particles: &[Particle]) -> GridArrays {
@@ -111,7 +111,7 @@ pub fn gpu_grid_arrays(sim: &GpuSim) -> GridArrays {
     GridArrays {
         keys: values.iter().map(|&i| cell_keys[i as usize]).collect(),
         cell_start: read_u32s(&sim.cells.cell_start, sim.grid.for_slots(n as u32).num_cells() as usize + 1),
-        sorted: bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &sim.sorted, (n * size_of::<Particle>()) as u64)),
+        sorted: bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &sim.sorted, (n * size_of::<Particle>()) as u64).unwrap()),
         values,
     }
 }
@@ -122,7 +122,7 @@ pub fn gpu_steps(grid: SimGrid, planes: &TerrainPlanes, u: &SimUniform, particle
     let mut sim = HeadlessSim::gpu_on(g.device.clone(), g.queue.clone(), grid, particles.len() as u32, planes, *u).expect("GpuSim");
     sim.add(particles);
     sim.step(steps);
-    (sim.particles(), sim.counters())
+    (sim.particles().unwrap(), sim.counters().unwrap())
 }
 
 /// Runs `steps` substeps of the CPU oracle.

@@ -86,11 +86,11 @@ fn gpu_run(
     sim.add(particles);
     for _ in 0..steps / chunk {
         sim.step(chunk);
-        check(&sim.particles());
+        check(&sim.particles().unwrap());
     }
     let (gpu_sim, device, queue) = sim.gpu_sim().expect("the GPU path");
-    let impulses = bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &gpu_sim.bodies.impulses, gpu_sim.bodies.impulse_bytes()));
-    (sim.particles(), impulses)
+    let impulses = bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &gpu_sim.bodies.impulses, gpu_sim.bodies.impulse_bytes()).unwrap());
+    (sim.particles().unwrap(), impulses)
 }
 
 fn assert_outside(scene: &BodyScene, particles: &[Particle]) {

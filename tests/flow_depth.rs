@@ -50,7 +50,8 @@ fn the_depth_field_measures_the_slab_and_the_gpu_sums_it_exactly() {
     }
     headless.step(5);
     let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
-    let field: Vec<u32> = bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(device, queue, &sim.depth, cpu.depth.len() as u64 * 4));
+    let field: Vec<u32> =
+        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(device, queue, &sim.depth, cpu.depth.len() as u64 * 4).unwrap());
     let volume = |f: &[u32]| f.iter().map(|&c| c as f64).sum::<f64>() * 1e-4;
     assert_eq!(field, cpu.depth, "the same counts in every cell");
     let released: f64 = particles.iter().map(|p| p.mass() as f64 / 300.0).sum();
@@ -158,7 +159,7 @@ fn resistance_areas_slow_the_flow_to_their_steady_speed_on_both_paths() {
         assert!(sim.set_resistance(&patch[1..]).is_err(), "one coefficient per terrain cell");
         sim.set_resistance(&patch).unwrap();
         sim.step(600);
-        sim.particles()
+        sim.particles().unwrap()
     };
     let (c, gp) = (on(false), on(true));
     let worst = c.iter().zip(&gp).map(|(a, b)| a.position().distance(b.position())).fold(0.0, f32::max);
@@ -243,15 +244,15 @@ fn dam_break_runs_out_as_far_as_its_basal_friction_allows() {
     path.set_bodies(scene(true)).unwrap();
     for _ in 0..40 {
         path.step((0.25 / u.dt) as u32);
-        if path.particles().iter().map(|p| p.velocity().length()).fold(0.0, f32::max) < 0.05 {
+        if path.particles().unwrap().iter().map(|p| p.velocity().length()).fold(0.0, f32::max) < 0.05 {
             break;
         }
     }
-    let released = path.particles();
+    let released = path.particles().unwrap();
     path.set_bodies(scene(false)).unwrap();
     path.set_uniform(u).unwrap();
     path.step((t_end / u.dt).round() as u32);
-    let live: Vec<Particle> = path.particles().into_iter().filter(|p| p.is_alive()).collect();
+    let live: Vec<Particle> = path.particles().unwrap().into_iter().filter(|p| p.is_alive()).collect();
     // Distance down the slope from the dam's front; thickness as released volume per area.
     let s = |p: &Particle| (p.position().x - front_x) / phi.cos();
     let mean_s = |ps: &[Particle]| ps.iter().map(|p| s(p) * p.mass()).sum::<f32>() / ps.iter().map(|p| p.mass()).sum::<f32>();

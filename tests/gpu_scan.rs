@@ -25,7 +25,7 @@ fn exclusive_scan_matches_the_cpu_at_every_level_count() {
         // A limit of 2 groups per dimension also folds these dispatches.
         scan.encode(&mut encoder.begin_compute_pass(&Default::default()), 2);
         g.queue.submit([encoder.finish()]);
-        let got: Vec<u32> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &buffer, capacity as u64 * 4));
+        let got: Vec<u32> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &buffer, capacity as u64 * 4).unwrap());
         let mut sum = 0;
         for i in 0..len {
             assert_eq!(got[i], sum, "len {len}, element {i}");

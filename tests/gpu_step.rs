@@ -115,7 +115,7 @@ fn tags_follow_their_particles_on_both_paths() {
         let mut largest_jump = 0.0f32;
         for _ in 0..10 {
             sim.step(4);
-            let (now, tags) = (sim.particles(), sim.tags());
+            let (now, tags) = (sim.particles().unwrap(), sim.tags().unwrap());
             let mut sorted_tags = tags.clone();
             sorted_tags.sort_unstable();
             assert!(sorted_tags.iter().copied().eq(0..particles.len() as u32), "the tags stay a permutation");

@@ -287,15 +287,15 @@ pub fn pour(a: &ActiveParams, batches: u32, settle_s: f32, on_gpu: bool) -> Heap
         path.add(&batch(axis + Vec3::Y * (top + 1.5), &mut rng));
         path.step(chunk);
         let near = |p: &&Particle| p.is_alive() && p.position().with_y(0.0).distance(axis) < 3.5;
-        top = path.particles().iter().filter(near).map(|p| p.position().y).fold(0.0, f32::max);
+        top = path.particles().unwrap().iter().filter(near).map(|p| p.position().y).fold(0.0, f32::max);
     }
     let (mut rest_after_s, mut t) = (None, 0.0);
-    let mut ps = path.particles();
+    let mut ps = path.particles().unwrap();
     let check = (0.1 / u.dt).round() as u32;
     while t < settle_s {
         path.step(check);
         t += check as f32 * u.dt;
-        ps = path.particles();
+        ps = path.particles().unwrap();
         if max_speed(&ps) < 1e-3 {
             rest_after_s.get_or_insert(t);
         } else {
@@ -413,7 +413,7 @@ fn granular_substeps_and_history_match_the_cpu_oracle() {
             cpu.step(&u, &planes);
         }
     }
-    let read = |b: &wgpu::Buffer, bytes: u64| bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, b, bytes);
+    let read = |b: &wgpu::Buffer, bytes: u64| bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, b, bytes).unwrap();
     let particles: Vec<Particle> = bytemuck::pod_collect_to_vec(&read(&sim.particles, n as u64 * 32));
     let history: Vec<ParticleHistory> = bytemuck::pod_collect_to_vec(&read(sim.history_buffer(), n as u64 * size_of::<ParticleHistory>() as u64));
     let to_cpu = slot_map(&particles, &cpu.particles);
@@ -510,7 +510,7 @@ fn column_collapse(dem: DemParams, a: f32, l0: f32, on_gpu: bool) -> (f32, f32) 
     let chunk = (0.2 / u.dt) as u32;
     for _ in 0..50 {
         path.step(chunk);
-        if max_speed(&path.particles()) < 0.01 {
+        if max_speed(&path.particles().unwrap()) < 0.01 {
             break;
         }
     }
@@ -519,16 +519,16 @@ fn column_collapse(dem: DemParams, a: f32, l0: f32, on_gpu: bool) -> (f32, f32) 
         ys.sort_by(f32::total_cmp);
         ys[((ys.len() as f32 * 0.98) as usize).min(ys.len() - 1)]
     };
-    let h0 = top(&path.particles());
+    let h0 = top(&path.particles().unwrap());
     path.set_bodies(walls(false)).unwrap();
     for _ in 0..100 {
         path.step(chunk);
-        if max_speed(&path.particles()) < 1e-3 {
+        if max_speed(&path.particles().unwrap()) < 1e-3 {
             break;
         }
     }
     // The front: the farthest particle's leading edge (the 0.5 % farthest are outliers).
-    let mut xs: Vec<f32> = path.particles().iter().filter(|p| p.is_alive()).map(|p| p.position().x + 0.5).collect();
+    let mut xs: Vec<f32> = path.particles().unwrap().iter().filter(|p| p.is_alive()).map(|p| p.position().x + 0.5).collect();
     xs.sort_by(f32::total_cmp);
     let front = xs[((xs.len() as f32 * 0.995) as usize).min(xs.len() - 1)];
     (h0 / l0, (front - x0 - l0) / l0)

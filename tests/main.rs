@@ -28,6 +28,7 @@ mod render;
 mod scenario;
 mod shaders;
 mod slots;
+mod soak;
 mod terrain;
 mod triggers;
 #[cfg(feature = "ui")]

@@ -53,10 +53,10 @@ fn gpu_surface(particles: &[Particle], u: MesherUniform) -> GpuSurface {
         mesher.encode(&mut pass, particles.len() as u32);
     }
     g.queue.submit([encoder.finish()]);
-    let state: Vec<u32> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.state, STATE_WORDS as u64 * 4));
+    let state: Vec<u32> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.state, STATE_WORDS as u64 * 4).unwrap());
     let count = state[STATE_DRAW as usize] as u64;
-    let vertices = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.vertices, count.max(1) * 32));
-    let bricks = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.bricks, u.num_bricks() as u64 * 4));
+    let vertices = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.vertices, count.max(1) * 32).unwrap());
+    let bricks = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.bricks, u.num_bricks() as u64 * 4).unwrap());
     GpuSurface { vertices: vertices[..count as usize].to_vec(), state, bricks }
 }
 

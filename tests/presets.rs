@@ -85,6 +85,7 @@ fn loading_a_preset_asset_changes_the_simulation_and_bad_files_keep_the_current_
     app.update();
     assert!(failures(&mut app).is_empty());
     assert_eq!(SnowPreset::load(&dir.join("presets/mine.ron")).unwrap().dem.spring, 7.5e4, "saved under the asset folder");
+    assert!(!dir.join("presets/mine.ron.tmp").exists(), "written whole, then renamed over the preset");
     app.world_mut().resource_mut::<DemParams>().spring = 1.0e5;
     app.world_mut().write_message(LoadPreset("presets/mine.ron".into()));
     update_until(&mut app, |app| app.world().resource::<DemParams>().spring == 7.5e4);

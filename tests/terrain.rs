@@ -253,7 +253,7 @@ fn a_4096_square_dem_with_a_million_particles_runs_within_default_limits() {
     sim.encode_substeps(&mut encoder, 2);
     queue.submit([encoder.finish()]);
     let out: Vec<bevy_avalanche::sim::layout::Particle> =
-        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&device, &queue, &sim.particles, n as u64 * 32));
+        bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(&device, &queue, &sim.particles, n as u64 * 32).unwrap());
     let live = out.iter().filter(|p| p.is_alive()).count();
     assert_eq!(live, n as usize, "every particle still on the terrain");
     assert!(out.iter().all(|p| p.position().is_finite() && p.velocity().is_finite()));

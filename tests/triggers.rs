@@ -153,7 +153,7 @@ fn blasts_on_the_gpu_push_as_the_cpu_oracle_does() {
     let run = |mut sim: HeadlessSim| {
         sim.add(&ps);
         sim.blast(&blasts);
-        sim.particles()
+        sim.particles().unwrap()
     };
     let cpu = run(HeadlessSim::cpu(g, ps.len() as u32, &planes, u));
     let gpu = run(HeadlessSim::gpu_on(gpu().device.clone(), gpu().queue.clone(), g, ps.len() as u32, &planes, u).unwrap());

@@ -109,6 +109,8 @@ pub fn load_library(app: &mut bevy::app::App) {
     if !shaders.contains(&CONSTANTS_SHADER) {
         let source = format!("#define_import_path bevy_avalanche::constants\n{SHARED_WGSL}");
         let shader = bevy::shader::Shader::from_wgsl(source, concat!(file!(), "/SHARED_WGSL"));
-        shaders.insert(&CONSTANTS_SHADER, shader).expect("a uuid handle is always valid");
+        if let Err(e) = shaders.insert(&CONSTANTS_SHADER, shader) {
+            bevy::log::error!("bevy_avalanche: the constants shader library was not added: {e}");
+        }
     }
 }

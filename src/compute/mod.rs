@@ -133,8 +133,13 @@ pub fn max_binding(device: &wgpu::Device) -> u64 {
     limits.max_storage_buffer_binding_size.min(limits.max_buffer_size)
 }
 
+/// Why a buffer could not be copied back: the device was lost, or the mapping failed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("reading a GPU buffer back: {0}")]
+pub struct GpuReadError(pub String);
+
 /// Copies `bytes` of `buffer` to the CPU, waiting for the GPU (tests, benchmarks, `--headless`).
-pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: &wgpu::Buffer, bytes: u64) -> Vec<u8> {
+pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: &wgpu::Buffer, bytes: u64) -> Result<Vec<u8>, GpuReadError> {
     let size = bytes.next_multiple_of(4).max(4);
     let staging = device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("avalanche blocking readback"),
@@ -145,12 +150,20 @@ pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: 
     let mut encoder = device.create_command_encoder(&Default::default());
     encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
     queue.submit([encoder.finish()]);
-    staging.map_async(wgpu::MapMode::Read, .., |r| r.expect("map readback buffer"));
-    device.poll(wgpu::PollType::wait_indefinitely()).expect("GPU poll");
+    let (sender, mapped) = std::sync::mpsc::channel();
+    staging.map_async(wgpu::MapMode::Read, .., move |r| {
+        let _ = sender.send(r);
+    });
+    device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuReadError(e.to_string()))?;
+    match mapped.try_recv() {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => return Err(GpuReadError(e.to_string())),
+        Err(_) => return Err(GpuReadError("the buffer was not mapped".into())),
+    }
     let mut data = staging.get_mapped_range(..).to_vec();
     staging.unmap();
     data.truncate(bytes as usize);
-    data
+    Ok(data)
 }
 
 /// A device of its own, outside any Bevy app, for tests, benchmarks and tools. Honours

@@ -25,8 +25,10 @@ pub struct ScanUniform {
 /// Element counts of each level for `len` elements: level k+1 holds level k's block sums.
 pub fn scan_levels(len: u32) -> Vec<u32> {
     let mut levels = vec![len.max(1)];
-    while *levels.last().unwrap() > SCAN_BLOCK {
-        levels.push(levels.last().unwrap().div_ceil(SCAN_BLOCK));
+    let mut top = len.max(1);
+    while top > SCAN_BLOCK {
+        top = top.div_ceil(SCAN_BLOCK);
+        levels.push(top);
     }
     levels
 }
@@ -41,6 +43,7 @@ pub struct ScanKernels {
 
 impl ScanKernels {
     /// Compiles the scan's module.
+    #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point of a constant list")]
     pub fn new(device: &wgpu::Device) -> Self {
         let (label, parts, entries) = MODULE;
         let mut pipelines = compile(device, label, parts, entries).into_iter();

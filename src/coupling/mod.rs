@@ -216,7 +216,7 @@ fn deliver_impulses(
 ) {
     let readout = match cpu {
         Some(mut cpu) => Some(ImpulseReadout { impulses: cpu.take_impulses(), frame: frame.0 }),
-        None => channel.0.lock().unwrap().take(),
+        None => channel.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take(),
     };
     let Some(readout) = readout else { return };
     // A paused clock delivers nothing the contact events should read as the snow leaving.

@@ -60,8 +60,15 @@ impl IceCliff {
         noise.set_noise_type(Some(NoiseType::OpenSimplex2));
         noise.set_fractal_type(Some(FractalType::FBm));
         noise.set_fractal_octaves(Some(4));
-        let (w, d) = (self.cells.x + 1, self.cells.y + 1);
-        let heights = (0..w * d).map(|i| self.height_at(&noise, (i % w) as f32, (i / w) as f32)).collect();
-        Heightmap::new(w, d, 1.0, Vec2::ZERO, heights).expect("the cliff map is valid")
+        // Out-of-range fields fall back as in `Heightmap::generated`.
+        let cells = self.cells.clamp(UVec2::ONE, UVec2::splat(Heightmap::MAX_CELLS));
+        let (w, d) = (cells.x + 1, cells.y + 1);
+        let heights = (0..w * d)
+            .map(|i| {
+                let h = self.height_at(&noise, (i % w) as f32, (i / w) as f32);
+                if h.is_finite() { h } else { 0.0 }
+            })
+            .collect();
+        Heightmap { width: w, depth: d, cell_size: 1.0, origin: Vec2::ZERO, heights }
     }
 }

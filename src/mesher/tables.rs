@@ -23,6 +23,7 @@ pub fn corner(c: u8) -> [f32; 3] {
     [(c & 1) as f32, ((c >> 1) & 1) as f32, ((c >> 2) & 1) as f32]
 }
 
+#[allow(clippy::expect_used, reason = "the marching-cubes tables are built from constants, not input")]
 fn edge_between(a: u8, b: u8) -> u8 {
     let key = (a.min(b), a.max(b));
     EDGES.iter().position(|&e| e == key).expect("adjacent corners") as u8
@@ -62,6 +63,7 @@ pub fn case_tables() -> &'static CaseTables {
     })
 }
 
+#[allow(clippy::expect_used, reason = "the marching-cubes tables are built from constants, not input")]
 fn case_triangles(case: u8) -> Vec<[u8; 3]> {
     let inside = |c: u8| case >> c & 1 == 1;
     // Segments between crossing edges, face by face.

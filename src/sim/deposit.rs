@@ -96,7 +96,9 @@ impl SnowDeposit {
             let mut d = Self::on(planes);
             let per = deposit_height_per_count(planes.cell_size);
             let heights = planes.heights.iter().zip(&counts).map(|(h, &c)| h + c as f32 * per).collect();
-            d.surface.as_mut().expect("fitted").heights = Arc::new(heights);
+            if let Some(surface) = d.surface.as_mut() {
+                surface.heights = Arc::new(heights);
+            }
             d.counts = Arc::new(counts);
             d
         })
@@ -200,10 +202,10 @@ impl SnowDeposit {
         Some(write_asc(&header, &self.depths()))
     }
 
-    /// Saves [`SnowDeposit::to_asc`] to `path`.
+    /// Saves [`SnowDeposit::to_asc`] to `path`, atomically ([`crate::atomic::write`]).
     pub fn save_asc(&self, path: &std::path::Path) -> std::io::Result<()> {
         let text = self.to_asc().ok_or_else(|| std::io::Error::other("the deposit lies on no terrain yet"))?;
-        std::fs::write(path, text)
+        crate::atomic::write(path, text)
     }
 }
 
@@ -268,7 +270,7 @@ pub(super) fn collect_deposit(
             }
         }
         None => {
-            let copy = channel.0.lock().unwrap().take();
+            let copy = channel.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take();
             if let Some((frame, counts)) = copy
                 && frame >= *cleared
                 && let Some(next) = SnowDeposit::from_counts(&planes, counts)

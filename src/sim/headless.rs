@@ -7,7 +7,7 @@ use super::cpu::CpuSim;
 use super::gpu::{GpuSim, GpuSimError};
 use super::grid::SimGrid;
 use super::layout::{Blast, CONTACT_GRANULAR, Particle, ParticleHistory, SimUniform, StepCounters};
-use crate::compute::{headless_device, read_buffer_blocking};
+use crate::compute::{GpuReadError, headless_device, read_buffer_blocking};
 use crate::terrain::TerrainPlanes;
 
 /// Why a GPU simulation could not be set up.
@@ -193,38 +193,40 @@ impl<'a> HeadlessSim<'a> {
 
     /// Gives up the slots past the last live particle, so the next [`HeadlessSim::add`] takes
     /// them (as an app's releases do; run a substep after removals first, whose sort puts the
-    /// removed particles last). Waits for the GPU.
-    pub fn recycle(&mut self) {
-        let kept = self.particles().iter().rposition(Particle::is_alive).map_or(0, |i| i + 1) as u32;
+    /// removed particles last). Waits for the GPU; `Err`, and nothing given up, if it cannot be
+    /// read.
+    pub fn recycle(&mut self) -> Result<(), GpuReadError> {
+        let kept = self.particles()?.iter().rposition(Particle::is_alive).map_or(0, |i| i + 1) as u32;
         if let Engine::Cpu(cpu) = &mut self.engine {
             cpu.trim_removed();
         }
         self.slots = kept;
         // The same law as before: this cannot fail.
         self.set_uniform(self.uniform).ok();
+        Ok(())
     }
 
     /// The deposit's counts per height sample (see [`super::deposit::SnowDeposit`]).
-    pub fn deposit(&self) -> Vec<u32> {
+    pub fn deposit(&self) -> Result<Vec<u32>, GpuReadError> {
         let samples = self.planes.heights.len();
-        match &self.engine {
+        Ok(match &self.engine {
             Engine::Cpu(cpu) if cpu.deposit.lies_on(self.planes) => cpu.deposit.counts().to_vec(),
             Engine::Cpu(_) => vec![0; samples],
-            Engine::Gpu { sim, device, queue } => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.deposit, samples as u64 * 4)),
-        }
+            Engine::Gpu { sim, device, queue } => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.deposit, samples as u64 * 4)?),
+        })
     }
 
-    /// The whole state after the last substep (waits for the GPU).
-    pub fn state(&self) -> SimState {
+    /// The whole state after the last substep (waits for the GPU; `Err` if it cannot be read).
+    pub fn state(&self) -> Result<SimState, GpuReadError> {
         let history = match &self.engine {
             _ if self.uniform.contact_model != CONTACT_GRANULAR => Vec::new(),
             Engine::Cpu(cpu) => cpu.history.clone(),
             Engine::Gpu { sim, device, queue } => {
                 let bytes = self.slots as u64 * std::mem::size_of::<ParticleHistory>() as u64;
-                bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.history_buffer(), bytes))
+                bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.history_buffer(), bytes)?)
             }
         };
-        SimState { particles: self.particles(), history, tags: self.tags(), counters: self.counters(), next_tag: self.next_tag }
+        Ok(SimState { particles: self.particles()?, history, tags: self.tags()?, counters: self.counters()?, next_tag: self.next_tag })
     }
 
     /// Replaces everything added so far with `state` (taken from a simulation set up with the
@@ -255,37 +257,38 @@ impl<'a> HeadlessSim<'a> {
         self.set_uniform(self.uniform).map_err(|e| e.to_string())
     }
 
-    /// The particles after the last substep, in the simulation's (grid) order.
-    pub fn particles(&self) -> Vec<Particle> {
-        match &self.engine {
+    /// The particles after the last substep, in the simulation's (grid) order (waits for the
+    /// GPU; `Err` if the device is lost).
+    pub fn particles(&self) -> Result<Vec<Particle>, GpuReadError> {
+        Ok(match &self.engine {
             Engine::Cpu(cpu) => cpu.particles.clone(),
             Engine::Gpu { sim, device, queue } => {
                 let bytes = self.slots as u64 * std::mem::size_of::<Particle>() as u64;
-                bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.particles, bytes))
+                bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, &sim.particles, bytes)?)
             }
-        }
+        })
     }
 
     /// Each slot's tag, in the order of [`HeadlessSim::particles`]: the particle's place in the
     /// order of [`HeadlessSim::add`] calls (0 for the first particle added).
-    pub fn tags(&self) -> Vec<u32> {
-        match &self.engine {
+    pub fn tags(&self) -> Result<Vec<u32>, GpuReadError> {
+        Ok(match &self.engine {
             Engine::Cpu(cpu) => cpu.tags.clone(),
             Engine::Gpu { sim, device, queue } => match sim.tags_buffer() {
-                Some(b) => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, b, self.slots as u64 * 4)),
+                Some(b) => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, b, self.slots as u64 * 4)?),
                 None => vec![0; self.slots as usize],
             },
-        }
+        })
     }
 
     /// The removal counters so far.
-    pub fn counters(&self) -> StepCounters {
-        match &self.engine {
+    pub fn counters(&self) -> Result<StepCounters, GpuReadError> {
+        Ok(match &self.engine {
             Engine::Cpu(cpu) => cpu.counters,
             Engine::Gpu { sim, device, queue } => {
-                bytemuck::pod_read_unaligned(&read_buffer_blocking(device, queue, &sim.counters, std::mem::size_of::<StepCounters>() as u64))
+                bytemuck::pod_read_unaligned(&read_buffer_blocking(device, queue, &sim.counters, std::mem::size_of::<StepCounters>() as u64)?)
             }
-        }
+        })
     }
 
     /// Particles added so far (live and removed).

@@ -356,14 +356,14 @@ fn map_readback(
         substeps: copy.substeps,
     });
     if let Some(readout) = readout {
-        *channel.0.lock().unwrap() = Some(readout);
+        *channel.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(readout);
     }
     if let Some(readout) = state.counter_readback.poll(|data, frame| (frame, pod_read_unaligned::<StepCounters>(&data[..COUNTERS as usize]))) {
         state.baked_seen = readout.1.baked;
-        *counters.0.lock().unwrap() = Some(readout);
+        *counters.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(readout);
     }
     if let Some(readout) = state.deposit_readback.poll(|data, frame| (frame, pod_collect_to_vec::<u8, u32>(data))) {
-        *deposit.0.lock().unwrap() = Some(readout);
+        *deposit.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(readout);
     }
     let readout = state.impulse_readback.poll(|data, frame| ImpulseReadout { impulses: pod_collect_to_vec::<u8, BodyImpulse>(data), frame });
     if let Some(readout) = readout {
@@ -383,7 +383,7 @@ fn collect_readback(
         stats.substeps += clock.context().substeps() as u64;
         stats.sim_time = clock.elapsed_secs();
         stats.slots = slots.in_use;
-        if let Some((frame, c)) = counters.0.lock().unwrap().take()
+        if let Some((frame, c)) = counters.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take()
             && slots.removed_by(frame, c.gone())
         {
             stats.removed_outside = c.removed_outside;
@@ -392,7 +392,7 @@ fn collect_readback(
             stats.live = slots.live(c.gone()) as u32;
         }
     }
-    let Some(readout) = channel.0.lock().unwrap().take() else {
+    let Some(readout) = channel.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take() else {
         return;
     };
     stats.measure(&readout.particles, readout.counters);

@@ -99,18 +99,45 @@ impl Heightmap {
         Ok(Self { width, depth, cell_size, origin, heights })
     }
 
-    /// A flat plane at height `y`, `cells` × `cells` cells.
+    /// A flat plane at height `y`, `cells` × `cells` cells. Out-of-range arguments fall back to
+    /// valid ones (see [`Heightmap::generated`]); a non-finite `y` to 0.
     pub fn flat(cells: u32, cell_size: f32, y: f32) -> Self {
-        let n = cells + 1;
-        Self::new(n, n, cell_size, Vec2::ZERO, vec![y; (n * n) as usize]).expect("valid flat map")
+        let y = if y.is_finite() { y } else { 0.0 };
+        Self::generated(cells, cell_size, |_, _| y)
     }
 
-    /// A plane tilted by `angle` (radians) falling along +x, `cells` × `cells` cells.
+    /// A plane tilted by `angle` (radians; non-finite: 0, else within ±89°) falling along +x,
+    /// `cells` × `cells` cells (see [`Heightmap::generated`]).
     pub fn inclined(cells: u32, cell_size: f32, angle: f32) -> Self {
+        let angle = if angle.is_finite() { angle.clamp(-89f32.to_radians(), 89f32.to_radians()) } else { 0.0 };
+        let slope = angle.tan();
+        let top = cells.clamp(1, Self::MAX_CELLS) as f32 * Self::valid_cell(cell_size) * slope;
+        Self::generated(cells, cell_size, |x, _| top - x * slope)
+    }
+
+    /// The most cells along a side of a generated map ([`Heightmap::flat`],
+    /// [`Heightmap::inclined`], procedural maps): 16384 (a 16385² grid of f32 is 1 GiB).
+    pub const MAX_CELLS: u32 = 16384;
+
+    /// `cell_size` if it is finite and > 0, else 1 m.
+    pub(crate) fn valid_cell(cell_size: f32) -> f32 {
+        if cell_size.is_finite() && cell_size > 0.0 { cell_size } else { 1.0 }
+    }
+
+    /// A square map of `cells` × `cells` cells (clamped to 1..=[`Heightmap::MAX_CELLS`]) of
+    /// `cell_size` m (one of 1 m where it is not finite and > 0), the height at (x, z) metres
+    /// from the corner given by `height`; a height that is not finite becomes 0.
+    pub fn generated(cells: u32, cell_size: f32, height: impl Fn(f32, f32) -> f32) -> Self {
+        let (cells, cell_size) = (cells.clamp(1, Self::MAX_CELLS), Self::valid_cell(cell_size));
         let n = cells + 1;
-        let top = cells as f32 * cell_size * angle.tan();
-        let heights = (0..n * n).map(|i| top - (i % n) as f32 * cell_size * angle.tan()).collect();
-        Self::new(n, n, cell_size, Vec2::ZERO, heights).expect("valid inclined map")
+        let heights = (0..n * n)
+            .map(|i| {
+                let h = height((i % n) as f32 * cell_size, (i / n) as f32 * cell_size);
+                if h.is_finite() { h } else { 0.0 }
+            })
+            .collect();
+        // Every check of `new` holds by construction.
+        Self { width: n, depth: n, cell_size, origin: Vec2::ZERO, heights }
     }
 
     /// The height of sample (ix, iz) (m; NaN where NODATA).

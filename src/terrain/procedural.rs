@@ -40,9 +40,13 @@ impl ProceduralMountain {
         self.height * (slope - 0.12 * valley + 0.035 * relief * (0.3 + slope))
     }
 
-    /// Builds the heightmap, rows in parallel.
+    /// Builds the heightmap, rows in parallel. Out-of-range fields fall back to valid values
+    /// ([`Heightmap::generated`]'s: cells within 1..=[`Heightmap::MAX_CELLS`], a cell of 1 m, a
+    /// non-finite height 0).
     pub fn build(&self) -> Heightmap {
-        let n = self.cells.max(1) + 1;
+        let height = if self.height.is_finite() { self.height } else { 0.0 };
+        let this = Self { height, ..*self };
+        let n = self.cells.clamp(1, Heightmap::MAX_CELLS) + 1;
         let mut noise = FastNoiseLite::with_seed(self.seed);
         noise.set_noise_type(Some(NoiseType::OpenSimplex2));
         noise.set_fractal_type(Some(FractalType::FBm));
@@ -52,9 +56,9 @@ impl ProceduralMountain {
         let mut heights = vec![0.0; (n * n) as usize];
         heights.par_chunks_mut(n as usize).enumerate().for_each(|(iz, row)| {
             for (ix, h) in row.iter_mut().enumerate() {
-                *h = self.height_at(&noise, ix as f32 * inv, iz as f32 * inv);
+                *h = this.height_at(&noise, ix as f32 * inv, iz as f32 * inv);
             }
         });
-        Heightmap::new(n, n, self.cell_size, Vec2::ZERO, heights).expect("procedural map is valid")
+        Heightmap { width: n, depth: n, cell_size: Heightmap::valid_cell(self.cell_size), origin: Vec2::ZERO, heights }
     }
 }

@@ -326,7 +326,7 @@ pub fn run_baking_bench(slab: u32, seconds: f64, with_cpu: bool) -> Result<Bakin
         let mut sim = HeadlessSim::cpu(grid, slab, &planes, SimUniform { bake_time: 0.0, ..u });
         sim.add(&slab_at(slab, corner(0)));
         sim.step((3.0 / u.dt) as u32);
-        sim.particles()
+        sim.particles().map_err(|e| e.to_string())?
     };
     let resting: Vec<Particle> = (1..10u32)
         .flat_map(|k| {
@@ -342,10 +342,10 @@ pub fn run_baking_bench(slab: u32, seconds: f64, with_cpu: bool) -> Result<Bakin
                 // Long enough for the copies' rest clocks to run out.
                 sim.step((1.5 * u.bake_time / u.dt) as u32);
                 sim.bake();
-                assert_eq!(sim.counters().baked as usize, resting.len(), "the nine earlier slabs baked");
+                assert_eq!(sim.counters().expect("the counters read back").baked as usize, resting.len(), "the nine earlier slabs baked");
                 // A substep sorts the baked particles last; the moving slab takes their slots.
                 sim.step(1);
-                sim.recycle();
+                sim.recycle().expect("the particles read back");
             } else {
                 let mut plain = *sim.uniform();
                 plain.bake_time = 0.0;
@@ -358,7 +358,8 @@ pub fn run_baking_bench(slab: u32, seconds: f64, with_cpu: bool) -> Result<Bakin
                 sim.step(frame);
                 sim.bake();
             }
-            sim.counters();
+            // Waits for the GPU; a lost device shows in the next read.
+            let _ = sim.counters();
         })
     };
     let gpu = |earlier| -> Result<f64, String> {

@@ -4,6 +4,7 @@
 
 pub mod headless;
 pub mod scene;
+pub mod soak;
 
 use bevy::prelude::*;
 use bevy_avalanche::sim::spawn::ReleaseZone;

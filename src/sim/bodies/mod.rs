@@ -38,7 +38,7 @@ pub struct ImpulseChannel(pub Arc<Mutex<Option<ImpulseReadout>>>);
 
 impl ImpulseChannel {
     pub fn deliver(&self, readout: ImpulseReadout) {
-        let mut slot = self.0.lock().unwrap();
+        let mut slot = self.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
         match slot.as_mut() {
             Some(pending) => {
                 BodyImpulse::accumulate(&mut pending.impulses, &readout.impulses);

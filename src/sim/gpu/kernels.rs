@@ -42,6 +42,7 @@ pub struct Kernels {
 }
 
 impl Kernels {
+    #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point of a constant list")]
     pub fn new(device: &wgpu::Device) -> Self {
         let mut it = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries));
         let mut next = || it.next().expect("one pipeline per entry point");

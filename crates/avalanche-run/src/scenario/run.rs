@@ -308,7 +308,8 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
     let (mut stop_time, mut reason) = (None, "duration reached".to_string());
     let mut next_line = 0.1;
     let (start_t, start_steps) = (st.t, st.steps);
-    let (mut particles, mut counters) = (stepper.particles(), stepper.counters());
+    let lost = |e: bevy_avalanche::compute::GpuReadError| ScenarioError::new(&l.file, format!("GPU path: {e}"));
+    let (mut particles, mut counters) = (stepper.particles().map_err(lost)?, stepper.counters().map_err(lost)?);
     loop {
         let stopping = opts.stop.load(Ordering::Relaxed);
         if let Some(c) = &opts.checkpoints
@@ -318,7 +319,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         {
             let at = RunState { wall_time_s: st.wall_time_s + started.elapsed().as_secs_f64(), ..st.clone() };
             // A checkpoint that cannot be written loses no work of this run: it goes on.
-            if let Err(e) = checkpoint::write(&c.dir, &fingerprint, stepper.state(), &at) {
+            if let Err(e) = stepper.state().map_err(|e| e.to_string()).and_then(|state| checkpoint::write(&c.dir, &fingerprint, state, &at)) {
                 warnings.push(format!("checkpoint at t = {:.2} s not written: {e}", st.t));
             }
             checkpointed = (Instant::now(), st.steps);
@@ -333,7 +334,8 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         raise(&mut st.peak_speed, &speed);
         raise(&mut st.peak_thickness, &thickness);
         if s.outputs.travel_angle {
-            raise(&mut st.peak_travel_angle, &raster.mean(st.travel.update(&particles, &stepper.tags()).into_iter()));
+            let tags = stepper.tags().map_err(lost)?;
+            raise(&mut st.peak_travel_angle, &raster.mean(st.travel.update(&particles, &tags).into_iter()));
         }
         if st.pending_steps.first().is_some_and(|&at| at <= t + 0.5 * dt) {
             st.pending_steps.remove(0);
@@ -359,7 +361,7 @@ pub fn run(l: &LoadedScenario, opts: &RunOptions) -> Result<RunResult, ScenarioE
         }
         let k = chunk.min(((s.duration - t) / dt).ceil().max(1.0) as u32);
         stepper.step(k);
-        (particles, counters) = (stepper.particles(), stepper.counters());
+        (particles, counters) = (stepper.particles().map_err(lost)?, stepper.counters().map_err(lost)?);
         st.steps += k as u64;
         st.t += k as f32 * dt;
         let t = st.t;
