@@ -93,12 +93,8 @@ fn a_run_killed_at_any_moment_resumes_to_the_uninterrupted_outputs() {
     let expected = outputs(&reference);
     for trial in 0..2u64 {
         let out = scratch(&format!("resume_{trial}"));
-        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-            .args(["--exact", "checkpoint::resume_child", "--ignored", "--test-threads=1", "--quiet"])
-            .env("AVALANCHE_RESUME_OUT", &out)
-            .stdout(std::process::Stdio::null())
-            .spawn()
-            .unwrap();
+        let mut child =
+            crate::common::helper_process("checkpoint::resume_child", "AVALANCHE_RESUME_OUT", &out).stdout(std::process::Stdio::null()).spawn().unwrap();
         let started = std::time::Instant::now();
         while checkpoint_files(&out).len() < 1 + trial as usize && started.elapsed().as_secs() < 120 {
             std::thread::sleep(Duration::from_millis(5));

@@ -155,6 +155,15 @@ pub fn scratch(name: &str) -> std::path::PathBuf {
     dir
 }
 
+/// This test binary running only the ignored helper test `test` (its module path), with `var`
+/// set to `value` in its environment: a process of its own, for tests that kill it or measure
+/// its memory.
+pub fn helper_process(test: &str, var: &str, value: impl AsRef<std::ffi::OsStr>) -> std::process::Command {
+    let mut command = std::process::Command::new(std::env::current_exe().unwrap());
+    command.args(["--exact", test, "--ignored", "--test-threads=1", "--nocapture"]).env(var, value);
+    command
+}
+
 /// The runner's options for a quiet run on the CPU oracle.
 pub fn cpu_run() -> avalanche_run::scenario::RunOptions {
     avalanche_run::scenario::RunOptions {

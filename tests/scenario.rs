@@ -415,9 +415,7 @@ fn an_output_killed_mid_write_is_old_or_new_never_truncated() {
     let dir = crate::common::scratch("atomic");
     let target = dir.join("summary.json");
     for trial in 0..4u64 {
-        let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-            .args(["--exact", "scenario::atomic_write_child", "--ignored", "--test-threads=1", "--quiet"])
-            .env("AVALANCHE_ATOMIC_TARGET", &target)
+        let mut child = crate::common::helper_process("scenario::atomic_write_child", "AVALANCHE_ATOMIC_TARGET", &target)
             .stdout(std::process::Stdio::null())
             .spawn()
             .unwrap();

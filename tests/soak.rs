@@ -51,11 +51,7 @@ fn short_soak_child() {
 #[test]
 fn a_short_soak_on_each_path_counts_every_particle_and_stays_flat() {
     for path in ["cpu", "gpu"] {
-        let out = std::process::Command::new(std::env::current_exe().unwrap())
-            .args(["--exact", "soak::short_soak_child", "--ignored", "--test-threads=1", "--nocapture"])
-            .env("AVALANCHE_SOAK_PATH", path)
-            .output()
-            .unwrap();
+        let out = crate::common::helper_process("soak::short_soak_child", "AVALANCHE_SOAK_PATH", path).output().unwrap();
         let text = String::from_utf8_lossy(&out.stdout);
         assert!(out.status.success(), "the {path} soak failed:\n{text}\n{}", String::from_utf8_lossy(&out.stderr));
     }
