@@ -200,3 +200,24 @@ fn broken_snow_colliders_are_skipped_and_the_snow_stays_finite() {
     let stats = app.world().resource::<SimStats>();
     assert!(stats.live > 100 && stats.removed_non_finite == 0 && stats.centroid.is_finite(), "{stats:?}");
 }
+
+/// Generated heightmaps take out-of-range arguments without a panic, falling back as documented:
+/// at least one cell a side, a 1 m cell, height 0 where a height is not finite, slopes within
+/// ±89°.
+#[test]
+fn generated_heightmaps_fall_back_on_bad_arguments() {
+    use bevy_avalanche::terrain::ProceduralMountain;
+    let flat = Heightmap::flat(0, f32::NAN, f32::INFINITY);
+    assert_eq!((flat.width, flat.depth, flat.cell_size), (2, 2, 1.0));
+    assert!(flat.heights.iter().all(|&h| h == 0.0));
+    let level = Heightmap::inclined(4, -1.0, f32::NAN);
+    assert!(level.cell_size == 1.0 && level.heights.iter().all(|&h| h == 0.0), "{:?}", level.heights);
+    let steep = Heightmap::inclined(4, 1.0, 10.0);
+    let drop = steep.heights[0] - steep.heights[1];
+    assert!((drop - 89f32.to_radians().tan()).abs() < 1e-3, "clamped to 89°: a drop of {drop} m a cell");
+    let m = ProceduralMountain { cells: 0, cell_size: f32::NAN, height: f32::INFINITY, seed: 1 }.build();
+    assert_eq!((m.width, m.depth, m.cell_size), (2, 2, 1.0));
+    assert!(m.heights.iter().all(|h| h.is_finite()));
+    // What they give loads as terrain.
+    assert!(Heightmap::new(m.width, m.depth, m.cell_size, m.origin, m.heights.clone()).is_ok());
+}
