@@ -347,27 +347,23 @@ pub fn run_jobs(jobs: &[Job], out: &Path, opts: &super::RunOptions) -> Result<Ve
         // Each run keeps its checkpoints in its own folder. Resuming, a run whose outputs are
         // written and whose checkpoints are gone is done; one with checkpoints continues from
         // them; one without starts afresh.
-        let checkpoints = opts.checkpoints.as_ref().map(|c| {
-            let mine = super::checkpoint::Checkpoints::dir_for(&dir);
-            super::checkpoint::Checkpoints { resume: c.resume && super::checkpoint::any(&mine), dir: mine, every: c.every }
-        });
-        if let Some(c) = &checkpoints
-            && opts.checkpoints.as_ref().is_some_and(|c| c.resume)
-            && !c.resume
-            && dir.join("summary.json").is_file()
-        {
+        let resuming = opts.checkpoints.as_ref().is_some_and(|c| c.resume);
+        let mine = super::checkpoint::Checkpoints::dir_for(&dir);
+        let interrupted = super::checkpoint::any(&mine);
+        if resuming && !interrupted && dir.join("summary.json").is_file() {
             folders.push(dir);
             if let Some(bar) = &bar {
                 bar.inc(1);
             }
             continue;
         }
-        let quiet = super::RunOptions { backend: opts.backend, progress: super::Progress::Quiet, stop: opts.stop.clone(), checkpoints: checkpoints.clone() };
+        let checkpoints = opts.checkpoints.as_ref().map(|c| super::checkpoint::Checkpoints { dir: mine, every: c.every, resume: resuming && interrupted });
+        let quiet = super::RunOptions { backend: opts.backend, progress: super::Progress::Quiet, stop: opts.stop.clone(), checkpoints };
         let l = super::LoadedScenario::from_scenario(job.scenario.clone(), &job.file)?;
         let mut r = super::run(&l, &quiet)?;
         r.summary.job = Some(job.info());
         super::write_outputs(&dir, &l, &r)?;
-        if let Some(c) = &checkpoints {
+        if let Some(c) = &quiet.checkpoints {
             super::checkpoint::finish(c, r.summary.stop_reason == super::run::INTERRUPTED);
         }
         folders.push(dir);
