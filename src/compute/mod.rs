@@ -155,10 +155,12 @@ pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: 
         let _ = sender.send(r);
     });
     device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuReadError(e.to_string()))?;
-    match mapped.try_recv() {
+    // The callback may run in another thread's poll of the same device, a moment after ours
+    // returns: wait for it (a lost device calls it with an error).
+    match mapped.recv_timeout(std::time::Duration::from_secs(60)) {
         Ok(Ok(())) => {}
         Ok(Err(e)) => return Err(GpuReadError(e.to_string())),
-        Err(_) => return Err(GpuReadError("the buffer was not mapped".into())),
+        Err(_) => return Err(GpuReadError("the buffer was not mapped within 60 s".into())),
     }
     let mut data = staging.get_mapped_range(..).to_vec();
     staging.unmap();
