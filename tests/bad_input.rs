@@ -156,12 +156,12 @@ fn more_particles_than_the_device_allows_is_an_error() {
 #[test]
 fn a_mesher_too_large_for_the_device_is_an_error() {
     use bevy_avalanche::mesher::MesherSettings;
-    use bevy_avalanche::mesher::gpu::GpuMesher;
+    use bevy_avalanche::mesher::gpu::{GpuMesher, MesherError};
     let g = gpu();
     let sim = GpuSim::new(&g.device, grid(UVec3::splat(8)), 16).unwrap();
     let huge = MesherSettings { max_triangles: u32::MAX, dims: UVec3::splat(16), ..Default::default() }.uniform(157.0, 0.5);
     let err = GpuMesher::new(&g.device, &g.queue, &sim, &sim.particles, huge).err().expect("too many triangles");
-    assert_eq!(err.what, "vertex buffer");
+    assert!(matches!(err, MesherError::TooLarge(e) if e.what == "vertex buffer"));
     let wide = MesherSettings { dims: UVec3::splat(2048), ..Default::default() }.uniform(157.0, 0.5);
     assert!(GpuMesher::new(&g.device, &g.queue, &sim, &sim.particles, wide).is_err(), "2048³ samples cannot fit");
 }

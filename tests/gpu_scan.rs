@@ -17,7 +17,7 @@ fn exclusive_scan_matches_the_cpu_at_every_level_count() {
         contents: bytemuck::cast_slice(&data),
         usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
     });
-    let mut scan = PrefixScan::new(&g.device, &buffer, capacity as u32);
+    let mut scan = PrefixScan::new(&g.device, &buffer, capacity as u32).expect("the scan compiles");
     for len in [1usize, 2047, 2048, 2049, 262_144, 262_145, 4_194_304, 4_194_305, 4_200_000] {
         g.queue.write_buffer(&buffer, 0, bytemuck::cast_slice(&data));
         scan.set_len(&g.queue, len as u32);

@@ -80,25 +80,63 @@ pub fn wgsl_source(parts: &[&str]) -> String {
     lines.filter(|l| !directive(l)).collect::<Vec<_>>().join("\n")
 }
 
+/// Why the device refused a kernel: its WGSL, a limit the kernel exceeds (workgroup storage,
+/// bindings), or a lost device.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("compiling {label}: {message}")]
+pub struct KernelError {
+    /// The module.
+    pub label: String,
+    /// What the device said.
+    pub message: String,
+}
+
+/// Runs `f` inside error scopes on `device` and returns what they caught (out-of-memory,
+/// internal and validation errors; the first found).
+///
+/// wgpu 29 as Bevy 0.19 builds it (without its `std` feature) keeps one error-scope stack per
+/// device rather than per thread, so scopes pushed from two threads at once pop out of order
+/// (a panic). Every scope this crate opens goes through here, one at a time.
+pub fn scoped<T>(device: &wgpu::Device, f: impl FnOnce() -> T) -> (T, Option<wgpu::Error>) {
+    static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+    let scopes = [wgpu::ErrorFilter::OutOfMemory, wgpu::ErrorFilter::Internal, wgpu::ErrorFilter::Validation].map(|filter| device.push_error_scope(filter));
+    let out = f();
+    // Innermost first.
+    let mut error = None;
+    for scope in scopes.into_iter().rev() {
+        if let Some(e) = bevy::tasks::block_on(scope.pop()) {
+            error.get_or_insert(e);
+        }
+    }
+    (out, error)
+}
+
 /// Compiles one WGSL module (its `parts` joined) and a pipeline per entry point, layouts derived
-/// from the shader.
-pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&str]) -> Vec<wgpu::ComputePipeline> {
-    let module =
-        device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(Cow::Owned(wgsl_source(parts))) });
-    entries
-        .iter()
-        .map(|entry| {
-            note_pipeline();
-            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: None,
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
+/// from the shader; what the device refuses is returned rather than raised.
+pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&str]) -> Result<Vec<wgpu::ComputePipeline>, KernelError> {
+    let (pipelines, error) = scoped(device, || {
+        let source = wgpu::ShaderSource::Wgsl(Cow::Owned(wgsl_source(parts)));
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source });
+        entries
+            .iter()
+            .map(|entry| {
+                note_pipeline();
+                device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                    label: Some(entry),
+                    layout: None,
+                    module: &module,
+                    entry_point: Some(entry),
+                    compilation_options: Default::default(),
+                    cache: None,
+                })
             })
-        })
-        .collect()
+            .collect()
+    });
+    match error {
+        None => Ok(pipelines),
+        Some(e) => Err(KernelError { label: label.to_owned(), message: e.to_string() }),
+    }
 }
 
 /// A storage buffer of at least `size` bytes (rounded up to 16), copyable both ways.
@@ -147,13 +185,19 @@ pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: 
         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
-    let mut encoder = device.create_command_encoder(&Default::default());
-    encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
-    queue.submit([encoder.finish()]);
+    // A lost device makes the copy and the mapping invalid: an error, not a panic.
     let (sender, mapped) = std::sync::mpsc::channel();
-    staging.map_async(wgpu::MapMode::Read, .., move |r| {
-        let _ = sender.send(r);
+    let ((), error) = scoped(device, || {
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(buffer, 0, &staging, 0, size);
+        queue.submit([encoder.finish()]);
+        staging.map_async(wgpu::MapMode::Read, .., move |r| {
+            let _ = sender.send(r);
+        });
     });
+    if let Some(e) = error {
+        return Err(GpuReadError(e.to_string()));
+    }
     device.poll(wgpu::PollType::wait_indefinitely()).map_err(|e| GpuReadError(e.to_string()))?;
     // The callback may run in another thread's poll of the same device, a moment after ours
     // returns: wait for it (a lost device calls it with an error).
@@ -162,7 +206,7 @@ pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: 
         Ok(Err(e)) => return Err(GpuReadError(e.to_string())),
         Err(_) => return Err(GpuReadError("the buffer was not mapped within 60 s".into())),
     }
-    let mut data = staging.get_mapped_range(..).to_vec();
+    let mut data = readback::read_mapped(&staging, size, <[u8]>::to_vec).ok_or_else(|| GpuReadError("the device released the buffer (lost)".into()))?;
     staging.unmap();
     data.truncate(bytes as usize);
     Ok(data)

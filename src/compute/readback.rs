@@ -82,11 +82,17 @@ impl<M> StagedReadback<M> {
                     self.stage = Stage::Mapping { bytes, meta, status };
                     None
                 }
-                1 => {
-                    let result = read(&staging.get_mapped_range(..bytes), meta);
-                    staging.unmap();
-                    Some(result)
-                }
+                1 => match read_mapped(staging, bytes, |data| read(data, meta)) {
+                    Some(result) => {
+                        staging.unmap();
+                        Some(result)
+                    }
+                    None => {
+                        bevy::log::error!("{}: the staging buffer was released (the device is lost)", self.label);
+                        self.staging = None;
+                        None
+                    }
+                },
                 _ => {
                     bevy::log::error!("{}: mapping the staging buffer failed; retrying", self.label);
                     None
@@ -94,4 +100,11 @@ impl<M> StagedReadback<M> {
             },
         }
     }
+}
+
+/// Runs `read` on the first `bytes` of a mapped buffer; `None` if the buffer was released
+/// meanwhile (a lost device releases every buffer, mapped ones too, at its next poll). wgpu 29
+/// has no fallible way to read a mapped range (it panics), so that panic is caught here.
+pub fn read_mapped<R>(buffer: &wgpu::Buffer, bytes: u64, read: impl FnOnce(&[u8]) -> R) -> Option<R> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| read(&buffer.get_mapped_range(..bytes)))).ok()
 }

@@ -3,11 +3,15 @@
 
 use bytemuck::{Pod, Zeroable, bytes_of};
 
-use super::{DISPATCH_WGSL, WORKGROUP_SIZE, bind, compile, dispatch, storage, uniform_buffer};
+use super::{DISPATCH_WGSL, KernelError, WORKGROUP_SIZE, bind, compile, dispatch, storage, uniform_buffer};
 
 pub use super::constants::SCAN_BLOCK;
 
 pub const SCAN_WGSL: &str = include_str!("scan.wgsl");
+
+/// Workgroup storage the scan's kernels declare (`temp` and `totals` in scan.wgsl), the most of
+/// any kernel of this crate (bytes).
+pub const WORKGROUP_STORAGE_BYTES: u32 = (SCAN_BLOCK + WORKGROUP_SIZE) * 4;
 
 /// The scan module: `(label, parts, entry points)`.
 pub const MODULE: (&str, &[&str], &[&str]) = ("avalanche scan", &[DISPATCH_WGSL, SCAN_WGSL], &["scan_blocks", "add_block_sums"]);
@@ -44,10 +48,15 @@ pub struct ScanKernels {
 impl ScanKernels {
     /// Compiles the scan's module.
     #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point of a constant list")]
-    pub fn new(device: &wgpu::Device) -> Self {
+    pub fn new(device: &wgpu::Device) -> Result<Self, KernelError> {
         let (label, parts, entries) = MODULE;
-        let mut pipelines = compile(device, label, parts, entries).into_iter();
-        Self { scan_blocks: pipelines.next().expect("scan_blocks"), add_block_sums: pipelines.next().expect("add_block_sums") }
+        // wgpu does not check workgroup storage against the limit: a driver would fail unseen.
+        let (needed, max) = (WORKGROUP_STORAGE_BYTES, device.limits().max_compute_workgroup_storage_size);
+        if needed > max {
+            return Err(KernelError { label: label.into(), message: format!("needs {needed} bytes of workgroup storage; the device allows {max}") });
+        }
+        let mut pipelines = compile(device, label, parts, entries)?.into_iter();
+        Ok(Self { scan_blocks: pipelines.next().expect("scan_blocks"), add_block_sums: pipelines.next().expect("add_block_sums") })
     }
 }
 
@@ -64,8 +73,8 @@ pub struct PrefixScan {
 
 impl PrefixScan {
     /// A scan of up to `capacity` elements of `data`, compiling its pipelines.
-    pub fn new(device: &wgpu::Device, data: &wgpu::Buffer, capacity: u32) -> Self {
-        Self::with_kernels(device, &ScanKernels::new(device), data, capacity)
+    pub fn new(device: &wgpu::Device, data: &wgpu::Buffer, capacity: u32) -> Result<Self, KernelError> {
+        Ok(Self::with_kernels(device, &ScanKernels::new(device)?, data, capacity))
     }
 
     /// A scan of up to `capacity` elements of `data` with compiled `kernels`.

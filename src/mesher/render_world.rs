@@ -50,10 +50,20 @@ pub(super) fn build(app: &mut App) {
 #[derive(Resource)]
 pub struct SurfaceKernels(pub MesherKernels);
 
-fn compile_kernels(mut commands: Commands, device: Res<RenderDevice>, created: Res<PipelinesCreated>) {
+/// Compiles the kernels for this render device (again after Bevy recreates it); without them the
+/// surface is not drawn.
+fn compile_kernels(mut commands: Commands, device: Res<RenderDevice>, created: Res<PipelinesCreated>, mut state: ResMut<GpuSurfaceState>) {
+    // Whatever was made on a previous device is not used on this one.
+    state.mesher = None;
     let (kernels, n) = counting_pipelines(|| MesherKernels::new(device.wgpu_device()));
     created.add(n);
-    commands.insert_resource(SurfaceKernels(kernels));
+    match kernels {
+        Ok(kernels) => commands.insert_resource(SurfaceKernels(kernels)),
+        Err(err) => {
+            commands.remove_resource::<SurfaceKernels>();
+            error!("snow surface disabled: {err}");
+        }
+    }
 }
 
 fn extract_settings(settings: Extract<Option<Res<MesherSettings>>>, mut state: ResMut<GpuSurfaceState>) {
@@ -63,7 +73,7 @@ fn extract_settings(settings: Extract<Option<Res<MesherSettings>>>, mut state: R
 /// Builds, rebuilds (new sizes, a new simulation) or drops the mesher.
 fn prepare_surface(
     mut state: ResMut<GpuSurfaceState>,
-    kernels: Res<SurfaceKernels>,
+    kernels: Option<Res<SurfaceKernels>>,
     created: Res<PipelinesCreated>,
     wanted: Res<SurfaceWanted>,
     sim: Res<GpuSimState>,
@@ -72,7 +82,7 @@ fn prepare_surface(
 ) {
     let state = &mut *state;
     let settings = state.settings.filter(|s| s.enabled && wanted.0);
-    let (Some(settings), Some(gpu), Some(config)) = (settings, sim.sim.as_ref(), sim.config()) else {
+    let (Some(settings), Some(gpu), Some(config), Some(kernels)) = (settings, sim.sim.as_ref(), sim.config(), kernels) else {
         state.mesher = None;
         return;
     };

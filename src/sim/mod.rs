@@ -9,6 +9,7 @@ pub mod bodies;
 pub mod cpu;
 pub mod deposit;
 pub mod depth;
+pub mod fault;
 #[doc(hidden)]
 pub mod gpu;
 pub mod grid;
@@ -150,6 +151,9 @@ impl Plugin for ParticleSimPlugin {
             .add_message::<deposit::ClearDeposit>()
             .init_resource::<deposit::SnowDeposit>()
             .init_resource::<deposit::DepositChannel>()
+            .init_resource::<fault::FaultChannel>()
+            .add_message::<fault::GpuFallback>()
+            .register_type::<fault::GpuFaulted>()
             .register_type::<deposit::SnowBaking>()
             .register_type::<SimConfig>()
             .register_type::<SimStats>()
@@ -160,7 +164,7 @@ impl Plugin for ParticleSimPlugin {
             .add_systems(
                 PostUpdate,
                 (
-                    (choose_backend, trigger::entry_triggers, release_zones).chain().in_set(AvalancheSystems::Spawn),
+                    (choose_backend, fault::fall_back_to_cpu, trigger::entry_triggers, release_zones).chain().in_set(AvalancheSystems::Spawn),
                     (step_cpu, deposit::collect_deposit).chain().in_set(AvalancheSystems::Step),
                 ),
             );
@@ -173,6 +177,10 @@ impl Plugin for ParticleSimPlugin {
             (deposit::check_baking.in_set(AvalancheSystems::Spawn).before(release_zones), deposit::redraw_deposit.in_set(AvalancheSystems::Readback)),
         );
     }
+
+    fn finish(&self, app: &mut App) {
+        fault::observe_render_errors(app);
+    }
 }
 
 /// The particle layout as a shader library: `#import bevy_avalanche::particle::Particle` in a
@@ -182,9 +190,13 @@ pub(crate) fn load_particle_library(app: &mut App) {
     bevy::shader::load_shader_library!(app, "particle.wgsl");
 }
 
+/// Decides the path on the first frame that can: the GPU's waits for the render world to have
+/// compiled the kernels (a device that refuses them sends it to the CPU path at once).
 fn choose_backend(
     mut commands: Commands,
     config: Res<SimConfig>,
+    faults: Res<fault::FaultChannel>,
+    active: Res<ActiveParams>,
     mut stats: ResMut<SimStats>,
     device: Option<Res<RenderDevice>>,
     adapter: Option<Res<RenderAdapter>>,
@@ -192,11 +204,21 @@ fn choose_backend(
     if stats.backend != SimBackend::Pending {
         return;
     }
-    let compute = device.is_some_and(|d| d.limits().max_compute_workgroups_per_dimension > 0)
+    let compute = device.as_ref().is_some_and(|d| d.limits().max_compute_workgroups_per_dimension > 0)
         && adapter.is_none_or(|a| a.get_downlevel_capabilities().flags.contains(wgpu::DownlevelFlags::COMPUTE_SHADERS));
     stats.backend = match config.backend {
         BackendChoice::Cpu => SimBackend::Cpu,
-        BackendChoice::Auto if compute => SimBackend::Gpu,
+        BackendChoice::Auto if compute && faults.kernels().is_none() => return,
+        BackendChoice::Auto if compute => {
+            // A configuration the device cannot hold goes to the CPU path before any release.
+            let granular = active.dem.model == crate::params::ContactModel::Granular;
+            if let Some(device) = &device
+                && let Err(err) = gpu::GpuSim::supports(&device.limits(), &config.grid(), config.capacity, granular)
+            {
+                faults.report(fault::GpuFault::DoesNotFit(err.to_string()));
+            }
+            SimBackend::Gpu
+        }
         BackendChoice::Auto => {
             warn!("no GPU compute shaders available: simulating avalanches on the CPU");
             SimBackend::Cpu
@@ -223,6 +245,10 @@ fn release_zones(
     mut stats: ResMut<SimStats>,
     mut cpu: Option<ResMut<CpuBackend>>,
 ) {
+    if stats.backend == SimBackend::Pending {
+        // Releases, triggers and blasts wait for the path to be decided.
+        return;
+    }
     slots.next_frame();
     let reset = resets.read().count() > 0;
     let clear_deposit = clears.read().count() > 0 || reset;
@@ -343,5 +369,6 @@ fn step_cpu(
     if readback.enabled {
         snapshot.particles.clone_from(&cpu.particles);
         snapshot.substeps = stats.substeps;
+        snapshot.counters = cpu.counters;
     }
 }

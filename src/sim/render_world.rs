@@ -16,6 +16,7 @@ use super::bodies::layout::BodyImpulse;
 use super::bodies::scene::BodyScene;
 use super::bodies::{FrameBodies, ImpulseChannel, ImpulseReadout};
 use super::deposit::{DepositChannel, SnowBaking};
+use super::fault::{FaultChannel, GpuFault};
 use super::gpu::GpuSim;
 use super::gpu::kernels::Kernels;
 use super::layout::{Particle, SimUniform, StepCounters};
@@ -118,6 +119,24 @@ impl GpuSimState {
     pub fn generation(&self) -> u64 {
         self.generation
     }
+
+    /// Drops the simulation and every copy in flight (its device was lost): nothing of the old
+    /// device is used again, and a new simulation is made if the GPU path resumes.
+    pub fn forget(&mut self) {
+        if self.sim.is_none() && self.config.is_none() {
+            return;
+        }
+        self.sim = None;
+        self.config = None;
+        self.bodies = None;
+        self.slots = 0;
+        self.instance += 1;
+        self.generation += 1;
+        for readback in [&mut self.impulse_readback, &mut self.counter_readback, &mut self.deposit_readback] {
+            readback.clear();
+        }
+        self.particle_readback.clear();
+    }
 }
 
 pub(super) fn build(app: &mut App) {
@@ -125,6 +144,7 @@ pub(super) fn build(app: &mut App) {
     let impulses = ImpulseChannel::default();
     let counters = CounterChannel::default();
     let deposit = app.world().resource::<DepositChannel>().clone();
+    let faults = app.world().resource::<FaultChannel>().clone();
     app.insert_resource(channel.clone())
         .insert_resource(impulses.clone())
         .insert_resource(counters.clone())
@@ -136,6 +156,7 @@ pub(super) fn build(app: &mut App) {
         .insert_resource(impulses)
         .insert_resource(counters)
         .insert_resource(deposit)
+        .insert_resource(faults)
         .init_resource::<PipelinesCreated>()
         .insert_resource(GpuSimState {
             sim: None,
@@ -200,21 +221,42 @@ fn extract_sim(
 #[derive(Resource)]
 pub struct SimKernels(pub Kernels);
 
-fn compile_kernels(mut commands: Commands, device: Res<RenderDevice>, created: Res<PipelinesCreated>) {
+/// Compiles the kernels for this render device (again after Bevy recreates it); a device that
+/// refuses them sends the simulation to the CPU path.
+fn compile_kernels(
+    mut commands: Commands,
+    device: Res<RenderDevice>,
+    created: Res<PipelinesCreated>,
+    faults: Res<FaultChannel>,
+    mut state: ResMut<GpuSimState>,
+) {
+    // Whatever was made on a previous device is not used on this one.
+    state.forget();
     let (kernels, n) = counting_pipelines(|| Kernels::new(device.wgpu_device()));
     created.add(n);
-    commands.insert_resource(SimKernels(kernels));
+    match kernels {
+        Ok(kernels) => {
+            commands.insert_resource(SimKernels(kernels));
+            faults.kernels_compiled(Ok(()));
+        }
+        Err(err) => {
+            commands.remove_resource::<SimKernels>();
+            error!("GPU avalanche simulation disabled: {err}");
+            faults.kernels_compiled(Err(GpuFault::Kernels(err.to_string())));
+        }
+    }
 }
 
 fn prepare_sim(
     ext: Option<Res<ExtractedSim>>,
-    kernels: Res<SimKernels>,
+    kernels: Option<Res<SimKernels>>,
     mut state: ResMut<GpuSimState>,
     created: Res<PipelinesCreated>,
     device: Res<RenderDevice>,
     queue: Res<RenderQueue>,
+    faults: Res<FaultChannel>,
 ) {
-    let Some(ext) = ext else { return };
+    let (Some(ext), Some(kernels)) = (ext, kernels) else { return };
     let device = device.wgpu_device();
     let state = &mut *state;
     if state.config != Some(ext.config) {
@@ -237,7 +279,8 @@ fn prepare_sim(
         state.sim = match sim {
             Ok(sim) => Some(sim),
             Err(err) => {
-                error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity or grid_dims, or use BackendChoice::Cpu");
+                error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity or grid_dims");
+                faults.report(GpuFault::DoesNotFit(err.to_string()));
                 None
             }
         };
@@ -249,8 +292,11 @@ fn prepare_sim(
         match sim.upload_terrain(device, planes) {
             Ok(()) => state.terrain_generation = planes.generation,
             Err(err) => {
-                error!("terrain not uploaded: {err}; keeping the previous terrain");
-                state.terrain_generation = planes.generation;
+                // The main world simulates on this terrain from now on: the CPU path holds it.
+                error!("GPU avalanche simulation disabled: the terrain does not fit: {err}");
+                faults.report(GpuFault::DoesNotFit(err.to_string()));
+                state.sim = None;
+                return;
             }
         }
     }
@@ -274,7 +320,8 @@ fn prepare_sim(
         state.generation += 1;
     }
     if let Err(err) = sim.write_uniform(device, &queue, &ext.uniform, state.slots) {
-        error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity, use the paper's contact law, or BackendChoice::Cpu");
+        error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity or use the paper's contact law");
+        faults.report(GpuFault::DoesNotFit(err.to_string()));
         state.sim = None;
     }
 }
@@ -396,6 +443,5 @@ fn collect_readback(
         return;
     };
     stats.measure(&readout.particles, readout.counters);
-    snapshot.particles = readout.particles;
-    snapshot.substeps = readout.substeps;
+    *snapshot = ParticleSnapshot { particles: readout.particles, substeps: readout.substeps, counters: readout.counters };
 }

@@ -15,6 +15,15 @@ pub enum SimBackend {
     Gpu,
     /// The CPU oracle (chosen, or the fallback without compute shaders).
     Cpu,
+    /// The CPU oracle after the GPU path failed (see [`super::fault`]), from the last readback.
+    CpuAfterFault,
+}
+
+impl SimBackend {
+    /// Whether the CPU path simulates.
+    pub fn is_cpu(self) -> bool {
+        matches!(self, Self::Cpu | Self::CpuAfterFault)
+    }
 }
 
 /// Latest statistics. On the GPU path they update only while [`SimReadback::enabled`].
@@ -100,4 +109,6 @@ pub struct ParticleSnapshot {
     pub particles: Vec<Particle>,
     /// Substep count when it was taken.
     pub substeps: u64,
+    /// The removal counters then.
+    pub counters: StepCounters,
 }

@@ -112,11 +112,7 @@ fn statistics(world: &mut World, ui: &mut egui::Ui) {
         row("removed", format!("{} off terrain, {} non-finite", stats.removed_outside, stats.removed_non_finite));
         row("substeps/s", format!("{rate:.0}"));
         row("sim time", format!("{:.2} s", stats.sim_time));
-        let ke = if readback || stats.backend == crate::sim::stats::SimBackend::Cpu {
-            format!("{:.3e} J", stats.kinetic_energy)
-        } else {
-            "off (SimReadback disabled)".into()
-        };
+        let ke = if readback || stats.backend.is_cpu() { format!("{:.3e} J", stats.kinetic_energy) } else { "off (SimReadback disabled)".into() };
         row("kinetic energy", ke);
         row("frame", frame.map_or("n/a".into(), |v| format!("{v:.2} ms")));
         #[cfg(feature = "rapier")]

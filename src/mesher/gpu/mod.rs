@@ -11,7 +11,7 @@ use wgpu::util::DeviceExt;
 use super::field::MesherUniform;
 use super::tables::case_tables;
 use crate::compute::scan::{PrefixScan, ScanKernels};
-use crate::compute::{DISPATCH_WGSL, WORKGROUP_SIZE, bind, compile, dispatch, max_binding, storage, uniform_buffer};
+use crate::compute::{DISPATCH_WGSL, KernelError, WORKGROUP_SIZE, bind, compile, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::gpu::GpuSim;
 use crate::sim::gpu::kernels::{COMMON_WGSL, GRID_WGSL};
 
@@ -50,6 +50,15 @@ pub struct MesherTooLarge {
     pub max: u64,
 }
 
+/// Why a mesher could not be made on its own ([`GpuMesher::new`]).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MesherError {
+    #[error(transparent)]
+    TooLarge(#[from] MesherTooLarge),
+    #[error(transparent)]
+    Kernels(#[from] KernelError),
+}
+
 /// The mesher's pipelines: compiled once per device (at `RenderStartup` in an app) and shared by
 /// every [`GpuMesher`] made on it.
 #[derive(Clone)]
@@ -60,9 +69,9 @@ pub struct MesherKernels {
 
 impl MesherKernels {
     /// Compiles the mesher's modules and the prefix scan.
-    pub fn new(device: &wgpu::Device) -> Self {
-        let pipelines = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries)).collect();
-        Self { pipelines, scan: ScanKernels::new(device) }
+    pub fn new(device: &wgpu::Device) -> Result<Self, KernelError> {
+        let pipelines = MODULES.iter().map(|(label, parts, entries)| compile(device, label, parts, entries)).collect::<Result<Vec<_>, _>>()?;
+        Ok(Self { pipelines: pipelines.into_iter().flatten().collect(), scan: ScanKernels::new(device)? })
     }
 }
 
@@ -90,9 +99,9 @@ pub struct GpuMesher {
 
 impl GpuMesher {
     /// `particles` is the simulation's array in grid order: `sim.particles` after a substep.
-    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, sim: &GpuSim, particles: &wgpu::Buffer, uniform: MesherUniform) -> Result<Self, MesherTooLarge> {
+    pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, sim: &GpuSim, particles: &wgpu::Buffer, uniform: MesherUniform) -> Result<Self, MesherError> {
         Self::checked(device, uniform)?;
-        Self::with_kernels(device, queue, &MesherKernels::new(device), sim, particles, uniform)
+        Ok(Self::with_kernels(device, queue, &MesherKernels::new(device)?, sim, particles, uniform)?)
     }
 
     /// Refuses sizes the device cannot hold.

@@ -2,7 +2,7 @@
 //! `dispatch.wgsl` (and `common.wgsl` where it reads the simulation uniform).
 
 use crate::compute::scan::ScanKernels;
-use crate::compute::{DISPATCH_WGSL, compile};
+use crate::compute::{DISPATCH_WGSL, KernelError, compile};
 
 pub const COMMON_WGSL: &str = concat!(include_str!("../particle.wgsl"), "\n", include_str!("common.wgsl"));
 pub const HASH_WGSL: &str = include_str!("hash.wgsl");
@@ -42,11 +42,13 @@ pub struct Kernels {
 }
 
 impl Kernels {
+    /// Compiles every module; the first the device refuses is the error.
     #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point of a constant list")]
-    pub fn new(device: &wgpu::Device) -> Self {
-        let mut it = MODULES.iter().flat_map(|(label, parts, entries)| compile(device, label, parts, entries));
+    pub fn new(device: &wgpu::Device) -> Result<Self, KernelError> {
+        let compiled = MODULES.iter().map(|(label, parts, entries)| compile(device, label, parts, entries)).collect::<Result<Vec<_>, _>>()?;
+        let mut it = compiled.into_iter().flatten();
         let mut next = || it.next().expect("one pipeline per entry point");
-        Self {
+        Ok(Self {
             clear_cells: next(),
             hash: next(),
             scatter: next(),
@@ -55,7 +57,7 @@ impl Kernels {
             blast: next(),
             bake: next(),
             carry_tags: next(),
-            scan: ScanKernels::new(device),
-        }
+            scan: ScanKernels::new(device)?,
+        })
     }
 }

@@ -36,6 +36,8 @@ pub enum GpuSimError {
     BufferTooLarge { what: &'static str, bytes: u64, max: u64 },
     #[error("invalid grid: {0}")]
     Grid(String),
+    #[error(transparent)]
+    Kernels(#[from] crate::compute::KernelError),
 }
 
 /// Bytes of GPU memory per particle slot (particles, sorted copy, the sort's per-slot buffers),
@@ -130,25 +132,15 @@ impl GpuSim {
     }
 
     fn build(device: &wgpu::Device, kernels: Option<&Kernels>, grid: SimGrid, capacity: u32, max_groups: u32) -> Result<Self, GpuSimError> {
-        grid.validate().map_err(GpuSimError::Grid)?;
         let limits = device.limits();
-        if limits.max_compute_workgroups_per_dimension == 0 {
-            return Err(GpuSimError::NoCompute);
-        }
-        if limits.max_storage_buffers_per_shader_stage < STEP_STORAGE_BUFFERS {
-            return Err(GpuSimError::TooFewStorageBuffers { needed: STEP_STORAGE_BUFFERS, max: limits.max_storage_buffers_per_shader_stage });
-        }
-        let max_binding = max_binding(device);
         let capacity = capacity.max(1);
+        Self::supports(&limits, &grid, capacity, false)?;
         let particle_bytes = capacity as u64 * std::mem::size_of::<Particle>() as u64;
-        let table_len = cell_table_len(&grid, capacity);
-        for (what, bytes) in [("the particle array", particle_bytes), ("the cell table", table_len as u64 * 4)] {
-            if bytes > max_binding {
-                return Err(GpuSimError::BufferTooLarge { what, bytes, max: max_binding });
-            }
-        }
         let max_groups = max_groups.min(limits.max_compute_workgroups_per_dimension).max(1);
-        let kernels = kernels.cloned().unwrap_or_else(|| Kernels::new(device));
+        let kernels = match kernels {
+            Some(k) => k.clone(),
+            None => Kernels::new(device)?,
+        };
         let uniform = uniform_buffer(device, "avalanche sim uniform", &SimUniform::default());
         let particles = storage(device, "avalanche particles", particle_bytes, wgpu::BufferUsages::VERTEX);
         let sorted = storage(device, "avalanche sorted particles", particle_bytes, wgpu::BufferUsages::empty());
@@ -332,6 +324,51 @@ impl GpuSim {
         self.tags.as_ref().map(|(b, _)| &b[self.parity])
     }
 
+    /// Whether a device with `limits` runs `capacity` slots on `grid` (with the granular law's
+    /// history where `granular`): compute, storage buffers per stage, the grid, and each buffer
+    /// against the largest binding. `Err` names the first that fails.
+    pub fn supports(limits: &wgpu::Limits, grid: &SimGrid, capacity: u32, granular: bool) -> Result<(), GpuSimError> {
+        grid.validate().map_err(GpuSimError::Grid)?;
+        if limits.max_compute_workgroups_per_dimension == 0 {
+            return Err(GpuSimError::NoCompute);
+        }
+        if limits.max_storage_buffers_per_shader_stage < STEP_STORAGE_BUFFERS {
+            return Err(GpuSimError::TooFewStorageBuffers { needed: STEP_STORAGE_BUFFERS, max: limits.max_storage_buffers_per_shader_stage });
+        }
+        Self::check_buffers(grid, capacity.max(1), granular, limits.max_storage_buffer_binding_size.min(limits.max_buffer_size))
+    }
+
+    /// The largest buffers of `capacity` slots on `grid` (the granular history too where
+    /// `granular`), each against `max_binding` bytes: `Err` names the first that does not fit.
+    fn check_buffers(grid: &SimGrid, capacity: u32, granular: bool, max_binding: u64) -> Result<(), GpuSimError> {
+        let slots = capacity as u64;
+        let history = if granular { slots * history_bytes_per_particle() / 2 } else { 0 };
+        let buffers = [
+            ("the particle array", slots * std::mem::size_of::<Particle>() as u64),
+            ("the cell table", cell_table_len(grid, capacity) as u64 * 4),
+            ("the granular history", history),
+        ];
+        match buffers.into_iter().find(|&(_, bytes)| bytes > max_binding) {
+            Some((what, bytes)) => Err(GpuSimError::BufferTooLarge { what, bytes, max: max_binding }),
+            None => Ok(()),
+        }
+    }
+
+    /// The most particle slots a device with `limits` holds on `grid` (with the granular law's
+    /// history where `granular`): one more is refused by [`GpuSim::new`] (or, for the history, by
+    /// the first granular [`GpuSim::write_uniform`]).
+    pub fn max_capacity(limits: &wgpu::Limits, grid: &SimGrid, granular: bool) -> u32 {
+        let max = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let fits = |c: u32| Self::check_buffers(grid, c, granular, max).is_ok();
+        // Every buffer grows with the slots: bisect for the last that fits.
+        let (mut lo, mut hi) = (0u32, u32::MAX);
+        while lo < hi {
+            let mid = lo + (hi - lo).div_ceil(2);
+            if fits(mid) { lo = mid } else { hi = mid - 1 }
+        }
+        lo
+    }
+
     fn history_buffers(device: &wgpu::Device, slots: u32) -> [wgpu::Buffer; 2] {
         let bytes = slots as u64 * std::mem::size_of::<ParticleHistory>() as u64;
         let none = wgpu::BufferUsages::empty();
@@ -343,10 +380,7 @@ impl GpuSim {
         if self.history_allocated {
             return Ok(());
         }
-        let (bytes, max) = (self.capacity as u64 * history_bytes_per_particle() / 2, max_binding(device));
-        if bytes > max {
-            return Err(GpuSimError::BufferTooLarge { what: "the granular history", bytes, max });
-        }
+        Self::check_buffers(&self.grid, self.capacity, true, max_binding(device))?;
         self.history = Self::history_buffers(device, self.capacity);
         self.history_allocated = true;
         self.mark_stale(0..self.capacity);
