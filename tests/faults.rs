@@ -13,7 +13,7 @@ use bevy::render::{RenderApp, RenderPlugin};
 use bevy_avalanche::compute::{PipelinesCreated, compile, headless_device};
 use bevy_avalanche::params::{ActiveParams, ContactModel};
 use bevy_avalanche::prelude::*;
-use bevy_avalanche::sim::fault::{GpuFallback, GpuFault, GpuFaulted};
+use bevy_avalanche::sim::fault::{GpuFallback, GpuFault, GpuFaulted, GpuResumed};
 use bevy_avalanche::sim::gpu::kernels::Kernels;
 use bevy_avalanche::sim::gpu::{GpuSim, GpuSimError};
 use bevy_avalanche::sim::headless::HeadlessSim;
@@ -286,9 +286,10 @@ fn recover(error: &RenderError, _: &mut World, _: &mut World) -> RenderErrorPoli
 }
 
 /// The app's handler recreates the renderer after the loss: the new device compiles the kernels
-/// again, nothing of the old one is used, and the CPU path simulates on.
+/// again, nothing of the old one is used, and the GPU path takes over again from the CPU path's
+/// particles, every one of them.
 #[test]
-fn after_a_recreated_renderer_the_app_runs_on() {
+fn after_a_recreated_renderer_the_gpu_path_resumes() {
     let mut app = app_with(|_| {}, 4096);
     app.insert_resource(RenderErrorHandler(recover));
     bevy_avalanche::sim::fault::observe_render_errors(&mut app);
@@ -298,13 +299,26 @@ fn after_a_recreated_renderer_the_app_runs_on() {
     let compiled = |app: &App| app.sub_app(RenderApp).world().resource::<PipelinesCreated>().get();
     let before = compiled(&app);
     app.world().resource::<RenderDevice>().wgpu_device().destroy();
-    let mut sent = Vec::new();
+    let (mut lost, mut resumed) = (Vec::new(), Vec::new());
     for _ in 0..30 {
         app.update();
-        sent.extend(fallbacks(&mut app));
+        lost.extend(fallbacks(&mut app));
+        resumed.extend(app.world_mut().resource_mut::<Messages<GpuResumed>>().drain());
+        if !resumed.is_empty() {
+            break;
+        }
     }
-    assert_eq!(sent.len(), 1, "{sent:?}");
+    assert_eq!(lost.len(), 1, "{lost:?}");
     assert_eq!(compiled(&app), 2 * before, "the new device's kernels");
-    assert_eq!(app.world().resource::<SimStats>().backend, SimBackend::CpuAfterFault);
+    let carried = app.world().resource::<SimStats>().live;
+    assert_eq!(resumed, [GpuResumed { particles: carried }]);
+    assert_eq!(app.world().resource::<SimStats>().backend, SimBackend::Gpu);
+    assert!(app.world().get_resource::<GpuFaulted>().is_none());
+    // Every particle carried over is read back from the new device, and they flow on.
+    for _ in 0..5 {
+        app.update();
+    }
+    let readback = app.world().resource::<ParticleSnapshot>().particles.iter().filter(|p| p.is_alive()).count() as u32;
+    assert_eq!(readback, carried);
     flows_on(&mut app, 10);
 }

@@ -2,7 +2,9 @@
 //! (a WGSL error, a limit such as workgroup storage), or a simulation the device cannot hold. The
 //! GPU path then stops issuing work, the fault is reported once (a [`GpuFallback`] message, the
 //! [`GpuFaulted`] resource and [`SimBackend::CpuAfterFault`]), and the CPU path simulates on from
-//! the particles of the last readback.
+//! the particles of the last readback. When Bevy recreates a lost device (an app's handler that
+//! returns `RenderErrorPolicy::Recover`), the GPU path takes over again from the CPU path's
+//! state, contact history and deposit included ([`GpuResumed`]).
 //!
 //! A lost device reaches the plugin through Bevy's [`RenderErrorHandler`]: at `finish` the
 //! plugin wraps the app's handler (insert yours before `App::finish` to have it wrapped), notes
@@ -18,6 +20,7 @@ use bevy::render::error_handler::{ErrorType, RenderError, RenderErrorHandler, Re
 
 use super::cpu::CpuSim;
 use super::deposit::SnowDeposit;
+use super::layout::{Particle, ParticleHistory, StepCounters};
 use super::render_world::GpuSimState;
 use super::stats::{ParticleSnapshot, SimBackend, SimStats};
 use super::{CpuBackend, ParticleSlots, SimConfig};
@@ -55,6 +58,9 @@ struct FaultMailbox {
     reported: bool,
     /// The render world compiled the kernels for its device (`Some(false)`: the device refused).
     kernels: Option<bool>,
+    /// Render devices the kernels compiled on so far, and that count when the fault came.
+    devices: u64,
+    devices_at_fault: u64,
 }
 
 impl FaultChannel {
@@ -66,7 +72,20 @@ impl FaultChannel {
         }
         mailbox.reported = true;
         mailbox.pending = Some(fault);
+        mailbox.devices_at_fault = mailbox.devices;
         true
+    }
+
+    /// Whether the kernels compiled on a render device made after the fault (Bevy recreated it).
+    fn device_recreated(&self) -> bool {
+        let mailbox = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        mailbox.kernels == Some(true) && mailbox.devices > mailbox.devices_at_fault
+    }
+
+    /// The GPU path resumed: the next fault is reported again.
+    fn rearm(&self) {
+        let mut mailbox = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        (mailbox.reported, mailbox.pending) = (false, None);
     }
 
     /// The render world compiled the kernels (`Ok`) or the device refused them.
@@ -75,7 +94,9 @@ impl FaultChannel {
         if let Err(fault) = result {
             self.report(fault);
         }
-        self.0.lock().unwrap_or_else(PoisonError::into_inner).kernels = Some(ok);
+        let mut mailbox = self.0.lock().unwrap_or_else(PoisonError::into_inner);
+        mailbox.kernels = Some(ok);
+        mailbox.devices += ok as u64;
     }
 
     /// Whether the kernels are compiled for the render device (`None`: not yet tried).
@@ -103,7 +124,31 @@ pub struct GpuFallback {
     pub substeps_undone: u64,
 }
 
-/// The fault that stopped the GPU path, present from then on.
+/// Sent when the GPU path takes over again after a lost device, on the device Bevy made anew.
+#[derive(Message, Clone, Debug, PartialEq)]
+pub struct GpuResumed {
+    /// Live particles carried over from the CPU path, with their contact history.
+    pub particles: u32,
+}
+
+/// What the GPU path resumes from: the CPU path's state, uploaded before this frame's releases.
+#[derive(Clone, Debug, Default)]
+pub struct GpuRestore {
+    /// The live particles, in the CPU path's order (the first slots).
+    pub particles: Vec<Particle>,
+    /// Their granular history, in the same order.
+    pub history: Vec<ParticleHistory>,
+    /// The removal counters.
+    pub counters: StepCounters,
+    /// The deposit's counts per height sample (empty: none).
+    pub deposit: Vec<u32>,
+}
+
+/// A [`GpuRestore`] waiting for this frame's [`super::FrameSpawns`].
+#[derive(Resource, Default)]
+pub(super) struct PendingRestore(pub Option<Arc<GpuRestore>>);
+
+/// The fault that stopped the GPU path, present until it resumes.
 #[derive(Resource, Clone, Debug, PartialEq, Eq, Reflect)]
 #[reflect(Resource)]
 pub struct GpuFaulted(pub GpuFault);
@@ -170,4 +215,44 @@ pub(super) fn fall_back_to_cpu(
     commands.insert_resource(CpuBackend(cpu));
     commands.insert_resource(GpuFaulted(fault.clone()));
     sent.write(GpuFallback { fault, kept, lost, substeps_undone });
+}
+
+/// Hands the simulation back to the GPU path once the kernels compiled on a device Bevy made
+/// after a lost one, from the CPU path's particles, history, counters and deposit.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn resume_gpu(
+    mut commands: Commands,
+    channel: Res<FaultChannel>,
+    (faulted, config, active): (Option<Res<GpuFaulted>>, Res<SimConfig>, Res<crate::params::ActiveParams>),
+    device: Option<Res<bevy::render::renderer::RenderDevice>>,
+    (cpu, deposit, planes): (Option<ResMut<CpuBackend>>, Res<SnowDeposit>, Option<Res<crate::terrain::TerrainPlanes>>),
+    mut slots: ResMut<ParticleSlots>,
+    (mut stats, mut pending): (ResMut<SimStats>, ResMut<PendingRestore>),
+    mut sent: MessageWriter<GpuResumed>,
+) {
+    let (Some(faulted), Some(device), Some(mut cpu)) = (faulted, device, cpu) else { return };
+    if stats.backend != SimBackend::CpuAfterFault || !matches!(faulted.0, GpuFault::DeviceLost(_)) || !channel.device_recreated() {
+        return;
+    }
+    let granular = active.dem.model == crate::params::ContactModel::Granular;
+    if super::gpu::GpuSim::supports(&device.limits(), &config.grid(), config.capacity, granular).is_err() {
+        return;
+    }
+    cpu.trim_removed();
+    let on_terrain = planes.is_some_and(|p| deposit.lies_on(&p));
+    let restore = GpuRestore {
+        particles: cpu.particles.clone(),
+        history: cpu.history.clone(),
+        counters: cpu.counters,
+        deposit: if on_terrain { deposit.counts().to_vec() } else { Vec::new() },
+    };
+    let particles = restore.particles.len() as u32;
+    info!("avalanche simulation back on the GPU path with {particles} particles");
+    slots.resume(particles);
+    stats.backend = SimBackend::Gpu;
+    pending.0 = Some(Arc::new(restore));
+    channel.rearm();
+    commands.remove_resource::<CpuBackend>();
+    commands.remove_resource::<GpuFaulted>();
+    sent.write(GpuResumed { particles });
 }

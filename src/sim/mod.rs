@@ -108,6 +108,8 @@ pub struct FrameSpawns {
     pub blasts: Arc<Vec<Blast>>,
     /// The deposit is emptied first ([`deposit::ClearDeposit`] or a reset).
     pub clear_deposit: bool,
+    /// The GPU path resumes from this state in the first slots before the new particles.
+    pub restore: Option<Arc<fault::GpuRestore>>,
 }
 
 pub use slots::ParticleSlots;
@@ -153,6 +155,8 @@ impl Plugin for ParticleSimPlugin {
             .init_resource::<deposit::DepositChannel>()
             .init_resource::<fault::FaultChannel>()
             .add_message::<fault::GpuFallback>()
+            .add_message::<fault::GpuResumed>()
+            .init_resource::<fault::PendingRestore>()
             .register_type::<fault::GpuFaulted>()
             .register_type::<deposit::SnowBaking>()
             .register_type::<SimConfig>()
@@ -164,7 +168,9 @@ impl Plugin for ParticleSimPlugin {
             .add_systems(
                 PostUpdate,
                 (
-                    (choose_backend, fault::fall_back_to_cpu, trigger::entry_triggers, release_zones).chain().in_set(AvalancheSystems::Spawn),
+                    (choose_backend, fault::fall_back_to_cpu, fault::resume_gpu, trigger::entry_triggers, release_zones)
+                        .chain()
+                        .in_set(AvalancheSystems::Spawn),
                     (step_cpu, deposit::collect_deposit).chain().in_set(AvalancheSystems::Step),
                 ),
             );
@@ -242,7 +248,7 @@ fn release_zones(
     mut slots: ResMut<ParticleSlots>,
     mut spawns: ResMut<FrameSpawns>,
     mut active: ResMut<ActiveParams>,
-    mut stats: ResMut<SimStats>,
+    (mut stats, mut pending): (ResMut<SimStats>, ResMut<fault::PendingRestore>),
     mut cpu: Option<ResMut<CpuBackend>>,
 ) {
     if stats.backend == SimBackend::Pending {
@@ -276,7 +282,9 @@ fn release_zones(
         None => slots.first_free_on_gpu(),
     };
     slots.in_use = first;
-    *spawns = FrameSpawns { frame: slots.frame, reset, first_slot: first, slots: first, clear_deposit, ..default() };
+    // A GPU path resuming from the CPU path's state (after a lost device) uploads it first.
+    let restore = pending.0.take().filter(|_| !reset);
+    *spawns = FrameSpawns { frame: slots.frame, reset, first_slot: first, slots: first, clear_deposit, restore, ..default() };
     let mut reject = |error: TriggerError| {
         warn!("trigger ignored: {error}");
         rejected.write(TriggerRejected { error });

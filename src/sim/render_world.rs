@@ -310,6 +310,22 @@ fn prepare_sim(
         state.slots = 0;
         sim.reset_counters(&queue);
     }
+    if let Some(restore) = &ext.spawns.restore {
+        // The history is allocated by the law's first uniform, before it is written.
+        let n = (restore.particles.len() as u32).min(sim.capacity);
+        if let Err(err) = sim.write_uniform(device, &queue, &ext.uniform, n) {
+            error!("GPU avalanche simulation disabled: {err}");
+            faults.report(GpuFault::DoesNotFit(err.to_string()));
+            state.sim = None;
+            return;
+        }
+        sim.write_particles(&queue, 0, &restore.particles[..n as usize]);
+        sim.write_history(&queue, &restore.history);
+        sim.write_counters(&queue, &restore.counters);
+        sim.write_deposit(&queue, &restore.deposit);
+        state.slots = n;
+        state.generation += 1;
+    }
     let new = &ext.spawns.particles;
     let first = ext.spawns.first_slot.min(sim.capacity);
     let taken = new.len().min((sim.capacity - first) as usize);

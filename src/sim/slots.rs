@@ -41,6 +41,13 @@ impl ParticleSlots {
         *self = Self { frame: self.frame, reset_frame: self.frame, ..default() };
     }
 
+    /// The GPU path takes over `in_use` live slots in the first slots (after a fault, on a new
+    /// device whose counters go on from the CPU path's): releases are kept, counters read back
+    /// before now are ignored.
+    pub fn resume(&mut self, in_use: u32) {
+        *self = Self { in_use, released: self.released, frame: self.frame, reset_frame: self.frame, ..default() };
+    }
+
     /// Records the removal counters the GPU read back after the substeps of `frame`; `false`
     /// (and ignored) if taken before the last reset or before counters already recorded.
     pub fn removed_by(&mut self, frame: u32, removed: u64) -> bool {

@@ -535,6 +535,16 @@ impl GpuSim {
     }
 
     /// Empties the deposit (the substeps stop reading it from the next uniform on).
+    /// Writes the deposit's counts (a count per height sample of the uploaded terrain; other
+    /// lengths are ignored), so that the step reads them as baked snow.
+    pub fn write_deposit(&mut self, queue: &wgpu::Queue, counts: &[u32]) {
+        if self.heights.is_none() || counts.len() as u64 * 4 > self.deposit.size() || counts.is_empty() {
+            return;
+        }
+        queue.write_buffer(&self.deposit, 0, cast_slice(counts));
+        self.deposit_laid = counts.iter().any(|&c| c > 0);
+    }
+
     pub fn clear_deposit(&mut self, encoder: &mut wgpu::CommandEncoder) {
         encoder.clear_buffer(&self.deposit, 0, None);
         self.deposit_laid = false;
