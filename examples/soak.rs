@@ -28,9 +28,9 @@ struct Args {
     /// Simulate on the CPU oracle instead of the GPU.
     #[arg(long)]
     cpu: bool,
-    /// The script's actions, comma separated (release, blast, camera, respawn, parameters,
-    /// terrain, reset, nothing) [default: release, blast, camera, parameters, release, camera,
-    /// terrain, reset].
+    /// The script's actions, comma separated (release, blast, camera, bake, respawn,
+    /// parameters, terrain, reset, nothing) [default: release, blast, camera, parameters,
+    /// release, bake, camera, terrain, bake, reset].
     #[arg(long, value_delimiter = ',', value_parser = clap::builder::PossibleValuesParser::new(ACTIONS))]
     script: Vec<String>,
 }

@@ -155,3 +155,17 @@ fn a_resumed_batch_skips_finished_runs_and_continues_the_interrupted_one() {
     assert_eq!(std::fs::read(out.join(&all[0].name).join("summary.json")).unwrap(), first);
     assert_eq!(files(&out), files(&whole), "the resumed batch's folders are the uninterrupted batch's");
 }
+
+/// A resumed batch runs in the folder it resumes: `--out` may name that folder (by another
+/// spelling too) or be left out; another folder is refused, naming both.
+#[test]
+fn a_resumed_batch_runs_in_its_own_folder() {
+    use avalanche_run::scenario::batch::resume_folder;
+    let dir = scratch("batch_resume_folder");
+    let resume = dir.join("runs");
+    std::fs::create_dir_all(&resume).unwrap();
+    assert_eq!(resume_folder(&resume, None).unwrap(), resume);
+    assert_eq!(resume_folder(&resume, Some(&dir.join("runs/../runs"))).unwrap(), resume);
+    let err = resume_folder(&resume, Some(&dir.join("elsewhere"))).unwrap_err();
+    assert!(err.contains("elsewhere") && err.contains("runs"), "{err}");
+}

@@ -1,4 +1,4 @@
-//! The short soak (the long one is `cargo run --example soak`): 45 s on each path in a
+//! The short soak (the long one is `cargo run --example soak`): 55 s on each path in a
 //! process of its own (so its memory is its own), with every particle counted, nothing
 //! non-finite, and resident memory and live GPU objects flat after the first pass through the
 //! script.
@@ -19,6 +19,7 @@ fn check(report: &SoakReport, path: &str) {
         assert!(s.stats.removed_non_finite == 0 && s.stats.kinetic_energy.is_finite(), "{path} at {:.0} s: {:?}", s.t_s, s.stats);
     }
     assert!(all.iter().any(|s| s.stats.released > 0 && s.stats.live > 0), "{path}: snow was released");
+    assert!(all.iter().any(|s| s.stats.baked > 0), "{path}: snow baked");
     let passes: Vec<&[SoakSample]> = report.passes(SCRIPT.len()).skip(2).collect();
     assert!(passes.len() >= 2, "{path}: {} samples: two passes after the warm-up at least", all.len());
     let (first, last) = (passes[0], passes[passes.len() - 1]);
@@ -42,7 +43,7 @@ fn short_soak_child() {
     };
     let backend = if path == "cpu" { BackendChoice::Cpu } else { BackendChoice::Auto };
     let cfg =
-        SoakConfig { duration: Duration::from_secs(45), capacity: 16_384, backend, substeps: 2, action_every: Duration::from_secs(1), script: SCRIPT.to_vec() };
+        SoakConfig { duration: Duration::from_secs(55), capacity: 16_384, backend, substeps: 2, action_every: Duration::from_secs(1), script: SCRIPT.to_vec() };
     let report = soak(&cfg, |_| {});
     println!("{}", report.table());
     check(&report, &path);

@@ -246,9 +246,9 @@ pub(super) fn resume_gpu(
         counters: cpu.counters,
         deposit: if on_terrain { deposit.counts().to_vec() } else { Vec::new() },
     };
-    let particles = restore.particles.len() as u32;
+    let particles = restore.particles.iter().filter(|p| p.is_alive()).count() as u32;
     info!("avalanche simulation back on the GPU path with {particles} particles");
-    slots.resume(particles);
+    slots.resume(restore.particles.len() as u32);
     stats.backend = SimBackend::Gpu;
     pending.0 = Some(Arc::new(restore));
     channel.rearm();

@@ -181,6 +181,16 @@ fn main() -> ExitCode {
             }
         };
     }
+    let out = match &args.resume {
+        Some(resume) => match batch::resume_folder(resume, args.out.as_deref()) {
+            Ok(folder) => folder,
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::FAILURE;
+            }
+        },
+        None => out,
+    };
     let total = jobs.len();
     let mine = match args.shard {
         Some(s) => batch::shard(jobs, s),

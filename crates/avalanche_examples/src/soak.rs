@@ -31,14 +31,21 @@ pub struct SoakConfig {
 
 /// What the script does by default, in turn: each pass turns the camera's snow on and off again,
 /// so every pass goes through the same states.
-pub const SCRIPT: [&str; 8] = ["release", "blast", "camera", "parameters", "release", "camera", "terrain", "reset"];
+pub const SCRIPT: [&str; 10] = ["release", "blast", "camera", "parameters", "release", "bake", "camera", "terrain", "bake", "reset"];
 
 /// The actions a script may name: `camera` turns the camera's snow rendering and glitter on or
-/// off (the plugin's per-view state comes and goes); `respawn` despawns the camera and spawns
+/// off (the plugin's per-view state comes and goes); `bake` turns [`SNOW_BAKES_AT_ONCE`] on or
+/// back to the default baking (the flows between two actions are far from rest: seconds of
+/// wall time are a fraction of a second simulated); `respawn` despawns the camera and spawns
 /// another. Not in [`SCRIPT`]: Bevy 0.19.1 itself keeps 3 buffers and a bind group of every
 /// camera despawned while a PBR mesh is in view (measured in a bare Bevy app with one cube:
 /// bind groups 47, 48, 49 after each camera's life).
-pub const ACTIONS: [&str; 8] = ["release", "blast", "camera", "respawn", "parameters", "terrain", "reset", "nothing"];
+pub const ACTIONS: [&str; 9] = ["release", "blast", "camera", "bake", "respawn", "parameters", "terrain", "reset", "nothing"];
+
+/// Baking under which every particle slower than 100 m/s for 0.05 s bakes: the moving snow
+/// turns into deposit within a few frames (the bake pass, deposit copies, terrain redraws and
+/// slot reuse under load).
+pub const SNOW_BAKES_AT_ONCE: SnowBaking = SnowBaking { rest_speed: 100.0, rest_time: 0.05, readback_interval: 10 };
 
 /// One sample, taken before an action once the accounting has caught up with the last one.
 #[derive(Clone, Debug)]
@@ -120,16 +127,18 @@ fn mountain(seed: i32) -> ProceduralMountain {
     ProceduralMountain { seed, ..default() }
 }
 
-/// The release zone near the summit, sized to release about `particles` particles 3 m deep.
+/// The release zone near the summit, sized to release about `particles` particles: 3 m deep,
+/// deeper where the largest zone on the mountain is too small for them.
 fn zone_for(particles: u32) -> ReleaseZone {
     let m = mountain(7);
     let size = m.cells as f32 * m.cell_size;
     let planes = TerrainPlanes::from_heightmap(&m.build(), 1);
-    let probe = |half: Vec2| ReleaseZone::rect(Vec2::new(0.5 * size, 0.12 * size + half.y), half, 3.0);
-    let per_area = release_particles(&probe(Vec2::new(10.0, 5.0)), &planes, 0.5, u64::MAX).map_or(0, |p| p.len()) as f32 / 200.0;
+    let probe = |half: Vec2, depth: f32| ReleaseZone::rect(Vec2::new(0.5 * size, 0.12 * size + half.y), half, depth);
+    let per_area = release_particles(&probe(Vec2::new(10.0, 5.0), 3.0), &planes, 0.5, u64::MAX).map_or(0, |p| p.len()) as f32 / 200.0;
     // Half-sizes in the ratio 2 : 1, within the mountain.
-    let hz = (particles as f32 / per_area.max(1e-3) / 8.0).sqrt().clamp(2.0, 0.2 * size);
-    probe(Vec2::new(2.0 * hz, hz))
+    let wanted = (particles as f32 / per_area.max(1e-3) / 8.0).sqrt();
+    let hz = wanted.clamp(2.0, 0.2 * size);
+    probe(Vec2::new(2.0 * hz, hz), 3.0 * (wanted / hz).powi(2).max(1.0))
 }
 
 fn app(cfg: &SoakConfig) -> (App, Scene) {
@@ -197,6 +206,10 @@ fn act(app: &mut App, scene: &mut Scene, action: &str) {
             if let Some(old) = old {
                 world.resource_mut::<Assets<Heightmap>>().remove(old);
             }
+        }
+        "bake" => {
+            let mut baking = world.resource_mut::<SnowBaking>();
+            *baking = if *baking == SNOW_BAKES_AT_ONCE { SnowBaking::default() } else { SNOW_BAKES_AT_ONCE };
         }
         "reset" => {
             world.write_message(ResetAvalanche);

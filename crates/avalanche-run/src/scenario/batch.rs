@@ -329,6 +329,18 @@ pub fn merge(folders: &[PathBuf], out: &Path, p: Probability) -> Result<usize, S
 
 /// Runs `jobs` one after another into `out/<name>/`, with one progress bar; returns their
 /// folders. Each `summary.json` names its job.
+/// The folder a resumed batch runs in: its runs' checkpoints and outputs lie together, run by
+/// run, so `--out` may only name the `--resume` folder itself (or be left out).
+pub fn resume_folder(resume: &Path, out: Option<&Path>) -> Result<PathBuf, String> {
+    let same = |a: &Path, b: &Path| a == b || matches!((a.canonicalize(), b.canonicalize()), (Ok(x), Ok(y)) if x == y);
+    match out {
+        Some(o) if !same(o, resume) => {
+            Err(format!("a batch resumes in its own folder: --out {} differs from --resume {}; leave --out out", o.display(), resume.display()))
+        }
+        _ => Ok(resume.to_path_buf()),
+    }
+}
+
 pub fn run_jobs(jobs: &[Job], out: &Path, opts: &super::RunOptions) -> Result<Vec<PathBuf>, ScenarioError> {
     use std::io::IsTerminal;
     let bar = (opts.progress == super::Progress::Auto && std::io::stderr().is_terminal()).then(|| {
