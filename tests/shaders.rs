@@ -33,6 +33,24 @@ fn every_module_validates() {
     }
 }
 
+/// The workgroup storage checked against the device's limit is the most any kernel declares
+/// (naga's layout of each module's `var<workgroup>` globals), and the scan's exactly.
+#[test]
+fn workgroup_storage_is_the_most_any_kernel_declares() {
+    let mut most = 0;
+    for (label, parts, _) in all_modules() {
+        let module = parse(parts);
+        let mut layouter = naga::proc::Layouter::default();
+        layouter.update(module.to_ctx()).unwrap();
+        let bytes: u32 = module.global_variables.iter().filter(|(_, g)| g.space == naga::AddressSpace::WorkGroup).map(|(_, g)| layouter[g.ty].size).sum();
+        if label == scan::MODULE.0 {
+            assert_eq!(bytes, scan::WORKGROUP_STORAGE_BYTES);
+        }
+        most = most.max(bytes);
+    }
+    assert_eq!(most, scan::WORKGROUP_STORAGE_BYTES);
+}
+
 /// (member name, byte offset) pairs and the size of a WGSL struct.
 fn wgsl_layout(module: &naga::Module, name: &str) -> (Vec<(String, u32)>, u32) {
     let (_, ty) = module.types.iter().find(|(_, t)| t.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("no struct {name}"));

@@ -327,8 +327,6 @@ pub fn merge(folders: &[PathBuf], out: &Path, p: Probability) -> Result<usize, S
     Ok(summaries.len())
 }
 
-/// Runs `jobs` one after another into `out/<name>/`, with one progress bar; returns their
-/// folders. Each `summary.json` names its job.
 /// The folder a resumed batch runs in: its runs' checkpoints and outputs lie together, run by
 /// run, so `--out` may only name the `--resume` folder itself (or be left out).
 pub fn resume_folder(resume: &Path, out: Option<&Path>) -> Result<PathBuf, String> {
@@ -341,6 +339,8 @@ pub fn resume_folder(resume: &Path, out: Option<&Path>) -> Result<PathBuf, Strin
     }
 }
 
+/// Runs `jobs` one after another into `out/<name>/`, with one progress bar; returns their
+/// folders. Each `summary.json` names its job.
 pub fn run_jobs(jobs: &[Job], out: &Path, opts: &super::RunOptions) -> Result<Vec<PathBuf>, ScenarioError> {
     use std::io::IsTerminal;
     let bar = (opts.progress == super::Progress::Auto && std::io::stderr().is_terminal()).then(|| {
