@@ -10,7 +10,7 @@ use bevy::render::error_handler::{RenderError, RenderErrorHandler, RenderErrorPo
 use bevy::render::renderer::RenderDevice;
 use bevy::render::settings::{RenderCreation, WgpuSettings};
 use bevy::render::{RenderApp, RenderPlugin};
-use bevy_avalanche::compute::{PipelinesCreated, compile, headless_device};
+use bevy_avalanche::compute::{PipelinesCreated, compile, headless_device, headless_device_with};
 use bevy_avalanche::params::{ActiveParams, ContactModel};
 use bevy_avalanche::prelude::*;
 use bevy_avalanche::sim::fault::{GpuFallback, GpuFault, GpuFaulted, GpuResumed};
@@ -24,12 +24,8 @@ use crate::common::{Rng, block, cpu_steps, flat, gpu, grid, uniform};
 /// A device of the test adapter with no optional features and the adapter's limits changed by
 /// `limit`.
 fn device_with(limit: impl FnOnce(&mut wgpu::Limits)) -> (wgpu::Device, wgpu::Queue) {
-    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-    let adapter = bevy::tasks::block_on(instance.request_adapter(&Default::default())).expect("a Vulkan adapter (lavapipe)");
-    let mut limits = adapter.limits();
-    limit(&mut limits);
-    let descriptor = wgpu::DeviceDescriptor { required_features: wgpu::Features::empty(), required_limits: limits, ..Default::default() };
-    bevy::tasks::block_on(adapter.request_device(&descriptor)).expect("a device with lowered limits")
+    let (device, queue, _) = headless_device_with(limit).expect("a Vulkan adapter (lavapipe) and a device with lowered limits");
+    (device, queue)
 }
 
 #[test]

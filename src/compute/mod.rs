@@ -215,6 +215,12 @@ pub fn read_buffer_blocking(device: &wgpu::Device, queue: &wgpu::Queue, buffer: 
 /// A device of its own, outside any Bevy app, for tests, benchmarks and tools. Honours
 /// `WGPU_BACKEND`, `WGPU_ADAPTER_NAME` and `WGPU_FORCE_FALLBACK_ADAPTER` like Bevy does.
 pub fn headless_device() -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo), String> {
+    headless_device_with(|_| {})
+}
+
+/// As [`headless_device`], the adapter's limits changed by `limit` (lowered, to see how the
+/// crate meets a smaller device); no optional feature is asked for.
+pub fn headless_device_with(limit: impl FnOnce(&mut wgpu::Limits)) -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo), String> {
     let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
     let force_fallback_adapter = std::env::var("WGPU_FORCE_FALLBACK_ADAPTER").is_ok_and(|v| !(v.is_empty() || v == "0" || v == "false"));
     let adapter = bevy::tasks::block_on(instance.request_adapter(&wgpu::RequestAdapterOptions {
@@ -224,9 +230,11 @@ pub fn headless_device() -> Result<(wgpu::Device, wgpu::Queue, wgpu::AdapterInfo
     }))
     .map_err(|e| format!("no GPU adapter (install a Vulkan driver such as Mesa's lavapipe): {e}"))?;
     let info = adapter.get_info();
+    let mut required_limits = adapter.limits();
+    limit(&mut required_limits);
     let (device, queue) = bevy::tasks::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("avalanche headless device"),
-        required_limits: adapter.limits(),
+        required_limits,
         ..Default::default()
     }))
     .map_err(|e| format!("could not open {}: {e}", info.name))?;
