@@ -4,7 +4,7 @@
 //! `cargo run --example bench -- --sizes 16384,131072,524288 [--json] [--slates 232] [--baking 4096]`
 //! (the same as `cargo run -p avalanche-run -- --bench`).
 
-use avalanche_run::bench::{run_baking_bench, run_bench, run_coupling_bench, table, traffic_table};
+use avalanche_run::bench::{Paths, run_baking_bench, run_bench, run_coupling_bench, table, traffic_table};
 use bevy_avalanche::params::SnowPreset;
 use clap::Parser;
 
@@ -19,6 +19,9 @@ struct Args {
     /// Skip the CPU oracle.
     #[arg(long)]
     no_cpu: bool,
+    /// Skip the GPU path (for timing the CPU path alone, as against LAMMPS).
+    #[arg(long)]
+    no_gpu: bool,
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
@@ -37,7 +40,7 @@ struct Args {
 fn main() {
     let args = Args::parse();
     let preset = if args.paper { SnowPreset::PAPER } else { SnowPreset::DRY_ICY };
-    let rows = match run_bench(&args.sizes, args.seconds, !args.no_cpu, preset) {
+    let rows = match run_bench(&args.sizes, args.seconds, Paths { gpu: !args.no_gpu, cpu: !args.no_cpu }, preset) {
         Ok(rows) => rows,
         Err(err) => {
             eprintln!("benchmark: {err}");

@@ -9,6 +9,7 @@ mod baking;
 mod batch;
 mod checkpoint;
 mod coupling;
+mod cpu_lists;
 mod debug;
 mod depth;
 mod edges;

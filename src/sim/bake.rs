@@ -99,6 +99,10 @@ impl CpuSim {
             p.pos_radius.w = -p.pos_radius.w;
             baked += 1;
         }
+        if baked > 0 {
+            // A list must not name a removed particle.
+            self.lists.invalidate();
+        }
         self.counters.baked += baked;
         baked
     }

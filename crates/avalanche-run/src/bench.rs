@@ -33,7 +33,8 @@ pub struct PathTiming {
 pub struct BenchRow {
     pub particles: u32,
     pub adapter: String,
-    pub gpu: PathTiming,
+    /// The GPU path (`None` where it was not timed).
+    pub gpu: Option<PathTiming>,
     pub cpu: Option<PathTiming>,
     /// GPU memory per particle, the grid's share included (bytes).
     pub gpu_bytes_per_particle: f64,
@@ -75,9 +76,49 @@ fn timing(n: u32, total: f64, grid: f64) -> PathTiming {
     }
 }
 
+/// The GPU path's timing of the bed: whole substeps, then the grid passes alone.
+#[allow(clippy::too_many_arguments)]
+fn time_gpu(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    grid: SimGrid,
+    n: u32,
+    planes: &TerrainPlanes,
+    u: SimUniform,
+    particles: &[Particle],
+    seconds: f64,
+) -> Result<PathTiming, String> {
+    let mut headless = HeadlessSim::gpu_on(device.clone(), queue.clone(), grid, n, planes, u).map_err(|e| e.to_string())?;
+    headless.add(particles);
+    let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
+    let submit = |encode: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encode(&mut encoder);
+        queue.submit([encoder.finish()]);
+        device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+    };
+    let total = time_per_step(seconds, |k| submit(&mut |e| sim.encode_substeps(e, k)));
+    let grid_only = time_per_step(seconds / 2.0, |k| {
+        submit(&mut |e| {
+            let mut pass = e.begin_compute_pass(&Default::default());
+            for _ in 0..k {
+                sim.encode_grid(&mut pass);
+            }
+        })
+    });
+    Ok(timing(n, total, grid_only))
+}
+
+/// Which paths [`run_bench`] times.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Paths {
+    pub gpu: bool,
+    pub cpu: bool,
+}
+
 /// Measures each size for about `seconds` per path and phase.
 /// The dense bed on `preset`'s contact law (the paper's or the granular one).
-pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: bevy_avalanche::params::SnowPreset) -> Result<Vec<BenchRow>, String> {
+pub fn run_bench(sizes: &[u32], seconds: f64, paths: Paths, preset: bevy_avalanche::params::SnowPreset) -> Result<Vec<BenchRow>, String> {
     let active = ActiveParams { dem: preset.dem, terrain: preset.terrain, ..ActiveParams::default() };
     let (device, queue, info) = headless_device()?;
     let mut rows = Vec::new();
@@ -86,25 +127,8 @@ pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: bevy_avala
         let planes = TerrainPlanes::from_heightmap(&map, 1);
         let grid = grid_for(n);
         let u = build_uniform(&active, &grid, &planes, n);
-        let mut headless = HeadlessSim::gpu_on(device.clone(), queue.clone(), grid, n, &planes, u).map_err(|e| e.to_string())?;
-        headless.add(&particles);
-        let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
-        let submit = |encode: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
-            let mut encoder = device.create_command_encoder(&Default::default());
-            encode(&mut encoder);
-            queue.submit([encoder.finish()]);
-            device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
-        };
-        let total = time_per_step(seconds, |k| submit(&mut |e| sim.encode_substeps(e, k)));
-        let grid_only = time_per_step(seconds / 2.0, |k| {
-            submit(&mut |e| {
-                let mut pass = e.begin_compute_pass(&Default::default());
-                for _ in 0..k {
-                    sim.encode_grid(&mut pass);
-                }
-            })
-        });
-        let cpu = with_cpu.then(|| {
+        let gpu = paths.gpu.then(|| time_gpu(&device, &queue, grid, n, &planes, u, &particles, seconds)).transpose()?;
+        let cpu = paths.cpu.then(|| {
             let mut cpu = HeadlessSim::cpu(grid, n, &planes, u);
             cpu.add(&particles);
             let total = time_per_step(seconds, |k| cpu.step(k));
@@ -119,7 +143,7 @@ pub fn run_bench(sizes: &[u32], seconds: f64, with_cpu: bool, preset: bevy_avala
         rows.push(BenchRow {
             particles: n,
             adapter: info.name.clone(),
-            gpu: timing(n, total, grid_only),
+            gpu,
             cpu,
             gpu_bytes_per_particle: state_bytes(&grid, n) as f64 / n as f64,
             gpu_traffic,
@@ -134,16 +158,14 @@ pub fn table(rows: &[BenchRow]) -> String {
         "{:>9} | {:>9} {:>8} {:>8} {:>8} | {:>9} {:>8} {:>8} {:>8} | {:>7} | {:>6}\n",
         "particles", "GPU Mps/s", "ms/step", "grid", "forces", "CPU Mps/s", "ms/step", "grid", "forces", "GPU/CPU", "B/part"
     );
+    let cells = |t: Option<&PathTiming>| {
+        t.map_or(format!("{:>9} {:>8} {:>8} {:>8}", "-", "-", "-", "-"), |t| {
+            format!("{:>9.3} {:>8.2} {:>8.2} {:>8.2}", t.mparticle_steps_per_s, t.ms_per_step, t.grid_ms, t.forces_integrate_ms)
+        })
+    };
     for r in rows {
-        let g = &r.gpu;
-        let c = r.cpu.as_ref().map_or(format!("{:>9} {:>8} {:>8} {:>8}", "-", "-", "-", "-"), |c| {
-            format!("{:>9.3} {:>8.2} {:>8.2} {:>8.2}", c.mparticle_steps_per_s, c.ms_per_step, c.grid_ms, c.forces_integrate_ms)
-        });
-        let ratio = r.cpu.as_ref().map_or("-".into(), |c| format!("{:.2}", c.ms_per_step / g.ms_per_step));
-        s += &format!(
-            "{:>9} | {:>9.3} {:>8.2} {:>8.2} {:>8.2} | {c} | {ratio:>7} | {:>6.1}\n",
-            r.particles, g.mparticle_steps_per_s, g.ms_per_step, g.grid_ms, g.forces_integrate_ms, r.gpu_bytes_per_particle
-        );
+        let ratio = r.cpu.as_ref().zip(r.gpu.as_ref()).map_or("-".into(), |(c, g)| format!("{:.2}", c.ms_per_step / g.ms_per_step));
+        s += &format!("{:>9} | {} | {} | {ratio:>7} | {:>6.1}\n", r.particles, cells(r.gpu.as_ref()), cells(r.cpu.as_ref()), r.gpu_bytes_per_particle);
     }
     s
 }

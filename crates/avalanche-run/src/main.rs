@@ -118,7 +118,12 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let out = args.out.clone().or_else(|| args.resume.clone()).unwrap_or_else(|| PathBuf::from("out"));
     if args.bench {
-        return match avalanche_run::bench::run_bench(&args.sizes, 2.0, true, bevy_avalanche::params::SnowPreset::DRY_ICY) {
+        return match avalanche_run::bench::run_bench(
+            &args.sizes,
+            2.0,
+            avalanche_run::bench::Paths { gpu: true, cpu: true },
+            bevy_avalanche::params::SnowPreset::DRY_ICY,
+        ) {
             Ok(rows) => {
                 print!("{}", avalanche_run::bench::table(&rows));
                 print!("{}", avalanche_run::bench::traffic_table(&rows));

@@ -10,6 +10,9 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4, Vec4Swizzles};
 use rayon::prelude::*;
 
+pub mod lists;
+
+use self::lists::{CellOrder, NeighbourLists, PartnerBuf};
 use super::bake::{depth_counts, held_rest, rest_time};
 use super::bodies::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use super::bodies::layout::BodyImpulse;
@@ -186,10 +189,24 @@ pub fn blast_push(b: &Blast, pos: Vec3, inv_mass: f32) -> Vec3 {
     dir * (b.impulse * (1.0 - dist / r) * inv_mass)
 }
 
-/// ξ of the entry for `partner` (slot + 1) among `remembered`, or zero.
+/// ξ of the entry for `partner` (slot + 1) among `remembered`, or zero. A partner has one entry
+/// at most, so the search may start anywhere: it starts at `cursor`, just past the last entry
+/// found, since a substep meets its contacts in nearly the order of the last.
 #[inline]
-fn remembered_xi(remembered: &[ContactSlot], partner: u32) -> Vec3A {
-    remembered.iter().find(|e| e.partner == partner).map_or(Vec3A::ZERO, |e| Vec3A::from_array(e.xi))
+fn remembered_xi(remembered: &[ContactSlot], partner: u32, cursor: &mut usize) -> Vec3A {
+    let n = remembered.len();
+    let mut i = *cursor;
+    for _ in 0..n {
+        if i >= n {
+            i = 0;
+        }
+        if remembered[i].partner == partner {
+            *cursor = i + 1;
+            return Vec3A::from_array(remembered[i].xi);
+        }
+        i += 1;
+    }
+    Vec3A::ZERO
 }
 
 /// The sorted slots of cell `c` from every cell's first slot `cell_start` (twin of `cell_range` in
@@ -420,6 +437,16 @@ pub struct CpuSim {
     /// the terrain it is given.
     pub deposit: SnowDeposit,
     sorted: Vec<Particle>,
+    /// Verlet lists for the gathers ([`lists`]); on unless turned off.
+    pub lists: NeighbourLists,
+    /// The granular law's spin (xyz, rad/s) and rest time (w, s) of the last substep in the
+    /// sorted order: what the gather reads of a partner's history, 16 bytes a particle instead
+    /// of its whole 256-byte history.
+    spin_rest: Vec<Vec4>,
+    /// The sort's (cell, slot) pairs, kept for the next substep.
+    pairs: Vec<u64>,
+    /// The particles and history the last substep replaced, kept to be written by the next.
+    spare: (Vec<Particle>, Vec<ParticleHistory>, Vec<u32>),
 }
 
 impl CpuSim {
@@ -442,6 +469,10 @@ impl CpuSim {
             impulses: Vec::new(),
             deposit: SnowDeposit::default(),
             sorted: Vec::new(),
+            lists: NeighbourLists::new(),
+            spin_rest: Vec::new(),
+            pairs: Vec::new(),
+            spare: Default::default(),
         }
     }
 
@@ -454,6 +485,7 @@ impl CpuSim {
     pub fn append(&mut self, new: &[Particle]) -> usize {
         let room = (self.capacity as usize).saturating_sub(self.particles.len());
         let taken = room.min(new.len());
+        self.lists.invalidate();
         self.particles.extend_from_slice(&new[..taken]);
         self.history.resize(self.particles.len(), ParticleHistory::default());
         self.tags.resize(self.particles.len(), 0);
@@ -475,6 +507,7 @@ impl CpuSim {
         if n > self.capacity as usize || tags.len() != n || !(history.len() == n || history.is_empty()) {
             return Err(format!("{n} particles, {} history entries and {} tags for {} slots", history.len(), tags.len(), self.capacity));
         }
+        self.lists.invalidate();
         self.particles = particles.to_vec();
         self.history = if history.is_empty() { vec![ParticleHistory::default(); n] } else { history.to_vec() };
         self.tags = tags.to_vec();
@@ -509,12 +542,14 @@ impl CpuSim {
     /// history, so the next particles take those slots.
     pub fn trim_removed(&mut self) {
         let kept = self.particles.iter().rposition(Particle::is_alive).map_or(0, |i| i + 1);
+        self.lists.invalidate();
         self.particles.truncate(kept);
         self.history.truncate(kept);
         self.tags.truncate(kept);
     }
 
     pub fn clear(&mut self) {
+        self.lists.invalidate();
         self.particles.clear();
         self.history.clear();
         self.tags.clear();
@@ -527,19 +562,21 @@ impl CpuSim {
         self.sort_grid = grid;
         self.cell_start.resize(grid.num_cells() as usize + 1, 0);
         let dead = grid.dead_key();
-        let mut pairs: Vec<u64> = self
-            .particles
-            .par_iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let key = if in_grid(p) { grid.cell_id(grid.cell_coord(p.position())) } else { dead };
-                ((key as u64) << 32) | i as u64
-            })
-            .collect();
+        // The buffers are kept from substep to substep: allocating them anew costs page faults
+        // for every one of their pages.
+        let mut pairs = std::mem::take(&mut self.pairs);
+        pairs.clear();
+        pairs.par_extend(self.particles.par_iter().enumerate().map(|(i, p)| {
+            let key = if in_grid(p) { grid.cell_id(grid.cell_coord(p.position())) } else { dead };
+            ((key as u64) << 32) | i as u64
+        }));
         // Values are distinct, so sorting whole pairs equals a stable sort by key.
         pairs.par_sort_unstable();
-        self.keys = pairs.par_iter().map(|&kv| (kv >> 32) as u32).collect();
-        self.values = pairs.par_iter().map(|&kv| kv as u32).collect();
+        self.keys.clear();
+        self.keys.par_extend(pairs.par_iter().map(|&kv| (kv >> 32) as u32));
+        self.values.clear();
+        self.values.par_extend(pairs.par_iter().map(|&kv| kv as u32));
+        self.pairs = pairs;
         // cell_start[c] = the slots with a key below c: the keys ascend, so step through them once.
         let mut j = 0;
         for (c, start) in self.cell_start.iter_mut().enumerate() {
@@ -549,7 +586,8 @@ impl CpuSim {
             *start = j as u32;
         }
         let particles = &self.particles;
-        self.sorted = self.values.par_iter().map(|&i| particles[i as usize]).collect();
+        self.sorted.clear();
+        self.sorted.par_extend(self.values.par_iter().map(|&i| particles[i as usize]));
     }
 
     /// What the 27-cell gathers visit in a substep, summed over the live particles, after
@@ -583,10 +621,16 @@ impl CpuSim {
         self.cell_start.windows(2).map(|w| (w[1] - w[0]) as u64).map(|m| m * m).sum()
     }
 
-    /// Calls `visit` with the sorted slot of every candidate neighbour of a particle at `pa`, over
-    /// the 27 surrounding cells in the order of the gathers in forces.wgsl.
+    /// Calls `visit` with the sorted slot of every candidate neighbour of the particle at sorted
+    /// slot `j` and `pa`, in the order of the gathers in forces.wgsl: from its neighbour list
+    /// where one is kept (the candidates that can act, [`lists`]), else over the 27 surrounding
+    /// cells.
     #[inline]
-    fn for_each_candidate(&self, pa: Vec3, mut visit: impl FnMut(usize)) {
+    fn for_each_candidate(&self, j: usize, pa: Vec3, partners: &mut PartnerBuf, mut visit: impl FnMut(usize)) {
+        if self.lists.valid() && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
+            partners.slots().for_each(visit);
+            return;
+        }
         for_each_row_piece(&self.sort_grid, &self.cell_start, self.sort_grid.cell_coord(pa), |range| range.for_each(&mut visit));
     }
 
@@ -596,7 +640,7 @@ impl CpuSim {
     /// neighbour within [`NEIGHBOUR_REACH`] in the last substep, `f32::MAX` for none, until the step
     /// sets it). Last, for the depth-averaged laws, the mean velocity of the particle and its
     /// neighbours within [`NEIGHBOUR_REACH`] in the last substep (else its own).
-    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle) -> (Vec3, Vec3A, RollingSums, ParticleHistory, Vec3) {
+    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle, partners: &mut PartnerBuf) -> (Vec3, Vec3A, RollingSums, ParticleHistory, Vec3) {
         let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
         let averaged = depth_averaged(u);
         let mut flow = (Vec3A::ZERO, 0.0f32);
@@ -615,17 +659,18 @@ impl CpuSim {
             let mine = &self.history[self.values[j] as usize];
             let wa = Vec3A::from_array(mine.spin);
             let mut kept = 0;
-            self.for_each_candidate(p.position(), |k| {
+            let mut cursor = 0;
+            self.for_each_candidate(j, p.position(), partners, |k| {
                 let partner = self.values[k] + 1;
                 let b = &self.sorted[k];
-                let partner_history = &self.history[self.values[k] as usize];
+                let spin_rest = self.spin_rest[k];
                 let reach = NEIGHBOUR_REACH * (ra + b.radius());
                 if k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
-                    next.rest = next.rest.min(partner_history.rest);
+                    next.rest = next.rest.min(spin_rest.w);
                 }
                 add_flow(b);
-                let wb = Vec3A::from_array(partner_history.spin);
-                let Some(c) = granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, b, wb, || remembered_xi(&mine.contacts, partner)) else {
+                let wb = Vec3A::from_vec4(spin_rest);
+                let Some(c) = granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, b, wb, || remembered_xi(&mine.contacts, partner, &mut cursor)) else {
                     return;
                 };
                 force += c.force;
@@ -637,7 +682,7 @@ impl CpuSim {
                 }
             });
         } else {
-            self.for_each_candidate(p.position(), |k| {
+            self.for_each_candidate(j, p.position(), partners, |k| {
                 force += contact_force(u, pa, va, ra, &self.sorted[k]);
                 add_flow(&self.sorted[k]);
             });
@@ -645,6 +690,57 @@ impl CpuSim {
         // The particle is among its own candidates, so a depth-averaged law counts at least one.
         let mean = if flow.1 > 0.0 { flow.0 / flow.1 } else { va };
         (force.into(), torque, rolling, next, mean.into())
+    }
+
+    /// The particle at sorted slot `j` after this substep, and its new history (the law's
+    /// default where it keeps none), counting removals in `counts`.
+    fn step_particle(
+        &self,
+        u: &SimUniform,
+        planes: &TerrainPlanes,
+        j: usize,
+        (sums, counts): (&ImpulseSums, &RemovalCounts),
+        partners: &mut PartnerBuf,
+    ) -> (Particle, ParticleHistory) {
+        let none = ParticleHistory::default();
+        let p = self.sorted[j];
+        let (r, inv_mass) = (p.radius(), p.vel_inv_mass.w);
+        let removed = |c: Vec3, v: Vec3| Particle { pos_radius: c.extend(-r), vel_inv_mass: v.extend(inv_mass) };
+        if !p.is_alive() {
+            return (p, none);
+        }
+        if !in_grid(&p) {
+            counts.non_finite.fetch_add(1, Ordering::Relaxed);
+            return (removed(Vec3::ZERO, Vec3::ZERO), none);
+        }
+        let (force, torque, mut rolling, mut history, flow) = self.gather_force(u, j, &p, partners);
+        let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
+        let here = planes.plane_at(p.position().x, p.position().z);
+        if let Some(here) = here {
+            v = terrain_velocity(u, here, (&self.depth, &self.resistance), p.position(), v, (p.velocity(), flow), r);
+        }
+        if u.contact_model == CONTACT_GRANULAR {
+            if let Some(here) = here {
+                rolling.add_ground(u, ground_support(u, here, p.position(), r, inv_mass), r);
+            }
+            let before = &self.history[self.values[j] as usize];
+            history.spin = spin_response(u, Vec3A::from_array(before.spin), torque, &rolling, inv_mass, r).to_array();
+        }
+        v = bodies_velocity(&self.bodies, sums, u.dt, p.position(), v, r, inv_mass);
+        let c = p.position() + v * u.dt;
+        if !(c.is_finite() && v.is_finite()) {
+            counts.non_finite.fetch_add(1, Ordering::Relaxed);
+            return (removed(Vec3::ZERO, Vec3::ZERO), history);
+        }
+        let Some(there) = planes.plane_at(c.x, c.z) else {
+            counts.outside.fetch_add(1, Ordering::Relaxed);
+            return (removed(c, v), history);
+        };
+        let c = bodies_project(&self.bodies, terrain_project(there, c, r), r);
+        if u.contact_model == CONTACT_GRANULAR {
+            history.rest = rest_time(u, held_rest(u, self.history[self.values[j] as usize].rest, history.rest), v);
+        }
+        (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, history)
     }
 
     /// One substep on `planes` raised by the deposit (`u.num_particles` is ignored: every stored
@@ -662,62 +758,51 @@ impl CpuSim {
             build_depth(u, &self.particles, &mut self.depth);
         }
         self.build_grid();
-        let outside = AtomicU32::new(0);
-        let non_finite = AtomicU32::new(0);
-        let sums = ImpulseSums::new(self.bodies.bodies.len());
-        let this = &*self;
-        let none = ParticleHistory::default();
-        let (next, history): (Vec<Particle>, Vec<ParticleHistory>) = (0..this.sorted.len())
-            .into_par_iter()
-            .map(|j| {
-                let p = this.sorted[j];
-                let (r, inv_mass) = (p.radius(), p.vel_inv_mass.w);
-                let removed = |c: Vec3, v: Vec3| Particle { pos_radius: c.extend(-r), vel_inv_mass: v.extend(inv_mass) };
-                if !p.is_alive() {
-                    return (p, none);
-                }
-                if !in_grid(&p) {
-                    non_finite.fetch_add(1, Ordering::Relaxed);
-                    return (removed(Vec3::ZERO, Vec3::ZERO), none);
-                }
-                let (force, torque, mut rolling, mut history, flow) = this.gather_force(u, j, &p);
-                let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
-                let here = planes.plane_at(p.position().x, p.position().z);
-                if let Some(here) = here {
-                    v = terrain_velocity(u, here, (&this.depth, &this.resistance), p.position(), v, (p.velocity(), flow), r);
-                }
-                if u.contact_model == CONTACT_GRANULAR {
-                    if let Some(here) = here {
-                        rolling.add_ground(u, ground_support(u, here, p.position(), r, inv_mass), r);
-                    }
-                    let before = &this.history[this.values[j] as usize];
-                    history.spin = spin_response(u, Vec3A::from_array(before.spin), torque, &rolling, inv_mass, r).to_array();
-                }
-                v = bodies_velocity(&this.bodies, &sums, u.dt, p.position(), v, r, inv_mass);
-                let c = p.position() + v * u.dt;
-                if !(c.is_finite() && v.is_finite()) {
-                    non_finite.fetch_add(1, Ordering::Relaxed);
-                    return (removed(Vec3::ZERO, Vec3::ZERO), history);
-                }
-                let Some(there) = planes.plane_at(c.x, c.z) else {
-                    outside.fetch_add(1, Ordering::Relaxed);
-                    return (removed(c, v), history);
-                };
-                let c = bodies_project(&this.bodies, terrain_project(there, c, r), r);
-                if u.contact_model == CONTACT_GRANULAR {
-                    history.rest = rest_time(u, held_rest(u, this.history[this.values[j] as usize].rest, history.rest), v);
-                }
-                (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, history)
-            })
-            .unzip();
-        self.particles = next;
-        if u.contact_model == CONTACT_GRANULAR {
-            self.history = history;
+        self.lists.follow(&self.values);
+        let reach = if u.contact_model == CONTACT_GRANULAR || depth_averaged(u) { NEIGHBOUR_REACH.max(1.0) } else { 1.0 };
+        if self.lists.enabled && !self.lists.hold(&self.sorted, reach) {
+            let mut lists = std::mem::take(&mut self.lists);
+            lists.build(&self.sort_grid, &self.cell_start, &self.sorted, reach);
+            self.lists = lists;
         }
-        self.tags.resize(self.particles.len(), 0);
-        self.tags = self.values.iter().map(|&i| self.tags[i as usize]).collect();
-        self.counters.removed_outside += outside.into_inner();
-        self.counters.removed_non_finite += non_finite.into_inner();
+        if u.contact_model == CONTACT_GRANULAR {
+            let history = &self.history;
+            self.spin_rest.clear();
+            self.spin_rest.par_extend(self.values.par_iter().map(|&i| {
+                let h = &history[i as usize];
+                Vec4::new(h.spin[0], h.spin[1], h.spin[2], h.rest)
+            }));
+        }
+        let counts = RemovalCounts::default();
+        let sums = ImpulseSums::new(self.bodies.bodies.len());
+        let (mut next, mut next_history, mut next_tags) = std::mem::take(&mut self.spare);
+        let n = self.sorted.len();
+        next.resize(n, Particle::default());
+        let this = &*self;
+        if u.contact_model == CONTACT_GRANULAR {
+            next_history.resize(n, ParticleHistory::default());
+            next.par_iter_mut().zip(next_history.par_iter_mut()).enumerate().for_each_init(PartnerBuf::new, |partners, (j, (p, h))| {
+                (*p, *h) = this.step_particle(u, planes, j, (&sums, &counts), partners);
+            });
+            std::mem::swap(&mut self.history, &mut next_history);
+        } else {
+            next.par_iter_mut()
+                .enumerate()
+                .for_each_init(PartnerBuf::new, |partners, (j, p)| *p = this.step_particle(u, planes, j, (&sums, &counts), partners).0);
+        }
+        std::mem::swap(&mut self.particles, &mut next);
+        self.tags.resize(n, 0);
+        next_tags.clear();
+        next_tags.extend(self.values.iter().map(|&i| self.tags[i as usize]));
+        std::mem::swap(&mut self.tags, &mut next_tags);
+        self.spare = (next, next_history, next_tags);
+        let (outside, non_finite) = (counts.outside.into_inner(), counts.non_finite.into_inner());
+        if outside + non_finite > 0 {
+            // A list must not name a removed particle.
+            self.lists.invalidate();
+        }
+        self.counters.removed_outside += outside;
+        self.counters.removed_non_finite += non_finite;
         BodyImpulse::accumulate(&mut self.impulses, &sums.take());
     }
 
@@ -725,4 +810,11 @@ impl CpuSim {
     pub fn take_impulses(&mut self) -> Vec<BodyImpulse> {
         std::mem::take(&mut self.impulses)
     }
+}
+
+/// Particles a substep removed, by cause.
+#[derive(Default)]
+struct RemovalCounts {
+    outside: AtomicU32,
+    non_finite: AtomicU32,
 }

@@ -1,0 +1,70 @@
+//! The CPU path's Verlet neighbour lists change its loop, not its results: substeps with the
+//! lists equal those gathering from the 27 cells, bit for bit, for every law.
+
+use bevy::math::{UVec3, Vec2};
+use bevy_avalanche::params::{ActiveParams, FrictionLaw, SnowPreset, TerrainContact};
+use bevy_avalanche::sim::cpu::CpuSim;
+use bevy_avalanche::sim::headless::HeadlessSim;
+use bevy_avalanche::sim::layout::{Particle, SimUniform};
+use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
+use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
+
+use crate::common::{grid, uniform};
+
+/// A dense release on a 35° incline of 128 m, wider than the 64-cell grid, so the grid wraps
+/// under it on every axis; every seventh particle faster, so neighbours part and lists rebuild.
+fn flow() -> (TerrainPlanes, Vec<Particle>) {
+    let planes = TerrainPlanes::from_heightmap(&Heightmap::inclined(128, 1.0, 35f32.to_radians()), 1);
+    let zone = ReleaseZone::rect(Vec2::new(60.0, 64.0), Vec2::splat(10.0), 2.0);
+    let mut particles = release_particles(&zone, &planes, 0.5, u64::MAX).unwrap();
+    for (i, p) in particles.iter_mut().enumerate() {
+        p.vel_inv_mass.x = 2.0 + (i % 7) as f32 * 0.3;
+    }
+    (planes, particles)
+}
+
+fn run(planes: &TerrainPlanes, u: SimUniform, particles: &[Particle], lists: bool, steps: u32) -> CpuSim {
+    let g = grid(UVec3::new(64, 32, 64));
+    let mut sim = HeadlessSim::cpu(g, particles.len() as u32, planes, u);
+    sim.cpu_sim().expect("the CPU path").lists.enabled = lists;
+    sim.add(particles);
+    sim.step(steps);
+    sim.into_cpu_sim().expect("the CPU path")
+}
+
+#[test]
+fn substeps_with_neighbour_lists_equal_the_cell_gather_bit_for_bit() {
+    let voellmy = TerrainContact { friction_law: FrictionLaw::Voellmy, voellmy_xi: 500.0, ..SnowPreset::DRY_ICY.terrain };
+    let samosat = TerrainContact { friction_law: FrictionLaw::SamosAt, ..SnowPreset::DRY_ICY.terrain };
+    let paper_voellmy = TerrainContact { friction_law: FrictionLaw::Voellmy, ..SnowPreset::PAPER.terrain };
+    let cases = [
+        ("paper", SnowPreset::PAPER.dem, SnowPreset::PAPER.terrain),
+        ("paper, Voellmy", SnowPreset::PAPER.dem, paper_voellmy),
+        ("dry", SnowPreset::DRY_ICY.dem, SnowPreset::DRY_ICY.terrain),
+        ("dry, Voellmy", SnowPreset::DRY_ICY.dem, voellmy),
+        ("dry, samosAT", SnowPreset::DRY_ICY.dem, samosat),
+        ("wet", SnowPreset::WET_SLUSHY.dem, SnowPreset::WET_SLUSHY.terrain),
+    ];
+    let (planes, mut particles) = flow();
+    // One particle goes non-finite: its removal must drop the lists that name it.
+    particles[100].vel_inv_mass.y = f32::NAN;
+    let bits = |ps: &[Particle]| bytemuck::cast_slice::<Particle, u32>(ps).to_vec();
+    let steps = 80;
+    for (name, dem, terrain) in cases {
+        let a = ActiveParams::try_new(dem, terrain, Default::default(), 157.0).unwrap();
+        let g = grid(UVec3::new(64, 32, 64));
+        let u = uniform(&a, &g, &planes, particles.len() as u32);
+        let (listed, cells) = (run(&planes, u, &particles, true, steps), run(&planes, u, &particles, false, steps));
+        assert!(listed.particles.iter().zip(&particles).any(|(a, b)| a.position().distance(b.position()) > 1.0), "{name}: the snow flowed");
+        assert!(bits(&listed.particles) == bits(&cells.particles), "{name}: the particles equal the cell gather's bit for bit");
+        let history = |s: &CpuSim| bytemuck::cast_slice::<_, u32>(&s.history).to_vec();
+        assert!(history(&listed) == history(&cells), "{name}: spins, rest times and contact history equal the cell gather's");
+        assert_eq!(listed.tags, cells.tags, "{name}: tags");
+        assert_eq!(listed.counters, cells.counters, "{name}: counters");
+        assert_eq!(listed.counters.removed_non_finite, 1, "{name}: the NaN particle was removed");
+        // Kept across substeps, and rebuilt as the flow moved on.
+        let builds = listed.lists.builds;
+        assert!((3..steps as u64 / 2).contains(&builds), "{name}: {builds} builds in {steps} substeps");
+        assert_eq!(cells.lists.builds, 0, "{name}: no lists when turned off");
+    }
+}
