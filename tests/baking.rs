@@ -189,6 +189,9 @@ fn bake_all(app: &mut App, frames: u32) -> bool {
 fn check_app(app: &mut App, body: Entity) {
     let stats = app.world().resource::<SimStats>().clone();
     assert_eq!(stats.live, 0, "no particle left moving");
+    let zone = app.world().resource::<ZoneStats>().zones[0];
+    let baked = bevy_avalanche::sim::layout::ZoneRemovals { baked: stats.baked, ..default() };
+    assert_eq!((zone.released, zone.removals), (stats.released, baked), "the zone's particles all baked, and are counted so");
     let deposit = app.world().resource::<SnowDeposit>().clone();
     for (x, z) in [(30.0, 30.0), (24.0, 36.0)] {
         assert!((deposit.depth_at(x, z) - 2.0).abs() < 0.25, "deposit {} m deep at ({x}, {z}) under a 2 m slab", deposit.depth_at(x, z));
@@ -276,4 +279,55 @@ fn invalid_baking_or_the_papers_law_bakes_nothing() {
         assert_eq!((stats.baked, stats.live as u64), (0, stats.released), "{baking:?} with {:?}: nothing baked", dem.model);
         assert!(app.world().resource::<SnowDeposit>().is_empty());
     }
+}
+
+/// Removals are counted by the zone in each particle's tag and by cause, the same on both paths:
+/// a block of zone 1 sliding off the terrain's edge, a block of zone 2 with one particle gone
+/// non-finite that bakes, a block of zone 3 that bakes, and a particle of zone 5,000 (past the
+/// zones counted one by one) sliding off the other edge, counted under place 0.
+#[test]
+fn removals_are_counted_by_zone_and_cause_on_both_paths() {
+    use bevy_avalanche::sim::layout::{ZONE_COUNTED, ZoneRemovals};
+    let planes = flat(32);
+    let edge = planes.size().x;
+    let a = granular();
+    let mut rng = Rng(11);
+    let mut sliding = block(Vec3::new(edge - 4.0, 0.5, 5.0), 3, 2, 3, &mut rng);
+    sliding.iter_mut().for_each(|p| p.vel_inv_mass.x = 12.0);
+    let mut broken = block(Vec3::new(8.0, 0.5, 16.0), 3, 2, 3, &mut rng);
+    broken[4].vel_inv_mass.y = f32::NAN;
+    let resting = block(Vec3::new(18.0, 0.5, 16.0), 3, 2, 3, &mut rng);
+    let stray = [Particle::new(Vec3::new(1.5, 0.5, 26.0), Vec3::new(-12.0, 0.0, 0.0), 0.5, 157.0)];
+    let groups: [(&[Particle], u32); 4] = [(&sliding, 1), (&broken, 2 | 9 << 16), (&resting, 3), (&stray, 5000)];
+    let n: usize = groups.iter().map(|(ps, _)| ps.len()).sum();
+    let u = baking_uniform(&a, &planes, n as u32);
+    let run = |on_gpu: bool| {
+        let mut sim = path(on_gpu, &planes, u, n as u32);
+        for (ps, tag) in groups {
+            assert_eq!(sim.add_tagged(ps, &vec![tag; ps.len()]), ps.len());
+        }
+        for _ in 0..12 {
+            sim.step(150);
+            sim.bake();
+        }
+        (sim.zone_removals().unwrap(), sim.counters().unwrap())
+    };
+    let ((gpu, gpu_counters), (cpu, cpu_counters)) = (run(true), run(false));
+    assert_eq!(gpu.len(), ZONE_COUNTED as usize);
+    assert_eq!(gpu_counters, cpu_counters, "the counters");
+    assert!(gpu == cpu, "the zones' counts: GPU {:?} against CPU {:?}", &gpu[..4], &cpu[..4]);
+    let count = |outside: usize, non_finite: usize, baked: usize| ZoneRemovals {
+        removed_outside: outside as u32,
+        removed_non_finite: non_finite as u32,
+        baked: baked as u32,
+    };
+    assert_eq!(cpu[1], count(sliding.len(), 0, 0), "zone 1 slid off the terrain");
+    assert_eq!(cpu[2], count(0, 1, broken.len() - 1), "zone 2 lost one to NaN and baked the rest");
+    assert_eq!(cpu[3], count(0, 0, resting.len()), "zone 3 baked");
+    assert_eq!(cpu[0], count(1, 0, 0), "zone 5,000 counts under place 0");
+    assert!(cpu[4..].iter().all(|z| z.gone() == 0), "no other zone lost anything");
+    let sum = cpu.iter().fold(ZoneRemovals::default(), |s, z| {
+        count((s.removed_outside + z.removed_outside) as usize, (s.removed_non_finite + z.removed_non_finite) as usize, (s.baked + z.baked) as usize)
+    });
+    assert_eq!((sum.removed_outside, sum.removed_non_finite, sum.baked), (cpu_counters.removed_outside, cpu_counters.removed_non_finite, cpu_counters.baked));
 }

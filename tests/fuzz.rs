@@ -277,3 +277,17 @@ proptest! {
         }
     }
 }
+
+/// An incline whose cell is infinite is refused, naming the file and the terrain, where it once
+/// failed an assertion (found by the mutation test above).
+#[test]
+fn an_incline_with_an_infinite_cell_is_refused() {
+    use avalanche_run::scenario::file::TerrainSpec;
+    let file = Path::new("assets/scenarios/incline.ron");
+    let mut s = Scenario::read(file).unwrap();
+    let Some(TerrainSpec::Incline { cell_size, .. }) = s.terrain.as_mut() else { panic!("the sample is an incline") };
+    *cell_size = f32::INFINITY;
+    let Err(e) = LoadedScenario::from_scenario(s, file) else { panic!("an infinite cell was loaded") };
+    assert_eq!(e.file, file.display().to_string());
+    assert!(e.message.contains("terrain"), "{}", e.message);
+}

@@ -230,7 +230,7 @@ fn a_slab_maps_back_to_its_thickness_at_any_cell_size() {
     use bevy_avalanche::terrain::TerrainPlanes;
     let (radius, depth) = (0.5f32, 2.0f32);
     for cell in [0.5f32, 1.0, 4.0] {
-        let map = avalanche_run::scenario::load::incline_heightmap(25.0, 80.0, 25.0, 0.0, 40.0, cell);
+        let map = avalanche_run::scenario::load::incline_heightmap(25.0, 80.0, 25.0, 0.0, 40.0, cell).unwrap();
         let planes = TerrainPlanes::from_heightmap(&map, 1);
         let zone = ReleaseZone { radius, ..ReleaseZone::rect(Vec2::new(40.0, 20.0), Vec2::new(24.0, 12.0), depth) };
         let particles = release_particles(&zone, &planes, radius, u64::MAX).unwrap();
@@ -256,7 +256,7 @@ fn a_slab_maps_back_to_its_thickness_at_any_cell_size() {
 
 #[test]
 fn peak_pressure_is_rho_v_squared_of_the_flow() {
-    let map = avalanche_run::scenario::load::incline_heightmap(0.0, 20.0, 0.0, 0.0, 20.0, 1.0);
+    let map = avalanche_run::scenario::load::incline_heightmap(0.0, 20.0, 0.0, 0.0, 20.0, 1.0).unwrap();
     let planes = bevy_avalanche::terrain::TerrainPlanes::from_heightmap(&map, 1);
     let grid = RasterGrid::new(&map, &planes);
     // One particle at 12 m/s over (10, 10), alone in its cells.
@@ -276,7 +276,7 @@ fn peak_pressure_is_rho_v_squared_of_the_flow() {
 /// model's β the slope down to its end.
 #[test]
 fn the_thalweg_runout_lies_where_the_threshold_says() {
-    let map = avalanche_run::scenario::load::incline_heightmap(25.0, 60.0, 0.0, 60.0, 30.0, 1.0);
+    let map = avalanche_run::scenario::load::incline_heightmap(25.0, 60.0, 0.0, 60.0, 30.0, 1.0).unwrap();
     let planes = bevy_avalanche::terrain::TerrainPlanes::from_heightmap(&map, 1);
     let grid = RasterGrid::new(&map, &planes);
     let path = Thalweg::new(vec![Vec2::new(0.0, 15.0), Vec2::new(50.0, 15.0), Vec2::new(119.0, 15.0)]);

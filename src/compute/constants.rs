@@ -99,6 +99,15 @@ shared_constants! {
     FOG_ATMOSPHERIC: u32 [u32] = 4;
     /// A particle tag's low bits that hold its zone's number; the release second is above them.
     TAG_ZONE_BITS: u32 [u32] = 16;
+    /// Release zones whose removals are counted one by one (numbers 1 to 1,023; later numbers
+    /// count together under 0, with unnumbered particles).
+    ZONE_COUNTED: u32 [u32] = 1024;
+    /// Cause of a removal, as its counter's place: off the terrain (its extent or a hole).
+    REMOVAL_OUTSIDE: u32 [u32] = 0;
+    /// Removal cause: a NaN or infinite state.
+    REMOVAL_NON_FINITE: u32 [u32] = 1;
+    /// Removal cause: baked into the deposit.
+    REMOVAL_BAKED: u32 [u32] = 2;
     /// Sprite colours of the snow view uniform: all the sprite colour.
     SPRITES_PLAIN: u32 [u32] = 0;
     /// Sprite colours: by speed.

@@ -240,7 +240,7 @@ pub fn prepare_snow_views(
         let size = camera.physical_target_size.unwrap_or(UVec2::ONE);
         let mask = mask(&device, &mut textures, size, msaa.samples());
         // The tags swap buffers with the particles' reorder; the group follows both.
-        let buffers = sim.sim.as_ref().and_then(|s| Some([s.particles.clone(), s.tags_buffer()?.clone()]));
+        let buffers = sim.sim.as_ref().map(|s| [s.particles.clone(), s.tags_buffer().clone()]);
         let sprites = |uniform: &wgpu::Buffer| {
             buffers.clone().map(|[particles, tags]| {
                 let entries = [

@@ -7,7 +7,7 @@
 use bevy::math::{IVec2, Vec2, Vec3};
 
 use super::cpu::{CpuSim, depth_cell, in_grid};
-use super::layout::{CONTACT_GRANULAR, DEPTH_QUANTUM, Particle, SimUniform};
+use super::layout::{CONTACT_GRANULAR, DEPTH_QUANTUM, Particle, REMOVAL_BAKED, SimUniform};
 use crate::compute::constants::{BAKE_REACH, REST_HOLD};
 use crate::terrain::TerrainPlanes;
 
@@ -89,20 +89,24 @@ impl CpuSim {
             return 0;
         }
         self.deposit.fit(planes);
-        let mut baked = 0;
-        for (p, h) in self.particles.iter_mut().zip(&self.history) {
+        let mut baked_tags = Vec::new();
+        for (i, (p, h)) in self.particles.iter_mut().zip(&self.history).enumerate() {
             if !in_grid(p) || h.rest < u.bake_time || depth_cell(u, p.position()).is_none() {
                 continue;
             }
             let deposit = &mut self.deposit;
             bake_splat(u, &planes.heights, Vec2::new(p.position().x, p.position().z), footprint(u, p.radius()), depth_counts(u, p), |s, c| deposit.add(s, c));
             p.pos_radius.w = -p.pos_radius.w;
-            baked += 1;
+            baked_tags.push(self.tags.get(i).copied().unwrap_or(0));
         }
-        if baked > 0 {
+        if !baked_tags.is_empty() {
             // A list must not name a removed particle.
             self.lists.invalidate();
         }
+        for &tag in &baked_tags {
+            self.count_zone_removal(tag, REMOVAL_BAKED);
+        }
+        let baked = baked_tags.len() as u32;
         self.counters.baked += baked;
         baked
     }

@@ -20,7 +20,7 @@ use bevy::render::error_handler::{ErrorType, RenderError, RenderErrorHandler, Re
 
 use super::cpu::CpuSim;
 use super::deposit::SnowDeposit;
-use super::layout::{Particle, ParticleHistory, StepCounters};
+use super::layout::{Particle, ParticleHistory, StepCounters, ZoneRemovals};
 use super::render_world::GpuSimState;
 use super::stats::{ParticleSnapshot, SimBackend, SimStats};
 use super::{CpuBackend, ParticleSlots, SimConfig};
@@ -142,6 +142,8 @@ pub struct GpuRestore {
     pub tags: Vec<u32>,
     /// The removal counters.
     pub counters: StepCounters,
+    /// The zones' removals by place.
+    pub zone_removals: Vec<ZoneRemovals>,
     /// The deposit's counts per height sample (empty: none).
     pub deposit: Vec<u32>,
 }
@@ -205,6 +207,7 @@ pub(super) fn fall_back_to_cpu(
         cpu.append(&snapshot.particles);
     }
     cpu.counters = snapshot.counters;
+    cpu.set_zone_removals(&snapshot.zone_removals);
     cpu.trim_removed();
     cpu.deposit = deposit.clone();
     let kept = cpu.particles.iter().filter(|p| p.is_alive()).count() as u32;
@@ -251,6 +254,7 @@ pub(super) fn resume_gpu(
         history: cpu.history.clone(),
         tags: cpu.tags.clone(),
         counters: cpu.counters,
+        zone_removals: cpu.zone_removals(),
         deposit: if on_terrain { deposit.counts().to_vec() } else { Vec::new() },
     };
     let particles = restore.particles.iter().filter(|p| p.is_alive()).count() as u32;

@@ -6,7 +6,7 @@ use super::bodies::scene::BodyScene;
 use super::cpu::CpuSim;
 use super::gpu::{GpuSim, GpuSimError};
 use super::grid::SimGrid;
-use super::layout::{Blast, CONTACT_GRANULAR, Particle, ParticleHistory, SimUniform, StepCounters};
+use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZoneRemovals};
 use crate::compute::{GpuReadError, headless_device, read_buffer_blocking};
 use crate::terrain::TerrainPlanes;
 
@@ -39,6 +39,9 @@ pub struct SimState {
     pub tags: Vec<u32>,
     /// The removal counters so far.
     pub counters: StepCounters,
+    /// The removals of each zone's particles so far, by place ([`super::layout::zone_place`];
+    /// empty: none, as from a state taken before zones were counted).
+    pub zone_removals: Vec<ZoneRemovals>,
     /// The tag the next added particle gets.
     pub next_tag: u32,
 }
@@ -80,7 +83,6 @@ impl<'a> HeadlessSim<'a> {
     ) -> Result<Self, HeadlessError> {
         let mut sim = GpuSim::new(&device, grid, capacity)?;
         sim.upload_terrain(&device, planes)?;
-        sim.enable_tags(&device)?;
         sim.reset_counters(&queue);
         let mut out = Self { engine: Engine::Gpu { sim: Box::new(sim), device, queue }, planes, uniform, slots: 0, next_tag: 0 };
         out.set_uniform(uniform)?;
@@ -91,8 +93,18 @@ impl<'a> HeadlessSim<'a> {
     /// fitted.
     pub fn add(&mut self, particles: &[Particle]) -> usize {
         let tags: Vec<u32> = (0..particles.len() as u32).map(|k| self.next_tag + k).collect();
+        let taken = self.add_tagged(particles, &tags);
+        self.next_tag += taken as u32;
+        taken
+    }
+
+    /// Adds particles after the ones there with the given tags (as an app tags them: the zone's
+    /// number and the release second, [`super::tags::ParticleTag`]); returns how many fitted
+    /// (at most one per tag).
+    pub fn add_tagged(&mut self, particles: &[Particle], tags: &[u32]) -> usize {
+        let particles = &particles[..particles.len().min(tags.len())];
         let taken = match &mut self.engine {
-            Engine::Cpu(cpu) => cpu.append_tagged(particles, &tags),
+            Engine::Cpu(cpu) => cpu.append_tagged(particles, tags),
             Engine::Gpu { sim, queue, .. } => {
                 let taken = particles.len().min((sim.capacity - self.slots) as usize);
                 sim.write_particles(queue, self.slots, &particles[..taken]);
@@ -101,7 +113,6 @@ impl<'a> HeadlessSim<'a> {
             }
         };
         self.slots += taken as u32;
-        self.next_tag += taken as u32;
         // The same law as before, so its history (if any) is in place: this cannot fail.
         self.set_uniform(self.uniform).ok();
         taken
@@ -226,7 +237,14 @@ impl<'a> HeadlessSim<'a> {
                 bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.history_buffer(), bytes)?)
             }
         };
-        Ok(SimState { particles: self.particles()?, history, tags: self.tags()?, counters: self.counters()?, next_tag: self.next_tag })
+        Ok(SimState {
+            particles: self.particles()?,
+            history,
+            tags: self.tags()?,
+            counters: self.counters()?,
+            zone_removals: self.zone_removals()?,
+            next_tag: self.next_tag,
+        })
     }
 
     /// Replaces everything added so far with `state` (taken from a simulation set up with the
@@ -239,7 +257,10 @@ impl<'a> HeadlessSim<'a> {
             return Err(format!("{n} particles with {} history entries and {} tags", state.history.len(), state.tags.len()));
         }
         match &mut self.engine {
-            Engine::Cpu(cpu) => cpu.restore(self.uniform.contact_model, &state.particles, &state.history, &state.tags, state.counters)?,
+            Engine::Cpu(cpu) => {
+                cpu.restore(self.uniform.contact_model, &state.particles, &state.history, &state.tags, state.counters)?;
+                cpu.set_zone_removals(&state.zone_removals);
+            }
             Engine::Gpu { sim, device, queue } => {
                 if n > sim.capacity as usize {
                     return Err(format!("{n} particles for {} slots", sim.capacity));
@@ -249,7 +270,7 @@ impl<'a> HeadlessSim<'a> {
                 sim.write_particles(queue, 0, &state.particles);
                 sim.write_tags(queue, 0, &state.tags);
                 sim.write_history(queue, &state.history);
-                sim.write_counters(queue, &state.counters);
+                sim.write_counters(queue, &state.counters, &state.zone_removals);
             }
         }
         self.slots = n as u32;
@@ -274,10 +295,7 @@ impl<'a> HeadlessSim<'a> {
     pub fn tags(&self) -> Result<Vec<u32>, GpuReadError> {
         Ok(match &self.engine {
             Engine::Cpu(cpu) => cpu.tags.clone(),
-            Engine::Gpu { sim, device, queue } => match sim.tags_buffer() {
-                Some(b) => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, b, self.slots as u64 * 4)?),
-                None => vec![0; self.slots as usize],
-            },
+            Engine::Gpu { sim, device, queue } => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.tags_buffer(), self.slots as u64 * 4)?),
         })
     }
 
@@ -287,6 +305,18 @@ impl<'a> HeadlessSim<'a> {
             Engine::Cpu(cpu) => cpu.counters,
             Engine::Gpu { sim, device, queue } => {
                 bytemuck::pod_read_unaligned(&read_buffer_blocking(device, queue, &sim.counters, std::mem::size_of::<StepCounters>() as u64)?)
+            }
+        })
+    }
+
+    /// The removals of each zone's particles so far by cause, by place
+    /// ([`super::layout::zone_place`] of their tags), [`super::layout::ZONE_COUNTED`] places.
+    pub fn zone_removals(&self) -> Result<Vec<ZoneRemovals>, GpuReadError> {
+        Ok(match &self.engine {
+            Engine::Cpu(cpu) => cpu.zone_removals(),
+            Engine::Gpu { sim, device, queue } => {
+                let data = read_buffer_blocking(device, queue, &sim.counters, COUNTERS_BYTES)?;
+                bytemuck::pod_collect_to_vec(&data[std::mem::size_of::<StepCounters>()..])
             }
         })
     }

@@ -4,11 +4,13 @@
 //! `layouts_match_wgsl` reflects the shader with naga and compares sizes and offsets.
 
 use bevy::math::{Vec3, Vec4};
+use bevy::reflect::Reflect;
 use bytemuck::{Pod, Zeroable};
 
+use crate::compute::constants::TAG_ZONE_BITS;
 pub use crate::compute::constants::{
-    CONTACT_GRANULAR, CONTACT_PAPER, CONTACT_SLOTS, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, SAMOSAT_B,
-    SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, TANGENTIAL_DAMPING,
+    CONTACT_GRANULAR, CONTACT_PAPER, CONTACT_SLOTS, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, REMOVAL_BAKED,
+    REMOVAL_NON_FINITE, REMOVAL_OUTSIDE, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, TANGENTIAL_DAMPING, ZONE_COUNTED,
 };
 
 /// One simulated snow particle: 32 bytes.
@@ -153,7 +155,8 @@ pub struct SimUniform {
     pub resistance_laid: u32,
 }
 
-/// Counters the step and bake kernels increment atomically (one `array<atomic<u32>, 4>`).
+/// Counters the step and bake kernels increment atomically: the first four words of the
+/// counters buffer, [`ZoneRemovals`] after them.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct StepCounters {
@@ -166,6 +169,46 @@ pub struct StepCounters {
     /// Padding to the WGSL layout.
     pub _pad: u32,
 }
+
+/// Removals of one release zone's particles by cause, as the counters buffer keeps them after
+/// the [`StepCounters`]: zone number z in place z ([`zone_place`]). Twin of `count_zone_removal`
+/// in zones.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable, Reflect)]
+pub struct ZoneRemovals {
+    /// Removed for leaving the terrain (its extent, or onto a NODATA hole).
+    pub removed_outside: u32,
+    /// Removed for a NaN or infinite state.
+    pub removed_non_finite: u32,
+    /// Baked into the deposit.
+    pub baked: u32,
+}
+
+impl ZoneRemovals {
+    /// Counts one removal for `cause` (a `REMOVAL_*` constant).
+    pub fn add(&mut self, cause: u32) {
+        match cause {
+            REMOVAL_OUTSIDE => self.removed_outside += 1,
+            REMOVAL_NON_FINITE => self.removed_non_finite += 1,
+            _ => self.baked += 1,
+        }
+    }
+
+    /// Particles removed for any cause.
+    pub fn gone(&self) -> u64 {
+        self.removed_outside as u64 + self.removed_non_finite as u64 + self.baked as u64
+    }
+}
+
+/// The place of a tag's removals among the [`ZoneRemovals`]: its zone number, or 0 from
+/// [`ZONE_COUNTED`] on.
+pub fn zone_place(tag: u32) -> usize {
+    let zone = tag & ((1 << TAG_ZONE_BITS) - 1);
+    if zone < ZONE_COUNTED { zone as usize } else { 0 }
+}
+
+/// Bytes of the counters buffer: the step counters, then [`ZONE_COUNTED`] zones' removals.
+pub const COUNTERS_BYTES: u64 = (std::mem::size_of::<StepCounters>() + ZONE_COUNTED as usize * std::mem::size_of::<ZoneRemovals>()) as u64;
 
 impl StepCounters {
     /// Particles gone from the slots for any cause.

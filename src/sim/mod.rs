@@ -401,5 +401,6 @@ fn step_cpu(
         snapshot.tags.clone_from(&cpu.tags);
         snapshot.substeps = stats.substeps;
         snapshot.counters = cpu.counters;
+        snapshot.zone_removals = cpu.zone_removals();
     }
 }

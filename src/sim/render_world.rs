@@ -19,8 +19,9 @@ use super::deposit::{DepositChannel, SnowBaking};
 use super::fault::{FaultChannel, GpuFault};
 use super::gpu::GpuSim;
 use super::gpu::kernels::Kernels;
-use super::layout::{Particle, SimUniform, StepCounters};
+use super::layout::{COUNTERS_BYTES, Particle, SimUniform, StepCounters, ZoneRemovals};
 use super::stats::{ParticleSnapshot, SimBackend, SimReadback, SimStats};
+use super::tags::ZoneStats;
 use super::{FrameSpawns, SimConfig, build_uniform};
 use crate::clock::AvalancheSim;
 use crate::compute::readback::StagedReadback;
@@ -36,6 +37,8 @@ pub struct GpuReadout {
     /// Their tags, slot by slot (empty if the simulation keeps none).
     pub tags: Vec<u32>,
     pub counters: StepCounters,
+    /// The zones' removals by place, as the counters then held them.
+    pub zone_removals: Vec<ZoneRemovals>,
     pub substeps: u64,
 }
 
@@ -43,10 +46,14 @@ pub struct GpuReadout {
 #[derive(Resource, Clone, Default)]
 pub struct ReadbackChannel(pub Arc<Mutex<Option<GpuReadout>>>);
 
-/// Mailbox for the latest removal counters, read back every frame the staging buffer is free,
-/// with the frame ([`FrameSpawns::frame`]) whose substeps they follow (shared by both worlds).
+/// Mailbox for the latest removal counters (and the zones' by place), read back every frame the
+/// staging buffer is free, with the frame ([`FrameSpawns::frame`]) whose substeps they follow
+/// (shared by both worlds).
 #[derive(Resource, Clone, Default)]
-pub struct CounterChannel(pub Arc<Mutex<Option<(u32, StepCounters)>>>);
+pub struct CounterChannel(pub Arc<Mutex<Option<CounterReadout>>>);
+
+/// The frame, the step counters and the zones' removals by place, of one counter readback.
+pub type CounterReadout = (u32, StepCounters, Vec<ZoneRemovals>);
 
 /// What the render world needs from this frame's main world.
 #[derive(Resource, Clone)]
@@ -69,7 +76,6 @@ struct ExtractedSim {
 struct ParticleCopy {
     slots: u32,
     substeps: u64,
-    tagged: bool,
 }
 
 /// The GPU simulation of the render world. `sim` is `None` until the first frame on the GPU
@@ -281,7 +287,7 @@ fn prepare_sim(
         let (sim, n) = counting_pipelines(|| GpuSim::with_kernels(device, &kernels.0, ext.config.grid(), ext.config.capacity));
         created.add(n);
         // Every slot carries its particle's tag (release zone and time) through the reorders.
-        state.sim = match sim.and_then(|mut sim| sim.enable_tags(device).map(|()| sim)) {
+        state.sim = match sim {
             Ok(sim) => Some(sim),
             Err(err) => {
                 error!("GPU avalanche simulation disabled: {err}. Lower SimConfig::capacity or grid_dims");
@@ -327,7 +333,7 @@ fn prepare_sim(
         sim.write_particles(&queue, 0, &restore.particles[..n as usize]);
         sim.write_tags(&queue, 0, &restore.tags[..restore.tags.len().min(n as usize)]);
         sim.write_history(&queue, &restore.history);
-        sim.write_counters(&queue, &restore.counters);
+        sim.write_counters(&queue, &restore.counters, &restore.zone_removals);
         sim.write_deposit(&queue, &restore.deposit);
         state.slots = n;
         state.generation += 1;
@@ -381,8 +387,8 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
         if let Some(staging) = state.particle_readback.begin(&device, bytes, COUNTERS + sim.capacity as u64 * (PARTICLE + TAG)) {
             encoder.copy_buffer_to_buffer(&sim.counters, 0, staging, 0, COUNTERS);
             encoder.copy_buffer_to_buffer(&sim.particles, 0, staging, COUNTERS, particles);
-            let tagged = sim.tags_buffer().inspect(|buffer| encoder.copy_buffer_to_buffer(buffer, 0, staging, COUNTERS + particles, tags)).is_some();
-            state.particle_readback.copied(bytes, ParticleCopy { slots: state.slots, substeps: ext.substeps_total, tagged });
+            encoder.copy_buffer_to_buffer(sim.tags_buffer(), 0, staging, COUNTERS + particles, tags);
+            state.particle_readback.copied(bytes, ParticleCopy { slots: state.slots, substeps: ext.substeps_total });
         }
     }
     if let Some(staging) = state.counter_readback.begin(&device, COUNTERS, COUNTERS) {
@@ -409,8 +415,10 @@ fn run_sim(mut ctx: RenderContext, ext: Option<Res<ExtractedSim>>, mut state: Re
     }
 }
 
-/// Bytes of the step counters and of one particle in the readback copy (counters first).
-const COUNTERS: u64 = std::mem::size_of::<StepCounters>() as u64;
+/// Bytes of the counters (the step's, then the zones') and of one particle in the readback copy
+/// (counters first).
+const COUNTERS: u64 = COUNTERS_BYTES;
+const STEP_COUNTERS: usize = std::mem::size_of::<StepCounters>();
 const PARTICLE: u64 = std::mem::size_of::<Particle>() as u64;
 const TAG: u64 = std::mem::size_of::<u32>() as u64;
 
@@ -426,9 +434,10 @@ fn map_readback(
     let _ = device.poll(wgpu::PollType::Poll);
     let readout = state.particle_readback.poll(|data, copy| {
         let tags_at = (COUNTERS + copy.slots as u64 * PARTICLE) as usize;
-        let tags_end = if copy.tagged { tags_at + copy.slots as usize * TAG as usize } else { tags_at };
+        let tags_end = tags_at + copy.slots as usize * TAG as usize;
         GpuReadout {
-            counters: pod_read_unaligned(&data[..COUNTERS as usize]),
+            counters: pod_read_unaligned(&data[..STEP_COUNTERS]),
+            zone_removals: pod_collect_to_vec(&data[STEP_COUNTERS..COUNTERS as usize]),
             particles: pod_collect_to_vec::<u8, Particle>(&data[COUNTERS as usize..tags_at]),
             tags: pod_collect_to_vec::<u8, u32>(&data[tags_at..tags_end]),
             substeps: copy.substeps,
@@ -437,7 +446,9 @@ fn map_readback(
     if let Some(readout) = readout {
         *channel.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(readout);
     }
-    if let Some(readout) = state.counter_readback.poll(|data, frame| (frame, pod_read_unaligned::<StepCounters>(&data[..COUNTERS as usize]))) {
+    let counted =
+        |data: &[u8], frame| (frame, pod_read_unaligned::<StepCounters>(&data[..STEP_COUNTERS]), pod_collect_to_vec(&data[STEP_COUNTERS..COUNTERS as usize]));
+    if let Some(readout) = state.counter_readback.poll(counted) {
         state.baked_seen = readout.1.baked;
         *counters.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(readout);
     }
@@ -455,16 +466,17 @@ fn collect_readback(
     counters: Res<CounterChannel>,
     clock: Res<Time<AvalancheSim>>,
     mut slots: ResMut<super::ParticleSlots>,
-    mut stats: ResMut<SimStats>,
+    (mut stats, mut zones): (ResMut<SimStats>, ResMut<ZoneStats>),
     mut snapshot: ResMut<ParticleSnapshot>,
 ) {
     if stats.backend == SimBackend::Gpu {
         stats.substeps += clock.context().substeps() as u64;
         stats.sim_time = clock.elapsed_secs();
         stats.slots = slots.in_use;
-        if let Some((frame, c)) = counters.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take()
+        if let Some((frame, c, by_zone)) = counters.0.lock().unwrap_or_else(std::sync::PoisonError::into_inner).take()
             && slots.removed_by(frame, c.gone())
         {
+            zones.set_removals(&by_zone);
             stats.removed_outside = c.removed_outside;
             stats.removed_non_finite = c.removed_non_finite;
             stats.baked = c.baked;
@@ -475,5 +487,11 @@ fn collect_readback(
         return;
     };
     stats.measure(&readout.particles, readout.counters);
-    *snapshot = ParticleSnapshot { particles: readout.particles, tags: readout.tags, substeps: readout.substeps, counters: readout.counters };
+    *snapshot = ParticleSnapshot {
+        particles: readout.particles,
+        tags: readout.tags,
+        substeps: readout.substeps,
+        counters: readout.counters,
+        zone_removals: readout.zone_removals,
+    };
 }

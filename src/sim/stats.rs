@@ -3,7 +3,7 @@
 use bevy::math::DVec3;
 use bevy::prelude::*;
 
-use super::layout::{Particle, StepCounters};
+use super::layout::{Particle, StepCounters, ZoneRemovals};
 
 /// Which path simulates.
 #[derive(Reflect, Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -113,4 +113,6 @@ pub struct ParticleSnapshot {
     pub substeps: u64,
     /// The removal counters then.
     pub counters: StepCounters,
+    /// The zones' removals by place then ([`super::layout::zone_place`]).
+    pub zone_removals: Vec<ZoneRemovals>,
 }

@@ -4,7 +4,7 @@
 use bevy::prelude::*;
 
 use super::CpuBackend;
-use super::layout::Particle;
+use super::layout::{Particle, ZONE_COUNTED, ZoneRemovals};
 use super::stats::{ParticleSnapshot, SimBackend, SimStats};
 use crate::compute::constants::TAG_ZONE_BITS;
 
@@ -57,10 +57,14 @@ pub struct ZoneCounts {
     /// Its particles still live: on the CPU path every frame; on the GPU path from the particle
     /// readback ([`super::stats::SimReadback`]), so as late as it is and only while it is on.
     pub live: u32,
+    /// Its particles removed, by cause, and baked since the last reset: on the CPU path every
+    /// frame; on the GPU path from the counters read back every frame, a few frames late.
+    /// Counted for zone numbers below [`ZONE_COUNTED`] (1,023 zones); later zones' show zero.
+    pub removals: ZoneRemovals,
 }
 
-/// Counts per release zone, indexed by [`ZoneNumber`] − 1. A zone's removed and baked
-/// particles are `released − live`.
+/// Counts per release zone, indexed by [`ZoneNumber`] − 1. Once the snow has come to rest,
+/// a zone's `released` equals its `live` plus its removals.
 #[derive(Resource, Reflect, Clone, Debug, Default, PartialEq)]
 #[reflect(Resource)]
 pub struct ZoneStats {
@@ -80,7 +84,7 @@ impl ZoneStats {
     pub(crate) fn number(&mut self, zone: Entity) -> u16 {
         match u16::try_from(self.zones.len() + 1) {
             Ok(n) => {
-                self.zones.push(ZoneCounts { zone, released: 0, live: 0 });
+                self.zones.push(ZoneCounts { zone, released: 0, live: 0, removals: ZoneRemovals::default() });
                 n
             }
             Err(_) => {
@@ -100,7 +104,14 @@ impl ZoneStats {
     /// Forgets the counts (a reset), keeping the numbers.
     pub(crate) fn reset(&mut self) {
         for c in &mut self.zones {
-            (c.released, c.live) = (0, 0);
+            (c.released, c.live, c.removals) = (0, 0, ZoneRemovals::default());
+        }
+    }
+
+    /// Takes each zone's removals from the counts by place ([`super::layout::zone_place`]).
+    pub(crate) fn set_removals(&mut self, places: &[ZoneRemovals]) {
+        for (i, c) in self.zones.iter_mut().enumerate() {
+            c.removals = places.get(i + 1).copied().filter(|_| i + 1 < ZONE_COUNTED as usize).unwrap_or_default();
         }
     }
 
@@ -126,7 +137,10 @@ pub(crate) fn count_zones(cpu: Option<Res<CpuBackend>>, snapshot: Res<ParticleSn
         return;
     }
     match (&cpu, stats.backend) {
-        (Some(cpu), _) => zones.count_live(&cpu.particles, &cpu.tags, stats.substeps),
+        (Some(cpu), _) => {
+            zones.count_live(&cpu.particles, &cpu.tags, stats.substeps);
+            zones.set_removals(&cpu.zone_removals());
+        }
         (None, SimBackend::Gpu) if snapshot.is_changed() && snapshot.tags.len() == snapshot.particles.len() => {
             zones.count_live(&snapshot.particles, &snapshot.tags, snapshot.substeps)
         }

@@ -78,6 +78,13 @@ impl TerrainPlanes {
     /// The collision plane under (x, z), or `None` off the terrain or over a hole. Mirrors
     /// `terrain_plane` in `terrain.wgsl` operation for operation.
     pub fn plane_at(&self, x: f32, z: f32) -> Option<Vec4> {
+        self.triangle_at(x, z).and_then(|t| self.triangle_plane(t))
+    }
+
+    /// The triangle under (x, z) as (cell x, cell z, triangle), or `None` off the extent; two
+    /// positions over one triangle have one plane ([`TerrainPlanes::triangle_plane`]).
+    #[inline]
+    pub fn triangle_at(&self, x: f32, z: f32) -> Option<[u32; 3]> {
         if !self.in_extent(x, z) {
             return None;
         }
@@ -87,6 +94,12 @@ impl TerrainPlanes {
         let (tx, tz) = (fx as u32, fz as u32);
         let (ix, iz) = (tx.min(self.cells.x - 1), tz.min(self.cells.y - 1));
         let tri = if fx - tx as f32 >= fz - tz as f32 { 0 } else { 1 };
+        Some([ix, iz, tri])
+    }
+
+    /// The collision plane of a triangle of [`TerrainPlanes::triangle_at`], `None` over a hole.
+    #[inline]
+    pub fn triangle_plane(&self, [ix, iz, tri]: [u32; 3]) -> Option<Vec4> {
         Some(self.plane(ix, iz, tri)).filter(|p| p.y > 0.0)
     }
 

@@ -5,8 +5,6 @@
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
 
-use std::sync::atomic::{AtomicU32, Ordering};
-
 use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4, Vec4Swizzles};
 use rayon::prelude::*;
 
@@ -21,7 +19,8 @@ use super::deposit::SnowDeposit;
 use super::grid::SimGrid;
 use super::layout::{
     Blast, CONTACT_GRANULAR, CONTACT_SLOTS, ContactSlot, DEPTH_QUANTUM, FRICTION_COULOMB, FRICTION_SAMOSAT, FRICTION_VISCOUS, FRICTION_VOELLMY, Particle,
-    ParticleHistory, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters, TANGENTIAL_DAMPING,
+    ParticleHistory, REMOVAL_NON_FINITE, REMOVAL_OUTSIDE, SAMOSAT_B, SAMOSAT_KAPPA, SAMOSAT_R, SAMOSAT_RS0, SimUniform, StepCounters, TANGENTIAL_DAMPING,
+    ZONE_COUNTED, ZoneRemovals, zone_place,
 };
 use super::response::{CONTACT_SKIN, normal_response};
 use crate::compute::constants::NEIGHBOUR_REACH;
@@ -417,6 +416,10 @@ pub struct CpuSim {
     /// `cell_start[c]..cell_start[c + 1]` (the GPU's cell table, less its removed counts).
     pub cell_start: Vec<u32>,
     pub counters: StepCounters,
+    /// The removals of each zone's particles by place ([`zone_place`] of their tags; empty
+    /// until the first, then [`ZONE_COUNTED`] long). Twin of the zones' part of the GPU's
+    /// counters.
+    zone_removals: Vec<ZoneRemovals>,
     /// The flow depth field of the last substep with a depth-averaged law (see [`build_depth`]).
     pub depth: Vec<u32>,
     /// The granular law's history (spin and contacts), one per slot of `particles`.
@@ -460,6 +463,7 @@ impl CpuSim {
             values: Vec::new(),
             cell_start: Vec::new(),
             counters: StepCounters::default(),
+            zone_removals: Vec::new(),
             depth: Vec::new(),
             history: Vec::new(),
             tags: Vec::new(),
@@ -548,8 +552,29 @@ impl CpuSim {
         self.tags.truncate(kept);
     }
 
+    /// The removals of each zone's particles by place, [`ZONE_COUNTED`] places.
+    pub fn zone_removals(&self) -> Vec<ZoneRemovals> {
+        let mut all = self.zone_removals.clone();
+        all.resize(ZONE_COUNTED as usize, ZoneRemovals::default());
+        all
+    }
+
+    /// Replaces the zones' removal counts (a restored run's; by place, the rest zero).
+    pub fn set_zone_removals(&mut self, zones: &[ZoneRemovals]) {
+        self.zone_removals = zones[..zones.len().min(ZONE_COUNTED as usize)].to_vec();
+    }
+
+    /// Counts a removal for `cause` of the particle tagged `tag`.
+    pub(crate) fn count_zone_removal(&mut self, tag: u32, cause: u32) {
+        if self.zone_removals.is_empty() {
+            self.zone_removals = vec![ZoneRemovals::default(); ZONE_COUNTED as usize];
+        }
+        self.zone_removals[zone_place(tag)].add(cause);
+    }
+
     pub fn clear(&mut self) {
         self.lists.invalidate();
+        self.zone_removals.clear();
         self.particles.clear();
         self.history.clear();
         self.tags.clear();
@@ -709,13 +734,15 @@ impl CpuSim {
         if !p.is_alive() {
             return (p, none);
         }
+        let tag = || self.tags.get(self.values[j] as usize).copied().unwrap_or(0);
         if !in_grid(&p) {
-            counts.non_finite.fetch_add(1, Ordering::Relaxed);
+            counts.remove(tag(), REMOVAL_NON_FINITE);
             return (removed(Vec3::ZERO, Vec3::ZERO), none);
         }
         let (force, torque, mut rolling, mut history, flow) = self.gather_force(u, j, &p, partners);
         let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
-        let here = planes.plane_at(p.position().x, p.position().z);
+        let here_triangle = planes.triangle_at(p.position().x, p.position().z);
+        let here = here_triangle.and_then(|t| planes.triangle_plane(t));
         if let Some(here) = here {
             v = terrain_velocity(u, here, (&self.depth, &self.resistance), p.position(), v, (p.velocity(), flow), r);
         }
@@ -729,11 +756,14 @@ impl CpuSim {
         v = bodies_velocity(&self.bodies, sums, u.dt, p.position(), v, r, inv_mass);
         let c = p.position() + v * u.dt;
         if !(c.is_finite() && v.is_finite()) {
-            counts.non_finite.fetch_add(1, Ordering::Relaxed);
+            counts.remove(tag(), REMOVAL_NON_FINITE);
             return (removed(Vec3::ZERO, Vec3::ZERO), history);
         }
-        let Some(there) = planes.plane_at(c.x, c.z) else {
-            counts.outside.fetch_add(1, Ordering::Relaxed);
+        // Most substeps end over the triangle they began over: its plane is already known.
+        let there_triangle = planes.triangle_at(c.x, c.z);
+        let there = if there_triangle == here_triangle { here } else { there_triangle.and_then(|t| planes.triangle_plane(t)) };
+        let Some(there) = there else {
+            counts.remove(tag(), REMOVAL_OUTSIDE);
             return (removed(c, v), history);
         };
         let c = bodies_project(&self.bodies, terrain_project(there, c, r), r);
@@ -796,13 +826,19 @@ impl CpuSim {
         next_tags.extend(self.values.iter().map(|&i| self.tags[i as usize]));
         std::mem::swap(&mut self.tags, &mut next_tags);
         self.spare = (next, next_history, next_tags);
-        let (outside, non_finite) = (counts.outside.into_inner(), counts.non_finite.into_inner());
-        if outside + non_finite > 0 {
+        let removals = counts.removals.into_inner().unwrap_or_else(std::sync::PoisonError::into_inner);
+        if !removals.is_empty() {
             // A list must not name a removed particle.
             self.lists.invalidate();
         }
-        self.counters.removed_outside += outside;
-        self.counters.removed_non_finite += non_finite;
+        for (tag, cause) in removals {
+            if cause == REMOVAL_OUTSIDE {
+                self.counters.removed_outside += 1;
+            } else {
+                self.counters.removed_non_finite += 1;
+            }
+            self.count_zone_removal(tag, cause);
+        }
         BodyImpulse::accumulate(&mut self.impulses, &sums.take());
     }
 
@@ -812,9 +848,14 @@ impl CpuSim {
     }
 }
 
-/// Particles a substep removed, by cause.
+/// The particles a substep removed: each one's tag and cause. Removals are rare, so a list.
 #[derive(Default)]
 struct RemovalCounts {
-    outside: AtomicU32,
-    non_finite: AtomicU32,
+    removals: std::sync::Mutex<Vec<(u32, u32)>>,
+}
+
+impl RemovalCounts {
+    fn remove(&self, tag: u32, cause: u32) {
+        self.removals.lock().unwrap_or_else(std::sync::PoisonError::into_inner).push((tag, cause));
+    }
 }

@@ -9,11 +9,13 @@
 // The latest history, in the particles' order.
 @group(0) @binding(2) var<storage, read> history: array<ParticleHistory>;
 @group(0) @binding(3) var<storage, read_write> deposit: array<atomic<u32>>;
-// [2]: baked.
-@group(0) @binding(4) var<storage, read_write> counters: array<atomic<u32>, 4>;
+// [2]: baked; the zones' counts after the four (zones.wgsl).
+@group(0) @binding(4) var<storage, read_write> counters: array<atomic<u32>>;
 
 // The heightmap's samples as f32 bits (NaN: no data, where no snow is laid).
 @group(0) @binding(5) var<storage, read> heights: array<u32>;
+// The latest tags, in the particles' order.
+@group(0) @binding(6) var<storage, read> tags: array<u32>;
 
 // Footprint radius (m) of a baked particle of radius r: at least its diameter and 1.5 samples,
 // at most BAKE_REACH samples.
@@ -89,5 +91,6 @@ fn bake(
     }
     bake_splat(p.pos_radius.xz, footprint(p.pos_radius.w), depth_counts(p));
     atomicAdd(&counters[2], 1u);
+    count_zone_removal(tags[i], REMOVAL_BAKED);
     particles[i].pos_radius.w = -p.pos_radius.w;
 }

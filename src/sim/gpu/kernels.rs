@@ -14,6 +14,7 @@ pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
 pub const BLAST_WGSL: &str = include_str!("blast.wgsl");
 pub const BAKE_WGSL: &str = include_str!("bake.wgsl");
 pub const TAGS_WGSL: &str = include_str!("tags.wgsl");
+pub const ZONES_WGSL: &str = include_str!("zones.wgsl");
 pub use crate::sim::bodies::BODIES_WGSL;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
@@ -22,8 +23,8 @@ pub const MODULES: [(&str, &[&str], &[&str]); 6] = [
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["scatter", "order_cells"]),
     ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
     ("avalanche blast", &[DISPATCH_WGSL, COMMON_WGSL, BLAST_WGSL], &["blast"]),
-    ("avalanche bake", &[DISPATCH_WGSL, COMMON_WGSL, BAKE_WGSL], &["bake"]),
-    ("avalanche tags", &[DISPATCH_WGSL, COMMON_WGSL, TAGS_WGSL], &["carry_tags"]),
+    ("avalanche bake", &[DISPATCH_WGSL, COMMON_WGSL, ZONES_WGSL, BAKE_WGSL], &["bake"]),
+    ("avalanche tags", &[DISPATCH_WGSL, COMMON_WGSL, ZONES_WGSL, TAGS_WGSL], &["carry_tags"]),
 ];
 
 /// Every compute pipeline of the simulation, with layouts derived from the shaders: compiled once

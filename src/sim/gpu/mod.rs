@@ -13,7 +13,7 @@ use bytemuck::{bytes_of, cast_slice};
 use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
-use super::layout::{Blast, CONTACT_GRANULAR, Particle, ParticleHistory, SimUniform, StepCounters};
+use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZONE_COUNTED, ZoneRemovals};
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::bodies::layout::{BodyImpulse, CouplingUniform, GpuBody};
 use crate::sim::bodies::scene::BodyScene;
@@ -108,9 +108,9 @@ pub struct GpuSim {
     pub bodies: GpuBodies,
     /// Slots in use, as last written by [`GpuSim::set_num_particles`].
     num_particles: u32,
-    /// Particle tags (a u32 per slot, `tags[parity]` in the particles' order), once
-    /// [`GpuSim::enable_tags`] made them, with the carry pass's bind groups by parity.
-    tags: Option<([wgpu::Buffer; 2], [wgpu::BindGroup; 2])>,
+    /// Particle tags (a u32 per slot, `tags[parity]` in the particles' order, 4 B per slot
+    /// twice), with the carry pass's bind groups by parity.
+    tags: ([wgpu::Buffer; 2], [wgpu::BindGroup; 2]),
 }
 
 impl GpuSim {
@@ -144,12 +144,25 @@ impl GpuSim {
         let uniform = uniform_buffer(device, "avalanche sim uniform", &SimUniform::default());
         let particles = storage(device, "avalanche particles", particle_bytes, wgpu::BufferUsages::VERTEX);
         let sorted = storage(device, "avalanche sorted particles", particle_bytes, wgpu::BufferUsages::empty());
-        let counters = storage(device, "avalanche counters", 16, wgpu::BufferUsages::empty());
+        let counters = storage(device, "avalanche counters", COUNTERS_BYTES, wgpu::BufferUsages::empty());
         let history = Self::history_buffers(device, 1);
         let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
         let deposit = storage(device, "avalanche deposit", 16, wgpu::BufferUsages::empty());
         let resistance = storage(device, "avalanche resistance", 16, wgpu::BufferUsages::empty());
         let cells = CellSort::new(device, &kernels, &grid, capacity, &SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth });
+        let tag_bytes = capacity as u64 * 4;
+        let tags = [
+            storage(device, "avalanche particle tags a", tag_bytes, wgpu::BufferUsages::empty()),
+            storage(device, "avalanche particle tags b", tag_bytes, wgpu::BufferUsages::empty()),
+        ];
+        let carry = |p: usize| {
+            bind(
+                device,
+                &kernels.carry_tags,
+                &[(0, &uniform), (1, &cells.values), (2, &tags[p]), (3, &tags[1 - p]), (4, &sorted), (5, &particles), (6, &counters)],
+            )
+        };
+        let carry_groups = [carry(0), carry(1)];
         Ok(Self {
             grid,
             capacity,
@@ -175,7 +188,7 @@ impl GpuSim {
             contact_model: 0,
             bodies: GpuBodies::new(device, 1, 1, 1),
             num_particles: 0,
-            tags: None,
+            tags: (tags, carry_groups),
         })
     }
 
@@ -270,7 +283,7 @@ impl GpuSim {
             bind(
                 device,
                 &self.kernels.bake,
-                &[(0, &self.uniform), (1, &self.particles), (2, &self.history[p]), (3, &self.deposit), (4, &self.counters), (5, heights)],
+                &[(0, &self.uniform), (1, &self.particles), (2, &self.history[p]), (3, &self.deposit), (4, &self.counters), (5, heights), (6, &self.tags.0[p])],
             )
         };
         self.bake_groups = Some([bake(0), bake(1)]);
@@ -291,37 +304,17 @@ impl GpuSim {
         }
     }
 
-    /// Keeps a u32 tag per particle that follows it through every substep's reorder (4 B per
-    /// slot, twice); tags start at 0 and are set by [`GpuSim::write_tags`]. `Err` if they do not
-    /// fit one buffer.
-    pub fn enable_tags(&mut self, device: &wgpu::Device) -> Result<(), GpuSimError> {
-        if self.tags.is_some() {
-            return Ok(());
-        }
-        let (bytes, max) = (self.capacity as u64 * 4, max_binding(device));
-        if bytes > max {
-            return Err(GpuSimError::BufferTooLarge { what: "the particle tags", bytes, max });
-        }
-        let none = wgpu::BufferUsages::empty();
-        let buffers = [storage(device, "avalanche particle tags a", bytes, none), storage(device, "avalanche particle tags b", bytes, none)];
-        let group = |p: usize| bind(device, &self.kernels.carry_tags, &[(0, &self.uniform), (1, &self.cells.values), (2, &buffers[p]), (3, &buffers[1 - p])]);
-        let groups = [group(0), group(1)];
-        self.tags = Some((buffers, groups));
-        Ok(())
-    }
-
-    /// Writes the tags of slots `first..first + tags.len()` (after [`GpuSim::enable_tags`]).
+    /// Writes the tags of slots `first..first + tags.len()`: a u32 per particle that follows it
+    /// through every substep's reorder (0 until written).
     pub fn write_tags(&self, queue: &wgpu::Queue, first: u32, tags: &[u32]) {
-        if let Some((buffers, _)) = &self.tags
-            && !tags.is_empty()
-        {
-            queue.write_buffer(&buffers[self.parity], first as u64 * 4, cast_slice(tags));
+        if !tags.is_empty() {
+            queue.write_buffer(&self.tags.0[self.parity], first as u64 * 4, cast_slice(tags));
         }
     }
 
     /// The buffer holding the latest tags (`array<u32>`, one per slot in the particles' order).
-    pub fn tags_buffer(&self) -> Option<&wgpu::Buffer> {
-        self.tags.as_ref().map(|(b, _)| &b[self.parity])
+    pub fn tags_buffer(&self) -> &wgpu::Buffer {
+        &self.tags.0[self.parity]
     }
 
     /// Whether a device with `limits` runs `capacity` slots on `grid` (with the granular law's
@@ -449,14 +442,19 @@ impl GpuSim {
         self.stale_history = self.stale_history.take().map(|r| r.start.max(n)..r.end).filter(|r| r.start < r.end);
     }
 
-    /// Sets the removal counters (a restored run's).
-    pub fn write_counters(&self, queue: &wgpu::Queue, counters: &StepCounters) {
+    /// Sets the removal counters and the zones' ([`ZoneRemovals`] by place, the rest zero): a
+    /// restored run's.
+    pub fn write_counters(&self, queue: &wgpu::Queue, counters: &StepCounters, zones: &[ZoneRemovals]) {
         queue.write_buffer(&self.counters, 0, bytes_of(counters));
+        let mut places = vec![ZoneRemovals::default(); ZONE_COUNTED as usize];
+        let n = zones.len().min(places.len());
+        places[..n].copy_from_slice(&zones[..n]);
+        queue.write_buffer(&self.counters, std::mem::size_of::<StepCounters>() as u64, cast_slice(&places));
     }
 
-    /// Zeroes the removal counters.
+    /// Zeroes the removal counters, the zones' too.
     pub fn reset_counters(&self, queue: &wgpu::Queue) {
-        queue.write_buffer(&self.counters, 0, bytes_of(&StepCounters::default()));
+        self.write_counters(queue, &StepCounters::default(), &[]);
     }
 
     /// Writes this frame's uniform, with `n` slots in use, and the scan's size for `n`. The first
@@ -570,9 +568,7 @@ impl GpuSim {
         for _ in 0..substeps {
             self.encode_grid(&mut pass);
             self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
-            if let Some((_, groups)) = &self.tags {
-                self.dispatch(&mut pass, &self.kernels.carry_tags, &groups[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
-            }
+            self.dispatch(&mut pass, &self.kernels.carry_tags, &self.tags.1[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
             parity = 1 - parity;
         }
         drop(pass);

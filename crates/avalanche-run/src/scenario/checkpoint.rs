@@ -17,7 +17,7 @@ use super::file::ScenarioError;
 use super::load::LoadedScenario;
 use super::run::{Backend, RunState};
 use bevy_avalanche::sim::headless::SimState;
-use bevy_avalanche::sim::layout::{Particle, ParticleHistory, SimUniform, StepCounters};
+use bevy_avalanche::sim::layout::{Particle, ParticleHistory, SimUniform, StepCounters, ZoneRemovals};
 
 const MAGIC: &[u8; 8] = b"AVALCKPT";
 const FORMAT: u32 = 1;
@@ -119,19 +119,36 @@ struct SavedSim {
     tags: Vec<u32>,
     #[serde(with = "pod_vec")]
     counters: Vec<StepCounters>,
+    /// Absent from checkpoints written before zones were counted by cause.
+    #[serde(default, with = "pod_vec")]
+    zone_removals: Vec<ZoneRemovals>,
     next_tag: u32,
 }
 
 impl SavedSim {
     fn new(s: SimState) -> Self {
-        Self { particles: SavedParticles(s.particles), history: s.history, tags: s.tags, counters: vec![s.counters], next_tag: s.next_tag }
+        Self {
+            particles: SavedParticles(s.particles),
+            history: s.history,
+            tags: s.tags,
+            counters: vec![s.counters],
+            zone_removals: s.zone_removals,
+            next_tag: s.next_tag,
+        }
     }
 
     fn into_state(self) -> Result<SimState, String> {
         let [counters] = self.counters[..] else {
             return Err(format!("{} counter sets", self.counters.len()));
         };
-        Ok(SimState { particles: self.particles.0, history: self.history, tags: self.tags, counters, next_tag: self.next_tag })
+        Ok(SimState {
+            particles: self.particles.0,
+            history: self.history,
+            tags: self.tags,
+            counters,
+            zone_removals: self.zone_removals,
+            next_tag: self.next_tag,
+        })
     }
 }
 

@@ -44,8 +44,10 @@ pub struct LoadedScenario {
     pub deposit_density: f32,
 }
 
-/// The analytic incline: +x falls at `angle`, then at `runout_angle`, across `width` in z.
-pub fn incline_heightmap(angle_deg: f32, length: f32, runout_angle_deg: f32, runout: f32, width: f32, cell: f32) -> Heightmap {
+/// The analytic incline: +x falls at `angle`, then at `runout_angle`, across `width` in z; `Err`
+/// where that is not a heightmap of two samples a side at least (a cell as large as the incline,
+/// or infinite).
+pub fn incline_heightmap(angle_deg: f32, length: f32, runout_angle_deg: f32, runout: f32, width: f32, cell: f32) -> Result<Heightmap, String> {
     let (nx, nz) = (((length + runout) / cell).ceil() as u32 + 1, (width / cell).ceil() as u32 + 1);
     let (t1, t2) = (angle_deg.to_radians().tan(), runout_angle_deg.to_radians().tan());
     let top = length * t1 + runout * t2;
@@ -55,7 +57,7 @@ pub fn incline_heightmap(angle_deg: f32, length: f32, runout_angle_deg: f32, run
             if x <= length { top - x * t1 } else { top - length * t1 - (x - length) * t2 }
         })
         .collect();
-    Heightmap::new(nx, nz, cell, Vec2::ZERO, heights).expect("valid incline")
+    Heightmap::new(nx, nz, cell, Vec2::ZERO, heights).map_err(|e| format!("the incline is no heightmap: {e:?}"))
 }
 
 /// Where the world's (x, z) lie in the terrain's coordinates: for a DEM x = easting − `west`,
@@ -134,7 +136,7 @@ impl LoadedScenario {
                 if !ok || (length + runout) / cell_size > 16384.0 || width / cell_size > 16384.0 {
                     return Err(err("terrain", "incline angles must be in 0..89°, lengths and cell size positive, at most 16384 cells a side".into()));
                 }
-                let map = incline_heightmap(*angle_deg, *length, *runout_angle_deg, *runout, *width, *cell_size);
+                let map = incline_heightmap(*angle_deg, *length, *runout_angle_deg, *runout, *width, *cell_size).map_err(|e| err("terrain", e))?;
                 (map, None, MapFrame::WORLD)
             }
         };
