@@ -283,6 +283,7 @@ fn every_particle_keeps_the_zone_and_second_that_released_it_on_both_paths() {
         let stats = world.resource::<SimStats>();
         assert_eq!(counted.iter().map(|z| z.released).sum::<u64>(), stats.released, "the zones' releases add up");
         assert_eq!(counted.iter().map(|z| z.live).sum::<u32>(), stats.live, "the zones' live snow adds up");
+        assert!(counted.iter().all(|z| z.removals.gone() == 0), "nothing was removed: {counted:?}");
         assert_eq!(zones.counted_at_substep, stats.substeps);
         (numbers, later, counts, counted.map(|z| (z.released, z.live)), stats.backend)
     };

@@ -8,7 +8,7 @@ use super::heightmap::Heightmap;
 
 /// The terrain as collision planes, derived from the height samples on demand: both paths keep
 /// only the heights (4 bytes a sample, so a 4096² DEM fits one default 128 MiB binding), and the
-/// GPU's `terrain_plane` computes the same plane by the same operations.
+/// GPU's `triangle_under` and `triangle_plane` compute the same plane by the same operations.
 ///
 /// Cell `(ix, iz)` spans `origin + (ix, iz)·cell_size` to the next corner. Its diagonal runs from
 /// corner (0, 0) to (1, 1); with local fractions `tx, tz` the triangle is `0` when `tx >= tz`,
@@ -56,7 +56,7 @@ impl TerrainPlanes {
     }
 
     /// Whether (x, z) lies over the terrain: within its extent and not over a hole (twin of
-    /// `on_terrain` in terrain.wgsl).
+    /// `is_terrain` of `triangle_plane` in terrain.wgsl).
     pub fn contains(&self, x: f32, z: f32) -> bool {
         self.plane_at(x, z).is_some()
     }
@@ -76,7 +76,7 @@ impl TerrainPlanes {
     }
 
     /// The collision plane under (x, z), or `None` off the terrain or over a hole. Mirrors
-    /// `terrain_plane` in `terrain.wgsl` operation for operation.
+    /// `triangle_under` and `triangle_plane` in `terrain.wgsl` operation for operation.
     pub fn plane_at(&self, x: f32, z: f32) -> Option<Vec4> {
         self.triangle_at(x, z).and_then(|t| self.triangle_plane(t))
     }
@@ -97,7 +97,8 @@ impl TerrainPlanes {
         Some([ix, iz, tri])
     }
 
-    /// The collision plane of a triangle of [`TerrainPlanes::triangle_at`], `None` over a hole.
+    /// The collision plane of a triangle of [`TerrainPlanes::triangle_at`], `None` over a hole
+    /// (twin of `triangle_plane` in terrain.wgsl).
     #[inline]
     pub fn triangle_plane(&self, [ix, iz, tri]: [u32; 3]) -> Option<Vec4> {
         Some(self.plane(ix, iz, tri)).filter(|p| p.y > 0.0)

@@ -1,6 +1,8 @@
 //! The CPU oracle and fallback: the GPU pipeline's steps in plain Rust (rayon), with the same data
 //! layout and the same order of operations, so tests can hold the kernels to it and machines
-//! without compute shaders can still simulate.
+//! without compute shaders can still simulate. Its gathers visit each particle's partners from
+//! Verlet lists ([`lists`]) where the kernels scan the 27 cells, in the same order and to the
+//! same result.
 //!
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.

@@ -72,7 +72,10 @@ fn flow_of(pa: vec3<f32>, ra: f32, k: u32, pb: vec4<f32>) -> vec4<f32> {
 // clamped at zero, tangential spring on the contact's displacement ξ with a dashpot, on the
 // contact point's velocity (spins included), capped at μ_p·F_n (sliding rescales ξ to the cap),
 // cohesion −β·d. Adds to `sums`; records ξ in a's new history at slot j. `remembered` is a's
-// history from the last substep, `kept` how many new entries are written.
+// history from the last substep, `kept` how many new entries are written, `cursor` where the
+// search of `remembered` starts (just past the last entry found: a partner has one entry at
+// most, and a substep meets its contacts in nearly the last one's order; twin of
+// `remembered_xi` in cpu/mod.rs).
 fn granular_force(
     j: u32,
     pa: vec3<f32>,
@@ -83,6 +86,7 @@ fn granular_force(
     k: u32,
     remembered: ptr<function, ParticleHistory>,
     kept: ptr<function, u32>,
+    cursor: ptr<function, u32>,
     sums: ptr<function, GranularSums>,
 ) {
     let pb = sorted[k].pos_radius;
@@ -110,12 +114,18 @@ fn granular_force(
     // The contact's displacement from the last substep, turned into the current tangent plane.
     let partner = sorted_values[k] + 1u;
     var xi = vec3<f32>(0.0);
-    for (var e = 0u; e < CONTACT_SLOTS; e++) {
+    var e = *cursor;
+    for (var tries = 0u; tries < CONTACT_SLOTS; tries++) {
+        if e >= CONTACT_SLOTS {
+            e = 0u;
+        }
         if (*remembered).contacts[e].partner == partner {
             let x = (*remembered).contacts[e].xi;
             xi = vec3<f32>(x[0], x[1], x[2]);
+            *cursor = e + 1u;
             break;
         }
+        e++;
     }
     let len = length(xi);
     xi -= dot(xi, n) * n;
@@ -200,6 +210,7 @@ fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -
     var remembered = history_in[sorted_values[j]];
     let wa = remembered.spin;
     var kept = 0u;
+    var cursor = 0u;
     var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38, vec4<f32>(0.0));
     let home = cell_coord(pa);
     let pieces = row_pieces(home);
@@ -208,7 +219,7 @@ fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -
             for (var piece = 0u; piece < pieces; piece++) {
                 let range = row_piece(home, dy, dz, pieces, piece);
                 for (var k = range.x; k < range.y; k++) {
-                    granular_force(j, pa, va, wa, ra, inv_ma, k, &remembered, &kept, &sums);
+                    granular_force(j, pa, va, wa, ra, inv_ma, k, &remembered, &kept, &cursor, &sums);
                 }
             }
         }

@@ -35,7 +35,8 @@ fn step(
         particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
         return;
     }
-    let here = plane_under(p.pos_radius.xyz);
+    let here_triangle = triangle_under(p.pos_radius.xyz);
+    let here = triangle_plane(here_triangle);
     var force: vec3<f32>;
     var rest = 0.0;
     var flow = vec4<f32>(0.0);
@@ -67,7 +68,12 @@ fn step(
         particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
         return;
     }
-    let there = plane_under(c);
+    // Most substeps end over the triangle they began over: its plane is already known.
+    let there_triangle = triangle_under(c);
+    var there = here;
+    if any(there_triangle != here_triangle) {
+        there = triangle_plane(there_triangle);
+    }
     if !is_terrain(there) {
         atomicAdd(&counters[0], 1u);
         particles[j] = removed(c, r, v, inv_mass);

@@ -61,18 +61,30 @@ fn flow_depths(p: vec3<f32>, n_y: f32) -> vec2<f32> {
     return vec2<f32>(volume / 9.0 * thickness, deepest * thickness);
 }
 
-// The plane (n̂, d) under p, or all zeros off the terrain: outside its extent or over a hole (a
-// triangle with a NODATA corner). Twin of `TerrainPlanes::plane_at`; each position's plane is
-// found once and handed to the responses below.
-fn plane_under(p: vec3<f32>) -> vec4<f32> {
+// The triangle under p as (cell x, cell z, triangle), or all ones off the terrain's extent: two
+// positions over one triangle have one plane. Twin of `TerrainPlanes::triangle_at`.
+fn triangle_under(p: vec3<f32>) -> vec3<u32> {
     let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
     if f.x >= 0.0 && f.y >= 0.0 && f.x < f32(sim.terrain_dims.x) && f.y < f32(sim.terrain_dims.y) {
-        return terrain_plane(p);
+        let cell = min(vec2<u32>(floor(f)), sim.terrain_dims - vec2<u32>(1u));
+        let t = f - floor(f);
+        return vec3<u32>(cell, select(1u, 0u, t.x >= t.y));
     }
-    return vec4<f32>(0.0);
+    return vec3<u32>(0xffffffffu);
 }
 
-// Whether a plane from `plane_under` is terrain.
+// The plane (n̂, d) of a triangle from `triangle_under`: all zeros off the terrain, outside its
+// extent or over a hole (a triangle with a NODATA corner). Twin of
+// `TerrainPlanes::triangle_plane`; each position's plane is found once and handed to the
+// responses below.
+fn triangle_plane(t: vec3<u32>) -> vec4<f32> {
+    if t.x == 0xffffffffu {
+        return vec4<f32>(0.0);
+    }
+    return cell_plane(t.xy, t.z);
+}
+
+// Whether a plane from `triangle_plane` is terrain.
 fn is_terrain(plane: vec4<f32>) -> bool {
     return plane.y > 0.0;
 }
@@ -101,18 +113,6 @@ fn cell_plane(c: vec2<u32>, tri: u32) -> vec4<f32> {
     let corner = vec3<f32>(sim.terrain_origin.x + f32(c.x) * s, h.x, sim.terrain_origin.y + f32(c.y) * s);
     let n = normalize(normal);
     return vec4<f32>(n, dot(n, corner));
-}
-
-// The plane (n̂, d) under p; p must be within the terrain's extent.
-fn terrain_plane(p: vec3<f32>) -> vec4<f32> {
-    let f = (p.xz - sim.terrain_origin) / sim.terrain_cell;
-    let cell = min(vec2<u32>(floor(f)), sim.terrain_dims - vec2<u32>(1u));
-    let t = f - floor(f);
-    var tri = 1u;
-    if t.x >= t.y {
-        tri = 0u;
-    }
-    return cell_plane(cell, tri);
 }
 
 // A particle is in contact when its centre is within r·CONTACT_SKIN (a shared constant) of its

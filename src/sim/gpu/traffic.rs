@@ -174,10 +174,11 @@ pub const PASSES: [Pass; 4] = [
             granular("sorted_values", 2 * U32, 0, Per::Particle),
             granular("history_in", H + SPIN, 0, Per::Particle),
             granular("history_out", 0, H, Per::Particle),
-            // The terrain planes under the particle before and after the move (4 corners each).
-            access("heights", 2 * 4 * U32, 0, Per::Particle),
+            // The terrain plane under the particle (4 corners); after the move only where it
+            // crossed into another triangle, a few in a hundred a substep (not counted).
+            access("heights", 4 * U32, 0, Per::Particle),
             // Read while a deposit is laid, which baking (granular only) does.
-            granular("deposit", 2 * 4 * U32, 0, Per::Particle),
+            granular("deposit", 4 * U32, 0, Per::Particle),
             access("depth_field", U32, 0, Per::DepthCell),
             // Read only where resistance areas are laid (not counted).
             access("resistance", 0, 0, Per::Particle),
