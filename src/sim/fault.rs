@@ -254,7 +254,7 @@ pub(super) fn resume_gpu(
         history: cpu.history.clone(),
         tags: cpu.tags.clone(),
         counters: cpu.counters,
-        zone_removals: cpu.zone_removals(),
+        zone_removals: cpu.zone_removals().to_vec(),
         deposit: if on_terrain { deposit.counts().to_vec() } else { Vec::new() },
     };
     let particles = restore.particles.iter().filter(|p| p.is_alive()).count() as u32;

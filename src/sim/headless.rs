@@ -6,7 +6,7 @@ use super::bodies::scene::BodyScene;
 use super::cpu::CpuSim;
 use super::gpu::{GpuSim, GpuSimError};
 use super::grid::SimGrid;
-use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZoneRemovals};
+use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZONE_COUNTED, ZoneRemovals};
 use crate::compute::{GpuReadError, headless_device, read_buffer_blocking};
 use crate::terrain::TerrainPlanes;
 
@@ -310,10 +310,14 @@ impl<'a> HeadlessSim<'a> {
     }
 
     /// The removals of each zone's particles so far by cause, by place
-    /// ([`super::layout::zone_place`] of their tags), [`super::layout::ZONE_COUNTED`] places.
+    /// ([`super::layout::zone_place`] of their tags), [`ZONE_COUNTED`] places.
     pub fn zone_removals(&self) -> Result<Vec<ZoneRemovals>, GpuReadError> {
         Ok(match &self.engine {
-            Engine::Cpu(cpu) => cpu.zone_removals(),
+            Engine::Cpu(cpu) => {
+                let mut all = cpu.zone_removals().to_vec();
+                all.resize(ZONE_COUNTED as usize, ZoneRemovals::default());
+                all
+            }
             Engine::Gpu { sim, device, queue } => {
                 let data = read_buffer_blocking(device, queue, &sim.counters, COUNTERS_BYTES)?;
                 bytemuck::pod_collect_to_vec(&data[std::mem::size_of::<StepCounters>()..])

@@ -401,6 +401,7 @@ fn step_cpu(
         snapshot.tags.clone_from(&cpu.tags);
         snapshot.substeps = stats.substeps;
         snapshot.counters = cpu.counters;
-        snapshot.zone_removals = cpu.zone_removals();
+        snapshot.zone_removals.clear();
+        snapshot.zone_removals.extend_from_slice(cpu.zone_removals());
     }
 }

@@ -139,7 +139,7 @@ pub(crate) fn count_zones(cpu: Option<Res<CpuBackend>>, snapshot: Res<ParticleSn
     match (&cpu, stats.backend) {
         (Some(cpu), _) => {
             zones.count_live(&cpu.particles, &cpu.tags, stats.substeps);
-            zones.set_removals(&cpu.zone_removals());
+            zones.set_removals(cpu.zone_removals());
         }
         (None, SimBackend::Gpu) if snapshot.is_changed() && snapshot.tags.len() == snapshot.particles.len() => {
             zones.count_live(&snapshot.particles, &snapshot.tags, snapshot.substeps)

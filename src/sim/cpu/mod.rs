@@ -554,11 +554,10 @@ impl CpuSim {
         self.tags.truncate(kept);
     }
 
-    /// The removals of each zone's particles by place, [`ZONE_COUNTED`] places.
-    pub fn zone_removals(&self) -> Vec<ZoneRemovals> {
-        let mut all = self.zone_removals.clone();
-        all.resize(ZONE_COUNTED as usize, ZoneRemovals::default());
-        all
+    /// The removals of each zone's particles by place: [`ZONE_COUNTED`] places, or none before
+    /// the first removal.
+    pub fn zone_removals(&self) -> &[ZoneRemovals] {
+        &self.zone_removals
     }
 
     /// Replaces the zones' removal counts (a restored run's; by place, the rest zero).
