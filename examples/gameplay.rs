@@ -7,7 +7,7 @@
 //! `cargo run --example gameplay` (WASD or arrows walk, F throws a charge, R resets)
 //! `cargo run --example gameplay -- --headless --frames 120 --charge-at 10 --screenshot gameplay.png`
 //! (headless, 72 substeps a frame; a charge is thrown at frame 10 and again each time the slope
-//! has reloaded)
+//! has reloaded; `--frames 480` shows four avalanches, the slots in use logged every 10 s)
 
 use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::camera_controller::free_camera::FreeCamera;
@@ -69,6 +69,9 @@ struct GameLog {
     scripted: bool,
     /// When the slope last broke loose (simulated s).
     released_at: Option<f32>,
+    /// The most slots in use so far, and when (simulated s) `report` last wrote.
+    peak_slots: u32,
+    reported: f32,
 }
 
 impl GameLog {
@@ -92,7 +95,7 @@ fn main() {
         .init_resource::<GameLog>()
         .insert_resource(args.clone())
         .add_systems(Startup, setup)
-        .add_systems(Update, (walk, throw, fly_charges, follow_camera, reload_slope, log_events, hud).chain())
+        .add_systems(Update, (walk, throw, fly_charges, follow_camera, reload_slope, log_events, hud, report).chain())
         .add_systems(PostUpdate, stand_on_snow.after(PhysicsSet::Writeback).before(bevy::transform::TransformSystems::Propagate));
     if args.scene.headless {
         // 0.25 s of snow a frame: the default 120 frames show the release, the run and the pile.
@@ -244,7 +247,8 @@ fn fly_charges(
 }
 
 /// A camera to the side of the player and above, looking between it and the snow (the moving
-/// snow's centre, or the slab before it moves): the slope's profile, uphill to the left.
+/// snow's centre, or the slab before it moves): the slope's profile, uphill to the left. It
+/// backs off as the two draw apart, so both stay in the picture.
 fn follow_camera(
     players: Query<&Transform, (With<Player>, Without<Camera3d>)>,
     mut cameras: Query<&mut Transform, With<Camera3d>>,
@@ -256,10 +260,36 @@ fn follow_camera(
         *focus = Some(stats.centroid);
     }
     let snow = focus.unwrap_or(SLAB.extend(player.translation.y + 20.0).xzy());
+    let middle = player.translation.lerp(snow, 0.5);
+    // The default 45° field of view, 16:9: 1.1 × the separation keeps both ends in frame.
+    let distance = (1.1 * player.translation.distance(snow)).max(55.0);
     for mut camera in &mut cameras {
-        let eye = player.translation + Vec3::new(48.0, 26.0, 6.0);
-        *camera = Transform::from_translation(eye).looking_at(player.translation.lerp(snow, 0.5), Vec3::Y);
+        let eye = middle + Vec3::new(48.0, 26.0, 6.0).normalize() * distance;
+        *camera = Transform::from_translation(eye).looking_at(middle, Vec3::Y);
     }
+}
+
+/// Headless, every 10 s of snow: where the game stands, so a long scripted run shows the slots
+/// staying bounded while the slope is triggered again and again.
+fn report(
+    args: Res<Args>,
+    stats: Res<SimStats>,
+    time: Res<Time<AvalancheSim>>,
+    config: Res<SimConfig>,
+    players: Query<&Transform, With<Player>>,
+    mut log: ResMut<GameLog>,
+) {
+    log.peak_slots = log.peak_slots.max(stats.slots);
+    let t = time.elapsed_secs();
+    if !args.scene.headless || t < log.reported + 10.0 {
+        return;
+    }
+    log.reported = t;
+    let at = players.single().map_or(Vec3::NAN, |p| p.translation);
+    info!(
+        "{t:.1} s: {} charges, {} released, {} live, {} baked, {} slots in use (peak {} of {}), player at ({:.0}, {:.0}, {:.0})",
+        log.charges, stats.released, stats.live, stats.baked, stats.slots, log.peak_slots, config.capacity, at.x, at.y, at.z
+    );
 }
 
 /// Once a released slope's snow has settled (all baked, or 30 s on), fresh snow arms it again.

@@ -131,16 +131,24 @@ impl NeighbourLists {
                         // a cell): up to four a side, distinct as the grid is at least four wide.
                         let far = factor * (ra + 0.5 * grid.cell_size) + skin;
                         let (lo, hi) = (grid.cell_coord(p.position() - far), grid.cell_coord(p.position() + far));
+                        let mut scan = |range: std::ops::Range<usize>| {
+                            for k in range {
+                                let b = &sorted[k];
+                                let reach = factor * (ra + b.radius()) + skin;
+                                if (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
+                                    partners.push(k as u32);
+                                }
+                            }
+                        };
                         for z in lo.z..=hi.z {
                             for y in lo.y..=hi.y {
-                                for x in lo.x..=hi.x {
-                                    for k in super::cell_range(cell_start, grid.cell_id(IVec3::new(x, y, z))) {
-                                        let b = &sorted[k];
-                                        let reach = factor * (ra + b.radius()) + skin;
-                                        if (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
-                                            partners.push(k as u32);
-                                        }
-                                    }
+                                // A row of cells whose ids are consecutive (it does not wrap) is
+                                // one range of slots.
+                                let (first, last) = (grid.cell_id(IVec3::new(lo.x, y, z)), grid.cell_id(IVec3::new(hi.x, y, z)));
+                                if last >= first && last - first == (hi.x - lo.x) as u32 {
+                                    scan(cell_start[first as usize] as usize..cell_start[last as usize + 1] as usize);
+                                } else {
+                                    (lo.x..=hi.x).for_each(|x| scan(super::cell_range(cell_start, grid.cell_id(IVec3::new(x, y, z)))));
                                 }
                             }
                         }
