@@ -278,9 +278,9 @@ fn two_million_particles_fit_the_default_limits_with_the_papers_law() {
     let max = device.limits().max_storage_buffer_binding_size;
     let mut sim = GpuSim::new(&device, grid, n).expect("fits the default limits");
     // The reported state (the benchmark's bytes per particle) is what was allocated, to the
-    // 16-byte rounding of each of its six buffers.
+    // 16-byte rounding of each of its eight buffers.
     let (reported, allocated) = (state_bytes(&grid, n), sim.allocated_state_bytes());
-    assert!(allocated >= reported && allocated - reported < 6 * 16, "reported {reported} B, allocated {allocated} B");
+    assert!(allocated >= reported && allocated - reported < 8 * 16, "reported {reported} B, allocated {allocated} B");
     assert!(reported < 4 * max, "{reported} bytes of state");
     let paper = ActiveParams::try_new(DemParams { model: ContactModel::Paper, ..Default::default() }, Default::default(), Default::default(), 157.0).unwrap();
     sim.write_uniform(&device, &queue, &build_uniform(&paper, &grid, &planes, n), n).expect("the paper's law needs no history");

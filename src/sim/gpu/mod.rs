@@ -40,12 +40,15 @@ pub enum GpuSimError {
     Kernels(#[from] crate::compute::KernelError),
 }
 
-/// Bytes of GPU memory per particle slot (particles, sorted copy, the sort's per-slot buffers),
-/// the cell table aside (see [`cell_table_len`]).
+/// Bytes of GPU memory per particle slot (particles, sorted copy, the sort's per-slot buffers,
+/// the tags in both orders), the cell table aside (see [`cell_table_len`]).
 pub const fn bytes_per_particle() -> u64 {
     let particle = std::mem::size_of::<Particle>() as u64;
-    2 * particle + cells::SORT_BYTES_PER_PARTICLE
+    2 * particle + cells::SORT_BYTES_PER_PARTICLE + 2 * TAG_BYTES
 }
+
+/// Bytes of a particle's tag (a u32 that follows it through the reorder).
+const TAG_BYTES: u64 = std::mem::size_of::<u32>() as u64;
 
 /// Bytes of GPU memory of the simulation state for `capacity` slots of `grid`: the per-slot
 /// buffers and the cell table (the granular history, bodies and terrain aside).
@@ -150,7 +153,7 @@ impl GpuSim {
         let deposit = storage(device, "avalanche deposit", 16, wgpu::BufferUsages::empty());
         let resistance = storage(device, "avalanche resistance", 16, wgpu::BufferUsages::empty());
         let cells = CellSort::new(device, &kernels, &grid, capacity, &SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth });
-        let tag_bytes = capacity as u64 * 4;
+        let tag_bytes = capacity as u64 * TAG_BYTES;
         let tags = [
             storage(device, "avalanche particle tags a", tag_bytes, wgpu::BufferUsages::empty()),
             storage(device, "avalanche particle tags b", tag_bytes, wgpu::BufferUsages::empty()),
@@ -381,11 +384,12 @@ impl GpuSim {
         Ok(())
     }
 
-    /// Bytes of the simulation state as allocated: the particles, their sorted copy and the
-    /// sort's buffers (what [`state_bytes`] accounts for; the granular history, bodies, terrain and
-    /// small uniforms aside).
+    /// Bytes of the simulation state as allocated: the particles, their sorted copy, the sort's
+    /// buffers and the tags (what [`state_bytes`] accounts for; the granular history, bodies,
+    /// terrain and small uniforms aside).
     pub fn allocated_state_bytes(&self) -> u64 {
-        self.particles.size() + self.sorted.size() + self.cells.allocated_bytes()
+        let tags: u64 = self.tags.0.iter().map(wgpu::Buffer::size).sum();
+        self.particles.size() + self.sorted.size() + self.cells.allocated_bytes() + tags
     }
 
     /// The buffer holding the latest granular history (`array<ParticleHistory>`, one per slot in
