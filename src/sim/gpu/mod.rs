@@ -311,7 +311,7 @@ impl GpuSim {
     /// through every substep's reorder (0 until written).
     pub fn write_tags(&self, queue: &wgpu::Queue, first: u32, tags: &[u32]) {
         if !tags.is_empty() {
-            queue.write_buffer(&self.tags.0[self.parity], first as u64 * 4, cast_slice(tags));
+            queue.write_buffer(&self.tags.0[self.parity], first as u64 * TAG_BYTES, cast_slice(tags));
         }
     }
 
