@@ -7,7 +7,9 @@ use bevy::math::{UVec3, Vec3};
 use bevy_avalanche::compute::read_buffer_blocking;
 use bevy_avalanche::mesher::cpu::{SurfaceVertex, mesh, window_origin};
 use bevy_avalanche::mesher::field::{GridView, MesherUniform};
-use bevy_avalanche::mesher::gpu::{GpuMesher, STATE_ACTIVE, STATE_DRAW, STATE_ORIGIN, STATE_TRIANGLES, STATE_WORDS};
+use bevy_avalanche::mesher::gpu::{
+    BRICK_ARGS_LISTED, BRICK_NEAR, BRICK_WAS_NEAR, GpuMesher, MESHER_BRICK, STATE_ACTIVE, STATE_DRAW, STATE_ORIGIN, STATE_TRIANGLES, STATE_WORDS,
+};
 use bevy_avalanche::mesher::tables::{EDGES, case_tables};
 use bevy_avalanche::params::ActiveParams;
 use bevy_avalanche::sim::cpu::CpuSim;
@@ -36,28 +38,43 @@ struct GpuSurface {
     state: Vec<u32>,
     /// The mesher's brick occupancy.
     bricks: Vec<u32>,
+    /// The field at every sample, x fastest.
+    field: Vec<f32>,
+    /// Bricks the per-brick passes ran on.
+    listed: u32,
 }
 
 fn gpu_surface(particles: &[Particle], u: MesherUniform) -> GpuSurface {
+    gpu_frames(&[particles], u)
+}
+
+/// The surface after one frame for each set of particles, all meshed by the same mesher.
+fn gpu_frames(frames: &[&[Particle]], u: MesherUniform) -> GpuSurface {
     let g = gpu();
     let grid = grid(UVec3::splat(32));
-    let n = particles.len().max(1) as u32;
+    let n = frames.iter().map(|f| f.len()).max().unwrap_or(0).max(1) as u32;
     let mut sim = GpuSim::new(&g.device, grid, n).unwrap();
-    sim.write_particles(&g.queue, 0, particles);
-    sim.write_uniform(&g.device, &g.queue, &uniform(&ActiveParams::default(), &grid, &flat(4), particles.len() as u32), particles.len() as u32).unwrap();
     let mesher = GpuMesher::new(&g.device, &g.queue, &sim, &sim.sorted, u).unwrap();
-    let mut encoder = g.device.create_command_encoder(&Default::default());
-    {
-        let mut pass = encoder.begin_compute_pass(&Default::default());
-        sim.encode_grid(&mut pass);
-        mesher.encode(&mut pass, particles.len() as u32);
+    for particles in frames {
+        let n = particles.len() as u32;
+        sim.write_particles(&g.queue, 0, particles);
+        sim.write_uniform(&g.device, &g.queue, &uniform(&ActiveParams::default(), &grid, &flat(4), n), n).unwrap();
+        let mut encoder = g.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            sim.encode_grid(&mut pass);
+            mesher.encode(&mut pass, n);
+        }
+        g.queue.submit([encoder.finish()]);
     }
-    g.queue.submit([encoder.finish()]);
-    let state: Vec<u32> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.state, STATE_WORDS as u64 * 4).unwrap());
+    let read = |buffer: &wgpu::Buffer, bytes: u64| read_buffer_blocking(&g.device, &g.queue, buffer, bytes).unwrap();
+    let state: Vec<u32> = bytemuck::pod_collect_to_vec(&read(&mesher.state, STATE_WORDS as u64 * 4));
     let count = state[STATE_DRAW as usize] as u64;
-    let vertices = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.vertices, count.max(1) * 32).unwrap());
-    let bricks = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &mesher.bricks, u.num_bricks() as u64 * 4).unwrap());
-    GpuSurface { vertices: vertices[..count as usize].to_vec(), state, bricks }
+    let vertices: Vec<SurfaceVertex> = bytemuck::pod_collect_to_vec(&read(&mesher.vertices, count.max(1) * 32));
+    let bricks = bytemuck::pod_collect_to_vec(&read(&mesher.bricks, u.num_bricks() as u64 * 4));
+    let field = bytemuck::pod_collect_to_vec(&read(&mesher.field, u.num_samples() as u64 * 4));
+    let listed = bytemuck::pod_collect_to_vec::<u8, u32>(&read(&mesher.brick_args, 16))[BRICK_ARGS_LISTED];
+    GpuSurface { vertices: vertices[..count as usize].to_vec(), state, bricks, field, listed }
 }
 
 fn cpu_surface(particles: &[Particle], u: &MesherUniform) -> Vec<SurfaceVertex> {
@@ -69,16 +86,29 @@ fn cpu_surface(particles: &[Particle], u: &MesherUniform) -> Vec<SurfaceVertex> 
 }
 
 fn assert_matches(particles: &[Particle], u: MesherUniform) -> Vec<SurfaceVertex> {
-    let expected = cpu_surface(particles, &u);
-    let got = gpu_surface(particles, u);
+    assert_surface(&gpu_surface(particles, u), particles, &u)
+}
+
+/// The GPU's surface equals the CPU's for `particles`, vertex by vertex in order.
+fn assert_surface(got: &GpuSurface, particles: &[Particle], u: &MesherUniform) -> Vec<SurfaceVertex> {
+    let expected = cpu_surface(particles, u);
     assert_eq!(got.vertices.len(), expected.len(), "vertex count");
     for (i, (a, b)) in got.vertices.iter().zip(&expected).enumerate() {
         assert!(a.position.distance(b.position) < 1e-4, "vertex {i}: {} vs {}", a.position, b.position);
         assert!(a.normal.distance(b.normal) < 1e-3, "normal {i}: {} vs {}", a.normal, b.normal);
     }
     let origin = Vec3::from_array(std::array::from_fn(|k| f32::from_bits(got.state[STATE_ORIGIN + k])));
-    assert_eq!(origin, window_origin(&u, particles), "window origin");
+    assert_eq!(origin, window_origin(u, particles), "window origin");
     expected
+}
+
+/// The CPU's field at every sample of a fixed window, x fastest.
+fn cpu_field(particles: &[Particle], u: &MesherUniform) -> Vec<f32> {
+    let mut cpu = CpuSim::new(grid(UVec3::splat(32)), particles.len() as u32);
+    cpu.append(particles);
+    cpu.build_grid();
+    let view = GridView { grid: cpu.sort_grid, particles: cpu.sorted(), cell_start: &cpu.cell_start };
+    bevy_avalanche::mesher::cpu::sample_field(u, &view, u.fixed_origin)
 }
 
 fn ball(centre: Vec3, radius: f32) -> Vec<Particle> {
@@ -141,26 +171,40 @@ fn the_field_is_gathered_only_in_bricks_near_particles() {
     let u = mesher_uniform(48, 0.5, Some(Vec3::splat(1.0)), 1 << 16);
     let mut particles = ball(Vec3::splat(4.0), 1.5);
     particles.extend(ball(Vec3::splat(21.5), 1.5));
-    assert!(!assert_matches(&particles, u).is_empty());
     let got = gpu_surface(&particles, u);
-    let marked = got.bricks.iter().filter(|&&b| b != 0).count();
-    assert!(marked > 0 && marked * 8 < got.bricks.len(), "{marked} of {} bricks marked", got.bricks.len());
-    let mut cpu = CpuSim::new(grid(UVec3::splat(32)), particles.len() as u32);
-    cpu.append(&particles);
-    cpu.build_grid();
-    let view = GridView { grid: cpu.sort_grid, particles: cpu.sorted(), cell_start: &cpu.cell_start };
-    let [dx, dy, dz] = u.sample_dims();
+    assert!(!assert_surface(&got, &particles, &u).is_empty());
+    let near = got.bricks.iter().filter(|&&b| b & BRICK_NEAR != 0).count();
+    assert!(near > 0 && near * 8 < got.bricks.len(), "{near} of {} bricks marked", got.bricks.len());
+    // The per-brick passes run on those bricks and the ones beside them, not on the window.
+    let listed = got.listed as usize;
+    assert!(listed >= near && listed * 4 < got.bricks.len(), "{listed} of {} bricks listed", got.bricks.len());
+    let [sx, sy, _] = u.sample_dims();
     let [bx, by, _] = u.brick_dims();
-    let b = bevy_avalanche::compute::constants::MESHER_BRICK;
-    for z in 0..dz {
-        for y in 0..dy {
-            for x in 0..dx {
-                let f = view.field(&u, u.fixed_origin + Vec3::new(x as f32, y as f32, z as f32) * u.voxel_size);
-                let brick = (x / b + y / b * bx + z / b * bx * by) as usize;
-                assert!(f == 0.0 || got.bricks[brick] != 0, "sample ({x}, {y}, {z}) has field {f} in an unmarked brick");
-            }
-        }
+    let b = MESHER_BRICK;
+    for (i, f) in cpu_field(&particles, &u).into_iter().enumerate() {
+        let (x, y, z) = (i as u32 % sx, i as u32 / sx % sy, i as u32 / (sx * sy));
+        let brick = (x / b + y / b * bx + z / b * bx * by) as usize;
+        assert!(f == 0.0 || got.bricks[brick] & BRICK_NEAR != 0, "sample ({x}, {y}, {z}) has field {f} in an unmarked brick");
     }
+}
+
+/// Snow that moves across the window leaves no field behind: the second frame's field is zero
+/// wherever the CPU's is (the first frame's bricks were cleared, not skipped), and its surface
+/// is the CPU's for the second frame alone.
+#[test]
+fn snow_that_moves_leaves_no_field_behind() {
+    let u = mesher_uniform(48, 0.5, Some(Vec3::splat(1.0)), 1 << 16);
+    let (before, after) = (ball(Vec3::splat(4.0), 1.5), ball(Vec3::new(20.0, 5.0, 18.0), 1.5));
+    let got = gpu_frames(&[&before, &after], u);
+    assert!(!assert_surface(&got, &after, &u).is_empty());
+    let expected = cpu_field(&after, &u);
+    let left = got.bricks.iter().filter(|&&b| b == BRICK_WAS_NEAR).count();
+    assert!(left > 0, "the first frame's bricks are marked as left");
+    for (i, (&f, &e)) in got.field.iter().zip(&expected).enumerate() {
+        assert!(e != 0.0 || f == 0.0, "sample {i}: field {f} left behind");
+    }
+    let worst = got.field.iter().zip(&expected).map(|(f, e)| (f - e).abs()).fold(0.0, f32::max);
+    assert!(worst < 1e-5, "the field gathered as the CPU's, to {worst}");
 }
 
 #[test]

@@ -90,7 +90,7 @@ fn layouts_match_wgsl() {
     let scan = parse(scan::MODULE.1);
     assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, _pad0, _pad1, _pad2));
     use bevy_avalanche::mesher::{cpu::SurfaceVertex, field::MesherUniform, gpu::MODULES as MESHER};
-    let generate = parse(MESHER[3].1);
+    let generate = parse(MESHER[4].1);
     assert_eq!(
         wgsl_layout(&generate, "MesherUniform"),
         rust_layout!(MesherUniform; fixed_origin, voxel_size, dims, follow, iso, mass_scale, radius_ref, max_triangles)
@@ -168,7 +168,7 @@ fn rust_constants_match_wgsl() {
     );
     assert_eq!(step["MAX_CONTACT_QUANTA"], c::MAX_CONTACT_QUANTA.to_bits());
     use bevy_avalanche::mesher::gpu as m;
-    let surface = consts(m::MODULES[3].1);
+    let surface = consts(m::MODULES[4].1);
     assert_eq!(
         [surface["STATE_DISPATCH"], surface["STATE_DRAW"], surface["STATE_TRIANGLES"], surface["STATE_ACTIVE"], surface["STATE_ORIGIN"]],
         [m::STATE_DISPATCH as u32, m::STATE_DRAW as u32, m::STATE_TRIANGLES as u32, m::STATE_ACTIVE as u32, m::STATE_ORIGIN as u32]

@@ -73,8 +73,19 @@ shared_constants! {
     /// contact from overflowing the 32-bit accumulator.
     MAX_CONTACT_QUANTA: f32 [f32] = 16777216.0;
     /// Sample corners per axis of one brick of the mesher's occupancy (the field is sampled only
-    /// in bricks some particle is near).
+    /// in bricks some particle is near, and voxels are classified only in bricks beside those).
+    /// Its cube is a whole number of workgroups (asserted where the mesher is built).
     MESHER_BRICK: u32 [u32] = 8;
+    /// A brick's occupancy flag: a particle is near one of its samples this frame, so its field
+    /// is gathered.
+    BRICK_NEAR: u32 [u32] = 1;
+    /// Word offset in the mesher's brick arguments (the per-brick passes' indirect dispatch,
+    /// one workgroup a listed brick, in words 0..3): the bricks listed this frame.
+    BRICK_ARGS_LISTED: usize [u32] = 3;
+    /// A brick's occupancy flag: a particle was near it last frame, so its samples still hold
+    /// last frame's field; they are cleared unless it is near again. Outside bricks near this
+    /// frame the field is therefore zero.
+    BRICK_WAS_NEAR: u32 [u32] = 2;
     /// Word offset in the mesher's state buffer: generate's indirect dispatch arguments.
     STATE_DISPATCH: u64 [u32] = 0;
     /// Word offset: the indirect draw arguments.

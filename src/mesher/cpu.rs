@@ -9,6 +9,7 @@ use rayon::prelude::*;
 
 use super::field::{GridView, MesherUniform};
 use super::tables::{EDGES, case_tables, corner};
+use crate::compute::constants::MESHER_BRICK;
 use crate::sim::layout::Particle;
 
 /// One surface vertex (32 bytes); twin of `SurfaceVertex` in generate.wgsl.
@@ -81,7 +82,17 @@ fn gradient(u: &MesherUniform, field: &[f32], s: [u32; 3]) -> Vec3 {
     Vec3::from_array(g)
 }
 
-/// The surface as unindexed triangles in voxel order (the order of the GPU's output).
+/// Voxel coordinates in the GPU's output order: bricks of [`MESHER_BRICK`]³ voxels in brick order,
+/// then voxel order (x fastest) within each brick.
+pub fn voxel_order(u: &MesherUniform) -> impl Iterator<Item = [u32; 3]> + '_ {
+    let [bx, by, bz] = u.brick_dims();
+    let b = MESHER_BRICK;
+    (0..bz).flat_map(move |z| (0..by).flat_map(move |y| (0..bx).map(move |x| [x, y, z]))).flat_map(move |[x, y, z]| {
+        (0..b * b * b).map(move |j| [x * b + j % b, y * b + j / b % b, z * b + j / (b * b)]).filter(|v| v.iter().zip(&u.dims).all(|(c, d)| c < d))
+    })
+}
+
+/// The surface as unindexed triangles in the GPU's order ([`voxel_order`]).
 pub fn mesh(u: &MesherUniform, view: &GridView) -> Vec<SurfaceVertex> {
     let origin = window_origin(u, view.particles);
     let field = sample_field(u, view, origin);
@@ -89,9 +100,8 @@ pub fn mesh(u: &MesherUniform, view: &GridView) -> Vec<SurfaceVertex> {
     let tables = case_tables();
     let [dx, dy, _] = u.dims;
     let mut out = Vec::new();
-    for (v, &case) in cases.iter().enumerate() {
-        let v = v as u32;
-        let base = [v % dx, v / dx % dy, v / (dx * dy)];
+    for base in voxel_order(u) {
+        let case = cases[(base[0] + base[1] * dx + base[2] * dx * dy) as usize];
         for &e in tables.triangles(case) {
             if out.len() as u32 >= 3 * u.max_triangles {
                 return out;

@@ -1,11 +1,14 @@
-// Samples the field of Eq. 16 at every voxel corner from the simulation's sorted grid; in bricks
-// no particle is near (window.wgsl) the field is zero without a gather. Twin of `GridView::field`
-// in field.rs (which gives exactly zero there too).
+// Samples the field of Eq. 16 at the voxel corners of the listed bricks (bricks.wgsl), one
+// workgroup a brick, from the simulation's sorted grid: gathered where a particle is near,
+// cleared where one was only last frame. Elsewhere it stays zero, exactly what the gather would
+// give. Twin of `GridView::field` in field.rs (which gives exactly zero there too).
 
 @group(0) @binding(4) var<storage, read> state: array<u32>;
 @group(0) @binding(5) var<storage, read> particles: array<Particle>;
 @group(0) @binding(6) var<storage, read_write> field: array<f32>;
 @group(0) @binding(7) var<storage, read> bricks: array<u32>;
+@group(0) @binding(12) var<storage, read> brick_list: array<u32>;
+@group(0) @binding(15) var<storage, read> brick_args: array<u32>;
 
 fn field_at(x: vec3<f32>) -> f32 {
     let home = cell_coord(x);
@@ -37,17 +40,28 @@ fn sample_field(
     @builtin(num_workgroups) num_wg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let i = thread_index(wg, num_wg, lid);
-    let d = sample_dims();
-    if i >= d.x * d.y * d.z {
+    let g = group_index(wg, num_wg);
+    if g >= brick_args[BRICK_ARGS_LISTED] {
         return;
     }
-    let su = vec3<u32>(i % d.x, i / d.x % d.y, i / (d.x * d.y));
-    if bricks[brick_index(su)] == 0u {
-        field[i] = 0.0;
+    let b = brick_list[g];
+    let flags = bricks[b];
+    if flags == 0u {
+        // Listed for its voxels only: its field is zero already.
         return;
     }
-    let s = vec3<f32>(su);
+    let near = (flags & BRICK_NEAR) != 0u;
     let origin = vec3<f32>(bitcast<f32>(state[STATE_ORIGIN]), bitcast<f32>(state[STATE_ORIGIN + 1u]), bitcast<f32>(state[STATE_ORIGIN + 2u]));
-    field[i] = field_at(origin + s * mesher.voxel_size);
+    let corner = brick_coord(b) * MESHER_BRICK;
+    for (var j = lid; j < BRICK_SAMPLES; j += WORKGROUP_SIZE) {
+        let s = corner + brick_offset(j);
+        if any(s >= sample_dims()) {
+            continue;
+        }
+        var f = 0.0;
+        if near {
+            f = field_at(origin + vec3<f32>(s) * mesher.voxel_size);
+        }
+        field[sample_index(s)] = f;
+    }
 }

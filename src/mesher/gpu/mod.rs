@@ -1,6 +1,9 @@
-//! The GPU mesher, after NVIDIA's marching-cubes sample: window → field → classify → scan →
-//! compact → generate (indirect dispatch) → indirect draw arguments, all in one compute pass.
-//! Nothing is read back: the vertex count for the draw is written by the GPU.
+//! The GPU mesher, after NVIDIA's marching-cubes sample: window → bricks near the snow → field →
+//! classify → scan → compact → generate (indirect dispatch) → indirect draw arguments, all in one
+//! compute pass. The field, classify and compact passes run one workgroup a listed brick of
+//! [`MESHER_BRICK`]³ samples, so their cost follows the snow, not the window; what remains per
+//! brick of the window is a few words. Nothing is read back: the vertex count for the draw is
+//! written by the GPU.
 //!
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
@@ -17,26 +20,33 @@ use crate::sim::gpu::kernels::{COMMON_WGSL, GRID_WGSL};
 
 pub const SURFACE_WGSL: &str = include_str!("surface.wgsl");
 pub const WINDOW_WGSL: &str = include_str!("window.wgsl");
+pub const BRICKS_WGSL: &str = include_str!("bricks.wgsl");
 pub const FIELD_WGSL: &str = include_str!("field.wgsl");
 pub const VOXELS_WGSL: &str = include_str!("voxels.wgsl");
 pub const GENERATE_WGSL: &str = include_str!("generate.wgsl");
 
 /// The mesher's modules: `(label, parts, entry points)`.
-pub const MODULES: [(&str, &[&str], &[&str]); 4] = [
+pub const MODULES: [(&str, &[&str], &[&str]); 5] = [
     (
         "mesher window",
         &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, WINDOW_WGSL],
-        &["reset_bounds", "accumulate_bounds", "place_window", "clear_bricks", "mark_bricks"],
+        &["reset_bounds", "accumulate_bounds", "place_window", "age_bricks", "mark_bricks"],
     ),
+    ("mesher bricks", &[DISPATCH_WGSL, SURFACE_WGSL, BRICKS_WGSL], &["list_bricks", "place_bricks"]),
     ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, SURFACE_WGSL, FIELD_WGSL], &["sample_field"]),
     ("mesher voxels", &[DISPATCH_WGSL, SURFACE_WGSL, VOXELS_WGSL], &["classify", "compact", "finish"]),
     ("mesher generate", &[DISPATCH_WGSL, SURFACE_WGSL, GENERATE_WGSL], &["generate"]),
 ];
 
 /// Word offsets in the state buffer (shared with surface.wgsl).
-pub use crate::compute::constants::{STATE_ACTIVE, STATE_DISPATCH, STATE_DRAW, STATE_ORIGIN, STATE_TRIANGLES};
+pub use crate::compute::constants::{
+    BRICK_ARGS_LISTED, BRICK_NEAR, BRICK_WAS_NEAR, MESHER_BRICK, STATE_ACTIVE, STATE_DISPATCH, STATE_DRAW, STATE_ORIGIN, STATE_TRIANGLES,
+};
 /// Words of the state buffer.
 pub const STATE_WORDS: usize = 24;
+
+// A per-brick pass gives each thread of its workgroup the same whole number of a brick's voxels.
+const _: () = assert!(MESHER_BRICK.pow(3).is_multiple_of(WORKGROUP_SIZE) && MESHER_BRICK.pow(3) >= WORKGROUP_SIZE);
 
 /// Bytes of one surface vertex.
 pub const VERTEX_BYTES: u64 = 32;
@@ -87,12 +97,19 @@ pub struct GpuMesher {
     pub vertices: wgpu::Buffer,
     /// Indirect dispatch and draw arguments, totals and the window origin (`STATE_*`).
     pub state: wgpu::Buffer,
-    /// Per brick of samples ([`MesherUniform::brick_dims`]): nonzero where a particle is near, so
-    /// the field is gathered there (elsewhere it is zero).
+    /// Per brick of samples ([`MesherUniform::brick_dims`]): [`BRICK_NEAR`] where a particle is
+    /// near, so the field is gathered there (elsewhere it is zero), [`BRICK_WAS_NEAR`] where one
+    /// was last frame. Kept from frame to frame.
     pub bricks: wgpu::Buffer,
+    /// The bricks listed for this frame's per-brick passes, in brick order.
+    pub brick_list: wgpu::Buffer,
+    /// The per-brick passes' indirect dispatch arguments, then the count of listed bricks
+    /// (word [`BRICK_ARGS_LISTED`]).
+    pub brick_args: wgpu::Buffer,
     max_groups: u32,
     pipelines: Vec<wgpu::ComputePipeline>,
     groups: Vec<wgpu::BindGroup>,
+    brick_scan: PrefixScan,
     triangle_scan: PrefixScan,
     active_scan: PrefixScan,
 }
@@ -144,7 +161,14 @@ impl GpuMesher {
         let active = storage(device, "mesher active voxels", voxels as u64 * 4, none);
         let vertices = storage(device, "mesher vertices", uniform.max_triangles.max(1) as u64 * 3 * VERTEX_BYTES, wgpu::BufferUsages::VERTEX);
         let state = storage(device, "mesher state", STATE_WORDS as u64 * 4, wgpu::BufferUsages::INDIRECT);
-        let bricks = storage(device, "mesher brick occupancy", uniform.num_bricks() as u64 * 4, none);
+        let num_bricks = uniform.num_bricks();
+        let bricks = storage(device, "mesher brick occupancy", num_bricks as u64 * 4, none);
+        // Per brick and one more entry for the totals.
+        let brick_slots = storage(device, "mesher brick slots", (num_bricks as u64 + 1) * 4, none);
+        let brick_list = storage(device, "mesher brick list", num_bricks as u64 * 4, none);
+        let brick_triangles = storage(device, "mesher brick triangles", (num_bricks as u64 + 1) * 4, none);
+        let brick_active = storage(device, "mesher brick active voxels", (num_bricks as u64 + 1) * 4, none);
+        let brick_args = storage(device, "mesher brick arguments", 16, wgpu::BufferUsages::INDIRECT);
         let tables = case_tables();
         let table: Vec<u32> = tables.offsets.iter().chain(&tables.edges).copied().collect();
         let table = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -156,8 +180,21 @@ impl GpuMesher {
         let pipelines = kernels.pipelines.clone();
         let simu = sim.uniform_buffer();
         let (u, m) = (simu, &uniform_buffer);
-        let voxel_entries =
-            [(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (6, &voxel_active), (7, &active), (8, &state), (10, &bricks)];
+        let voxel_entries = [
+            (1, m),
+            (2, &field),
+            (3, &table),
+            (4, &voxel_case),
+            (5, &voxel_triangles),
+            (6, &voxel_active),
+            (7, &active),
+            (8, &state),
+            (10, &bricks),
+            (12, &brick_list),
+            (13, &brick_triangles),
+            (14, &brick_active),
+            (15, &brick_args),
+        ];
         let pick = |ids: &[u32]| -> Vec<(u32, &wgpu::Buffer)> { voxel_entries.iter().copied().filter(|(b, _)| ids.contains(b)).collect() };
         let groups = vec![
             bind(device, &pipelines[0], &[(2, &state)]),
@@ -165,20 +202,28 @@ impl GpuMesher {
             bind(device, &pipelines[2], &[(1, m), (2, &state)]),
             bind(device, &pipelines[3], &[(1, m), (4, &bricks)]),
             bind(device, &pipelines[4], &[(0, u), (1, m), (2, &state), (3, particles), (4, &bricks)]),
-            bind(device, &pipelines[5], &[(0, u), (1, m), (2, &sim.cells.cell_start), (4, &state), (5, particles), (6, &field), (7, &bricks)]),
-            bind(device, &pipelines[6], &pick(&[1, 2, 3, 4, 5, 6, 10])),
-            bind(device, &pipelines[7], &pick(&[1, 3, 4, 6, 7])),
-            bind(device, &pipelines[8], &pick(&[1, 3, 4, 5, 6, 8])),
+            bind(device, &pipelines[5], &[(1, m), (4, &bricks), (11, &brick_slots), (13, &brick_triangles), (14, &brick_active)]),
+            bind(device, &pipelines[6], &[(1, m), (11, &brick_slots), (12, &brick_list), (15, &brick_args)]),
             bind(
                 device,
-                &pipelines[9],
+                &pipelines[7],
+                &[(0, u), (1, m), (2, &sim.cells.cell_start), (4, &state), (5, particles), (6, &field), (7, &bricks), (12, &brick_list), (15, &brick_args)],
+            ),
+            bind(device, &pipelines[8], &pick(&[1, 2, 3, 4, 5, 6, 10, 12, 13, 14, 15])),
+            bind(device, &pipelines[9], &pick(&[1, 3, 4, 5, 6, 7, 12, 13, 14, 15])),
+            bind(device, &pipelines[10], &pick(&[1, 8, 13, 14])),
+            bind(
+                device,
+                &pipelines[11],
                 &[(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (7, &active), (8, &state), (9, &vertices)],
             ),
         ];
-        let mut triangle_scan = PrefixScan::with_kernels(device, &kernels.scan, &voxel_triangles, voxels);
-        let mut active_scan = PrefixScan::with_kernels(device, &kernels.scan, &voxel_active, voxels);
-        triangle_scan.set_len(queue, voxels);
-        active_scan.set_len(queue, voxels);
+        let scan = |data: &wgpu::Buffer| {
+            let mut scan = PrefixScan::with_kernels(device, &kernels.scan, data, num_bricks + 1);
+            scan.set_len(queue, num_bricks + 1);
+            scan
+        };
+        let (brick_scan, triangle_scan, active_scan) = (scan(&brick_slots), scan(&brick_triangles), scan(&brick_active));
         Ok(Self {
             uniform,
             uniform_buffer,
@@ -188,9 +233,12 @@ impl GpuMesher {
             vertices,
             state,
             bricks,
+            brick_list,
+            brick_args,
             max_groups: device.limits().max_compute_workgroups_per_dimension,
             pipelines,
             groups,
+            brick_scan,
             triangle_scan,
             active_scan,
         })
@@ -206,20 +254,28 @@ impl GpuMesher {
     /// Records the whole mesher for `num_particles` slots (the simulation's uniform holds it too).
     pub fn encode(&self, pass: &mut wgpu::ComputePass, num_particles: u32) {
         let (p, g, m) = (&self.pipelines, &self.groups, self.max_groups);
-        let voxel_groups = self.uniform.num_voxels().div_ceil(WORKGROUP_SIZE);
+        let bricks = self.uniform.num_bricks();
+        let per_brick = |pass: &mut wgpu::ComputePass, k: usize| {
+            pass.set_pipeline(&p[k]);
+            pass.set_bind_group(0, &g[k], &[]);
+            pass.dispatch_workgroups_indirect(&self.brick_args, 0);
+        };
         dispatch(pass, &p[0], &g[0], 1, m);
         dispatch(pass, &p[1], &g[1], num_particles.div_ceil(WORKGROUP_SIZE), m);
         dispatch(pass, &p[2], &g[2], 1, m);
-        dispatch(pass, &p[3], &g[3], self.uniform.num_bricks().div_ceil(WORKGROUP_SIZE), m);
+        dispatch(pass, &p[3], &g[3], bricks.div_ceil(WORKGROUP_SIZE), m);
         dispatch(pass, &p[4], &g[4], num_particles.div_ceil(WORKGROUP_SIZE), m);
-        dispatch(pass, &p[5], &g[5], self.uniform.num_samples().div_ceil(WORKGROUP_SIZE), m);
-        dispatch(pass, &p[6], &g[6], voxel_groups, m);
+        dispatch(pass, &p[5], &g[5], (bricks + 1).div_ceil(WORKGROUP_SIZE), m);
+        self.brick_scan.encode(pass, m);
+        dispatch(pass, &p[6], &g[6], bricks.div_ceil(WORKGROUP_SIZE), m);
+        per_brick(pass, 7);
+        per_brick(pass, 8);
         self.triangle_scan.encode(pass, m);
         self.active_scan.encode(pass, m);
-        dispatch(pass, &p[7], &g[7], voxel_groups, m);
-        dispatch(pass, &p[8], &g[8], 1, m);
-        pass.set_pipeline(&p[9]);
-        pass.set_bind_group(0, &g[9], &[]);
+        per_brick(pass, 9);
+        dispatch(pass, &p[10], &g[10], 1, m);
+        pass.set_pipeline(&p[11]);
+        pass.set_bind_group(0, &g[11], &[]);
         pass.dispatch_workgroups_indirect(&self.state, STATE_DISPATCH * 4);
     }
 

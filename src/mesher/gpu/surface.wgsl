@@ -16,7 +16,9 @@ struct MesherUniform {
 
 // state[] (word offsets `STATE_*`, shared constants): generate's dispatch args (0..3), the draw
 // args (4..8), triangles before clamping (8), active voxels (9), window origin as f32 bits
-// (12..15), bounds as ordered u32s (16..22).
+// (12..15), bounds as ordered u32s (16..22). The per-brick passes' dispatch args and the listed
+// bricks' count are a buffer of their own (`brick_args`), which they read as an indirect buffer
+// and as storage at once (wgpu forbids that of a buffer one of them writes).
 // Case table: offsets[0..257] then triangle edge indices (see tables.rs).
 const CASE_EDGES: u32 = 257u;
 
@@ -56,6 +58,32 @@ fn brick_id(b: vec3<u32>) -> u32 {
 // The brick holding sample s.
 fn brick_index(s: vec3<u32>) -> u32 {
     return brick_id(s / MESHER_BRICK);
+}
+
+// Samples (and voxels) of one brick, and each thread's share of them in a per-brick pass.
+const BRICK_SAMPLES: u32 = MESHER_BRICK * MESHER_BRICK * MESHER_BRICK;
+const BRICK_SHARE: u32 = BRICK_SAMPLES / WORKGROUP_SIZE;
+
+// Brick coordinates of brick b.
+fn brick_coord(b: u32) -> vec3<u32> {
+    let d = brick_dims();
+    return vec3<u32>(b % d.x, b / d.x % d.y, b / (d.x * d.y));
+}
+
+// The j-th sample of a brick from its lowest corner, x fastest.
+fn brick_offset(j: u32) -> vec3<u32> {
+    return vec3<u32>(j % MESHER_BRICK, j / MESHER_BRICK % MESHER_BRICK, j / (MESHER_BRICK * MESHER_BRICK));
+}
+
+fn voxel_id(base: vec3<u32>) -> u32 {
+    return base.x + base.y * mesher.dims.x + base.z * mesher.dims.x * mesher.dims.y;
+}
+
+// Indirect dispatch arguments for `groups` workgroups, folded past 65 535 per axis (twin of
+// `dispatch_dims` in compute/mod.rs).
+fn dispatch_args(groups: u32) -> vec3<u32> {
+    let x = min(groups, 65535u);
+    return vec3<u32>(x, select(1u, (groups + x - 1u) / x, x > 0u), 1u);
 }
 
 fn corner_offset(c: u32) -> vec3<u32> {

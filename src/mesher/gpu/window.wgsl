@@ -1,12 +1,13 @@
 // The sample window: the live particles' bounding box (atomics on order-preserving integer
 // images of the coordinates), then the window centred on it and snapped to whole voxels
 // (twin of `window_origin` in cpu.rs); then the bricks of samples some particle is near, so the
-// field is gathered only there and its cost follows the snow, not the window.
+// field is gathered only there and its cost follows the snow, not the window (bricks.wgsl lists
+// them).
 
 @group(0) @binding(2) var<storage, read_write> state: array<atomic<u32>>;
 @group(0) @binding(3) var<storage, read> particles: array<Particle>;
-// Per brick (surface.wgsl): nonzero when a particle lies within the field's support (one grid
-// cell) of one of its samples.
+// Per brick (surface.wgsl): BRICK_NEAR when a particle lies within the field's support (one grid
+// cell) of one of its samples this frame, BRICK_WAS_NEAR when one did last frame.
 @group(0) @binding(4) var<storage, read_write> bricks: array<atomic<u32>>;
 
 fn ordered(f: f32) -> u32 {
@@ -72,15 +73,17 @@ fn place_window() {
     }
 }
 
+// Last frame's marks become BRICK_WAS_NEAR, before this frame's are made.
 @compute @workgroup_size(256)
-fn clear_bricks(
+fn age_bricks(
     @builtin(workgroup_id) wg: vec3<u32>,
     @builtin(num_workgroups) num_wg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
     let b = thread_index(wg, num_wg, lid);
     if b < num_bricks() {
-        atomicStore(&bricks[b], 0u);
+        let near = (atomicLoad(&bricks[b]) & BRICK_NEAR) != 0u;
+        atomicStore(&bricks[b], select(0u, BRICK_WAS_NEAR, near));
     }
 }
 
@@ -113,7 +116,7 @@ fn mark_bricks(
     for (var z = first.z; z <= last.z; z++) {
         for (var y = first.y; y <= last.y; y++) {
             for (var x = first.x; x <= last.x; x++) {
-                atomicStore(&bricks[brick_id(vec3<u32>(x, y, z))], 1u);
+                atomicOr(&bricks[brick_id(vec3<u32>(x, y, z))], BRICK_NEAR);
             }
         }
     }
