@@ -4,6 +4,7 @@
 use std::collections::HashMap;
 
 use bevy::math::{UVec3, Vec3};
+use bevy_avalanche::compute::constants::FIELD_COUNTS;
 use bevy_avalanche::compute::read_buffer_blocking;
 use bevy_avalanche::mesher::cpu::{SurfaceVertex, mesh, window_origin};
 use bevy_avalanche::mesher::field::{GridView, MesherUniform};
@@ -163,11 +164,11 @@ fn gpu_mesher_matches_the_cpu_reference() {
     assert!(!assert_matches(&ball(Vec3::new(10.0, 10.0, 10.0), 3.0), mesher_uniform(12, 0.5, Some(Vec3::new(10.0, 6.0, 6.0)), 1 << 16)).is_empty());
 }
 
-/// Two small balls in opposite corners of a large fixed window: the field is gathered only in the
+/// Two small balls in opposite corners of a large fixed window: the field is made only in the
 /// bricks near them, most are skipped, every sample with a nonzero field (on the CPU, which
 /// gathers everywhere) lies in a marked brick, and the surface equals the CPU's.
 #[test]
-fn the_field_is_gathered_only_in_bricks_near_particles() {
+fn the_field_is_made_only_in_bricks_near_particles() {
     let u = mesher_uniform(48, 0.5, Some(Vec3::splat(1.0)), 1 << 16);
     let mut particles = ball(Vec3::splat(4.0), 1.5);
     particles.extend(ball(Vec3::splat(21.5), 1.5));
@@ -204,7 +205,7 @@ fn snow_that_moves_leaves_no_field_behind() {
         assert!(e != 0.0 || f == 0.0, "sample {i}: field {f} left behind");
     }
     let worst = got.field.iter().zip(&expected).map(|(f, e)| (f - e).abs()).fold(0.0, f32::max);
-    assert!(worst < 1e-5, "the field gathered as the CPU's, to {worst}");
+    assert!(worst <= 4.0 / FIELD_COUNTS, "the field made as the CPU's, to {worst}");
 }
 
 #[test]

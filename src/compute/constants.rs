@@ -79,6 +79,10 @@ shared_constants! {
     /// A brick's occupancy flag: a particle is near one of its samples this frame, so its field
     /// is gathered.
     BRICK_NEAR: u32 [u32] = 1;
+    /// Counts per unit of the mesher's field as it is summed (2¹⁶; the field is dimensionless, its
+    /// iso level about 0.5): each particle's term is rounded to whole counts, so the integer sum
+    /// is the same in any order.
+    FIELD_COUNTS: f32 [f32] = 65536.0;
     /// Word offset in the mesher's brick arguments (the per-brick passes' indirect dispatch,
     /// one workgroup a listed brick, in words 0..3): the bricks listed this frame.
     BRICK_ARGS_LISTED: usize [u32] = 3;

@@ -4,7 +4,9 @@
 //! of x, g_p = |x − c_p|, w(q) = (1 − q²)² a window that takes Eq. 16's inverse-distance field
 //! smoothly to zero at the neighbour-search range (the truncated 1/g tail would otherwise jump
 //! as particles cross cell borders). M and R are the mass and radius of a reference particle, so
-//! f is dimensionless: an isolated reference particle reaches f ≈ 0.56 at one radius.
+//! f is dimensionless: an isolated reference particle reaches f ≈ 0.56 at one radius. Each term
+//! is rounded to whole counts ([`FIELD_COUNTS`] a unit, 2¹⁶) and the counts summed as integers, so
+//! the GPU, which splats each particle's terms with atomics, gets the same sum in any order.
 //!
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
@@ -12,7 +14,7 @@
 use bevy::math::{Vec3, Vec3A};
 use bytemuck::{Pod, Zeroable};
 
-use crate::compute::constants::MESHER_BRICK;
+use crate::compute::constants::{FIELD_COUNTS, MESHER_BRICK};
 use crate::sim::cpu::for_each_row_piece;
 use crate::sim::grid::SimGrid;
 use crate::sim::layout::Particle;
@@ -74,22 +76,35 @@ pub struct GridView<'a> {
 }
 
 impl GridView<'_> {
-    /// The field at `x`; the same candidates in the same order as `field` in field.wgsl.
+    /// The field at `x`: the counts of every particle within one grid cell of it, summed (the
+    /// GPU splats the same terms, field.wgsl).
     pub fn field(&self, u: &MesherUniform, x: Vec3) -> f32 {
         let home = self.grid.cell_coord(x);
         let h = self.grid.cell_size;
         let xa = Vec3A::from(x);
-        let mut f = 0.0;
+        let mut counts = 0u32;
         for_each_row_piece(&self.grid, self.cell_start, home, |range| {
             for p in &self.particles[range] {
                 let g = (xa - Vec3A::from_vec4(p.pos_radius)).length();
                 if g < h {
-                    let q = g / h;
-                    let w = (1.0 - q * q) * (1.0 - q * q);
-                    f += u.mass_scale / p.vel_inv_mass.w * u.radius_ref / g.max(0.1 * u.radius_ref) * w;
+                    counts = counts.wrapping_add(field_counts(field_term(u, g, p.vel_inv_mass.w, h)));
                 }
             }
         });
-        f
+        counts as f32 / FIELD_COUNTS
     }
+}
+
+/// A particle's term of the field at distance `g` (m) from it, support `h` (m); twin of
+/// `field_term` in surface.wgsl.
+pub fn field_term(u: &MesherUniform, g: f32, inv_mass: f32, h: f32) -> f32 {
+    let q = g / h;
+    let w = (1.0 - q * q) * (1.0 - q * q);
+    u.mass_scale / inv_mass * u.radius_ref / g.max(0.1 * u.radius_ref) * w
+}
+
+/// The term in whole counts ([`FIELD_COUNTS`] a unit), rounded (twin of `field_counts` in
+/// surface.wgsl).
+pub fn field_counts(term: f32) -> u32 {
+    (term * FIELD_COUNTS + 0.5) as u32
 }

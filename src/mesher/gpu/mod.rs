@@ -1,9 +1,9 @@
 //! The GPU mesher, after NVIDIA's marching-cubes sample: window → bricks near the snow → field →
 //! classify → scan → compact → generate (indirect dispatch) → indirect draw arguments, all in one
-//! compute pass. The field, classify and compact passes run one workgroup a listed brick of
-//! [`MESHER_BRICK`]³ samples, so their cost follows the snow, not the window; what remains per
-//! brick of the window is a few words. Nothing is read back: the vertex count for the draw is
-//! written by the GPU.
+//! compute pass. The field is splatted from the particles; clearing and finishing it, classify
+//! and compact run one workgroup a listed brick of [`MESHER_BRICK`]³ samples, so their cost
+//! follows the snow, not the window; what remains per brick of the window is a few words.
+//! Nothing is read back: the vertex count for the draw is written by the GPU.
 //!
 //! Internal, hidden from the documentation: the building blocks this crate's tests, benchmark and
 //! scenario runner drive directly; not a stable API.
@@ -16,7 +16,7 @@ use super::tables::case_tables;
 use crate::compute::scan::{PrefixScan, ScanKernels};
 use crate::compute::{DISPATCH_WGSL, KernelError, WORKGROUP_SIZE, bind, compile, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::gpu::GpuSim;
-use crate::sim::gpu::kernels::{COMMON_WGSL, GRID_WGSL};
+use crate::sim::gpu::kernels::COMMON_WGSL;
 
 pub const SURFACE_WGSL: &str = include_str!("surface.wgsl");
 pub const WINDOW_WGSL: &str = include_str!("window.wgsl");
@@ -33,7 +33,7 @@ pub const MODULES: [(&str, &[&str], &[&str]); 5] = [
         &["reset_bounds", "accumulate_bounds", "place_window", "age_bricks", "mark_bricks"],
     ),
     ("mesher bricks", &[DISPATCH_WGSL, SURFACE_WGSL, BRICKS_WGSL], &["list_bricks", "place_bricks"]),
-    ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, SURFACE_WGSL, FIELD_WGSL], &["sample_field"]),
+    ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, FIELD_WGSL], &["clear_field", "splat_field", "finish_field"]),
     ("mesher voxels", &[DISPATCH_WGSL, SURFACE_WGSL, VOXELS_WGSL], &["classify", "compact", "finish"]),
     ("mesher generate", &[DISPATCH_WGSL, SURFACE_WGSL, GENERATE_WGSL], &["generate"]),
 ];
@@ -115,7 +115,8 @@ pub struct GpuMesher {
 }
 
 impl GpuMesher {
-    /// `particles` is the simulation's array in grid order: `sim.particles` after a substep.
+    /// `particles` is the simulation's particle array (`sim.particles` after a substep), which the
+    /// field is splatted from in any order.
     pub fn new(device: &wgpu::Device, queue: &wgpu::Queue, sim: &GpuSim, particles: &wgpu::Buffer, uniform: MesherUniform) -> Result<Self, MesherError> {
         Self::checked(device, uniform)?;
         Ok(Self::with_kernels(device, queue, &MesherKernels::new(device)?, sim, particles, uniform)?)
@@ -204,17 +205,15 @@ impl GpuMesher {
             bind(device, &pipelines[4], &[(0, u), (1, m), (2, &state), (3, particles), (4, &bricks)]),
             bind(device, &pipelines[5], &[(1, m), (4, &bricks), (11, &brick_slots), (13, &brick_triangles), (14, &brick_active)]),
             bind(device, &pipelines[6], &[(1, m), (11, &brick_slots), (12, &brick_list), (15, &brick_args)]),
+            bind(device, &pipelines[7], &[(1, m), (6, &field), (7, &bricks), (12, &brick_list), (15, &brick_args)]),
+            bind(device, &pipelines[8], &[(0, u), (1, m), (4, &state), (5, particles), (6, &field)]),
+            bind(device, &pipelines[9], &[(1, m), (6, &field), (7, &bricks), (12, &brick_list), (15, &brick_args)]),
+            bind(device, &pipelines[10], &pick(&[1, 2, 3, 4, 5, 6, 10, 12, 13, 14, 15])),
+            bind(device, &pipelines[11], &pick(&[1, 3, 4, 5, 6, 7, 12, 13, 14, 15])),
+            bind(device, &pipelines[12], &pick(&[1, 8, 13, 14])),
             bind(
                 device,
-                &pipelines[7],
-                &[(0, u), (1, m), (2, &sim.cells.cell_start), (4, &state), (5, particles), (6, &field), (7, &bricks), (12, &brick_list), (15, &brick_args)],
-            ),
-            bind(device, &pipelines[8], &pick(&[1, 2, 3, 4, 5, 6, 10, 12, 13, 14, 15])),
-            bind(device, &pipelines[9], &pick(&[1, 3, 4, 5, 6, 7, 12, 13, 14, 15])),
-            bind(device, &pipelines[10], &pick(&[1, 8, 13, 14])),
-            bind(
-                device,
-                &pipelines[11],
+                &pipelines[13],
                 &[(1, m), (2, &field), (3, &table), (4, &voxel_case), (5, &voxel_triangles), (7, &active), (8, &state), (9, &vertices)],
             ),
         ];
@@ -269,13 +268,15 @@ impl GpuMesher {
         self.brick_scan.encode(pass, m);
         dispatch(pass, &p[6], &g[6], bricks.div_ceil(WORKGROUP_SIZE), m);
         per_brick(pass, 7);
-        per_brick(pass, 8);
+        dispatch(pass, &p[8], &g[8], num_particles.div_ceil(WORKGROUP_SIZE), m);
+        per_brick(pass, 9);
+        per_brick(pass, 10);
         self.triangle_scan.encode(pass, m);
         self.active_scan.encode(pass, m);
-        per_brick(pass, 9);
-        dispatch(pass, &p[10], &g[10], 1, m);
-        pass.set_pipeline(&p[11]);
-        pass.set_bind_group(0, &g[11], &[]);
+        per_brick(pass, 11);
+        dispatch(pass, &p[12], &g[12], 1, m);
+        pass.set_pipeline(&p[13]);
+        pass.set_bind_group(0, &g[13], &[]);
         pass.dispatch_workgroups_indirect(&self.state, STATE_DISPATCH * 4);
     }
 

@@ -79,6 +79,33 @@ fn voxel_id(base: vec3<u32>) -> u32 {
     return base.x + base.y * mesher.dims.x + base.z * mesher.dims.x * mesher.dims.y;
 }
 
+// The samples within `h` (m) of a point `c` voxels from the window's origin: a box a thousandth
+// of a voxel wider against rounding, clipped to the window (empty when it misses it).
+struct SupportBox {
+    lo: vec3<u32>,
+    hi: vec3<u32>,
+    empty: bool,
+}
+
+fn support_box(c: vec3<f32>, h: f32) -> SupportBox {
+    let reach = h / mesher.voxel_size + 1e-3;
+    let lo = max(ceil(c - reach), vec3<f32>(0.0));
+    let hi = min(floor(c + reach), vec3<f32>(sample_dims() - vec3<u32>(1u)));
+    return SupportBox(vec3<u32>(lo), vec3<u32>(max(hi, vec3<f32>(0.0))), any(lo > hi));
+}
+
+// A particle's term of the field (Eq. 16, field.rs) at distance g (m) from it, support h (m).
+fn field_term(g: f32, inv_mass: f32, h: f32) -> f32 {
+    let q = g / h;
+    let w = (1.0 - q * q) * (1.0 - q * q);
+    return mesher.mass_scale / inv_mass * mesher.radius_ref / max(g, 0.1 * mesher.radius_ref) * w;
+}
+
+// The term in whole counts (FIELD_COUNTS a unit), rounded (twin of `field_counts` in field.rs).
+fn field_counts(term: f32) -> u32 {
+    return u32(term * FIELD_COUNTS + 0.5);
+}
+
 // Indirect dispatch arguments for `groups` workgroups, folded past 65 535 per axis (twin of
 // `dispatch_dims` in compute/mod.rs).
 fn dispatch_args(groups: u32) -> vec3<u32> {

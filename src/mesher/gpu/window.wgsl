@@ -88,7 +88,7 @@ fn age_bricks(
 }
 
 // Marks the bricks of every sample within one grid cell of a live particle (per axis, so a few
-// more than the sphere needs; a margin of a thousandth of a voxel against rounding).
+// more than the sphere needs): the samples its field term is splatted to (field.wgsl).
 @compute @workgroup_size(256)
 fn mark_bricks(
     @builtin(workgroup_id) wg: vec3<u32>,
@@ -104,15 +104,12 @@ fn mark_bricks(
         bitcast<f32>(atomicLoad(&state[STATE_ORIGIN + 1u])),
         bitcast<f32>(atomicLoad(&state[STATE_ORIGIN + 2u])),
     );
-    let c = (particles[i].pos_radius.xyz - origin) / mesher.voxel_size;
-    let reach = sim.cell_size / mesher.voxel_size + 1e-3;
-    let lo = max(ceil(c - reach), vec3<f32>(0.0));
-    let hi = min(floor(c + reach), vec3<f32>(sample_dims() - vec3<u32>(1u)));
-    if any(lo > hi) {
+    let support = support_box((particles[i].pos_radius.xyz - origin) / mesher.voxel_size, sim.cell_size);
+    if support.empty {
         return;
     }
-    let first = vec3<u32>(lo) / MESHER_BRICK;
-    let last = vec3<u32>(hi) / MESHER_BRICK;
+    let first = support.lo / MESHER_BRICK;
+    let last = support.hi / MESHER_BRICK;
     for (var z = first.z; z <= last.z; z++) {
         for (var y = first.y; y <= last.y; y++) {
             for (var x = first.x; x <= last.x; x++) {
