@@ -4,7 +4,7 @@
 
 use super::bodies::scene::BodyScene;
 use super::cpu::CpuSim;
-use super::gpu::{GpuSim, GpuSimError};
+use super::gpu::{GpuSim, GpuSimError, TAG_BYTES};
 use super::grid::SimGrid;
 use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZONE_COUNTED, ZoneRemovals};
 use crate::compute::{GpuReadError, headless_device, read_buffer_blocking};
@@ -295,7 +295,9 @@ impl<'a> HeadlessSim<'a> {
     pub fn tags(&self) -> Result<Vec<u32>, GpuReadError> {
         Ok(match &self.engine {
             Engine::Cpu(cpu) => cpu.tags.clone(),
-            Engine::Gpu { sim, device, queue } => bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.tags_buffer(), self.slots as u64 * 4)?),
+            Engine::Gpu { sim, device, queue } => {
+                bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.tags_buffer(), self.slots as u64 * TAG_BYTES)?)
+            }
         })
     }
 

@@ -233,6 +233,20 @@ fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &SceneArg
         let cpu = avg(&format!("render/avalanche_{pass}/elapsed_cpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
         println!("{pass:<12} {gpu:>12} {cpu:>12}");
     }
+    // Bevy's own passes (shadows, the main pass's phases, post-processing), as its render
+    // diagnostics name them.
+    let mut others: Vec<(String, f64)> = diagnostics
+        .iter()
+        .filter_map(|d| {
+            let path = d.path().as_str();
+            let pass = path.strip_prefix("render/")?.strip_suffix("/elapsed_gpu")?;
+            (!pass.starts_with("avalanche_")).then(|| avg(path).map(|v| (pass.to_string(), v)))?
+        })
+        .collect();
+    others.sort_by(|a, b| b.1.total_cmp(&a.1));
+    for (pass, gpu) in others {
+        println!("  {pass:<26} {gpu:>8.3}");
+    }
     let frame = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str()).map_or("n/a".into(), |v| format!("{v:.2}"));
     println!("{:<12} {:>12}   (whole frame, wall clock)", "frame", frame);
 }

@@ -48,7 +48,7 @@ pub const fn bytes_per_particle() -> u64 {
 }
 
 /// Bytes of a particle's tag (a u32 that follows it through the reorder).
-const TAG_BYTES: u64 = std::mem::size_of::<u32>() as u64;
+pub const TAG_BYTES: u64 = std::mem::size_of::<u32>() as u64;
 
 /// Bytes of GPU memory of the simulation state for `capacity` slots of `grid`: the per-slot
 /// buffers and the cell table (the granular history, bodies and terrain aside).
