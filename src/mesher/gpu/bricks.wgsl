@@ -1,5 +1,5 @@
 // The bricks this frame's per-brick passes work on, in brick order: those a particle is near
-// (their field is gathered), those it was near last frame (their field is cleared) and those
+// (their field is splatted), those it was near last frame (their field is cleared) and those
 // whose voxels have a corner in a brick it is near (their voxels are classified). Everywhere
 // else the field is already zero and every voxel empty, so the mesher's cost follows the snow,
 // not the window. Listing is a scan of one flag a brick (`brick_slots`, one more entry than

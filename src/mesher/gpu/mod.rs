@@ -98,7 +98,7 @@ pub struct GpuMesher {
     /// Indirect dispatch and draw arguments, totals and the window origin (`STATE_*`).
     pub state: wgpu::Buffer,
     /// Per brick of samples ([`MesherUniform::brick_dims`]): [`BRICK_NEAR`] where a particle is
-    /// near, so the field is gathered there (elsewhere it is zero), [`BRICK_WAS_NEAR`] where one
+    /// near, so the field is made there (elsewhere it is zero), [`BRICK_WAS_NEAR`] where one
     /// was last frame. Kept from frame to frame.
     pub bricks: wgpu::Buffer,
     /// The bricks listed for this frame's per-brick passes, in brick order.

@@ -1,7 +1,7 @@
 // The sample window: the live particles' bounding box (atomics on order-preserving integer
 // images of the coordinates), then the window centred on it and snapped to whole voxels
 // (twin of `window_origin` in cpu.rs); then the bricks of samples some particle is near, so the
-// field is gathered only there and its cost follows the snow, not the window (bricks.wgsl lists
+// field is made only there and its cost follows the snow, not the window (bricks.wgsl lists
 // them).
 
 @group(0) @binding(2) var<storage, read_write> state: array<atomic<u32>>;
