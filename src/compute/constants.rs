@@ -72,24 +72,24 @@ shared_constants! {
     /// Largest magnitude, in quanta, that one contact adds to an impulse sum; keeps a single wild
     /// contact from overflowing the 32-bit accumulator.
     MAX_CONTACT_QUANTA: f32 [f32] = 16777216.0;
-    /// Sample corners per axis of one brick of the mesher's occupancy (the field is sampled only
+    /// Sample corners per axis of one brick of the mesher's occupancy (the field is made only
     /// in bricks some particle is near, and voxels are classified only in bricks beside those).
     /// Its cube is a whole number of workgroups (asserted where the mesher is built).
     MESHER_BRICK: u32 [u32] = 8;
     /// A brick's occupancy flag: a particle is near one of its samples this frame, so its field
-    /// is gathered.
+    /// is made there.
     BRICK_NEAR: u32 [u32] = 1;
-    /// Counts per unit of the mesher's field as it is summed (2¹⁶; the field is dimensionless, its
-    /// iso level about 0.5): each particle's term is rounded to whole counts, so the integer sum
-    /// is the same in any order.
-    FIELD_COUNTS: f32 [f32] = 65536.0;
-    /// Word offset in the mesher's brick arguments (the per-brick passes' indirect dispatch,
-    /// one workgroup a listed brick, in words 0..3): the bricks listed this frame.
-    BRICK_ARGS_LISTED: usize [u32] = 3;
     /// A brick's occupancy flag: a particle was near it last frame, so its samples still hold
     /// last frame's field; they are cleared unless it is near again. Outside bricks near this
     /// frame the field is therefore zero.
     BRICK_WAS_NEAR: u32 [u32] = 2;
+    /// Word offset in the mesher's brick arguments (the per-brick passes' indirect dispatch,
+    /// one workgroup a listed brick, in words 0..3): the bricks listed this frame.
+    BRICK_ARGS_LISTED: usize [u32] = 3;
+    /// Counts per unit of the mesher's field as it is summed (2¹⁶; the field is dimensionless, its
+    /// iso level about 0.5): each particle's term is rounded to whole counts, so the integer sum
+    /// is the same in any order.
+    FIELD_COUNTS: f32 [f32] = 65536.0;
     /// Word offset in the mesher's state buffer: generate's indirect dispatch arguments.
     STATE_DISPATCH: u64 [u32] = 0;
     /// Word offset: the indirect draw arguments.

@@ -26,10 +26,6 @@ fn sample_dims() -> vec3<u32> {
     return mesher.dims + vec3<u32>(1u);
 }
 
-fn num_voxels() -> u32 {
-    return mesher.dims.x * mesher.dims.y * mesher.dims.z;
-}
-
 fn voxel_coord(v: u32) -> vec3<u32> {
     return vec3<u32>(v % mesher.dims.x, v / mesher.dims.x % mesher.dims.y, v / (mesher.dims.x * mesher.dims.y));
 }
@@ -53,11 +49,6 @@ fn num_bricks() -> u32 {
 fn brick_id(b: vec3<u32>) -> u32 {
     let d = brick_dims();
     return b.x + b.y * d.x + b.z * d.x * d.y;
-}
-
-// The brick holding sample s.
-fn brick_index(s: vec3<u32>) -> u32 {
-    return brick_id(s / MESHER_BRICK);
 }
 
 // Samples (and voxels) of one brick, and each thread's share of them in a per-brick pass.
