@@ -10,21 +10,15 @@
 // Counts while splatting, the field (f32 bits) after `finish_field`.
 @group(0) @binding(6) var<storage, read_write> field: array<atomic<u32>>;
 @group(0) @binding(7) var<storage, read> bricks: array<u32>;
-@group(0) @binding(12) var<storage, read> brick_list: array<u32>;
-@group(0) @binding(15) var<storage, read> brick_args: array<u32>;
 
 fn window_origin() -> vec3<f32> {
     return vec3<f32>(bitcast<f32>(state[STATE_ORIGIN]), bitcast<f32>(state[STATE_ORIGIN + 1u]), bitcast<f32>(state[STATE_ORIGIN + 2u]));
 }
 
-// The occupancy flags of this workgroup's listed brick, and the brick (zero flags: none).
+// This workgroup's listed brick and its occupancy flags (zero flags: none).
 fn listed_flags(wg: vec3<u32>, num_wg: vec3<u32>) -> vec2<u32> {
-    let g = group_index(wg, num_wg);
-    if g >= brick_args[BRICK_ARGS_LISTED] {
-        return vec2<u32>(0u);
-    }
-    let b = brick_list[g];
-    return vec2<u32>(b, bricks[b]);
+    let brick = listed_brick(wg, num_wg);
+    return vec2<u32>(brick.x, select(0u, bricks[brick.x], brick.y != 0u));
 }
 
 @compute @workgroup_size(256)

@@ -21,6 +21,7 @@ use crate::sim::gpu::kernels::COMMON_WGSL;
 pub const SURFACE_WGSL: &str = include_str!("surface.wgsl");
 pub const WINDOW_WGSL: &str = include_str!("window.wgsl");
 pub const BRICKS_WGSL: &str = include_str!("bricks.wgsl");
+pub const LISTED_WGSL: &str = include_str!("listed.wgsl");
 pub const FIELD_WGSL: &str = include_str!("field.wgsl");
 pub const VOXELS_WGSL: &str = include_str!("voxels.wgsl");
 pub const GENERATE_WGSL: &str = include_str!("generate.wgsl");
@@ -33,8 +34,8 @@ pub const MODULES: [(&str, &[&str], &[&str]); 5] = [
         &["reset_bounds", "accumulate_bounds", "place_window", "age_bricks", "mark_bricks"],
     ),
     ("mesher bricks", &[DISPATCH_WGSL, SURFACE_WGSL, BRICKS_WGSL], &["list_bricks", "place_bricks"]),
-    ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, FIELD_WGSL], &["clear_field", "splat_field", "finish_field"]),
-    ("mesher voxels", &[DISPATCH_WGSL, SURFACE_WGSL, VOXELS_WGSL], &["classify", "compact", "finish"]),
+    ("mesher field", &[DISPATCH_WGSL, COMMON_WGSL, SURFACE_WGSL, LISTED_WGSL, FIELD_WGSL], &["clear_field", "splat_field", "finish_field"]),
+    ("mesher voxels", &[DISPATCH_WGSL, SURFACE_WGSL, LISTED_WGSL, VOXELS_WGSL], &["classify", "compact", "finish"]),
     ("mesher generate", &[DISPATCH_WGSL, SURFACE_WGSL, GENERATE_WGSL], &["generate"]),
 ];
 

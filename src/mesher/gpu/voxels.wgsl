@@ -15,12 +15,10 @@
 @group(0) @binding(8) var<storage, read_write> state: array<u32>;
 // The brick occupancy (window.wgsl): outside bricks a particle is near the field is zero.
 @group(0) @binding(10) var<storage, read> bricks: array<u32>;
-@group(0) @binding(12) var<storage, read> brick_list: array<u32>;
 // Per brick: its triangles and occupied voxels, scanned into its first of each (one more entry
 // than bricks: the totals).
 @group(0) @binding(13) var<storage, read_write> brick_triangles: array<u32>;
 @group(0) @binding(14) var<storage, read_write> brick_active: array<u32>;
-@group(0) @binding(15) var<storage, read> brick_args: array<u32>;
 
 // Each thread's voxels' triangles (high 16 bits) and occupancy (low), scanned across the
 // workgroup. A brick of 512 voxels has at most 4,096 triangles, so neither half overflows.
@@ -45,13 +43,6 @@ fn near_snow(base: vec3<u32>) -> bool {
         }
     }
     return false;
-}
-
-// The listed brick of this workgroup, if any (dispatches round up to whole rows of groups).
-fn listed_brick(wg: vec3<u32>, num_wg: vec3<u32>) -> vec2<u32> {
-    let g = group_index(wg, num_wg);
-    let listed = g < brick_args[BRICK_ARGS_LISTED];
-    return vec2<u32>(select(0u, brick_list[min(g, num_bricks() - 1u)], listed), select(0u, 1u, listed));
 }
 
 @compute @workgroup_size(256)
