@@ -102,8 +102,6 @@ pub struct GpuMesher {
     /// near, so the field is made there (elsewhere it is zero), [`BRICK_WAS_NEAR`] where one
     /// was last frame. Kept from frame to frame.
     pub bricks: wgpu::Buffer,
-    /// The bricks listed for this frame's per-brick passes, in brick order.
-    pub brick_list: wgpu::Buffer,
     /// The per-brick passes' indirect dispatch arguments, then the count of listed bricks
     /// (word [`BRICK_ARGS_LISTED`]).
     pub brick_args: wgpu::Buffer,
@@ -233,7 +231,6 @@ impl GpuMesher {
             vertices,
             state,
             bricks,
-            brick_list,
             brick_args,
             max_groups: device.limits().max_compute_workgroups_per_dimension,
             pipelines,
