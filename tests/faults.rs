@@ -109,6 +109,25 @@ fn capacity_at_the_binding_limit_fits_and_one_past_is_refused() {
     assert!(matches!(err, GpuSimError::BufferTooLarge { what: "the granular history", .. }), "{err}");
 }
 
+/// The benchmark meets a size past the device's limits with a row that says why, and goes on:
+/// the sizes that fit are timed, and the table names the buffer that did not fit.
+#[test]
+fn the_benchmark_refuses_a_size_past_the_limits_in_its_row() {
+    let (device, queue, info) = headless_device_with(|l| l.max_storage_buffer_binding_size = 1 << 20).expect("a device with lowered limits");
+    // The granular history is 128 B a slot: 4,096 slots fit a 1 MiB binding, 16,384 do not.
+    let paths = avalanche_run::bench::Paths { gpu: true, cpu: false };
+    let rows = avalanche_run::bench::run_bench_on(&device, &queue, &info, &[4096, 16_384], 0.05, paths, bevy_avalanche::params::SnowPreset::DRY_ICY)
+        .expect("the benchmark runs");
+    assert_eq!(rows.len(), 2);
+    assert!(rows[0].gpu.as_ref().is_some_and(|t| t.mparticle_steps_per_s > 0.0) && rows[0].gpu_refused.is_none(), "{:?}", rows[0]);
+    assert!(rows[1].gpu.is_none(), "{:?}", rows[1]);
+    let why = rows[1].gpu_refused.as_deref().expect("the larger size is refused");
+    assert!(why.contains("granular history"), "{why}");
+    assert_eq!(rows[1].gpu_history_bytes_per_particle, bevy_avalanche::sim::gpu::history_bytes_per_particle() as f64);
+    let table = avalanche_run::bench::table(&rows);
+    assert!(table.contains("16384: the GPU path refused it") && table.contains("granular history"), "{table}");
+}
+
 /// A lost device fails the GPU reads with an error instead of a panic.
 #[test]
 fn reads_from_a_lost_device_are_errors() {

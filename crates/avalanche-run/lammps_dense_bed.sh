@@ -59,8 +59,9 @@ secs=$(echo "$line" | sed -E 's/^Loop time of ([0-9.e+-]+) .*/\1/')
 python3 -c "print(f'LAMMPS $style, {$atoms} atoms, $how: {$atoms * $steps / $secs / 1e6:.3f} M particle-steps/s ({$secs / $steps * 1e3:.2f} ms/step)')"
 rm -rf "$dir"
 done
-# The same bed through bevy_avalanche (GPU pipeline and CPU oracle), both laws, in the same command.
-if command -v cargo >/dev/null; then
+# The same bed through bevy_avalanche (GPU pipeline and CPU oracle), both laws, in the same
+# command (unless LAMMPS_ONLY is set, as benches/gpu.sh does).
+if [ -z "${LAMMPS_ONLY:-}" ] && command -v cargo >/dev/null; then
   cargo run --quiet --example bench -- --sizes "$atoms" --seconds 2 --paper 2>/dev/null
   cargo run --quiet --example bench -- --sizes "$atoms" --seconds 2 2>/dev/null
 fi

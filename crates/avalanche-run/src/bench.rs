@@ -10,11 +10,11 @@ use bevy_avalanche::compute::headless_device;
 use bevy_avalanche::params::ActiveParams;
 use bevy_avalanche::sim::build_uniform;
 use bevy_avalanche::sim::cpu::CpuSim;
-use bevy_avalanche::sim::gpu::state_bytes;
 use bevy_avalanche::sim::gpu::traffic::{PassTraffic, Workload, substep_traffic};
+use bevy_avalanche::sim::gpu::{history_bytes_per_particle, state_bytes};
 use bevy_avalanche::sim::grid::SimGrid;
 use bevy_avalanche::sim::headless::HeadlessSim;
-use bevy_avalanche::sim::layout::{Particle, SimUniform};
+use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, Particle, SimUniform};
 use bevy_avalanche::sim::spawn::{DEFAULT_DENSITY, particle_mass};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
@@ -33,11 +33,15 @@ pub struct PathTiming {
 pub struct BenchRow {
     pub particles: u32,
     pub adapter: String,
-    /// The GPU path (`None` where it was not timed).
+    /// The GPU path (`None` where it was not timed or was refused).
     pub gpu: Option<PathTiming>,
+    /// Why the GPU path refused this size (the device's limits), where it did.
+    pub gpu_refused: Option<String>,
     pub cpu: Option<PathTiming>,
     /// GPU memory per particle, the grid's share included (bytes).
     pub gpu_bytes_per_particle: f64,
+    /// GPU memory per particle of the granular law's contact history (bytes; 0 with the paper's).
+    pub gpu_history_bytes_per_particle: f64,
     /// Bytes the GPU substep reads and writes, per pass (see `sim::gpu::traffic`).
     pub gpu_traffic: Vec<PassTraffic>,
 }
@@ -119,15 +123,32 @@ pub struct Paths {
 /// Measures each size for about `seconds` per path and phase.
 /// The dense bed on `preset`'s contact law (the paper's or the granular one).
 pub fn run_bench(sizes: &[u32], seconds: f64, paths: Paths, preset: bevy_avalanche::params::SnowPreset) -> Result<Vec<BenchRow>, String> {
-    let active = ActiveParams { dem: preset.dem, terrain: preset.terrain, ..ActiveParams::default() };
     let (device, queue, info) = headless_device()?;
+    run_bench_on(&device, &queue, &info, sizes, seconds, paths, preset)
+}
+
+/// As [`run_bench`], on a given device: a size past its limits is refused in its row.
+pub fn run_bench_on(
+    device: &wgpu::Device,
+    queue: &wgpu::Queue,
+    info: &wgpu::AdapterInfo,
+    sizes: &[u32],
+    seconds: f64,
+    paths: Paths,
+    preset: bevy_avalanche::params::SnowPreset,
+) -> Result<Vec<BenchRow>, String> {
+    let active = ActiveParams { dem: preset.dem, terrain: preset.terrain, ..ActiveParams::default() };
     let mut rows = Vec::new();
     for &n in sizes {
         let (map, particles) = dense_bed(n, 0.5, 20.0);
         let planes = TerrainPlanes::from_heightmap(&map, 1);
         let grid = grid_for(n);
         let u = build_uniform(&active, &grid, &planes, n);
-        let gpu = paths.gpu.then(|| time_gpu(&device, &queue, grid, n, &planes, u, &particles, seconds)).transpose()?;
+        // A size past the device's limits is a row that says so, not the end of the benchmark.
+        let (gpu, gpu_refused) = match paths.gpu.then(|| time_gpu(device, queue, grid, n, &planes, u, &particles, seconds)) {
+            Some(Err(why)) => (None, Some(why)),
+            timed => (timed.and_then(Result::ok), None),
+        };
         let cpu = paths.cpu.then(|| {
             let mut cpu = HeadlessSim::cpu(grid, n, &planes, u);
             cpu.add(&particles);
@@ -144,8 +165,10 @@ pub fn run_bench(sizes: &[u32], seconds: f64, paths: Paths, preset: bevy_avalanc
             particles: n,
             adapter: info.name.clone(),
             gpu,
+            gpu_refused,
             cpu,
             gpu_bytes_per_particle: state_bytes(&grid, n) as f64 / n as f64,
+            gpu_history_bytes_per_particle: if u.contact_model == CONTACT_GRANULAR { history_bytes_per_particle() as f64 } else { 0.0 },
             gpu_traffic,
         });
     }
@@ -166,6 +189,11 @@ pub fn table(rows: &[BenchRow]) -> String {
     for r in rows {
         let ratio = r.cpu.as_ref().zip(r.gpu.as_ref()).map_or("-".into(), |(c, g)| format!("{:.2}", c.ms_per_step / g.ms_per_step));
         s += &format!("{:>9} | {} | {} | {ratio:>7} | {:>6.1}\n", r.particles, cells(r.gpu.as_ref()), cells(r.cpu.as_ref()), r.gpu_bytes_per_particle);
+    }
+    for r in rows {
+        if let Some(why) = &r.gpu_refused {
+            s += &format!("{:>9}: the GPU path refused it: {why}\n", r.particles);
+        }
     }
     s
 }

@@ -45,6 +45,9 @@ pub struct SceneArgs {
     /// queries, where the adapter has them) averaged over the run.
     #[arg(long)]
     pub bench: bool,
+    /// With --bench: also write its figures to this JSON file.
+    #[arg(long)]
+    pub bench_json: Option<PathBuf>,
     /// Show the parameter panel from the start (windowed runs show it; toggle with F1).
     #[arg(long)]
     pub panel: bool,
@@ -53,6 +56,7 @@ pub struct SceneArgs {
 impl SceneArgs {
     /// Falls back to off-screen rendering (and `default_shot`) when there is no display.
     pub fn resolve(&mut self, default_shot: &str) {
+        self.bench |= self.bench_json.is_some();
         self.headless |= self.bench;
         if !self.headless && std::env::var_os("DISPLAY").is_none() && std::env::var_os("WAYLAND_DISPLAY").is_none() {
             eprintln!("No display found: rendering off-screen to {default_shot} instead (see --help).");
@@ -226,12 +230,15 @@ fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &SceneArg
         let later = &values[values.len() / 2..];
         (!later.is_empty()).then(|| later.iter().sum::<f64>() / later.len() as f64)
     };
+    let mut report = BenchReport { slots: stats.slots, substeps: args.substeps, width: args.width, height: args.height, ..default() };
     println!("{} particles, {} substeps per frame, {}×{} px", stats.slots, args.substeps, args.width, args.height);
     println!("{:<12} {:>12} {:>12}", "pass", "GPU ms", "CPU ms");
+    let show = |v: Option<f64>| v.map_or("n/a".into(), |v| format!("{v:.3}"));
     for pass in ["simulation", "mesher", "surface", "sprites", "glitter"] {
-        let gpu = avg(&format!("render/avalanche_{pass}/elapsed_gpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
-        let cpu = avg(&format!("render/avalanche_{pass}/elapsed_cpu")).map_or("n/a".into(), |v| format!("{v:.3}"));
-        println!("{pass:<12} {gpu:>12} {cpu:>12}");
+        let gpu = avg(&format!("render/avalanche_{pass}/elapsed_gpu"));
+        let cpu = avg(&format!("render/avalanche_{pass}/elapsed_cpu"));
+        println!("{pass:<12} {:>12} {:>12}", show(gpu), show(cpu));
+        report.passes.insert(pass.into(), PassTimes { gpu_ms: gpu, cpu_ms: cpu });
     }
     // Bevy's own passes (shadows, the main pass's phases, post-processing), as its render
     // diagnostics name them.
@@ -246,9 +253,37 @@ fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &SceneArg
     others.sort_by(|a, b| b.1.total_cmp(&a.1));
     for (pass, gpu) in others {
         println!("  {pass:<26} {gpu:>8.3}");
+        report.bevy_passes_gpu_ms.insert(pass, gpu);
     }
-    let frame = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str()).map_or("n/a".into(), |v| format!("{v:.2}"));
-    println!("{:<12} {:>12}   (whole frame, wall clock)", "frame", frame);
+    report.frame_ms = avg(FrameTimeDiagnosticsPlugin::FRAME_TIME.as_str());
+    println!("{:<12} {:>12}   (whole frame, wall clock)", "frame", report.frame_ms.map_or("n/a".into(), |v| format!("{v:.2}")));
+    if let Some(path) = &args.bench_json {
+        let json = serde_json::to_string_pretty(&report).expect("the report serialises");
+        if let Err(e) = std::fs::write(path, json) {
+            eprintln!("error: writing {}: {e}", path.display());
+        }
+    }
+}
+
+/// What `--bench` measured (ms, averaged over the later half of the run; `None`: not timed).
+#[derive(serde::Serialize, Default)]
+struct BenchReport {
+    slots: u32,
+    substeps: u32,
+    width: u32,
+    height: u32,
+    /// Ours, by pass.
+    passes: std::collections::BTreeMap<String, PassTimes>,
+    /// Bevy's own passes, GPU time.
+    bevy_passes_gpu_ms: std::collections::BTreeMap<String, f64>,
+    /// The whole frame, wall clock.
+    frame_ms: Option<f64>,
+}
+
+#[derive(serde::Serialize)]
+struct PassTimes {
+    gpu_ms: Option<f64>,
+    cpu_ms: Option<f64>,
 }
 
 #[derive(Component)]
