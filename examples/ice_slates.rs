@@ -40,11 +40,25 @@ struct Args {
 /// Particle radius (m).
 const RADIUS: f32 = 0.3;
 
+/// The release: the zone's half extent and the snow depth (m) for about `particles` particles
+/// over a 56 m × 20 m zone.
+fn release_slab(particles: u32) -> (Vec2, f32) {
+    let (half, spacing) = (Vec2::new(28.0, 10.0), 2.0 * RADIUS * 1.001);
+    let columns = (2.0 * half / spacing).floor() + 1.0;
+    (half, (particles as f32 / (columns.x * columns.y)).ceil().max(1.0) * 2.0 * RADIUS)
+}
+
 fn main() {
     let mut args = Args::parse();
     args.scene.resolve("ice_slates.png");
     let mut app = scene_app(&args.scene, "bevy_avalanche: ice slates");
-    app.insert_resource(SimConfig { capacity: args.particles + args.particles / 4 + 1024, max_radius: RADIUS, ..default() })
+    // The wrapped grid as tall as the slab (in cells of 2r, a power of two, at least the default
+    // 32), so the slab does not fold onto itself: at 590,200 slots a 32-cell grid put five
+    // heights of the 101 m slab in each cell and the substep cost 2.5× as much.
+    let (_, depth) = release_slab(args.particles);
+    let tall = ((depth / (2.0 * RADIUS)).ceil() as u32).next_power_of_two().max(SimConfig::default().grid_dims.y);
+    let grid_dims = UVec3 { y: tall, ..SimConfig::default().grid_dims };
+    app.insert_resource(SimConfig { capacity: args.particles + args.particles / 4 + 1024, max_radius: RADIUS, grid_dims, ..default() })
         .insert_resource(SnowCoupling { two_way: !args.no_coupling, ..default() })
         .add_plugins(IcePlugin)
         .insert_resource(args.clone())
@@ -83,10 +97,7 @@ fn setup(
             IceShelf { centre: Vec3::new(mid, cliff.ledge_y() + 0.02, edge + 3.0), slates: args.slates, hold_behind_z: Some(f32::INFINITY), ..default() };
         shelf.spawn(&mut commands, |slate| Some((meshes.add(slate_mesh(slate)), ice.clone())));
     }
-    // Snow depth for about the requested number of particles over a 56 m × 20 m zone.
-    let (half, spacing) = (Vec2::new(28.0, 10.0), 2.0 * RADIUS * 1.001);
-    let columns = (2.0 * half / spacing).floor() + 1.0;
-    let depth = (args.particles as f32 / (columns.x * columns.y)).ceil().max(1.0) * 2.0 * RADIUS;
+    let (half, depth) = release_slab(args.particles);
     let zone = ReleaseZone { radius: RADIUS, ..ReleaseZone::rect(Vec2::new(mid, cliff.ledge.x - 12.0), half, depth) };
     commands.insert_resource(IceSequence { break_at: args.break_at, release_at: args.release_at, release: Some(zone), broken: false, released: false });
     spawn_sun(&mut commands, Vec3::new(mid + 120.0, 180.0, edge + 160.0), Vec3::new(mid, 50.0, edge));
