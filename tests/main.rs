@@ -22,6 +22,7 @@ mod gpu_grid;
 mod gpu_scan;
 mod gpu_step;
 mod granular;
+mod grid;
 #[cfg(feature = "rapier")]
 mod ice;
 mod mesher;

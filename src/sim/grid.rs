@@ -2,6 +2,12 @@
 
 use bevy::math::{IVec3, UVec3, Vec3};
 
+/// The longest axis (cells) that [`SimGrid::grown_to`] makes.
+pub const MAX_GROWN_AXIS: u32 = 1 << 20;
+
+/// The most cells [`SimGrid::grown_to`] makes (4 GiB of cell table would be past any binding).
+pub const MAX_GROWN_CELLS: u64 = 1 << 30;
+
 /// A wrapped uniform grid. Invariant: every dimension is a power of two ≥ 4 (so the 27 cells
 /// around any cell are distinct) and `cell_size` ≥ the largest contact distance.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -44,6 +50,30 @@ impl SimGrid {
     /// than the capacity.
     pub fn for_slots(&self, slots: u32) -> Self {
         self.wrapped_to((4 * slots as u64).next_power_of_two())
+    }
+
+    /// This grid grown in x and z (never in height) until it has at least `cells` cells, or an
+    /// axis of [`MAX_GROWN_AXIS`] or [`MAX_GROWN_CELLS`] in all stop it. Each step doubles the
+    /// axis that the wrapping halves first, so wrapping the grown grid back to this one's cell
+    /// count or fewer gives exactly the grids this one wraps to: `g.grown_to(c).for_slots(n)`
+    /// equals `g.for_slots(n)` whenever the latter has no more cells than `g`.
+    /// An invalid grid (see [`SimGrid::validate`]) is returned as it is, for the check to name.
+    pub fn grown_to(mut self, cells: u64) -> Self {
+        if self.validate().is_err() {
+            return self;
+        }
+        let cells = cells.min(MAX_GROWN_CELLS);
+        let dims = &mut self.dims;
+        while (dims.x as u64 * dims.y as u64 * dims.z as u64) < cells {
+            // `wrapped_to` halves x when x >= z, else z: undo that step, the evener way when
+            // x = z (z then x alternate from a square).
+            let axis = if dims.x > dims.z || 2 * dims.x == dims.z { &mut dims.x } else { &mut dims.z };
+            if *axis >= MAX_GROWN_AXIS {
+                break;
+            }
+            *axis *= 2;
+        }
+        self
     }
 
     /// Checks the grid invariants; `Err` names the offending value.

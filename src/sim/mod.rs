@@ -58,7 +58,9 @@ pub struct SimConfig {
     /// Particle slots (GPU memory: about 100 bytes each with the cell table, plus 256 for the
     /// granular law's contact history); removed particles' slots are taken by later releases.
     pub capacity: u32,
-    /// Wrapped grid cells per axis; powers of two ≥ 4.
+    /// Wrapped grid cells per axis; powers of two ≥ 4. Where they make fewer than four cells a
+    /// slot of `capacity`, the grid grows in x and z to that many (see [`SimConfig::grid`]);
+    /// fewer slots in use wrap it back down, to these dims and below.
     pub grid_dims: UVec3,
     /// Largest particle radius (m); the grid cell is twice this.
     pub max_radius: f32,
@@ -73,9 +75,13 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
-    /// The wrapped neighbour-search grid: `grid_dims` cells of twice `max_radius`.
+    /// The wrapped neighbour-search grid at capacity: `grid_dims` cells of twice `max_radius`,
+    /// grown in x and z to about four cells a slot ([`SimGrid::grown_to`]), so a release wider
+    /// than the configured grid does not fold onto itself. Its cell table is 4 bytes a cell. While
+    /// no more slots are in use than `grid_dims` serve at four cells each, the sort wraps to the
+    /// same grids as without the growth.
     pub fn grid(&self) -> SimGrid {
-        SimGrid { dims: self.grid_dims, cell_size: 2.0 * self.max_radius }
+        SimGrid { dims: self.grid_dims, cell_size: 2.0 * self.max_radius }.grown_to((4 * self.capacity as u64).next_power_of_two())
     }
 }
 

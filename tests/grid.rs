@@ -1,0 +1,99 @@
+//! The configured grid grows with the capacity: a release wider than `SimConfig::grid_dims` does
+//! not fold onto itself, and while few slots are in use the sort wraps to the same grids as a
+//! grid that never grew.
+
+use bevy::math::{UVec3, Vec3};
+use bevy_avalanche::params::ActiveParams;
+use bevy_avalanche::sim::SimConfig;
+use bevy_avalanche::sim::grid::SimGrid;
+use proptest::prelude::*;
+
+use crate::common::{Rng, block, cpu_steps, flat, grid, uniform};
+
+/// A configuration of `dims` and `capacity` whose cells are 1 m, as `common::grid`'s.
+fn config(dims: UVec3, capacity: u32) -> SimConfig {
+    SimConfig { capacity, grid_dims: dims, max_radius: 0.5, ..Default::default() }
+}
+
+fn cells(g: SimGrid) -> u64 {
+    g.dims.x as u64 * g.dims.y as u64 * g.dims.z as u64
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
+
+    /// Growth adds x and z cells up to four a slot of the capacity and nothing else; a sort of
+    /// no more slots than the configured grid serves wraps to exactly that grid's own grids.
+    #[test]
+    fn the_grid_grows_in_x_and_z_and_wraps_back_to_the_configured_grids(
+        e in (2u32..9, 2u32..7, 2u32..9),
+        capacity in 1u32..(1 << 22),
+        in_use in 0.0f64..=1.0,
+    ) {
+        let dims = UVec3::new(1 << e.0, 1 << e.1, 1 << e.2);
+        let configured = grid(dims);
+        let grown = config(dims, capacity).grid();
+        let wanted = (4 * capacity as u64).next_power_of_two();
+        prop_assert!(grown.validate().is_ok());
+        prop_assert_eq!(grown.cell_size, configured.cell_size);
+        prop_assert_eq!(grown.dims.y, dims.y, "never in height");
+        prop_assert!(grown.dims.x >= dims.x && grown.dims.z >= dims.z);
+        prop_assert_eq!(cells(grown), cells(configured).max(wanted));
+        if wanted >= cells(configured) {
+            prop_assert_eq!(grown.for_slots(capacity), grown, "a full capacity sorts on the grown grid");
+        }
+        let slots = (capacity as f64 * in_use) as u32;
+        if (4 * slots as u64).next_power_of_two() <= cells(configured) {
+            prop_assert_eq!(grown.for_slots(slots), configured.for_slots(slots));
+        }
+    }
+}
+
+/// From a square, x and z double in turn; an invalid configuration is left for the check to name.
+#[test]
+fn the_default_grid_grows_square_and_a_bad_one_not_at_all() {
+    let default = SimConfig::default();
+    assert_eq!(default.grid().dims, UVec3::new(128, 32, 256), "{} slots", default.capacity);
+    assert_eq!(SimConfig { capacity: 1 << 21, ..default }.grid().dims, UVec3::new(512, 32, 512));
+    assert_eq!(SimConfig { capacity: 1 << 17, ..default }.grid().dims, UVec3::new(128, 32, 128), "no growth");
+    for dims in [UVec3::new(0, 8, 8), UVec3::new(3, 8, 8), UVec3::new(8, 0, 8)] {
+        let g = config(dims, 1 << 20).grid();
+        assert_eq!(g.dims, dims);
+        assert!(g.validate().is_err(), "{dims}");
+    }
+}
+
+/// A bed of 900 particles, 15 m × 30 m in two layers, in a configured 8 × 8 × 8 grid (an 8 m
+/// period): the grown grid (16 × 8 × 32) holds it without folding, so 60 substeps on it are bit
+/// for bit those on a grid far larger than the bed, visiting the same candidates, where the
+/// configured grid folds eight copies of the bed's footprint into each cell.
+#[test]
+fn a_release_wider_than_the_configured_grid_does_not_fold_onto_itself() {
+    let mut rng = Rng(11);
+    let bed = block(Vec3::splat(0.5), 15, 2, 30, &mut rng);
+    let n = bed.len() as u32;
+    let grown = config(UVec3::splat(8), n).grid();
+    assert_eq!(grown.dims, UVec3::new(16, 8, 32));
+    let planes = flat(64);
+    let active = ActiveParams::default();
+    let run = |g: SimGrid| cpu_steps(g, &planes, &uniform(&active, &g, &planes, n), &bed, 60);
+    let (on_grown, on_wide, on_folded) = (run(grown), run(grid(UVec3::new(64, 8, 64))), run(grid(UVec3::splat(8))));
+    let bits = |ps: &[bevy_avalanche::sim::layout::Particle]| bytemuck::cast_slice::<_, u32>(ps).to_vec();
+    assert_eq!(bits(&on_grown.particles), bits(&on_wide.particles), "the same substeps as on an unwrapped grid");
+    let moved = on_grown.particles.iter().zip(&bed).filter(|(p, q)| p.position() != q.position()).count();
+    assert_eq!(moved, bed.len(), "every particle moved");
+    let (grown_counts, wide_counts, folded_counts) = (on_grown.gather_counts(), on_wide.gather_counts(), on_folded.gather_counts());
+    assert_eq!(grown_counts, wide_counts);
+    assert!(grown_counts.contacts > n as u64, "the layers are in contact: {grown_counts:?}");
+    let per = |c: u64| c as f64 / n as f64;
+    eprintln!(
+        "gather candidates per particle: grown {:.1}, configured {:.1}; contacts {:.1}",
+        per(grown_counts.candidates),
+        per(folded_counts.candidates),
+        per(grown_counts.contacts)
+    );
+    assert!(folded_counts.candidates > 4 * grown_counts.candidates, "{folded_counts:?} against {grown_counts:?}");
+    // Folding adds candidates, not contacts (the folded run sums in another order, so a few
+    // borderline contacts may differ).
+    assert!(folded_counts.contacts.abs_diff(grown_counts.contacts) * 100 < grown_counts.contacts, "{folded_counts:?}");
+}
