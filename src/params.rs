@@ -66,6 +66,8 @@ pub mod ranges {
     pub const ATTRACTION_RANGE: ValidRange = r(0.0, 100.0, " m");
     /// [`TerrainContact::flow_density`](super::TerrainContact::flow_density).
     pub const FLOW_DENSITY: ValidRange = r(10.0, 1000.0, " kg/m³");
+    /// [`TerrainContact::earth_pressure`](super::TerrainContact::earth_pressure).
+    pub const EARTH_PRESSURE: ValidRange = r(0.0, 10.0, "");
     /// Each component of [`SimSettings::gravity`](super::SimSettings::gravity).
     pub const GRAVITY: ValidRange = r(-1000.0, 1000.0, " m/s²");
     /// [`SimSettings::dt`](super::SimSettings::dt).
@@ -252,6 +254,14 @@ pub struct TerrainContact {
     #[serde(default = "default_flow_density")]
     #[cfg_attr(feature = "ui", inspector(min = ranges::FLOW_DENSITY.min, max = ranges::FLOW_DENSITY.max, suffix = ranges::FLOW_DENSITY.suffix))]
     pub flow_density: f32,
+    /// Earth pressure coefficient k of the depth-averaged laws (Voellmy, samosAT): every particle
+    /// of a column is pushed down the flow depth's slope-tangential gradient at k·g·cos θ·|∇h|,
+    /// the pressure gradient of a shallow flow, which a packing of spheres under a gentle surface
+    /// does not feel through its contacts. 0 turns it off (the other laws never read it); 1 is
+    /// the isotropic pressure com1DFA uses by default; valid 0 ..= 10.
+    #[serde(default)]
+    #[cfg_attr(feature = "ui", inspector(min = ranges::EARTH_PRESSURE.min, max = ranges::EARTH_PRESSURE.max, suffix = ranges::EARTH_PRESSURE.suffix))]
+    pub earth_pressure: f32,
 }
 
 fn default_flow_density() -> f32 {
@@ -308,6 +318,7 @@ impl SnowPreset {
             attraction: 0.5,
             attraction_range: 0.25,
             flow_density: 300.0,
+            earth_pressure: 0.0,
         },
     };
     /// Wet, slushy snow on the granular law: soft, barely bouncing, cohesive; without the cohesion
@@ -333,6 +344,7 @@ impl SnowPreset {
             attraction: 2.0,
             attraction_range: 0.5,
             flow_density: 300.0,
+            earth_pressure: 0.0,
         },
     };
     /// The paper's dry, icy snow: its contact law (viscous damping and shear) and viscous
@@ -407,7 +419,8 @@ impl TerrainContact {
         check("TerrainContact.voellmy_xi", self.voellmy_xi, ranges::VOELLMY_XI)?;
         check("TerrainContact.attraction", self.attraction, ranges::TERRAIN_ATTRACTION)?;
         check("TerrainContact.attraction_range", self.attraction_range, ranges::ATTRACTION_RANGE)?;
-        check("TerrainContact.flow_density", self.flow_density, ranges::FLOW_DENSITY)
+        check("TerrainContact.flow_density", self.flow_density, ranges::FLOW_DENSITY)?;
+        check("TerrainContact.earth_pressure", self.earth_pressure, ranges::EARTH_PRESSURE)
     }
 }
 
@@ -524,6 +537,7 @@ impl ActiveParams {
         u.terrain_attraction = t.attraction;
         u.attraction_range = t.attraction_range;
         u.flow_density = t.flow_density;
+        u.earth_pressure = t.earth_pressure;
     }
 }
 

@@ -3,13 +3,35 @@
 
 use bevy::math::{UVec3, Vec2, Vec3};
 use bevy_avalanche::params::{ActiveParams, FrictionLaw, SimSettings, SnowPreset, TerrainContact};
-use bevy_avalanche::sim::cpu::{CpuSim, flow_depth};
+use bevy_avalanche::sim::cpu::{CpuSim, flow_column, flow_depth};
 use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::Particle;
 use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
 
 use crate::common::{gpu, grid, headless, uniform};
+
+/// The flow column the earth pressure reads: on a field of counts rising linearly (10 a cell
+/// along x, 3 along z) its gradient is exactly that slope, its thickness the 3 × 3 mean and its
+/// reach the thickest cell; at the terrain's edge the cells beyond count as empty.
+#[test]
+fn the_flow_columns_gradient_is_the_slope_of_a_linear_field() {
+    use bevy_avalanche::compute::constants::DEPTH_QUANTUM;
+    use bevy_avalanche::sim::layout::SimUniform;
+    let u = SimUniform { terrain_origin: [10.0, -4.0], terrain_cell: 2.0, terrain_dims: [8, 8], ..Default::default() };
+    let depth: Vec<u32> = (0..64).map(|k| 10 * (k % 8) + 3 * (k / 8)).collect();
+    let n_y = 0.8;
+    let per_count = DEPTH_QUANTUM / 4.0 * n_y;
+    let at = |cx: f32, cz: f32| flow_column(&u, &depth, Vec3::new(10.0 + 2.0 * cx, 0.0, -4.0 + 2.0 * cz), n_y);
+    let inside = at(3.5, 4.5);
+    let close = |a: f32, b: f32| (a - b).abs() <= 1e-6 * b.abs().max(1e-9);
+    assert!(close(inside.gradient.x, 10.0 * per_count / 2.0) && close(inside.gradient.y, 3.0 * per_count / 2.0), "{inside:?}");
+    assert!(close(inside.thickness, 42.0 * per_count) && close(inside.reach, 55.0 * per_count), "{inside:?}");
+    // At x = 0 the column beyond the edge is empty: the centre column minus nothing, over 6 cells.
+    let edge = at(0.5, 4.5);
+    assert!(close(edge.gradient.x, (10.0 * 3.0 + 3.0 * (3.0 + 4.0 + 5.0)) * per_count / 12.0), "{edge:?}");
+    assert_eq!(at(-0.5, 4.5), Default::default(), "off the terrain");
+}
 
 fn voellmy(mu: f32, xi: f32) -> ActiveParams {
     let terrain = TerrainContact { friction_law: FrictionLaw::Voellmy, coulomb_mu: mu, voellmy_xi: xi, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };

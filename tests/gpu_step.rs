@@ -37,8 +37,10 @@ fn dense_flow(n_side: f32) -> (TerrainPlanes, Vec<Particle>) {
 
 #[test]
 fn substeps_match_the_cpu_oracle() {
-    let voellmy =
-        SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, voellmy_xi: 500.0, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
+    let voellmy = SnowPreset {
+        terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, voellmy_xi: 500.0, earth_pressure: 1.0, ..SnowPreset::DRY_ICY.terrain },
+        ..SnowPreset::DRY_ICY
+    };
     let samosat = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::SamosAt, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
     for (half, preset) in
         [(12.0, SnowPreset::PAPER), (12.0, SnowPreset::DRY_ICY), (12.0, voellmy), (12.0, samosat), (38.0, SnowPreset::PAPER), (38.0, SnowPreset::WET_SLUSHY)]
@@ -56,6 +58,13 @@ fn substeps_match_the_cpu_oracle() {
         assert_eq!(gpu_counters, cpu.counters);
         let moved = gpu.iter().zip(&particles).any(|(a, b)| a.position() != b.position());
         assert!(moved);
+        if preset.terrain.earth_pressure > 0.0 {
+            // The earth pressure moved the flow by more than the paths differ.
+            let without = ActiveParams::try_new(preset.dem, TerrainContact { earth_pressure: 0.0, ..preset.terrain }, Default::default(), 157.0).unwrap();
+            let other = cpu_steps(g, &planes, &uniform(&without, &g, &planes, particles.len() as u32), &particles, steps);
+            let shift = max_position_error(&other.particles, &cpu.particles);
+            assert!(shift > 1e-3, "the earth pressure moved particles {shift} m");
+        }
     }
 }
 

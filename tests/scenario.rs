@@ -44,6 +44,15 @@ fn bad_scenarios_name_the_file_and_field() {
     let mut s = sample();
     s.friction = Some(avalanche_run::scenario::file::FrictionSpec::Coulomb { mu: f32::NAN });
     assert!(load(s).unwrap_err().contains("friction"));
+    for k in [-0.5, f32::NAN, 11.0] {
+        let mut s = sample();
+        s.earth_pressure = Some(k);
+        let err = load(s).unwrap_err();
+        assert!(err.contains("earth_pressure") && err.contains("0..=10"), "{err}");
+    }
+    let mut s = sample();
+    s.earth_pressure = Some(1.0);
+    assert_eq!(load(s).unwrap().params.terrain.earth_pressure, 1.0);
     let mut s = sample();
     s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Asc { path: "missing.asc".into() });
     let err = load(s).unwrap_err();

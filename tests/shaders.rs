@@ -73,7 +73,8 @@ fn layouts_match_wgsl() {
         rust_layout!(SimUniform; spring, damping, shear, attraction, gravity, dt, grid_dims, num_cells,
             terrain_origin, terrain_cell, cell_size, terrain_dims, friction_law, num_particles,
             restitution, friction, coulomb_mu, voellmy_xi, terrain_attraction, attraction_range, contact_model,
-            damping_ratio, particle_friction, tangential_ratio, flow_density, rolling_friction, bake_speed, bake_time, deposit_laid, resistance_laid)
+            damping_ratio, particle_friction, tangential_ratio, flow_density, rolling_friction, bake_speed, bake_time, deposit_laid, resistance_laid,
+            earth_pressure, _pad0, _pad1, _pad2)
     );
     use bevy_avalanche::sim::layout::{ContactSlot, ParticleHistory};
     assert_eq!(wgsl_layout(&step, "ContactSlot"), rust_layout!(ContactSlot; partner, xi));

@@ -86,13 +86,14 @@ fn the_similarity_solution_starts_as_its_early_time_series() {
 /// after the release. Ours: the half of the cap on one side of its axis against a smooth wall (a
 /// symmetry plane: the contacts are frictionless, for the solution's isotropic pressure), particles
 /// of radius 0.5 m in columns of the cap's local thickness, depth-averaged Coulomb friction
-/// (Voellmy at its largest ξ, 10⁵ m/s²). The columns settle first, held by basal friction μ 1.
-/// Prints the centre of mass's glide against (A − C)·g·t²/2 (exact for any internal forces) and
-/// the friction it implies, the cap's spread along and across the slope against g(t) and f(t)
-/// (the ratio of its second moments to the settled cap's), and the thickness's relative L2 error
-/// on 4 m cells (`cargo test similarity -- --nocapture`; about a minute); holds the friction within
-/// 2 % of tan δ and the L2 error under 0.2. The spread is printed, not held: ours spreads about a
-/// third as much as the solution (see the README).
+/// (Voellmy at its largest ξ, 10⁵ m/s²) with the earth pressure of the solution (k = 1). The
+/// columns settle first, held by basal friction μ 1. Prints the centre of mass's glide against
+/// (A − C)·g·t²/2 (exact for any internal forces) and the friction it implies, the cap's spread
+/// along and across the slope against g(t) and f(t) (the ratio of its second moments to the
+/// settled cap's), and the thickness's relative L2 error on 4 m cells (`cargo test similarity --
+/// --nocapture`; about a minute); holds the friction within 2 % of tan δ, each spread within 3 %
+/// of the solution's and the L2 error under 0.12. Without the earth pressure the cap spreads a
+/// third as much as the solution and fails the last two (see the README).
 #[test]
 fn a_released_cap_glides_and_spreads_as_the_similarity_solution() {
     similarity_case(false);
@@ -108,7 +109,7 @@ fn on_the_gpu_the_cap_glides_and_spreads_as_on_the_cpu() {
 }
 
 /// Releases the half cap on `on_gpu`'s path, prints the comparison and holds the glide's friction
-/// within 2 % of tan δ and the thickness's relative L2 error under 0.2.
+/// within 2 % of tan δ, the spreads within 3 % and the thickness's relative L2 error under 0.12.
 fn similarity_case(on_gpu: bool) {
     let (zeta, delta, big_l, big_h, t_end, r, rho) = (35f32.to_radians(), 25f32.to_radians(), 80.0f32, 4.0f32, 5.0f32, 0.5f32, 200.0f32);
     let cos = zeta.cos();
@@ -149,8 +150,14 @@ fn similarity_case(on_gpu: bool) {
     (wall.position, wall.rotation, wall.friction, wall.restitution) = (Vec3::new(128.0, 90.0, z0 - 1.0), Quat::IDENTITY.into(), 0.0, 0.0);
     let scene = std::sync::Arc::new(BodyScene::build(vec![wall], shape_planes, r, 1.0, 1e-3));
     let dem = DemParams { friction: 0.0, rolling_friction: 0.0, ..SnowPreset::DRY_ICY.dem };
-    let terrain =
-        TerrainContact { friction_law: FrictionLaw::Voellmy, coulomb_mu: delta.tan(), voellmy_xi: 1e5, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let terrain = TerrainContact {
+        friction_law: FrictionLaw::Voellmy,
+        coulomb_mu: delta.tan(),
+        voellmy_xi: 1e5,
+        attraction: 0.0,
+        earth_pressure: 1.0,
+        ..SnowPreset::DRY_ICY.terrain
+    };
     let active = |mu: f32| ActiveParams::try_new(dem, TerrainContact { coulomb_mu: mu, ..terrain }, SimSettings::default(), particles[0].mass()).unwrap();
     let n = particles.len() as u32;
     let g = SimGrid::for_particles(Vec3::new(256.0, 64.0, depth as f32), 2.0 * r, n as u64);
@@ -224,5 +231,7 @@ fn similarity_case(on_gpu: bool) {
     println!("| peak thickness (m) | {:.2} | {:.2} |", big_h as f64 / (f_a * g_a), bins.iter().fold(0.0f64, |a, b| a.max(*b)));
     println!("| thickness, relative L2 error on {cell} m cells | — | {l2:.3} |");
     assert!((mu - delta.tan() as f64).abs() < 0.02 * delta.tan() as f64, "mean basal friction {mu}, tan δ {}", delta.tan());
-    assert!(l2 < 0.2, "thickness's relative L2 error {l2}");
+    assert!((g_ours / g_a - 1.0).abs() < 0.03, "spread along the slope {g_ours}, the solution's {g_a}");
+    assert!((f_ours / f_a - 1.0).abs() < 0.03, "spread across the slope {f_ours}, the solution's {f_a}");
+    assert!(l2 < 0.12, "thickness's relative L2 error {l2}");
 }

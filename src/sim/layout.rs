@@ -85,7 +85,7 @@ pub struct ParticleHistory {
     pub contacts: [ContactSlot; CONTACT_SLOTS],
 }
 
-/// Per-frame simulation constants (one uniform buffer, 144 bytes). Built from the validated
+/// Per-frame simulation constants (one uniform buffer, 160 bytes). Built from the validated
 /// authoring resources by [`crate::params::ActiveParams::write_uniform`]; never edited by hand.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -153,6 +153,14 @@ pub struct SimUniform {
     /// Nonzero while resistance areas are laid: the depth-averaged laws read their
     /// coefficients (set by the GPU path).
     pub resistance_laid: u32,
+    /// Earth pressure coefficient k of the depth-averaged laws (0: off).
+    pub earth_pressure: f32,
+    /// Padding: WGSL rounds the uniform up to a multiple of 16 bytes.
+    pub _pad0: u32,
+    /// Padding.
+    pub _pad1: u32,
+    /// Padding.
+    pub _pad2: u32,
 }
 
 /// Counters the step and bake kernels increment atomically: the first four words of the

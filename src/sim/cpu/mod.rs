@@ -291,25 +291,39 @@ pub(crate) fn depth_index(u: &SimUniform, c: IVec2) -> Option<usize> {
 /// Slope-normal flow thickness (m) at `p` on a plane with `n_y` = cos θ (twin of `flow_depth`
 /// in terrain.wgsl): the mean over the 3 × 3 terrain cells around it.
 pub fn flow_depth(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> f32 {
-    flow_depths(u, depth, p, n_y).0
+    flow_column(u, depth, p, n_y).thickness
 }
 
-/// The mean slope-normal flow thickness (m) over the 3 × 3 terrain cells around `p` (as
-/// [`flow_depth`]) and the thickest of them: the column's reach, which the mean understates at
-/// the flow's edges and beside walls. Twin of `flow_depths` in terrain.wgsl.
-pub fn flow_depths(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> (f32, f32) {
+/// The flow depth field around a particle: what the depth-averaged laws read.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FlowColumn {
+    /// Mean slope-normal thickness over the 3 × 3 terrain cells around it (m).
+    pub thickness: f32,
+    /// The thickest of them (m): the column's reach, which the mean understates at the flow's
+    /// edges and beside walls.
+    pub reach: f32,
+    /// The thickness's horizontal gradient (∂h/∂x, ∂h/∂z; dimensionless): central differences
+    /// across the 3 × 3 cells, averaged over their three rows (cells off the terrain count 0).
+    pub gradient: Vec2,
+}
+
+/// The flow column around `p` on a plane with `n_y` = cos θ. Twin of `flow_column` in
+/// terrain.wgsl.
+pub fn flow_column(u: &SimUniform, depth: &[u32], p: Vec3, n_y: f32) -> FlowColumn {
     let Some(c) = depth_cell(u, p) else {
-        return (0.0, 0.0);
+        return FlowColumn::default();
     };
-    let (mut volume, mut deepest) = (0.0f32, 0.0f32);
+    let (mut volume, mut deepest, mut slope) = (0.0f32, 0.0f32, Vec2::ZERO);
     for (dx, dz) in (-1..=1).flat_map(|dz| (-1..=1).map(move |dx| (dx, dz))) {
         if let Some(k) = depth_index(u, c + IVec2::new(dx, dz)) {
-            volume += depth[k] as f32;
-            deepest = deepest.max(depth[k] as f32);
+            let count = depth[k] as f32;
+            volume += count;
+            deepest = deepest.max(count);
+            slope += Vec2::new(dx as f32, dz as f32) * count;
         }
     }
     let thickness = DEPTH_QUANTUM / (u.terrain_cell * u.terrain_cell) * n_y;
-    (volume / 9.0 * thickness, deepest * thickness)
+    FlowColumn { thickness: volume / 9.0 * thickness, reach: deepest * thickness, gradient: slope * (thickness / (6.0 * u.terrain_cell)) }
 }
 
 /// Basal deceleration (m/s²) of the depth-averaged laws (Voellmy, samosAT) at speed `speed`,
@@ -365,7 +379,8 @@ pub fn terrain_velocity(u: &SimUniform, plane: Vec4, fields: (&[u32], &[f32]), p
         v = vt + vn_out * n;
     }
     if depth_averaged(u) {
-        let (h, reach) = flow_depths(u, depth, pos, n.y);
+        let column = flow_column(u, depth, pos, n.y);
+        let (h, reach) = (column.thickness, column.reach);
         if dist < reach + r {
             // The column's velocity: its neighbourhood's mean, moved on by this particle's own
             // change this substep (so a column that friction holds stays exactly at rest).
@@ -377,6 +392,11 @@ pub fn terrain_velocity(u: &SimUniform, plane: Vec4, fields: (&[u32], &[f32]), p
             let loss = ((basal_deceleration(u, speed, h, g_n) + drag) * u.dt).min(speed);
             if speed > 0.0 {
                 v -= mean_t * (loss / speed);
+            }
+            if u.earth_pressure > 0.0 {
+                // The shallow flow's pressure gradient, −k·g·cos θ·∇h along the slope.
+                let grad = Vec3::new(column.gradient.x, 0.0, column.gradient.y);
+                v -= (grad - grad.dot(n) * n) * (u.earth_pressure * g_n * u.dt);
             }
         }
     }

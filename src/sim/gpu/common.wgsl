@@ -32,6 +32,10 @@ struct SimUniform {
     bake_time: f32,
     deposit_laid: u32,
     resistance_laid: u32,
+    earth_pressure: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 struct ContactSlot {

@@ -38,27 +38,32 @@ fn deposit_height(counts: u32) -> f32 {
     return f32(counts) * (DEPTH_QUANTUM / (sim.terrain_cell * sim.terrain_cell));
 }
 
-// Slope-normal flow thickness (m) at p, cos θ = n_y of the plane under p: the mean over the
-// 3 × 3 terrain cells around p, and the thickest of them (the column's reach, which the mean
-// understates at the flow's edges and beside walls). Twin of `flow_depths` in cpu.rs.
-fn flow_depths(p: vec3<f32>, n_y: f32) -> vec2<f32> {
+// The flow depth field around p, cos θ = n_y of the plane under p: x the mean slope-normal
+// thickness (m) over the 3 × 3 terrain cells around p, y the thickest of them (the column's
+// reach, which the mean understates at the flow's edges and beside walls), zw the thickness's
+// horizontal gradient (central differences averaged over the three rows). Twin of
+// `flow_column` in cpu.rs.
+fn flow_column(p: vec3<f32>, n_y: f32) -> vec4<f32> {
     let c = depth_cell(p.xz);
     if c.x < 0 {
-        return vec2<f32>(0.0);
+        return vec4<f32>(0.0);
     }
     var volume = 0.0;
     var deepest = 0.0;
+    var slope = vec2<f32>(0.0);
     for (var dz = -1; dz <= 1; dz++) {
         for (var dx = -1; dx <= 1; dx++) {
             let k = depth_index(c + vec2<i32>(dx, dz));
             if k >= 0 {
-                volume += f32(depth_field[k]);
-                deepest = max(deepest, f32(depth_field[k]));
+                let count = f32(depth_field[k]);
+                volume += count;
+                deepest = max(deepest, count);
+                slope += vec2<f32>(f32(dx), f32(dz)) * count;
             }
         }
     }
     let thickness = DEPTH_QUANTUM / (sim.terrain_cell * sim.terrain_cell) * n_y;
-    return vec2<f32>(volume / 9.0 * thickness, deepest * thickness);
+    return vec4<f32>(volume / 9.0 * thickness, deepest * thickness, slope * (thickness / (6.0 * sim.terrain_cell)));
 }
 
 // The triangle under p as (cell x, cell z, triangle), or all ones off the terrain's extent: two
@@ -170,9 +175,9 @@ fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: ve
         v = vt + vn_out * n;
     }
     if depth_averaged() {
-        let depths = flow_depths(pos, n.y);
-        let h = depths.x;
-        if dist < depths.y + r {
+        let column = flow_column(pos, n.y);
+        let h = column.x;
+        if dist < column.y + r {
             let mean = flow + (v - before);
             let mean_t = mean - dot(mean, n) * n;
             let speed = length(mean_t);
@@ -181,6 +186,11 @@ fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: ve
             let loss = min((basal_deceleration(speed, h, g_n) + drag) * sim.dt, speed);
             if speed > 0.0 {
                 v -= mean_t * (loss / speed);
+            }
+            if sim.earth_pressure > 0.0 {
+                // The shallow flow's pressure gradient, −k·g·cos θ·∇h along the slope.
+                let grad = vec3<f32>(column.z, 0.0, column.w);
+                v -= (grad - dot(grad, n) * n) * (sim.earth_pressure * g_n * sim.dt);
             }
         }
     }

@@ -167,6 +167,10 @@ impl LoadedScenario {
             }
             t.validate().map_err(|e| err("friction", e.to_string()))?;
         }
+        if let Some(k) = s.earth_pressure {
+            params.terrain.earth_pressure = k;
+            params.terrain.validate().map_err(|e| err("earth_pressure", e.to_string()))?;
+        }
         if !s.cohesion {
             params.dem.attraction = 0.0;
             params.terrain.attraction = 0.0;

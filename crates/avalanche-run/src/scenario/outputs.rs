@@ -110,7 +110,11 @@ pub fn report(l: &LoadedScenario, result: &RunResult) -> String {
         s.mass_released_kg / p.snow_density as f64,
         p.snow_density
     );
-    let _ = writeln!(out, "| terrain friction | {:?}, μ {}, ξ {} m/s² |", p.terrain.friction_law, p.terrain.coulomb_mu, p.terrain.voellmy_xi);
+    let _ = writeln!(
+        out,
+        "| terrain friction | {:?}, μ {}, ξ {} m/s², earth pressure k {} |",
+        p.terrain.friction_law, p.terrain.coulomb_mu, p.terrain.voellmy_xi, p.terrain.earth_pressure
+    );
     let _ = writeln!(out, "| contacts | {:?} |", p.dem.model);
     let forest = l.resistance.iter().filter(|&&c| c > 0.0).count();
     if forest > 0 {
