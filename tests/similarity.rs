@@ -100,10 +100,10 @@ fn a_released_cap_glides_and_spreads_as_the_similarity_solution() {
 }
 
 /// The same on the GPU path, held to the same tolerances (`cargo test -- --ignored
-/// on_the_gpu_the_cap --nocapture`). Not in the default run: lavapipe takes about 18 minutes,
-/// where the CPU path takes one; it printed the CPU path's figures to the last digit.
+/// on_the_gpu_the_cap --nocapture`). Not in the default run: lavapipe took 192 s, where the CPU
+/// path takes about 35; it printed the CPU path's figures within 0.01.
 #[test]
-#[ignore = "about 18 minutes on lavapipe"]
+#[ignore = "about 3 minutes on lavapipe"]
 fn on_the_gpu_the_cap_glides_and_spreads_as_on_the_cpu() {
     similarity_case(true);
 }
