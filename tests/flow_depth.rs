@@ -219,7 +219,8 @@ fn dam_break_thickness(s: f64, t: f64, h0: f64, phi: f64, delta: f64) -> f64 {
 /// 0.1 m) and the thickness profile's relative L2 error at 5 s (`cargo test dam_break --
 /// --nocapture`; about two minutes), and holds the friction within 2 % of tan δ and the L2 error
 /// under 0.2. The advance magnifies any shortfall of the friction: tan 22° and tan 21° differ by
-/// 5 %.
+/// 5 %. The earth pressure stays off (k = 0): with it the dam's back is held by static friction,
+/// which the advance's reference assumes away (see the README).
 #[test]
 fn dam_break_runs_out_as_far_as_its_basal_friction_allows() {
     dam_break(false);

@@ -147,8 +147,9 @@ fn normal_response(vn: f32, approach: f32, gap: f32, restitution: f32) -> vec2<f
 // column's reach of the surface, against the column's velocity: the mean velocity `flow` of the
 // particle's neighbourhood (NEIGHBOUR_REACH), moved on by the particle's own change this substep
 // (so a column that friction holds stays exactly at rest). Against each particle's own velocity,
-// velocity fluctuations would point the friction every way. `before` is the particle's velocity
-// at the start of the substep.
+// velocity fluctuations would point the friction every way. Where sim.earth_pressure > 0 the
+// depth-averaged laws also push every particle of the column down the flow depth's gradient,
+// −k·g·cos θ·∇h. `before` is the particle's velocity at the start of the substep.
 fn terrain_velocity(plane: vec4<f32>, pos: vec3<f32>, vel: vec3<f32>, before: vec3<f32>, flow: vec3<f32>, r: f32) -> vec3<f32> {
     let n = plane.xyz;
     let dist = dot(n, pos) - plane.w;
