@@ -43,7 +43,7 @@ for law in ("paper", "granular"):
         cpu = r["cpu"]["mparticle_steps_per_s"] if r.get("cpu") else None
         lmp = lammps_for(law, r["particles"])
         lmp_mps = lmp["mparticle_steps_per_s"] if lmp else None
-        moved = sum(t["read"] + t["written"] for t in r["gpu_traffic"]) / r["particles"]
+        moved = r["gpu_bytes_per_particle_step"]
         memory = f'{r["gpu_bytes_per_particle"]:.0f}' + (f' (+{r["gpu_history_bytes_per_particle"]:.0f})' if r["gpu_history_bytes_per_particle"] else "")
         gpu_cell = "refused" if r.get("gpu_refused") else fmt(gpu)
         print(

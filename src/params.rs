@@ -257,15 +257,20 @@ pub struct TerrainContact {
     /// Earth pressure coefficient k of the depth-averaged laws (Voellmy, samosAT): every particle
     /// of a column is pushed down the flow depth's slope-tangential gradient at k·g·cos θ·|∇h|,
     /// the pressure gradient of a shallow flow, which a packing of spheres under a gentle surface
-    /// does not feel through its contacts. 0 turns it off (the other laws never read it); 1 is
-    /// the isotropic pressure com1DFA uses by default; valid 0 ..= 10.
-    #[serde(default)]
+    /// does not feel through its contacts. 1 (the presets' value, and a preset file's when it
+    /// leaves the field out) is the isotropic pressure com1DFA uses by default; 0 turns it off
+    /// (the other laws never read it); valid 0 ..= 10.
+    #[serde(default = "default_earth_pressure")]
     #[cfg_attr(feature = "ui", inspector(min = ranges::EARTH_PRESSURE.min, max = ranges::EARTH_PRESSURE.max, suffix = ranges::EARTH_PRESSURE.suffix))]
     pub earth_pressure: f32,
 }
 
 fn default_flow_density() -> f32 {
     crate::sim::spawn::DEFAULT_DENSITY
+}
+
+fn default_earth_pressure() -> f32 {
+    1.0
 }
 
 /// Integration settings (§4).
@@ -318,7 +323,7 @@ impl SnowPreset {
             attraction: 0.5,
             attraction_range: 0.25,
             flow_density: 300.0,
-            earth_pressure: 0.0,
+            earth_pressure: 1.0,
         },
     };
     /// Wet, slushy snow on the granular law: soft, barely bouncing, cohesive; without the cohesion
@@ -344,7 +349,7 @@ impl SnowPreset {
             attraction: 2.0,
             attraction_range: 0.5,
             flow_density: 300.0,
-            earth_pressure: 0.0,
+            earth_pressure: 1.0,
         },
     };
     /// The paper's dry, icy snow: its contact law (viscous damping and shear) and viscous

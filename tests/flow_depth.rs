@@ -85,7 +85,10 @@ fn voellmy_flow_reaches_its_steady_speed_for_the_measured_depth() {
     let (theta, mu, xi) = (35f32.to_radians(), 0.155f32, 200.0f32);
     let (planes, particles) = slab(640, 40.0, Vec2::new(10.0, 10.0), 2.0);
     let g = grid(UVec3::new(256, 64, 64));
+    // The earth pressure is off: it spreads the 20 m slab, which then thins all the way (to 0.3 m
+    // in 12 s) and never settles at one depth.
     let a = voellmy(mu, xi);
+    let a = ActiveParams { terrain: TerrainContact { earth_pressure: 0.0, ..a.terrain }, ..a };
     let u = uniform(&a, &g, &planes, particles.len() as u32);
     let mut cpu = CpuSim::new(g, particles.len() as u32);
     cpu.append(&particles);
@@ -121,11 +124,12 @@ fn samosat_steady(theta: f64, tan_delta: f64, h: f64) -> f64 {
 #[test]
 fn samosat_flow_reaches_its_steady_speed_for_the_measured_depth() {
     // samosAT's turbulent term is weak, so the flow relaxes slowly: a long slab whose middle keeps
-    // its depth while the speed settles (tan δ 0.3, steady near 26 m/s, relaxation ~4 s).
+    // its depth while the speed settles (tan δ 0.3, steady near 26 m/s, relaxation ~4 s). The
+    // earth pressure is off: over 20 s it would spread the slab's 20 m width off the 64 m slope.
     let (theta, mu) = (35f32.to_radians(), 0.3f32);
     let (planes, particles) = slab(640, 60.0, Vec2::new(50.0, 10.0), 2.0);
     let g = grid(UVec3::new(512, 64, 64));
-    let terrain = TerrainContact { friction_law: FrictionLaw::SamosAt, coulomb_mu: mu, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let terrain = TerrainContact { friction_law: FrictionLaw::SamosAt, coulomb_mu: mu, attraction: 0.0, earth_pressure: 0.0, ..SnowPreset::DRY_ICY.terrain };
     let a = ActiveParams::try_new(SnowPreset::DRY_ICY.dem, terrain, SimSettings::default(), 100.0).unwrap();
     let u = uniform(&a, &g, &planes, particles.len() as u32);
     let mut cpu = CpuSim::new(g, particles.len() as u32);
@@ -152,7 +156,10 @@ fn resistance_areas_slow_the_flow_to_their_steady_speed_on_both_paths() {
     let (theta, mu, xi, c_res) = (35f32.to_radians(), 0.155f32, 200.0f32, 0.05f32);
     let (planes, particles) = slab(640, 40.0, Vec2::new(10.0, 10.0), 2.0);
     let g = grid(UVec3::new(256, 64, 64));
+    // The earth pressure is off: it spreads the 20 m slab, which then thins all the way (to 0.3 m
+    // in 12 s) and never settles at one depth.
     let a = voellmy(mu, xi);
+    let a = ActiveParams { terrain: TerrainContact { earth_pressure: 0.0, ..a.terrain }, ..a };
     let u = uniform(&a, &g, &planes, particles.len() as u32);
     let cells = (planes.cells.x * planes.cells.y) as usize;
     let mut cpu = CpuSim::new(g, particles.len() as u32);
@@ -219,8 +226,8 @@ fn dam_break_thickness(s: f64, t: f64, h0: f64, phi: f64, delta: f64) -> f64 {
 /// 0.1 m) and the thickness profile's relative L2 error at 5 s (`cargo test dam_break --
 /// --nocapture`; about two minutes), and holds the friction within 2 % of tan δ and the L2 error
 /// under 0.2. The advance magnifies any shortfall of the friction: tan 22° and tan 21° differ by
-/// 5 %. The earth pressure stays off (k = 0): with it the dam's back is held by static friction,
-/// which the advance's reference assumes away (see the README).
+/// 5 %. The earth pressure is turned off (k = 0, where the presets have 1): with it the dam's back
+/// is held by static friction, which the advance's reference assumes away (see the README).
 #[test]
 fn dam_break_runs_out_as_far_as_its_basal_friction_allows() {
     dam_break(false);
@@ -264,8 +271,14 @@ fn dam_break(on_gpu: bool) {
         std::sync::Arc::new(BodyScene::build(bodies, shape_planes, r, 1.0, 1e-3))
     };
     let dem = DemParams { friction: 0.0, rolling_friction: 0.0, ..SnowPreset::DRY_ICY.dem };
-    let terrain =
-        TerrainContact { friction_law: FrictionLaw::Voellmy, coulomb_mu: delta.tan(), voellmy_xi: 1e5, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let terrain = TerrainContact {
+        friction_law: FrictionLaw::Voellmy,
+        coulomb_mu: delta.tan(),
+        voellmy_xi: 1e5,
+        attraction: 0.0,
+        earth_pressure: 0.0,
+        ..SnowPreset::DRY_ICY.terrain
+    };
     let active = |mu: f32| ActiveParams::try_new(dem, TerrainContact { coulomb_mu: mu, ..terrain }, SimSettings::default(), particles[0].mass()).unwrap();
     let n = particles.len() as u32;
     let g = SimGrid::for_particles(Vec3::new(128.0, 64.0, 16.0), 2.0 * r, n as u64);

@@ -341,9 +341,11 @@ fn an_avaframe_folder_runs_as_it_stands() {
     bare.resistance.clear();
     let without = run(&bare, &cpu_run()).unwrap();
     let forest: Vec<usize> =
-        (0..l.map.heights.len()).filter(|&i| (34..=40).contains(&(i as u32 % l.map.width)) && (5..=15).contains(&(i as u32 / l.map.width))).collect();
+        (0..l.map.heights.len()).filter(|&i| (27..=33).contains(&(i as u32 % l.map.width)) && (5..=15).contains(&(i as u32 / l.map.width))).collect();
     let mean = |v: &[f32]| forest.iter().map(|&i| v[i]).sum::<f32>() / forest.len() as f32;
-    assert!(mean(&r.peak_speed) < 0.95 * mean(&without.peak_speed), "the forest slows the flow: {} vs {} m/s", mean(&r.peak_speed), mean(&without.peak_speed));
+    assert!(mean(&r.peak_speed) < 0.9 * mean(&without.peak_speed), "the forest slows the flow: {} vs {} m/s", mean(&r.peak_speed), mean(&without.peak_speed));
+    let runout = |r: &avalanche_run::scenario::run::RunResult| r.summary.thalweg_runout.as_ref().map_or(f32::NAN, |t| t.runout_s_m);
+    assert!(runout(&r) <= runout(&without), "the forest does not lengthen the runout: {} vs {} m", runout(&r), runout(&without));
     let out = scratch("gis_avaframe_out");
     write_outputs(&out, &l, &r).unwrap();
     let t = r.summary.thalweg_runout.as_ref().expect("a thalweg runout");

@@ -58,7 +58,7 @@ fn substeps_match_the_cpu_oracle() {
         assert_eq!(gpu_counters, cpu.counters);
         let moved = gpu.iter().zip(&particles).any(|(a, b)| a.position() != b.position());
         assert!(moved);
-        if preset.terrain.earth_pressure > 0.0 {
+        if preset.terrain.earth_pressure > 0.0 && matches!(preset.terrain.friction_law, FrictionLaw::Voellmy | FrictionLaw::SamosAt) {
             // The earth pressure moved the flow by more than the paths differ.
             let without = ActiveParams::try_new(preset.dem, TerrainContact { earth_pressure: 0.0, ..preset.terrain }, Default::default(), 157.0).unwrap();
             let other = cpu_steps(g, &planes, &uniform(&without, &g, &planes, particles.len() as u32), &particles, steps);

@@ -1,7 +1,7 @@
 """Writes this small AvaFrame-style avalanche folder (needs numpy and pyshp, which AvaFrame's
 environment has): a 30° slope 300 m long onto a flat run-out, 10 m cells, in MGI Austria Lambert
 (AvaFrame's test CRS); one 60 × 60 m release 1 m thick (slope-normal), a forest (resistance area)
-on the run-out and the AIMEC path down the middle. `avaframe_sample.ron` beside this folder runs it."""
+at the foot of the slope and the AIMEC path down the middle. `avaframe_sample.ron` beside this folder runs it."""
 import pathlib
 import shutil
 
@@ -44,10 +44,10 @@ with shapefile.Writer(str(inputs / "REL" / "release1"), shapeType=shapefile.POLY
     w.record("rel1", 1.0)
 (inputs / "REL" / "release1.prj").write_text(WKT)
 
-# A forest on the run-out, 80 m long across the path.
+# A forest across the path where the slope meets the run-out, 80 m long.
 with shapefile.Writer(str(inputs / "RES" / "forest1"), shapeType=shapefile.POLYGON) as w:
     w.field("name", "C", 20)
-    w.poly([[(X0 + 330, mid - 60), (X0 + 330, mid + 60), (X0 + 410, mid + 60), (X0 + 410, mid - 60), (X0 + 330, mid - 60)]])
+    w.poly([[(X0 + 260, mid - 60), (X0 + 260, mid + 60), (X0 + 340, mid + 60), (X0 + 340, mid - 60), (X0 + 260, mid - 60)]])
     w.record("forest")
 (inputs / "RES" / "forest1.prj").write_text(WKT)
 

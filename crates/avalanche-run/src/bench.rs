@@ -44,13 +44,13 @@ pub struct BenchRow {
     pub gpu_history_bytes_per_particle: f64,
     /// Bytes the GPU substep reads and writes, per pass (see `sim::gpu::traffic`).
     pub gpu_traffic: Vec<PassTraffic>,
+    /// Those bytes over all passes, per particle-step.
+    pub gpu_bytes_per_particle_step: f64,
 }
 
-impl BenchRow {
-    /// Bytes the GPU path reads and writes per particle-step, all passes.
-    pub fn bytes_per_particle_step(&self) -> f64 {
-        self.gpu_traffic.iter().map(|t| (t.read + t.written) as f64).sum::<f64>() / self.particles as f64
-    }
+/// Bytes the GPU path reads and writes per particle-step of `particles`, all passes of `traffic`.
+fn bytes_per_particle_step(traffic: &[PassTraffic], particles: u32) -> f64 {
+    traffic.iter().map(|t| (t.read + t.written) as f64).sum::<f64>() / particles as f64
 }
 
 /// A wrapped grid of 2r cells with about four cells per particle.
@@ -169,6 +169,7 @@ pub fn run_bench_on(
             cpu,
             gpu_bytes_per_particle: state_bytes(&grid, n) as f64 / n as f64,
             gpu_history_bytes_per_particle: if u.contact_model == CONTACT_GRANULAR { history_bytes_per_particle() as f64 } else { 0.0 },
+            gpu_bytes_per_particle_step: bytes_per_particle_step(&gpu_traffic, n),
             gpu_traffic,
         });
     }
@@ -213,7 +214,7 @@ pub fn traffic_table(rows: &[BenchRow]) -> String {
             let n = r.particles as f64;
             s += &format!(" {:>13} |", format!("{:.0}/{:.0}", t.read as f64 / n, t.written as f64 / n));
         }
-        s += &format!(" {:>9.0}\n", r.bytes_per_particle_step());
+        s += &format!(" {:>9.0}\n", r.gpu_bytes_per_particle_step);
     }
     s
 }

@@ -201,7 +201,7 @@ pub struct Scenario {
     #[serde(default)]
     pub friction: Option<FrictionSpec>,
     /// Earth pressure coefficient k of the depth-averaged laws (`TerrainContact::earth_pressure`:
-    /// 0 off, 1 isotropic as com1DFA's default); 0 ..= 10, default the preset's (0).
+    /// 0 off, 1 isotropic as com1DFA's default); 0 ..= 10, default the preset's (1).
     #[serde(default)]
     pub earth_pressure: Option<f32>,
     /// `false` turns off the preset's cohesion: particle attraction β and terrain attraction.
