@@ -33,8 +33,17 @@ fn the_flow_columns_gradient_is_the_slope_of_a_linear_field() {
     assert_eq!(at(-0.5, 4.5), Default::default(), "off the terrain");
 }
 
+/// Voellmy without the earth pressure: it spreads the tests' 20 m slabs, which then thin all the
+/// way (to 0.3 m in 12 s) and never settle at one depth for the steady speed to be read.
 fn voellmy(mu: f32, xi: f32) -> ActiveParams {
-    let terrain = TerrainContact { friction_law: FrictionLaw::Voellmy, coulomb_mu: mu, voellmy_xi: xi, attraction: 0.0, ..SnowPreset::DRY_ICY.terrain };
+    let terrain = TerrainContact {
+        friction_law: FrictionLaw::Voellmy,
+        coulomb_mu: mu,
+        voellmy_xi: xi,
+        attraction: 0.0,
+        earth_pressure: 0.0,
+        ..SnowPreset::DRY_ICY.terrain
+    };
     ActiveParams::try_new(SnowPreset::DRY_ICY.dem, terrain, SimSettings::default(), 100.0).unwrap()
 }
 
@@ -85,10 +94,7 @@ fn voellmy_flow_reaches_its_steady_speed_for_the_measured_depth() {
     let (theta, mu, xi) = (35f32.to_radians(), 0.155f32, 200.0f32);
     let (planes, particles) = slab(640, 40.0, Vec2::new(10.0, 10.0), 2.0);
     let g = grid(UVec3::new(256, 64, 64));
-    // The earth pressure is off: it spreads the 20 m slab, which then thins all the way (to 0.3 m
-    // in 12 s) and never settles at one depth.
     let a = voellmy(mu, xi);
-    let a = ActiveParams { terrain: TerrainContact { earth_pressure: 0.0, ..a.terrain }, ..a };
     let u = uniform(&a, &g, &planes, particles.len() as u32);
     let mut cpu = CpuSim::new(g, particles.len() as u32);
     cpu.append(&particles);
@@ -156,10 +162,7 @@ fn resistance_areas_slow_the_flow_to_their_steady_speed_on_both_paths() {
     let (theta, mu, xi, c_res) = (35f32.to_radians(), 0.155f32, 200.0f32, 0.05f32);
     let (planes, particles) = slab(640, 40.0, Vec2::new(10.0, 10.0), 2.0);
     let g = grid(UVec3::new(256, 64, 64));
-    // The earth pressure is off: it spreads the 20 m slab, which then thins all the way (to 0.3 m
-    // in 12 s) and never settles at one depth.
     let a = voellmy(mu, xi);
-    let a = ActiveParams { terrain: TerrainContact { earth_pressure: 0.0, ..a.terrain }, ..a };
     let u = uniform(&a, &g, &planes, particles.len() as u32);
     let cells = (planes.cells.x * planes.cells.y) as usize;
     let mut cpu = CpuSim::new(g, particles.len() as u32);

@@ -352,8 +352,8 @@ pub fn resistance_at(u: &SimUniform, resistance: &[f32], p: Vec3) -> f32 {
 /// and its neighbourhood's mean velocity then (see [`NEIGHBOUR_REACH`]). Voellmy and samosAT act
 /// on every particle of the column, against the neighbourhood's motion (see `terrain_velocity`
 /// in terrain.wgsl), and push it down the flow depth's gradient by the earth pressure
-/// (`SimUniform::earth_pressure`, where > 0); `fields` are the flow depth field and the resistance areas' coefficients
-/// (see [`resistance_at`]).
+/// (`SimUniform::earth_pressure`, where > 0); `fields` are the flow depth field and the
+/// resistance areas' coefficients (see [`resistance_at`]).
 pub fn terrain_velocity(u: &SimUniform, plane: Vec4, fields: (&[u32], &[f32]), pos: Vec3, vel: Vec3, past: (Vec3, Vec3), r: f32) -> Vec3 {
     let (depth, resistance) = fields;
     let (before, flow) = past;
