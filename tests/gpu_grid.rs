@@ -133,7 +133,10 @@ fn cells_emptied_since_the_last_sort_are_empty() {
 /// axis, each counted from both sides).
 #[test]
 fn the_oracle_counts_the_gathers_candidates() {
+    use crate::common::{flat, uniform};
+    use bevy_avalanche::params::ActiveParams;
     use bevy_avalanche::sim::cpu::{CpuSim, GatherCounts};
+    let u = uniform(&ActiveParams::default(), &grid(UVec3::splat(8)), &flat(4), 216);
     let lattice = |spacing: f32| -> Vec<Particle> {
         (0..216u32).map(|i| particle(Vec3::splat(1.5) + Vec3::new((i % 6) as f32, (i / 6 % 6) as f32, (i / 36) as f32) * spacing, Vec3::ZERO)).collect()
     };
@@ -145,9 +148,9 @@ fn the_oracle_counts_the_gathers_candidates() {
     // nowhere near the lattice, so no row splits.
     assert_eq!(cpu.sort_grid, cpu.grid);
     let rows = GatherCounts { candidates: 16u64.pow(3), contacts: 0, lookups: 216 * 9 * 2 };
-    assert_eq!(cpu.gather_counts(), rows);
+    assert_eq!(cpu.gather_counts(&u), rows);
     cpu.clear();
     cpu.append(&lattice(0.99));
     cpu.build_grid();
-    assert_eq!(cpu.gather_counts(), GatherCounts { contacts: 2 * 3 * 6 * 6 * 5, ..rows });
+    assert_eq!(cpu.gather_counts(&u), GatherCounts { contacts: 2 * 3 * 6 * 6 * 5, ..rows });
 }

@@ -82,7 +82,8 @@ fn a_release_wider_than_the_configured_grid_does_not_fold_onto_itself() {
     assert_eq!(bits(&on_grown.particles), bits(&on_wide.particles), "the same substeps as on an unwrapped grid");
     let moved = on_grown.particles.iter().zip(&bed).filter(|(p, q)| p.position() != q.position()).count();
     assert_eq!(moved, bed.len(), "every particle moved");
-    let (grown_counts, wide_counts, folded_counts) = (on_grown.gather_counts(), on_wide.gather_counts(), on_folded.gather_counts());
+    let u = uniform(&active, &grown, &planes, n);
+    let (grown_counts, wide_counts, folded_counts) = (on_grown.gather_counts(&u), on_wide.gather_counts(&u), on_folded.gather_counts(&u));
     assert_eq!(grown_counts, wide_counts);
     assert!(grown_counts.contacts > n as u64, "the layers are in contact: {grown_counts:?}");
     let per = |c: u64| c as f64 / n as f64;
@@ -96,4 +97,56 @@ fn a_release_wider_than_the_configured_grid_does_not_fold_onto_itself() {
     // Folding adds candidates, not contacts (the folded run sums in another order, so a few
     // borderline contacts may differ).
     assert!(folded_counts.contacts.abs_diff(grown_counts.contacts) * 100 < grown_counts.contacts, "{folded_counts:?}");
+}
+
+/// The gathers skip the cells of the 27 whose nearest point lies beyond a particle's reach, and
+/// only those: over 3,000 random particles (radii 0.25–0.5 m, cells of 1 m, lying across the
+/// grid's wrap) every pair within the contact's reach, and within the neighbourhood's, is still
+/// visited, nothing outside the 27 cells is, and with the contact's reach the gathers visit about
+/// a quarter fewer candidates (a point's reach of one cell meets 20.6 of its 27 cells on
+/// average: the 7 it shares a face with, an edge cell with probability π/4, a corner cell π/6).
+#[test]
+fn the_gathers_skip_only_cells_beyond_reach() {
+    use bevy::math::{IVec3, Vec3A};
+    use bevy_avalanche::compute::constants::NEIGHBOUR_REACH;
+    use bevy_avalanche::sim::cpu::{CpuSim, for_each_row_piece};
+    use bevy_avalanche::sim::layout::Particle;
+    let mut rng = Rng(5);
+    let n = 3000;
+    let ps: Vec<Particle> =
+        (0..n).map(|_| Particle::new(rng.vec3(Vec3::new(-3.0, 0.0, -2.0), Vec3::new(5.0, 8.0, 6.0)), Vec3::ZERO, rng.range(0.25, 0.5), 100.0)).collect();
+    let mut cpu = CpuSim::new(grid(UVec3::new(64, 16, 64)), n);
+    cpu.append(&ps);
+    cpu.build_grid();
+    let (g, sorted) = (cpu.sort_grid, cpu.sorted());
+    let wrapped = |c: IVec3| c & (g.dims.as_ivec3() - IVec3::ONE);
+    for factor in [1.0, NEIGHBOUR_REACH] {
+        let (mut visited_total, mut full_total) = (0usize, 0usize);
+        for p in sorted {
+            let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
+            let mut visited = Vec::new();
+            for_each_row_piece(&g, &cpu.cell_start, p.position(), factor * (ra + 0.5 * g.cell_size), |r| visited.extend(r));
+            let home = g.cell_coord(p.position());
+            let near = |b: &Particle| {
+                let d = wrapped(g.cell_coord(b.position()) - home + IVec3::ONE);
+                d.cmple(IVec3::splat(2)).all()
+            };
+            let full: Vec<usize> = (0..sorted.len()).filter(|&k| near(&sorted[k])).collect();
+            assert!(visited.iter().all(|k| full.contains(k)), "only candidates of the 27 cells");
+            for &k in &full {
+                let b = &sorted[k];
+                let reach = factor * (ra + b.radius());
+                if (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
+                    assert!(visited.contains(&k), "a partner within reach {reach} m was skipped");
+                }
+            }
+            visited_total += visited.len();
+            full_total += full.len();
+        }
+        let kept = visited_total as f64 / full_total as f64;
+        eprintln!("reach factor {factor}: the gathers visit {kept:.3} of the 27 cells' candidates");
+        if factor == 1.0 {
+            assert!((0.6..0.85).contains(&kept), "{kept}");
+        }
+    }
 }

@@ -42,6 +42,11 @@ shared_constants! {
     /// holds a group's rest clocks as one over it, so a resting pile bakes as one; the
     /// depth-averaged basal friction opposes its mean velocity.
     NEIGHBOUR_REACH: f32 [f32] = 1.25;
+    /// The gathers skip a cell of the 27 when its nearest point lies beyond the largest reach;
+    /// they take its distance this much (in cells, times 1 + the position's largest coordinate
+    /// in cells) nearer, hundreds of times the rounding of position / cell size, so a skipped
+    /// cell never holds a particle the kernels would have counted.
+    SPAN_SLACK: f32 [f32] = 1e-6;
     /// Baking: the longest a moving neighbour holds a resting particle's rest clock back, in rest
     /// times, so a pile bakes even while a few of its particles keep jiggling.
     REST_HOLD: f32 [f32] = 2.0;

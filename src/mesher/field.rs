@@ -79,11 +79,10 @@ impl GridView<'_> {
     /// The field at `x`: the counts of every particle within one grid cell of it, summed (the
     /// GPU splats the same terms, field.wgsl).
     pub fn field(&self, u: &MesherUniform, x: Vec3) -> f32 {
-        let home = self.grid.cell_coord(x);
         let h = self.grid.cell_size;
         let xa = Vec3A::from(x);
         let mut counts = 0u32;
-        for_each_row_piece(&self.grid, self.cell_start, home, |range| {
+        for_each_row_piece(&self.grid, self.cell_start, x, h, |range| {
             for p in &self.particles[range] {
                 let g = (xa - Vec3A::from_vec4(p.pos_radius)).length();
                 if g < h {

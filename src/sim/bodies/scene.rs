@@ -79,17 +79,25 @@ impl BodyScene {
         self.uniform.num_bodies == 0
     }
 
-    /// Body indices of the column under `p`; none outside the columns (twin of `broad_range` in
-    /// bodies.wgsl).
-    pub fn candidates(&self, p: Vec3) -> &[u32] {
+    /// The column under `p`, if `p` is over the columns.
+    fn column(&self, p: Vec3) -> Option<usize> {
         let u = &self.uniform;
         let dims = UVec2::from_array(u.broad_dims);
         // Checked before flooring: for f ≥ 0 truncation is the floor, with no libm call.
         let f = (Vec2::new(p.x, p.z) - Vec2::from_array(u.broad_origin)) / u.broad_cell;
-        if !(f.x >= 0.0 && f.y >= 0.0 && f.x < dims.x as f32 && f.y < dims.y as f32) {
-            return &[];
-        }
-        let c = (f.y as u32 * dims.x + f.x as u32) as usize;
+        (f.x >= 0.0 && f.y >= 0.0 && f.x < dims.x as f32 && f.y < dims.y as f32).then(|| (f.y as u32 * dims.x + f.x as u32) as usize)
+    }
+
+    /// Whether `p` is over the columns, where a particle reads its column's range (never without
+    /// bodies, which have no columns).
+    pub fn covers(&self, p: Vec3) -> bool {
+        self.column(p).is_some()
+    }
+
+    /// Body indices of the column under `p`; none outside the columns (twin of `broad_range` in
+    /// bodies.wgsl).
+    pub fn candidates(&self, p: Vec3) -> &[u32] {
+        let Some(c) = self.column(p) else { return &[] };
         let start = self.broad[2 * c] as usize;
         &self.broad[start..start + self.broad[2 * c + 1] as usize]
     }

@@ -25,7 +25,7 @@ use super::layout::{
     ZONE_COUNTED, ZoneRemovals, zone_place,
 };
 use super::response::{CONTACT_SKIN, normal_response};
-use crate::compute::constants::NEIGHBOUR_REACH;
+use crate::compute::constants::{NEIGHBOUR_REACH, SPAN_SLACK};
 use crate::terrain::TerrainPlanes;
 
 /// Whether a particle takes part in contacts (twin of `in_grid` in common.wgsl).
@@ -217,21 +217,76 @@ pub fn cell_range(cell_start: &[u32], c: u32) -> std::ops::Range<usize> {
     cell_start[c as usize] as usize..cell_start[c as usize + 1] as usize
 }
 
-/// Calls `visit` with the sorted slots of the 27 cells around cell `home`, as 9 rows (z, then y)
-/// of the cells x − 1, x, x + 1: one range per row when their ids are consecutive, else one per
-/// cell (twin of `row_pieces` and `row_piece` in grid.wgsl). The slots come in the order of a
-/// visit of the 27 cells one by one (z, then y, then x; within a cell by sorted slot).
+/// What of the 27 cells around a point can hold a particle within a reach of it: the squared
+/// gaps, in cells, from the point to its cell's lower and upper faces (each [`SPAN_SLACK`]
+/// nearer) and the reach in cells, squared. Twin of `Span` in grid.wgsl.
+struct Span {
+    below: Vec3,
+    above: Vec3,
+    reach2: f32,
+}
+
+impl Span {
+    #[inline]
+    fn new(grid: &SimGrid, p: Vec3, home: IVec3, reach: f32) -> Self {
+        let q = p / grid.cell_size;
+        let f = q - home.as_vec3();
+        let slack = SPAN_SLACK * (1.0 + q.abs().max_element());
+        let below = (f - slack).max(Vec3::ZERO);
+        let above = (Vec3::ONE - f - slack).max(Vec3::ZERO);
+        let r = reach / grid.cell_size;
+        Self { below: below * below, above: above * above, reach2: r * r }
+    }
+
+    /// The x offsets lo ..= hi of the cells of the row (dy, dz) within reach, if any (twin of
+    /// `row_span`).
+    #[inline]
+    fn row(&self, dy: i32, dz: i32) -> Option<(i32, i32)> {
+        let gap = |o: i32, below: f32, above: f32| {
+            if o < 0 {
+                below
+            } else if o > 0 {
+                above
+            } else {
+                0.0
+            }
+        };
+        let yz = gap(dy, self.below.y, self.above.y) + gap(dz, self.below.z, self.above.z);
+        let (lo, hi) = (if yz + self.below.x < self.reach2 { -1 } else { 0 }, if yz + self.above.x < self.reach2 { 1 } else { 0 });
+        (yz < self.reach2).then_some((lo, hi))
+    }
+}
+
+/// The largest distance (m) at which a particle of radius `ra` meets another under `u`'s contact
+/// law (the largest radius is half a cell): the contact's, or the neighbourhood's
+/// ([`NEIGHBOUR_REACH`]) where the granular rest clock or a depth-averaged law reads it. Twin of
+/// `gather_reach` in forces.wgsl.
 #[inline]
-pub fn for_each_row_piece(grid: &SimGrid, cell_start: &[u32], home: IVec3, mut visit: impl FnMut(std::ops::Range<usize>)) {
+pub fn gather_reach(u: &SimUniform, ra: f32) -> f32 {
+    let neighbourhood = u.contact_model == CONTACT_GRANULAR || depth_averaged(u);
+    (if neighbourhood { NEIGHBOUR_REACH } else { 1.0 }) * (ra + 0.5 * u.cell_size)
+}
+
+/// Calls `visit` with the sorted slots of those of the 27 cells around `p` that can hold a
+/// particle within `reach` m of it, as up to 9 rows (z, then y) of up to three cells (x − 1, x,
+/// x + 1): one range per row when their ids are consecutive, else one per cell (twin of
+/// `row_pieces` and `row_piece` in grid.wgsl). The slots come in the order of a visit of the
+/// cells one by one (z, then y, then x; within a cell by sorted slot); the cells skipped hold
+/// no particle within `reach`.
+#[inline]
+pub fn for_each_row_piece(grid: &SimGrid, cell_start: &[u32], p: Vec3, reach: f32, mut visit: impl FnMut(std::ops::Range<usize>)) {
+    let home = grid.cell_coord(p);
+    let span = Span::new(grid, p, home, reach);
     let gx = home.x & (grid.dims.x as i32 - 1);
     let contiguous = gx >= 1 && gx + 1 < grid.dims.x as i32;
     for dz in -1..=1 {
         for dy in -1..=1 {
-            let first = grid.cell_id(home + IVec3::new(-1, dy, dz));
+            let Some((lo, hi)) = span.row(dy, dz) else { continue };
             if contiguous {
-                visit(cell_start[first as usize] as usize..cell_start[first as usize + 3] as usize);
+                let first = grid.cell_id(home + IVec3::new(-1, dy, dz)) as usize;
+                visit(cell_start[first + (lo + 1) as usize] as usize..cell_start[first + (hi + 2) as usize] as usize);
             } else {
-                for dx in -1..=1 {
+                for dx in lo..=hi {
                     visit(cell_range(cell_start, grid.cell_id(home + IVec3::new(dx, dy, dz))));
                 }
             }
@@ -637,16 +692,16 @@ impl CpuSim {
         self.sorted.par_extend(self.values.par_iter().map(|&i| particles[i as usize]));
     }
 
-    /// What the 27-cell gathers visit in a substep, summed over the live particles, after
-    /// [`CpuSim::build_grid`]: candidates (themselves included), the candidates that touch (each
-    /// contact counted from both sides) and the cell table entries looked up (two per row
-    /// piece). The GPU's gathers visit the same.
-    pub fn gather_counts(&self) -> GatherCounts {
+    /// What the 27-cell gathers under `u` visit in a substep, summed over the live particles,
+    /// after [`CpuSim::build_grid`]: candidates (themselves included) in the cells within
+    /// [`gather_reach`], the candidates that touch (each contact counted from both sides) and the
+    /// cell table entries looked up (two per row piece). The GPU's gathers visit the same.
+    pub fn gather_counts(&self, u: &SimUniform) -> GatherCounts {
         let live = self.sorted.par_iter().filter(|p| p.is_alive() && in_grid(p));
         live.map(|p| {
             let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
             let mut counts = GatherCounts::default();
-            for_each_row_piece(&self.sort_grid, &self.cell_start, self.sort_grid.cell_coord(p.position()), |range| {
+            for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
                 counts.lookups += 2;
                 for k in range {
                     counts.candidates += 1;
@@ -670,15 +725,15 @@ impl CpuSim {
 
     /// Calls `visit` with the sorted slot of every candidate neighbour of the particle at sorted
     /// slot `j` and `pa`, in the order of the gathers in forces.wgsl: from its neighbour list
-    /// where one is kept (the candidates that can act, [`lists`]), else over the 27 surrounding
-    /// cells.
+    /// where one is kept (the candidates that can act, [`lists`]), else over those of the 27
+    /// surrounding cells within `reach` m.
     #[inline]
-    fn for_each_candidate(&self, j: usize, pa: Vec3, partners: &mut PartnerBuf, mut visit: impl FnMut(usize)) {
+    fn for_each_candidate(&self, j: usize, pa: Vec3, reach: f32, partners: &mut PartnerBuf, mut visit: impl FnMut(usize)) {
         if self.lists.valid() && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
             partners.slots().for_each(visit);
             return;
         }
-        for_each_row_piece(&self.sort_grid, &self.cell_start, self.sort_grid.cell_coord(pa), |range| range.for_each(&mut visit));
+        for_each_row_piece(&self.sort_grid, &self.cell_start, pa, reach, |range| range.for_each(&mut visit));
     }
 
     /// Sum of contact forces on the particle at sorted slot `j`; the particle itself adds exactly
@@ -690,6 +745,7 @@ impl CpuSim {
     fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle, partners: &mut PartnerBuf) -> (Vec3, Vec3A, RollingSums, ParticleHistory, Vec3) {
         let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
         let averaged = depth_averaged(u);
+        let reach = gather_reach(u, ra);
         let mut flow = (Vec3A::ZERO, 0.0f32);
         let mut add_flow = |b: &Particle| {
             let reach = NEIGHBOUR_REACH * (ra + b.radius());
@@ -707,7 +763,7 @@ impl CpuSim {
             let wa = Vec3A::from_array(mine.spin);
             let mut kept = 0;
             let mut cursor = 0;
-            self.for_each_candidate(j, p.position(), partners, |k| {
+            self.for_each_candidate(j, p.position(), reach, partners, |k| {
                 let partner = self.values[k] + 1;
                 let b = &self.sorted[k];
                 let spin_rest = self.spin_rest[k];
@@ -729,7 +785,7 @@ impl CpuSim {
                 }
             });
         } else {
-            self.for_each_candidate(j, p.position(), partners, |k| {
+            self.for_each_candidate(j, p.position(), reach, partners, |k| {
                 force += contact_force(u, pa, va, ra, &self.sorted[k]);
                 add_flow(&self.sorted[k]);
             });

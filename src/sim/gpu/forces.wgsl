@@ -181,17 +181,29 @@ fn spin_response(spin: vec3<f32>, sums: GranularSums, inv_mass: f32, r: f32) -> 
     return reference + relative * ((len - stop) / len);
 }
 
+// The largest distance (m) at which a particle of radius ra meets another under the contact
+// law (the largest radius is half a cell): the contact's, or the neighbourhood's where the
+// granular rest clock or a depth-averaged law reads it. Twin of `gather_reach` in cpu/mod.rs.
+fn gather_reach(ra: f32) -> f32 {
+    let neighbourhood = sim.contact_model == CONTACT_GRANULAR || depth_averaged();
+    return select(1.0, NEIGHBOUR_REACH, neighbourhood) * (ra + 0.5 * sim.cell_size);
+}
+
 // Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y,
-// then x; within a cell by sorted slot), read as 9 rows of three cells (grid.wgsl); adds the
-// neighbourhood's velocities to `flow` (see `flow_of`).
+// then x; within a cell by sorted slot) that lie within its reach, read as up to 9 rows of up
+// to three cells (grid.wgsl); adds the neighbourhood's velocities to `flow` (see `flow_of`).
+// The cells skipped hold no particle that would add anything.
 fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<f32>>) -> vec3<f32> {
     let home = cell_coord(pa);
-    let pieces = row_pieces(home);
+    let span = span_of(pa, home, gather_reach(ra));
+    let contiguous = rows_contiguous(home);
     var force = vec3<f32>(0.0);
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
+            let xs = row_span(span, dy, dz);
+            let pieces = row_pieces(xs, contiguous);
             for (var piece = 0u; piece < pieces; piece++) {
-                let range = row_piece(home, dy, dz, pieces, piece);
+                let range = row_piece(home, dy, dz, xs, contiguous, piece);
                 for (var k = range.x; k < range.y; k++) {
                     // The particle itself is among the candidates and adds exactly zero.
                     force += contact_force(pa, va, ra, k);
@@ -213,11 +225,14 @@ fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -
     var cursor = 0u;
     var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38, vec4<f32>(0.0));
     let home = cell_coord(pa);
-    let pieces = row_pieces(home);
+    let span = span_of(pa, home, gather_reach(ra));
+    let contiguous = rows_contiguous(home);
     for (var dz = -1; dz <= 1; dz++) {
         for (var dy = -1; dy <= 1; dy++) {
+            let xs = row_span(span, dy, dz);
+            let pieces = row_pieces(xs, contiguous);
             for (var piece = 0u; piece < pieces; piece++) {
-                let range = row_piece(home, dy, dz, pieces, piece);
+                let range = row_piece(home, dy, dz, xs, contiguous, piece);
                 for (var k = range.x; k < range.y; k++) {
                     granular_force(j, pa, va, wa, ra, inv_ma, k, &remembered, &kept, &cursor, &sums);
                 }

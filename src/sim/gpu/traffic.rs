@@ -29,6 +29,8 @@ pub struct Workload {
     pub granular: bool,
     /// A depth-averaged terrain law (the flow depth field is built and read).
     pub depth_averaged: bool,
+    /// Live particles over the bodies' broad-phase columns (none without bodies).
+    pub body_columns: u64,
 }
 
 impl Workload {
@@ -36,7 +38,7 @@ impl Workload {
     /// the GPU path holding the same particles does the same work.
     pub fn of(cpu: &mut crate::sim::cpu::CpuSim, u: &crate::sim::layout::SimUniform) -> Self {
         cpu.build_grid();
-        let gather = cpu.gather_counts();
+        let gather = cpu.gather_counts(u);
         let n = cpu.particles.len() as u32;
         Self {
             particles: n as u64,
@@ -47,6 +49,7 @@ impl Workload {
             table_entries: super::cell_table_len(&cpu.grid, n) as u64,
             granular: u.contact_model == crate::sim::layout::CONTACT_GRANULAR,
             depth_averaged: crate::sim::cpu::depth_averaged(u),
+            body_columns: cpu.particles.iter().filter(|p| p.is_alive() && cpu.bodies.covers(p.position())).count() as u64,
         }
     }
 }
@@ -70,6 +73,8 @@ pub enum Per {
     DepthCell,
     /// Each particle, with a depth-averaged law only.
     DepthParticle,
+    /// Each particle over the bodies' broad-phase columns.
+    BodyColumn,
 }
 
 /// One buffer's loads or stores in a pass.
@@ -182,8 +187,9 @@ pub const PASSES: [Pass; 4] = [
             access("depth_field", U32, 0, Per::DepthCell),
             // Read only where resistance areas are laid (not counted).
             access("resistance", 0, 0, Per::Particle),
-            // The bodies' broad phase: the column's range, before and after the move.
-            access("body_broad", 2 * 2 * U32, 0, Per::Particle),
+            // The bodies' broad phase: the column's range, before and after the move, where the
+            // particle is over the columns (the bodies' own indices not counted).
+            access("body_broad", 2 * 2 * U32, 0, Per::BodyColumn),
             // Only touched by particles near a body or leaving the terrain (not counted).
             access("bodies", 0, 0, Per::Particle),
             access("body_planes", 0, 0, Per::Particle),
@@ -220,6 +226,7 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                     Per::TableEntry => w.table_entries,
                     Per::DepthCell => 9 * w.particles * w.depth_averaged as u64,
                     Per::DepthParticle => w.particles * w.depth_averaged as u64,
+                    Per::BodyColumn => w.body_columns,
                 };
                 read += a.read * units;
                 written += a.written * units;
