@@ -4,6 +4,7 @@ use std::path::Path;
 use std::sync::Arc;
 
 use avalanche_run::scenario::{Backend, LoadedScenario, Progress, RunOptions, Scenario, run, write_outputs};
+use bevy_avalanche::params::DemParams;
 use bevy_avalanche::terrain::asc::parse_asc;
 
 const SAMPLE: &str = "assets/scenarios/incline.ron";
@@ -53,6 +54,16 @@ fn bad_scenarios_name_the_file_and_field() {
     let mut s = sample();
     s.earth_pressure = Some(1.0);
     assert_eq!(load(s).unwrap().params.terrain.earth_pressure, 1.0);
+    for k in [0.0, -2.0e4, f32::INFINITY, 1e9] {
+        let mut s = sample();
+        s.contact_spring = Some(k);
+        let err = load(s).unwrap_err();
+        assert!(err.contains("contact_spring") && err.contains("N/m"), "{err}");
+    }
+    let mut s = sample();
+    s.contact_spring = Some(2.0e4);
+    let preset = load(sample()).unwrap().params.dem;
+    assert_eq!(load(s).unwrap().params.dem, DemParams { spring: 2.0e4, ..preset }, "only the spring changes");
     let mut s = sample();
     s.terrain = Some(avalanche_run::scenario::file::TerrainSpec::Asc { path: "missing.asc".into() });
     let err = load(s).unwrap_err();

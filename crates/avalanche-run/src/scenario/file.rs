@@ -197,6 +197,12 @@ pub struct Scenario {
     /// Replaces the preset's contact coefficients.
     #[serde(default)]
     pub dem: Option<DemParams>,
+    /// Spring stiffness k (N/m) of the particle contacts in place of the preset's (or `dem`'s);
+    /// 1 ..= 1e8. Softer contacts let a column of particles compress as a depth-averaged flow's
+    /// does: AvaFrame's test avalanches take k = 2·10⁴ against the dry preset's 2·10⁵ (README,
+    /// under Validation).
+    #[serde(default)]
+    pub contact_spring: Option<f32>,
     /// Replaces the preset's terrain friction.
     #[serde(default)]
     pub friction: Option<FrictionSpec>,

@@ -150,8 +150,13 @@ impl LoadedScenario {
         });
         let planes = TerrainPlanes::from_heightmap(&map, 1);
 
+        let mut dem = s.dem.unwrap_or(s.preset.preset().dem);
+        if let Some(k) = s.contact_spring {
+            dem.spring = k;
+            dem.validate().map_err(|e| err("contact_spring", e.to_string()))?;
+        }
         let mut params = ActiveParams::try_new(
-            s.dem.unwrap_or(s.preset.preset().dem),
+            dem,
             s.preset.preset().terrain,
             SimSettings { dt: s.dt.unwrap_or(SimSettings::default().dt), ..Default::default() },
             f32::INFINITY,
