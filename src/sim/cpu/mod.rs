@@ -257,14 +257,21 @@ impl Span {
     }
 }
 
+/// Whether the gathers under `u` read a particle's neighbourhood ([`NEIGHBOUR_REACH`]) besides
+/// its contacts: for a depth-averaged law's column velocity, and for the granular rest clocks
+/// while baking counts rest (`bake_speed` > 0; else every clock is 0 after the substep whatever
+/// its neighbours', see [`rest_time`]). Twin of `reads_neighbourhood` in forces.wgsl.
+#[inline]
+pub fn reads_neighbourhood(u: &SimUniform) -> bool {
+    depth_averaged(u) || (u.contact_model == CONTACT_GRANULAR && u.bake_speed > 0.0)
+}
+
 /// The largest distance (m) at which a particle of radius `ra` meets another under `u`'s contact
-/// law (the largest radius is half a cell): the contact's, or the neighbourhood's
-/// ([`NEIGHBOUR_REACH`]) where the granular rest clock or a depth-averaged law reads it. Twin of
-/// `gather_reach` in forces.wgsl.
+/// law (the largest radius is half a cell): the contact's, or the neighbourhood's where the
+/// gathers read it ([`reads_neighbourhood`]). Twin of `gather_reach` in forces.wgsl.
 #[inline]
 pub fn gather_reach(u: &SimUniform, ra: f32) -> f32 {
-    let neighbourhood = u.contact_model == CONTACT_GRANULAR || depth_averaged(u);
-    (if neighbourhood { NEIGHBOUR_REACH } else { 1.0 }) * (ra + 0.5 * u.cell_size)
+    (if reads_neighbourhood(u) { NEIGHBOUR_REACH } else { 1.0 }) * (ra + 0.5 * u.cell_size)
 }
 
 /// Calls `visit` with the sorted slots of those of the 27 cells around `p` that can hold a
@@ -761,6 +768,7 @@ impl CpuSim {
         if u.contact_model == CONTACT_GRANULAR {
             let mine = &self.history[self.values[j] as usize];
             let wa = Vec3A::from_array(mine.spin);
+            let clocks = reads_neighbourhood(u);
             let mut kept = 0;
             let mut cursor = 0;
             self.for_each_candidate(j, p.position(), reach, partners, |k| {
@@ -768,7 +776,7 @@ impl CpuSim {
                 let b = &self.sorted[k];
                 let spin_rest = self.spin_rest[k];
                 let reach = NEIGHBOUR_REACH * (ra + b.radius());
-                if k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
+                if clocks && k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
                     next.rest = next.rest.min(spin_rest.w);
                 }
                 add_flow(b);
@@ -867,7 +875,7 @@ impl CpuSim {
         }
         self.build_grid();
         self.lists.follow(&self.values);
-        let reach = if u.contact_model == CONTACT_GRANULAR || depth_averaged(u) { NEIGHBOUR_REACH.max(1.0) } else { 1.0 };
+        let reach = if reads_neighbourhood(u) { NEIGHBOUR_REACH.max(1.0) } else { 1.0 };
         if self.lists.enabled && !self.lists.hold(&self.sorted, reach) {
             let mut lists = std::mem::take(&mut self.lists);
             lists.build(&self.sort_grid, &self.cell_start, &self.sorted, reach);

@@ -91,7 +91,7 @@ fn granular_force(
 ) {
     let pb = sorted[k].pos_radius;
     let near = pa - pb.xyz;
-    if k != j && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w) {
+    if k != j && reads_neighbourhood() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w) {
         (*sums).partner_rest = min((*sums).partner_rest, history_in[sorted_values[k]].rest);
     }
     (*sums).flow += flow_of(pa, ra, k, pb);
@@ -181,12 +181,19 @@ fn spin_response(spin: vec3<f32>, sums: GranularSums, inv_mass: f32, r: f32) -> 
     return reference + relative * ((len - stop) / len);
 }
 
+// Whether the gathers read a particle's neighbourhood (NEIGHBOUR_REACH) besides its contacts:
+// for a depth-averaged law's column velocity, and for the granular rest clocks while baking
+// counts rest (else every clock is 0 after the substep whatever its neighbours'). Twin of
+// `reads_neighbourhood` in cpu/mod.rs.
+fn reads_neighbourhood() -> bool {
+    return depth_averaged() || (sim.contact_model == CONTACT_GRANULAR && sim.bake_speed > 0.0);
+}
+
 // The largest distance (m) at which a particle of radius ra meets another under the contact
 // law (the largest radius is half a cell): the contact's, or the neighbourhood's where the
-// granular rest clock or a depth-averaged law reads it. Twin of `gather_reach` in cpu/mod.rs.
+// gathers read it. Twin of `gather_reach` in cpu/mod.rs.
 fn gather_reach(ra: f32) -> f32 {
-    let neighbourhood = sim.contact_model == CONTACT_GRANULAR || depth_averaged();
-    return select(1.0, NEIGHBOUR_REACH, neighbourhood) * (ra + 0.5 * sim.cell_size);
+    return select(1.0, NEIGHBOUR_REACH, reads_neighbourhood()) * (ra + 0.5 * sim.cell_size);
 }
 
 // Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y,
