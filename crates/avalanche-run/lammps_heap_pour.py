@@ -20,6 +20,11 @@ The contacts are the dry preset's, in LAMMPS's `pair_style granular`:
 
     LD_LIBRARY_PATH=<venv>/lib <venv>/bin/python crates/avalanche-run/lammps_heap_pour.py [--mu-r 0.4] [--dt 0.0035] [--seed 7] [--rafts 60]
 
+`--radius R` pours spheres of radius R instead (the test's `Pour::radius`): every length (field,
+spacing, jitter, drop, the axis's neighbourhood) scales by R / 0.5 m, the mass by its cube and the
+interval between rafts by its square root; `--spring` sets k (the contacts' other coefficients
+are ratios and restitutions, so they follow).
+
 Needs PyPI's `lammps` and `mpich` in a venv (`pip install lammps mpich`); the venv's `lib` must be
 on LD_LIBRARY_PATH for libmpi.
 """
@@ -32,7 +37,6 @@ import lammps
 
 MASS = 157.0
 RADIUS = 0.5
-SPRING = 2.0e5
 TANGENTIAL_RATIO = 2.0 / 7.0
 TANGENTIAL_DAMPING = 0.5
 MU_P = 0.5
@@ -62,7 +66,7 @@ def damping_ratio(e):
     return 0.5 * (lo + hi)
 
 
-def repose_angle(pos):
+def repose_angle(pos, radius):
     """The test's `repose_angle`: least-squares slope of the highest top against distance from the
     centroid's axis, over radial bins 2..8 of 10 out to the heap's extent."""
     cx = sum(p[0] for p in pos) / len(pos)
@@ -73,7 +77,7 @@ def repose_angle(pos):
     top = [-math.inf] * bins
     for p, r in zip(pos, radial):
         b = min(int(r / extent * bins), bins - 1)
-        top[b] = max(top[b], p[2] + RADIUS)
+        top[b] = max(top[b], p[2] + radius)
     pts = [((b + 0.5) / bins * extent, top[b]) for b in range(2, 8) if math.isfinite(top[b])]
     n = len(pts)
     sx = sum(x for x, _ in pts)
@@ -91,20 +95,24 @@ def main():
     ap.add_argument("--settle", type=float, default=14.0, help="settling time after the pour (s)")
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--rafts", type=int, default=60, help="rafts of 16 to pour")
+    ap.add_argument("--radius", type=float, default=RADIUS, help="particle radius (m); the pour scales with it")
+    ap.add_argument("--spring", type=float, default=2.0e5, help="normal spring k (N/m)")
     args = ap.parse_args()
 
-    m_eff = MASS / 2.0
+    s = args.radius / RADIUS
+    radius, mass, spring = args.radius, MASS * s**3, args.spring
+    m_eff = mass / 2.0
     zeta = damping_ratio(RESTITUTION)
-    gamma_n = 2.0 * zeta * math.sqrt(SPRING / m_eff)  # per effective mass (1/s)
-    k_t = TANGENTIAL_RATIO * SPRING
+    gamma_n = 2.0 * zeta * math.sqrt(spring / m_eff)  # per effective mass (1/s)
+    k_t = TANGENTIAL_RATIO * spring
     # The rolling spring as stiff as the tangential one, its dashpot the tangential one's
     # (N s/m): close to the crate's rigid rolling slider.
     gamma_r = TANGENTIAL_DAMPING * gamma_n * m_eff
     law = (
-        f"hooke {SPRING} {gamma_n} tangential linear_history {k_t} {TANGENTIAL_DAMPING} {MU_P} "
+        f"hooke {spring} {gamma_n} tangential linear_history {k_t} {TANGENTIAL_DAMPING} {MU_P} "
         f"rolling sds {k_t} {gamma_r} {args.mu_r} damping mass_velocity limit_damping"
     )
-    density = MASS / (4.0 / 3.0 * math.pi * RADIUS**3)
+    density = mass / (4.0 / 3.0 * math.pi * radius**3)
 
     lmp = lammps.lammps(cmdargs=["-log", "none", "-screen", "none"])
     for line in [
@@ -113,9 +121,9 @@ def main():
         "atom_modify map array",
         "boundary f f f",
         "comm_modify vel yes",
-        "region box block 0 64 0 64 -1 40 units box",
+        f"region box block 0 {64 * s} 0 {64 * s} {-s} {40 * s} units box",
         "create_box 1 box",
-        "neighbor 0.3 bin",
+        f"neighbor {0.3 * s} bin",
         "neigh_modify delay 0 every 1 check yes",
         "pair_style granular",
         f"pair_coeff * * {law}",
@@ -130,24 +138,24 @@ def main():
         lmp.command(line)
 
     rng = random.Random(args.seed)
-    side, interval, drop, rafts = 4, 0.6, 1.5, args.rafts
+    side, interval, drop, rafts = 4, 0.6 * math.sqrt(s), 1.5 * s, args.rafts
     chunk = round(interval / args.dt)
-    axis = (32.0, 32.0)
+    axis = (32.0 * s, 32.0 * s)
     top = 0.0
     half = (side - 1) / 2.0
     for _ in range(rafts):
-        cx = axis[0] + rng.uniform(-0.6, 0.6)
-        cy = axis[1] + rng.uniform(-0.6, 0.6)
+        cx = axis[0] + rng.uniform(-0.6, 0.6) * s
+        cy = axis[1] + rng.uniform(-0.6, 0.6) * s
         for i in range(side * side):
-            x = cx + ((i % side) - half) * 1.3 + rng.uniform(-0.15, 0.15)
-            y = cy + ((i // side) - half) * 1.3 + rng.uniform(-0.15, 0.15)
-            z = top + drop + rng.uniform(-0.15, 0.15)
+            x = cx + (((i % side) - half) * 1.3 + rng.uniform(-0.15, 0.15)) * s
+            y = cy + (((i // side) - half) * 1.3 + rng.uniform(-0.15, 0.15)) * s
+            z = top + drop + rng.uniform(-0.15, 0.15) * s
             lmp.command(f"create_atoms 1 single {x} {y} {z} units box")
-        lmp.command(f"set type 1 diameter {2 * RADIUS}")
+        lmp.command(f"set type 1 diameter {2 * radius}")
         lmp.command(f"set type 1 density {density}")
         lmp.command(f"run {chunk} post no")
         pos = positions(lmp)
-        near = [p[2] for p in pos if math.hypot(p[0] - axis[0], p[1] - axis[1]) < 3.5]
+        near = [p[2] for p in pos if math.hypot(p[0] - axis[0], p[1] - axis[1]) < 3.5 * s]
         top = max(near, default=0.0)
 
     check = round(0.1 / args.dt)
@@ -162,8 +170,8 @@ def main():
             rest = None
     pos = positions(lmp)
     lost = rafts * side * side - len(pos)
-    print(f"LAMMPS {lmp.version()}, mu_p {MU_P}, mu_r {args.mu_r}, e {RESTITUTION} (zeta {zeta:.3f}), dt {args.dt} s")
-    print(f"{len(pos)} particles ({lost} lost), angle of repose {repose_angle(pos):.1f} deg")
+    print(f"LAMMPS {lmp.version()}, radius {radius} m, k {spring} N/m, mu_p {MU_P}, mu_r {args.mu_r}, e {RESTITUTION} (zeta {zeta:.3f}), dt {args.dt} s")
+    print(f"{len(pos)} particles ({lost} lost), angle of repose {repose_angle(pos, radius):.1f} deg")
     print("every particle < 1 mm/s after", "not within the run" if rest is None else f"{rest:.1f} s")
 
 
