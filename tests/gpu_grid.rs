@@ -147,7 +147,9 @@ fn the_oracle_counts_the_gathers_candidates() {
     // 9 rows of 2 lookups each: the grid (8³, within the sort's four cells a slot) wraps
     // nowhere near the lattice, so no row splits.
     assert_eq!(cpu.sort_grid, cpu.grid);
-    let rows = GatherCounts { candidates: 16u64.pow(3), contacts: 0, lookups: 216 * 9 * 2 };
+    // Within 1.25·(r_a + r_b) = 1.25 m lie the face neighbours alone (edge ones are 1.40–1.42 m
+    // away).
+    let rows = GatherCounts { candidates: 16u64.pow(3), contacts: 0, near: 2 * 3 * 6 * 6 * 5, lookups: 216 * 9 * 2 };
     assert_eq!(cpu.gather_counts(&u), rows);
     cpu.clear();
     cpu.append(&lattice(0.99));

@@ -479,6 +479,10 @@ pub struct GatherCounts {
     pub candidates: u64,
     /// Candidates that touch, each contact counted from both sides.
     pub contacts: u64,
+    /// Candidates other than the particle itself within [`NEIGHBOUR_REACH`]·(r_a + r_b): those
+    /// whose velocity or rest clock a law that reads the neighbourhood reads
+    /// ([`reads_neighbourhood`]), each pair counted from both sides.
+    pub near: u64,
     /// Cell table entries read.
     pub lookups: u64,
 }
@@ -701,18 +705,22 @@ impl CpuSim {
 
     /// What the 27-cell gathers under `u` visit in a substep, summed over the live particles,
     /// after [`CpuSim::build_grid`]: candidates (themselves included) in the cells within
-    /// [`gather_reach`], the candidates that touch (each contact counted from both sides) and the
-    /// cell table entries looked up (two per row piece). The GPU's gathers visit the same.
+    /// [`gather_reach`], the candidates that touch (each contact counted from both sides), the
+    /// other candidates within the neighbourhood's reach and the cell table entries looked up
+    /// (two per row piece). The GPU's gathers visit the same.
     pub fn gather_counts(&self, u: &SimUniform) -> GatherCounts {
-        let live = self.sorted.par_iter().filter(|p| p.is_alive() && in_grid(p));
-        live.map(|p| {
+        let live = self.sorted.par_iter().enumerate().filter(|(_, p)| p.is_alive() && in_grid(p));
+        live.map(|(j, p)| {
             let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
             let mut counts = GatherCounts::default();
             for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
                 counts.lookups += 2;
                 for k in range {
+                    let b = &self.sorted[k];
+                    let reach = NEIGHBOUR_REACH * (ra + b.radius());
                     counts.candidates += 1;
-                    counts.contacts += touching(pa, ra, &self.sorted[k]).is_some() as u64;
+                    counts.contacts += touching(pa, ra, b).is_some() as u64;
+                    counts.near += (k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
                 }
             });
             counts
@@ -720,6 +728,7 @@ impl CpuSim {
         .reduce(GatherCounts::default, |a, b| GatherCounts {
             candidates: a.candidates + b.candidates,
             contacts: a.contacts + b.contacts,
+            near: a.near + b.near,
             lookups: a.lookups + b.lookups,
         })
     }

@@ -18,6 +18,8 @@ pub struct Workload {
     pub candidates: u64,
     /// The candidates that touch (each contact counted from both sides).
     pub contacts: u64,
+    /// The other candidates within the neighbourhood's reach (each pair counted from both sides).
+    pub near: u64,
     /// Cell table entries the gathers read (two per row piece).
     pub cell_lookups: u64,
     /// Σ over live particles of the live particles in its cell (itself included): what the stable
@@ -27,8 +29,12 @@ pub struct Workload {
     pub table_entries: u64,
     /// The granular law (contact history) rather than the paper's.
     pub granular: bool,
-    /// A depth-averaged terrain law (the flow depth field is built and read).
+    /// A depth-averaged terrain law (the flow depth field is built and read, and the gathers read
+    /// the neighbourhood's velocities).
     pub depth_averaged: bool,
+    /// The granular law reads its neighbours' rest clocks (while baking, or beside a
+    /// depth-averaged law; see `reads_neighbourhood`).
+    pub neighbour_clocks: bool,
     /// Live particles over the bodies' broad-phase columns (none without bodies).
     pub body_columns: u64,
 }
@@ -44,11 +50,13 @@ impl Workload {
             particles: n as u64,
             candidates: gather.candidates,
             contacts: gather.contacts,
+            near: gather.near,
             cell_lookups: gather.lookups,
             cell_mates: cpu.cell_mates(),
             table_entries: super::cell_table_len(&cpu.grid, n) as u64,
             granular: u.contact_model == crate::sim::layout::CONTACT_GRANULAR,
             depth_averaged: crate::sim::cpu::depth_averaged(u),
+            neighbour_clocks: u.contact_model == crate::sim::layout::CONTACT_GRANULAR && crate::sim::cpu::reads_neighbourhood(u),
             body_columns: cpu.particles.iter().filter(|p| p.is_alive() && cpu.bodies.covers(p.position())).count() as u64,
         }
     }
@@ -75,6 +83,12 @@ pub enum Per {
     DepthParticle,
     /// Each particle over the bodies' broad-phase columns.
     BodyColumn,
+    /// Each particle and each other candidate within the neighbourhood's reach, with a
+    /// depth-averaged law only.
+    FlowNeighbour,
+    /// Each other candidate within the neighbourhood's reach, where the granular law reads the
+    /// neighbours' rest clocks.
+    NeighbourClock,
 }
 
 /// One buffer's loads or stores in a pass.
@@ -172,6 +186,12 @@ pub const PASSES: [Pass; 4] = [
             access("sorted", P / 2, 0, Per::Contact),
             granular("sorted_values", 2 * U32, 0, Per::Contact),
             granular("history_in", SPIN, 0, Per::Contact),
+            // A depth-averaged law's column velocity: the velocity of the particle and of each
+            // neighbour within reach; the granular law's rest clocks (id and clock) of those
+            // neighbours while baking.
+            access("sorted", P / 2, 0, Per::FlowNeighbour),
+            granular("sorted_values", U32, 0, Per::NeighbourClock),
+            granular("history_in", U32, 0, Per::NeighbourClock),
             // The particle itself again for the integration, and its result.
             access("sorted", P, 0, Per::Particle),
             access("particles", 0, P, Per::Particle),
@@ -227,6 +247,8 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                     Per::DepthCell => 9 * w.particles * w.depth_averaged as u64,
                     Per::DepthParticle => w.particles * w.depth_averaged as u64,
                     Per::BodyColumn => w.body_columns,
+                    Per::FlowNeighbour => (w.particles + w.near) * w.depth_averaged as u64,
+                    Per::NeighbourClock => w.near * w.neighbour_clocks as u64,
                 };
                 read += a.read * units;
                 written += a.written * units;
