@@ -128,7 +128,7 @@ fn cells_emptied_since_the_last_sort_are_empty() {
 
 /// The gather's work, counted by the oracle: in a 6 × 6 × 6 block with one particle per cell,
 /// each particle visits the occupied cells of its 3 × 3 × 3 neighbourhood (per axis 2 at the
-/// faces and 3 inside: 16 per axis, 16³ in all), and 216 cells are occupied. Spaced 1.002 m
+/// faces and 3 inside: 16 per axis, 16³ in all) but not itself, and 216 cells are occupied. Spaced 1.002 m
 /// apart, no two touch; pressed to 0.99 m, each touches its face neighbours (6·6·5 pairs per
 /// axis, each counted from both sides).
 #[test]
@@ -149,7 +149,7 @@ fn the_oracle_counts_the_gathers_candidates() {
     assert_eq!(cpu.sort_grid, cpu.grid);
     // Within 1.25·(r_a + r_b) = 1.25 m lie the face neighbours alone (edge ones are 1.40–1.42 m
     // away).
-    let rows = GatherCounts { candidates: 16u64.pow(3), contacts: 0, near: 2 * 3 * 6 * 6 * 5, lookups: 216 * 9 * 2 };
+    let rows = GatherCounts { candidates: 16u64.pow(3) - 216, contacts: 0, near: 2 * 3 * 6 * 6 * 5, lookups: 216 * 9 * 2 };
     assert_eq!(cpu.gather_counts(&u), rows);
     cpu.clear();
     cpu.append(&lattice(0.99));

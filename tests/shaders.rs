@@ -89,7 +89,7 @@ fn layouts_match_wgsl() {
     use bevy_avalanche::sim::layout::Blast;
     assert_eq!(wgsl_layout(&parse(MODULES[3].1), "Blast"), rust_layout!(Blast; center_radius, impulse, _pad));
     let scan = parse(scan::MODULE.1);
-    assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, _pad0, _pad1, _pad2));
+    assert_eq!(wgsl_layout(&scan, "ScanUniform"), rust_layout!(ScanUniform; len, offsets, _pad1, _pad2));
     use bevy_avalanche::mesher::{cpu::SurfaceVertex, field::MesherUniform, gpu::MODULES as MESHER};
     let generate = parse(MESHER[4].1);
     assert_eq!(

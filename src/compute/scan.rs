@@ -1,5 +1,7 @@
-//! Multi-level exclusive prefix scan of u32s in place (blocks of [`SCAN_BLOCK`]; block sums scanned
-//! recursively, then added back), used by the simulation's counting sort and the mesher's compaction.
+//! Multi-level exclusive prefix scan of u32s in place, reduce then scan (blocks of [`SCAN_BLOCK`]:
+//! each level's block totals, scanned recursively, then each block scanned from its offset; every
+//! element read twice and written once), used by the simulation's counting sort and the mesher's
+//! compaction.
 
 use bytemuck::{Pod, Zeroable, bytes_of};
 
@@ -14,14 +16,15 @@ pub const SCAN_WGSL: &str = include_str!("scan.wgsl");
 pub const WORKGROUP_STORAGE_BYTES: u32 = (SCAN_BLOCK + WORKGROUP_SIZE) * 4;
 
 /// The scan module: `(label, parts, entry points)`.
-pub const MODULE: (&str, &[&str], &[&str]) = ("avalanche scan", &[DISPATCH_WGSL, SCAN_WGSL], &["scan_blocks", "add_block_sums"]);
+pub const MODULE: (&str, &[&str], &[&str]) = ("avalanche scan", &[DISPATCH_WGSL, SCAN_WGSL], &["reduce_blocks", "scan_blocks"]);
 
 /// Per-level constants (one uniform per level); twin of `ScanUniform` in scan.wgsl.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Pod, Zeroable)]
 pub struct ScanUniform {
     pub len: u32,
-    pub _pad0: u32,
+    /// 1 where the level's blocks start from offsets (every level below the top).
+    pub offsets: u32,
     pub _pad1: u32,
     pub _pad2: u32,
 }
@@ -41,8 +44,8 @@ pub fn scan_levels(len: u32) -> Vec<u32> {
 /// The scan's two pipelines; compiled once per device and shared by every [`PrefixScan`].
 #[derive(Clone)]
 pub struct ScanKernels {
+    reduce_blocks: wgpu::ComputePipeline,
     scan_blocks: wgpu::ComputePipeline,
-    add_block_sums: wgpu::ComputePipeline,
 }
 
 impl ScanKernels {
@@ -56,17 +59,17 @@ impl ScanKernels {
             return Err(KernelError { label: label.into(), message: format!("needs {needed} bytes of workgroup storage; the device allows {max}") });
         }
         let mut pipelines = compile(device, label, parts, entries)?.into_iter();
-        Ok(Self { scan_blocks: pipelines.next().expect("scan_blocks"), add_block_sums: pipelines.next().expect("add_block_sums") })
+        Ok(Self { reduce_blocks: pipelines.next().expect("reduce_blocks"), scan_blocks: pipelines.next().expect("scan_blocks") })
     }
 }
 
 pub struct PrefixScan {
+    reduce_blocks: wgpu::ComputePipeline,
     scan_blocks: wgpu::ComputePipeline,
-    add_block_sums: wgpu::ComputePipeline,
     /// Block sums of each level (the data buffer is level 0); kept alive for the bind groups.
     _sums: Vec<wgpu::Buffer>,
     uniforms: Vec<wgpu::Buffer>,
-    /// Per level: (scan_blocks, add_block_sums).
+    /// Per level: (reduce_blocks, scan_blocks).
     groups: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
     len: u32,
 }
@@ -79,7 +82,7 @@ impl PrefixScan {
 
     /// A scan of up to `capacity` elements of `data` with compiled `kernels`.
     pub fn with_kernels(device: &wgpu::Device, kernels: &ScanKernels, data: &wgpu::Buffer, capacity: u32) -> Self {
-        let ScanKernels { scan_blocks, add_block_sums } = kernels.clone();
+        let ScanKernels { reduce_blocks, scan_blocks } = kernels.clone();
         let levels = scan_levels(capacity);
         let sums: Vec<wgpu::Buffer> =
             levels.iter().map(|&len| storage(device, "avalanche scan block sums", len.div_ceil(SCAN_BLOCK) as u64 * 4, wgpu::BufferUsages::empty())).collect();
@@ -88,10 +91,10 @@ impl PrefixScan {
             .map(|k| {
                 let input = if k == 0 { data } else { &sums[k - 1] };
                 let entries = [(0, &uniforms[k]), (1, input), (2, &sums[k])];
-                (bind(device, &scan_blocks, &entries), bind(device, &add_block_sums, &entries))
+                (bind(device, &reduce_blocks, &entries), bind(device, &scan_blocks, &entries))
             })
             .collect();
-        Self { scan_blocks, add_block_sums, _sums: sums, uniforms, groups, len: 0 }
+        Self { reduce_blocks, scan_blocks, _sums: sums, uniforms, groups, len: 0 }
     }
 
     /// Sets how many elements the next scans cover (at most the capacity).
@@ -99,20 +102,24 @@ impl PrefixScan {
         if len == self.len {
             return;
         }
-        for (l, buffer) in scan_levels(len).iter().zip(&self.uniforms) {
-            queue.write_buffer(buffer, 0, bytes_of(&ScanUniform { len: *l, ..Default::default() }));
+        let levels = scan_levels(len);
+        for (k, (l, buffer)) in levels.iter().zip(&self.uniforms).enumerate() {
+            let offsets = (k + 1 < levels.len()) as u32;
+            queue.write_buffer(buffer, 0, bytes_of(&ScanUniform { len: *l, offsets, ..Default::default() }));
         }
         self.len = len;
     }
 
-    /// Records the scan of the first `set_len` elements.
+    /// Records the scan of the first `set_len` elements: each level's block totals up to the top
+    /// level (one block), then each level's blocks scanned from their offsets, top down.
     pub fn encode(&self, pass: &mut wgpu::ComputePass, max_groups: u32) {
         let levels = scan_levels(self.len);
-        for (k, &l) in levels.iter().enumerate() {
-            dispatch(pass, &self.scan_blocks, &self.groups[k].0, l.div_ceil(SCAN_BLOCK), max_groups);
+        let top = levels.len() - 1;
+        for (group, &len) in self.groups.iter().zip(&levels[..top]) {
+            dispatch(pass, &self.reduce_blocks, &group.0, len.div_ceil(SCAN_BLOCK), max_groups);
         }
-        for k in (0..levels.len() - 1).rev() {
-            dispatch(pass, &self.add_block_sums, &self.groups[k].1, levels[k].div_ceil(WORKGROUP_SIZE), max_groups);
+        for k in (0..=top).rev() {
+            dispatch(pass, &self.scan_blocks, &self.groups[k].1, levels[k].div_ceil(SCAN_BLOCK), max_groups);
         }
     }
 }

@@ -1,10 +1,13 @@
-// Exclusive prefix sum of u32s, in place, in blocks of SCAN_BLOCK (256 threads × ITEMS).
-//  scan_blocks:    scans each block, writes its total to block_sums[block]
-//  add_block_sums: adds the (already scanned) block_sums back to every element
+// Exclusive prefix sum of u32s, in place, in blocks of SCAN_BLOCK (256 threads × ITEMS), reduce
+// then scan: every element is read twice and written once.
+//  reduce_blocks: writes each block's total to block_sums[block]
+//  scan_blocks:   scans each block, adding its block's offset (block_sums[block], already
+//                 scanned) where the level has offsets
 
 struct ScanUniform {
     len: u32,
-    _pad0: u32,
+    // 1 where block_sums holds each block's offset (every level but the top one).
+    offsets: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -18,6 +21,36 @@ var<workgroup> totals: array<u32, WORKGROUP_SIZE>;
 
 // Elements of a block each thread scans in sequence.
 const ITEMS: u32 = SCAN_BLOCK / WORKGROUP_SIZE;
+
+// Each block's total: each thread sums its ITEMS elements (coalesced), then the 256 sums are
+// halved in a tree.
+@compute @workgroup_size(256)
+fn reduce_blocks(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let block = group_index(wg, num_wg);
+    let base = block * SCAN_BLOCK;
+    var run = 0u;
+    for (var k = 0u; k < ITEMS; k++) {
+        let e = base + k * WORKGROUP_SIZE + lid;
+        if e < level.len {
+            run += data[e];
+        }
+    }
+    totals[lid] = run;
+    workgroupBarrier();
+    for (var half = WORKGROUP_SIZE / 2u; half > 0u; half = half >> 1u) {
+        if lid < half {
+            totals[lid] += totals[lid + half];
+        }
+        workgroupBarrier();
+    }
+    if lid == 0u && base < level.len {
+        block_sums[block] = totals[0];
+    }
+}
 
 // A block is loaded (coalesced), each thread scans its run of ITEMS consecutive elements, the
 // 256 run totals are scanned across the workgroup, and each run gets its offset: few barriers
@@ -59,7 +92,10 @@ fn scan_blocks(
         totals[lid] = t;
         workgroupBarrier();
     }
-    let before = totals[lid] - run;
+    var before = totals[lid] - run;
+    if level.offsets != 0u {
+        before += block_sums[block];
+    }
     for (var k = 0u; k < ITEMS; k++) {
         temp[lid * ITEMS + k] += before;
     }
@@ -69,20 +105,5 @@ fn scan_blocks(
         if e < level.len {
             data[e] = temp[k * WORKGROUP_SIZE + lid];
         }
-    }
-    if lid == WORKGROUP_SIZE - 1u && base < level.len {
-        block_sums[block] = totals[WORKGROUP_SIZE - 1u];
-    }
-}
-
-@compute @workgroup_size(256)
-fn add_block_sums(
-    @builtin(workgroup_id) wg: vec3<u32>,
-    @builtin(num_workgroups) num_wg: vec3<u32>,
-    @builtin(local_invocation_index) lid: u32,
-) {
-    let i = thread_index(wg, num_wg, lid);
-    if i < level.len {
-        data[i] = data[i] + block_sums[i / SCAN_BLOCK];
     }
 }

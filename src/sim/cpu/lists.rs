@@ -1,7 +1,7 @@
 //! Verlet neighbour lists for the CPU path's gathers: each particle's partners within its reach
 //! plus a skin, kept for as long as no particle has moved half the skin relative to the others,
 //! so a substep visits about its touching neighbours instead of every particle of the 27
-//! surrounding cells (in a dense bed 13 instead of 32), as LAMMPS does. The GPU path keeps the
+//! surrounding cells (in a dense bed 12 instead of 31), as LAMMPS does. The GPU path keeps the
 //! cells: there the gather's loads are coalesced and a list would cost its own memory.
 //!
 //! The lists change the loop, not the result. A substep visits a particle's partners in the
@@ -115,15 +115,16 @@ impl NeighbourLists {
     }
 
     /// Builds the lists of `sorted` from the cells: every particle in the grid within
-    /// `factor`·(r_a + r_b) + skin, the particle itself included. That reaches past the 27
+    /// `factor`·(r_a + r_b) + skin, the particle itself excepted. That reaches past the 27
     /// cells around a particle: a partner two cells away now may be one cell away later.
     pub(super) fn build(&mut self, grid: &SimGrid, cell_start: &[u32], sorted: &[Particle], factor: f32) {
         let skin = SKIN_OF_CELL * grid.cell_size;
         let chunks: Vec<(Vec<u32>, Vec<u32>)> = sorted
             .par_chunks(CHUNK)
-            .map(|chunk| {
+            .enumerate()
+            .map(|(c, chunk)| {
                 let (mut counts, mut partners) = (Vec::with_capacity(chunk.len()), Vec::with_capacity(chunk.len() * 16));
-                for p in chunk {
+                for (j, p) in (c * CHUNK..).zip(chunk) {
                     let before = partners.len();
                     if in_grid(p) {
                         let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
@@ -132,7 +133,7 @@ impl NeighbourLists {
                         let far = factor * (ra + 0.5 * grid.cell_size) + skin;
                         let (lo, hi) = (grid.cell_coord(p.position() - far), grid.cell_coord(p.position() + far));
                         let mut scan = |range: std::ops::Range<usize>| {
-                            for k in range {
+                            for k in range.filter(|&k| k != j) {
                                 let b = &sorted[k];
                                 let reach = factor * (ra + b.radius()) + skin;
                                 if (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {

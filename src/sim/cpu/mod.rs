@@ -475,11 +475,11 @@ pub fn terrain_project(plane: Vec4, pos: Vec3, r: f32) -> Vec3 {
 /// What a substep's gathers visit (see [`CpuSim::gather_counts`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct GatherCounts {
-    /// Neighbour candidates, each particle itself included.
+    /// Neighbour candidates, each particle itself excepted.
     pub candidates: u64,
     /// Candidates that touch, each contact counted from both sides.
     pub contacts: u64,
-    /// Candidates other than the particle itself within [`NEIGHBOUR_REACH`]·(r_a + r_b): those
+    /// Candidates within [`NEIGHBOUR_REACH`]·(r_a + r_b): those
     /// whose velocity or rest clock a law that reads the neighbourhood reads
     /// ([`reads_neighbourhood`]), each pair counted from both sides.
     pub near: u64,
@@ -704,7 +704,7 @@ impl CpuSim {
     }
 
     /// What the 27-cell gathers under `u` visit in a substep, summed over the live particles,
-    /// after [`CpuSim::build_grid`]: candidates (themselves included) in the cells within
+    /// after [`CpuSim::build_grid`]: candidates (themselves excepted) in the cells within
     /// [`gather_reach`], the candidates that touch (each contact counted from both sides), the
     /// other candidates within the neighbourhood's reach and the cell table entries looked up
     /// (two per row piece). The GPU's gathers visit the same.
@@ -715,12 +715,12 @@ impl CpuSim {
             let mut counts = GatherCounts::default();
             for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
                 counts.lookups += 2;
-                for k in range {
+                for k in range.filter(|&k| k != j) {
                     let b = &self.sorted[k];
                     let reach = NEIGHBOUR_REACH * (ra + b.radius());
                     counts.candidates += 1;
                     counts.contacts += touching(pa, ra, b).is_some() as u64;
-                    counts.near += (k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
+                    counts.near += ((pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
                 }
             });
             counts
@@ -740,20 +740,19 @@ impl CpuSim {
     }
 
     /// Calls `visit` with the sorted slot of every candidate neighbour of the particle at sorted
-    /// slot `j` and `pa`, in the order of the gathers in forces.wgsl: from its neighbour list
-    /// where one is kept (the candidates that can act, [`lists`]), else over those of the 27
-    /// surrounding cells within `reach` m.
+    /// slot `j` and `pa` (itself excepted), in the order of the gathers in forces.wgsl: from its
+    /// neighbour list where one is kept (the candidates that can act, [`lists`]), else over those
+    /// of the 27 surrounding cells within `reach` m.
     #[inline]
     fn for_each_candidate(&self, j: usize, pa: Vec3, reach: f32, partners: &mut PartnerBuf, mut visit: impl FnMut(usize)) {
         if self.lists.valid() && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
             partners.slots().for_each(visit);
             return;
         }
-        for_each_row_piece(&self.sort_grid, &self.cell_start, pa, reach, |range| range.for_each(&mut visit));
+        for_each_row_piece(&self.sort_grid, &self.cell_start, pa, reach, |range| range.filter(|&k| k != j).for_each(&mut visit));
     }
 
-    /// Sum of contact forces on the particle at sorted slot `j`; the particle itself adds exactly
-    /// zero, as on the GPU. With the granular law, also the torque, what resists rolling and the
+    /// Sum of contact forces on the particle at sorted slot `j` from the others, as on the GPU. With the granular law, also the torque, what resists rolling and the
     /// new contact history (its spin is set by the step; its `rest` holds the least rest time of a
     /// neighbour within [`NEIGHBOUR_REACH`] in the last substep, `f32::MAX` for none, until the step
     /// sets it). Last, for the depth-averaged laws, the mean velocity of the particle and its
@@ -785,7 +784,7 @@ impl CpuSim {
                 let b = &self.sorted[k];
                 let spin_rest = self.spin_rest[k];
                 let reach = NEIGHBOUR_REACH * (ra + b.radius());
-                if clocks && k != j && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
+                if clocks && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
                     next.rest = next.rest.min(spin_rest.w);
                 }
                 add_flow(b);
@@ -807,8 +806,8 @@ impl CpuSim {
                 add_flow(&self.sorted[k]);
             });
         }
-        // The particle is among its own candidates, so a depth-averaged law counts at least one.
-        let mean = if flow.1 > 0.0 { flow.0 / flow.1 } else { va };
+        // The particle counts itself, after its neighbours.
+        let mean = if averaged { (va + flow.0) / (1.0 + flow.1) } else { va };
         (force.into(), torque, rolling, next, mean.into())
     }
 

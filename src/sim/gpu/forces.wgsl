@@ -25,10 +25,9 @@ fn touching(pa: vec3<f32>, ra: f32, b: vec4<f32>) -> vec4<f32> {
     return vec4<f32>(d / dist, dist);
 }
 
-// Force on a from b, the particle at sorted slot k (N): spring k·δ·n, damping μ·Δv, shear
-// α·Δv_t, attraction −β·d.
-fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, k: u32) -> vec3<f32> {
-    let b = sorted[k].pos_radius;
+// Force on a from b, the particle at sorted slot k whose centre and radius are `b` (N): spring
+// k·δ·n, damping μ·Δv, shear α·Δv_t, attraction −β·d.
+fn contact_force(pa: vec3<f32>, va: vec3<f32>, ra: f32, k: u32, b: vec4<f32>) -> vec3<f32> {
     let t = touching(pa, ra, b);
     if t.w < 0.0 {
         return vec3<f32>(0.0);
@@ -57,9 +56,9 @@ struct GranularSums {
 }
 
 // For the depth-averaged laws, what the particle at sorted slot k (position pb) adds to a's
-// neighbourhood flow (xyz: its velocity, w: one) when it lies within NEIGHBOUR_REACH of a (the
-// particle itself included), for the basal friction's column velocity; else nothing. Twin of
-// the `add_flow` closure in `CpuSim::gather_force`.
+// neighbourhood flow (xyz: its velocity, w: one) when it lies within NEIGHBOUR_REACH of a, for
+// the basal friction's column velocity (the step adds a's own); else nothing. Twin of the
+// `add_flow` closure in `CpuSim::gather_force`.
 fn flow_of(pa: vec3<f32>, ra: f32, k: u32, pb: vec4<f32>) -> vec4<f32> {
     let near = pa - pb.xyz;
     if depth_averaged() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w) {
@@ -91,11 +90,17 @@ fn granular_force(
 ) {
     let pb = sorted[k].pos_radius;
     let near = pa - pb.xyz;
-    if k != j && reads_neighbourhood() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w) {
-        (*sums).partner_rest = min((*sums).partner_rest, history_in[sorted_values[k]].rest);
-    }
+    let clock = reads_neighbourhood() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w);
     (*sums).flow += flow_of(pa, ra, k, pb);
     let t = touching(pa, ra, pb);
+    if !clock && t.w < 0.0 {
+        return;
+    }
+    // The partner's slot in the last substep's order, read once for its clock and its contact.
+    let before = sorted_values[k];
+    if clock {
+        (*sums).partner_rest = min((*sums).partner_rest, history_in[before].rest);
+    }
     if t.w < 0.0 {
         return;
     }
@@ -105,14 +110,14 @@ fn granular_force(
     let d = pa - pb.xyz;
     let rb = pb.w;
     let reach = ra + rb;
-    let wb = history_in[sorted_values[k]].spin;
+    let wb = history_in[before].spin;
     let v = va - b.vel_inv_mass.xyz - cross(ra * wa + rb * wb, n);
     let vn = dot(v, n);
     let vt = v - vn * n;
     let eta_n = 2.0 * sim.damping_ratio * sqrt(sim.spring / (inv_ma + b.vel_inv_mass.w));
     let f_n = max(sim.spring * (reach - dist) - eta_n * vn, 0.0);
     // The contact's displacement from the last substep, turned into the current tangent plane.
-    let partner = sorted_values[k] + 1u;
+    let partner = before + 1u;
     var xi = vec3<f32>(0.0);
     var e = *cursor;
     for (var tries = 0u; tries < CONTACT_SLOTS; tries++) {
@@ -196,11 +201,12 @@ fn gather_reach(ra: f32) -> f32 {
     return select(1.0, NEIGHBOUR_REACH, reads_neighbourhood()) * (ra + 0.5 * sim.cell_size);
 }
 
-// Total force of the paper's law on the particle at pa, over the 27 cells around it (z, then y,
-// then x; within a cell by sorted slot) that lie within its reach, read as up to 9 rows of up
-// to three cells (grid.wgsl); adds the neighbourhood's velocities to `flow` (see `flow_of`).
-// The cells skipped hold no particle that would add anything.
-fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<f32>>) -> vec3<f32> {
+// Total force of the paper's law on the particle at sorted slot j and pa, over the 27 cells
+// around it (z, then y, then x; within a cell by sorted slot) that lie within its reach, read as
+// up to 9 rows of up to three cells (grid.wgsl); adds the neighbourhood's velocities to `flow`
+// (see `flow_of`). The cells skipped hold no particle that would add anything, and the particle
+// itself, which would add exactly zero, is skipped too.
+fn gather_paper(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<f32>>) -> vec3<f32> {
     let home = cell_coord(pa);
     let span = span_of(pa, home, gather_reach(ra));
     let contiguous = rows_contiguous(home);
@@ -212,9 +218,12 @@ fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<
             for (var piece = 0u; piece < pieces; piece++) {
                 let range = row_piece(home, dy, dz, xs, contiguous, piece);
                 for (var k = range.x; k < range.y; k++) {
-                    // The particle itself is among the candidates and adds exactly zero.
-                    force += contact_force(pa, va, ra, k);
-                    *flow += flow_of(pa, ra, k, sorted[k].pos_radius);
+                    if k == j {
+                        continue;
+                    }
+                    let pb = sorted[k].pos_radius;
+                    force += contact_force(pa, va, ra, k, pb);
+                    *flow += flow_of(pa, ra, k, pb);
                 }
             }
         }
@@ -222,12 +231,12 @@ fn gather_paper(pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<
     return force;
 }
 
-// The granular sums of the particle at sorted slot j over the same cells in the same order, and
-// its new history's contacts (up to CONTACT_SLOTS, the rest cleared; the step writes its spin).
-// The two laws have a loop each so that the paper's pays nothing for the granular one's state.
-fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -> GranularSums {
-    var remembered = history_in[sorted_values[j]];
-    let wa = remembered.spin;
+// The granular sums of the particle at sorted slot j over the same cells in the same order (itself
+// skipped), and its new history's contacts (up to CONTACT_SLOTS, the rest cleared; the step
+// writes its spin). `remembered` is its history from the last substep. The two laws have a loop
+// each so that the paper's pays nothing for the granular one's state.
+fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, remembered: ptr<function, ParticleHistory>) -> GranularSums {
+    let wa = (*remembered).spin;
     var kept = 0u;
     var cursor = 0u;
     var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38, vec4<f32>(0.0));
@@ -241,7 +250,10 @@ fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32) -
             for (var piece = 0u; piece < pieces; piece++) {
                 let range = row_piece(home, dy, dz, xs, contiguous, piece);
                 for (var k = range.x; k < range.y; k++) {
-                    granular_force(j, pa, va, wa, ra, inv_ma, k, &remembered, &kept, &cursor, &sums);
+                    if k == j {
+                        continue;
+                    }
+                    granular_force(j, pa, va, wa, ra, inv_ma, k, remembered, &kept, &cursor, &sums);
                 }
             }
         }

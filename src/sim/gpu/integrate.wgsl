@@ -41,21 +41,22 @@ fn step(
     var rest = 0.0;
     var flow = vec4<f32>(0.0);
     if sim.contact_model == CONTACT_GRANULAR {
-        var sums = gather_granular(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass);
+        var remembered = history_in[sorted_values[j]];
+        var sums = gather_granular(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass, &remembered);
         force = sums.force;
         if is_terrain(here) {
             add_ground(&sums, ground_support(here, p.pos_radius.xyz, r, inv_mass), r);
         }
-        history_out[j].spin = spin_response(history_in[sorted_values[j]].spin, sums, inv_mass, r);
-        rest = held_rest(history_in[sorted_values[j]].rest, sums.partner_rest);
+        history_out[j].spin = spin_response(remembered.spin, sums, inv_mass, r);
+        rest = held_rest(remembered.rest, sums.partner_rest);
         flow = sums.flow;
     } else {
-        force = gather_paper(p.pos_radius.xyz, p.vel_inv_mass.xyz, r, &flow);
+        force = gather_paper(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, &flow);
     }
     // The neighbourhood's mean velocity (the particle counts itself) for the depth-averaged laws.
     var mean_flow = p.vel_inv_mass.xyz;
-    if flow.w > 0.0 {
-        mean_flow = flow.xyz / flow.w;
+    if depth_averaged() {
+        mean_flow = (p.vel_inv_mass.xyz + flow.xyz) / (1.0 + flow.w);
     }
     var v = p.vel_inv_mass.xyz + (force * inv_mass + sim.gravity) * sim.dt;
     if is_terrain(here) {

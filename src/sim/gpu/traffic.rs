@@ -14,7 +14,7 @@ pub struct Workload {
     /// Particle slots stepped.
     pub particles: u64,
     /// Neighbour candidates the 27-cell gathers visit, summed over particles (the particle
-    /// itself included, as the kernels visit it).
+    /// itself excepted, as the kernels skip it).
     pub candidates: u64,
     /// The candidates that touch (each contact counted from both sides).
     pub contacts: u64,
@@ -83,12 +83,14 @@ pub enum Per {
     DepthParticle,
     /// Each particle over the bodies' broad-phase columns.
     BodyColumn,
-    /// Each particle and each other candidate within the neighbourhood's reach, with a
-    /// depth-averaged law only.
+    /// Each candidate within the neighbourhood's reach, with a depth-averaged law only.
     FlowNeighbour,
-    /// Each other candidate within the neighbourhood's reach, where the granular law reads the
+    /// Each candidate within the neighbourhood's reach, where the granular law reads the
     /// neighbours' rest clocks.
     NeighbourClock,
+    /// Each candidate within the neighbourhood's reach that does not touch, where the granular
+    /// law reads the neighbours' rest clocks.
+    ClockOnly,
 }
 
 /// One buffer's loads or stores in a pass.
@@ -147,11 +149,11 @@ pub const PASSES: [Pass; 4] = [
     },
     Pass {
         name: "scan",
-        entry_points: &["scan_blocks", "add_block_sums"],
+        entry_points: &["reduce_blocks", "scan_blocks"],
         accesses: &[
-            // Each level's blocks read and written once, then the sums added back (read and write)
-            // below the top level; the block sums are a 2,048th of that.
-            access("data", 2 * U32, 2 * U32, Per::TableEntry),
+            // Each element read for its block's total, then read and written by the block's scan;
+            // the block sums are a 2,048th of that.
+            access("data", 2 * U32, U32, Per::TableEntry),
             access("block_sums", 0, 0, Per::TableEntry),
         ],
     },
@@ -180,24 +182,24 @@ pub const PASSES: [Pass; 4] = [
         accesses: &[
             // The row pieces' ends.
             access("cell_start", U32, 0, Per::CellLookup),
-            // Each candidate's position; a touching one's velocity, and with the granular law
-            // its id (twice) and spin.
+            // Each candidate's position (the particle itself skipped); a touching one's velocity,
+            // and with the granular law its id (once) and spin.
             access("sorted", P / 2, 0, Per::Candidate),
             access("sorted", P / 2, 0, Per::Contact),
-            granular("sorted_values", 2 * U32, 0, Per::Contact),
+            granular("sorted_values", U32, 0, Per::Contact),
             granular("history_in", SPIN, 0, Per::Contact),
-            // A depth-averaged law's column velocity: the velocity of the particle and of each
-            // neighbour within reach; the granular law's rest clocks (id and clock) of those
-            // neighbours while baking.
+            // A depth-averaged law's column velocity: the velocity of each neighbour within reach
+            // (the particle's own is at hand); the granular law's rest clocks of those neighbours
+            // while baking (and the ids of those that do not touch).
             access("sorted", P / 2, 0, Per::FlowNeighbour),
-            granular("sorted_values", U32, 0, Per::NeighbourClock),
+            granular("sorted_values", U32, 0, Per::ClockOnly),
             granular("history_in", U32, 0, Per::NeighbourClock),
-            // The particle itself again for the integration, and its result.
+            // The particle itself for the integration, and its result.
             access("sorted", P, 0, Per::Particle),
             access("particles", 0, P, Per::Particle),
-            // Its remembered contacts and spin, and the new history.
-            granular("sorted_values", 2 * U32, 0, Per::Particle),
-            granular("history_in", H + SPIN, 0, Per::Particle),
+            // Its id, its remembered contacts, spin and rest clock, and the new history.
+            granular("sorted_values", U32, 0, Per::Particle),
+            granular("history_in", H, 0, Per::Particle),
             granular("history_out", 0, H, Per::Particle),
             // The terrain plane under the particle (4 corners); after the move only where it
             // crossed into another triangle, a few in a hundred a substep (not counted).
@@ -247,8 +249,9 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                     Per::DepthCell => 9 * w.particles * w.depth_averaged as u64,
                     Per::DepthParticle => w.particles * w.depth_averaged as u64,
                     Per::BodyColumn => w.body_columns,
-                    Per::FlowNeighbour => (w.particles + w.near) * w.depth_averaged as u64,
+                    Per::FlowNeighbour => w.near * w.depth_averaged as u64,
                     Per::NeighbourClock => w.near * w.neighbour_clocks as u64,
+                    Per::ClockOnly => w.near.saturating_sub(w.contacts) * w.neighbour_clocks as u64,
                 };
                 read += a.read * units;
                 written += a.written * units;
