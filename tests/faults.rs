@@ -55,7 +55,7 @@ fn too_few_storage_buffers_per_stage_is_refused() {
     // WebGPU's default of 8 storage buffers per stage is below the step's 15.
     let (device, _) = device_with(|l| l.max_storage_buffers_per_shader_stage = 8);
     let err = GpuSim::new(&device, grid(UVec3::splat(8)), 64).err().expect("the step binds 15");
-    assert_eq!(err, GpuSimError::TooFewStorageBuffers { needed: 15, max: 8 });
+    assert_eq!(err, GpuSimError::TooFewStorageBuffers { needed: 16, max: 8 });
 }
 
 /// Without any optional feature (no timestamp queries, no subgroups) the GPU path steps as the

@@ -156,3 +156,42 @@ fn the_oracle_counts_the_gathers_candidates() {
     cpu.build_grid();
     assert_eq!(cpu.gather_counts(&u), GatherCounts { contacts: 2 * 3 * 6 * 6 * 5, ..rows });
 }
+
+/// After substeps the sort counts the keys the step wrote instead of hashing the particles: the
+/// grid it builds equals the oracle's from the particles as read back, a few of them removed
+/// off the terrain's edge in the meantime.
+#[test]
+fn the_keys_the_step_writes_sort_as_the_hash_would() {
+    use crate::common::{flat, gpu, gpu_grid_arrays, uniform};
+    use bevy_avalanche::compute::read_buffer_blocking;
+    use bevy_avalanche::params::ActiveParams;
+    use bevy_avalanche::sim::gpu::GpuSim;
+    let g = gpu();
+    let grid = grid(UVec3::new(16, 8, 16));
+    let planes = flat(16);
+    let mut rng = Rng(15);
+    let mut ps: Vec<Particle> =
+        (0..3000).map(|_| particle(rng.vec3(Vec3::new(1.0, 0.5, 1.0), Vec3::new(15.0, 6.0, 15.0)), rng.vec3(Vec3::splat(-3.0), Vec3::splat(3.0)))).collect();
+    for (i, p) in ps.iter_mut().take(10).enumerate() {
+        *p = particle(Vec3::new(15.97, 0.5, 1.5 + i as f32), Vec3::new(30.0, 0.0, 0.0));
+    }
+    let n = ps.len() as u32;
+    let mut sim = GpuSim::new(&g.device, grid, n).unwrap();
+    sim.upload_terrain(&g.device, &planes).unwrap();
+    sim.write_particles(&g.queue, 0, &ps);
+    sim.write_uniform(&g.device, &g.queue, &uniform(&ActiveParams::default(), &grid, &planes, n), n).unwrap();
+    let mut encoder = g.device.create_command_encoder(&Default::default());
+    sim.encode_substeps(&mut encoder, 4);
+    g.queue.submit([encoder.finish()]);
+    let moved: Vec<Particle> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(&g.device, &g.queue, &sim.particles, n as u64 * 32).unwrap());
+    assert_eq!(moved.iter().filter(|p| !p.is_alive()).count(), 10, "the ten at the edge left the terrain");
+    let mut encoder = g.device.create_command_encoder(&Default::default());
+    sim.encode_grid(&mut encoder.begin_compute_pass(&Default::default()));
+    g.queue.submit([encoder.finish()]);
+    let got = gpu_grid_arrays(&sim);
+    let expected = cpu_grid(grid, &moved);
+    assert_eq!(got.keys, expected.keys, "sorted keys");
+    assert_eq!(got.values, expected.values, "sorted values (stability)");
+    assert_eq!(got.cell_start, expected.cell_start, "cell start");
+    assert!(got.sorted == expected.sorted, "the reorder");
+}

@@ -1,9 +1,9 @@
 //! The counting sort by cell that orders the particles every substep (hash.wgsl, the prefix scan,
-//! cells.wgsl): clear the cell table, hash and count, scan the counts into each cell's first
-//! sorted slot, scatter, put each cell in stable order and reorder the particles into it. Five
-//! dispatches where a radix sort of the cell ids took three or more per 4-bit digit, and a table
-//! whose ranges are exact for every cell (no stale entries to check), so a gather reads a row of
-//! three cells as one range.
+//! cells.wgsl): clear the cell table, hash and count (or count the keys the last step wrote),
+//! scan the counts into each cell's first sorted slot, scatter, put each cell in stable order and
+//! reorder the particles into it. Five dispatches where a radix sort of the cell ids took three or
+//! more per 4-bit digit, and a table whose ranges are exact for every cell (no stale entries to
+//! check), so a gather reads a row of three cells as one range.
 
 use super::kernels::Kernels;
 use crate::compute::scan::PrefixScan;
@@ -35,7 +35,8 @@ pub struct SortInputs<'a> {
 
 /// The counting sort's buffers and bind groups (one owner: [`super::GpuSim`]).
 pub struct CellSort {
-    /// Per slot of the previous order: its cell, or the dead key when removed.
+    /// Per slot of the previous order: its cell, or the dead key when removed (written by the
+    /// hash, or by the step for the next substep).
     pub cell_keys: wgpu::Buffer,
     /// The live slots of each cell in arrival order (the scatter's output).
     unordered: wgpu::Buffer,
@@ -49,6 +50,7 @@ pub struct CellSort {
     scan: PrefixScan,
     clear: wgpu::BindGroup,
     hash: wgpu::BindGroup,
+    count: wgpu::BindGroup,
     scatter: wgpu::BindGroup,
     order: wgpu::BindGroup,
 }
@@ -65,10 +67,11 @@ impl CellSort {
         let u = inputs.uniform;
         let clear = bind(device, &kernels.clear_cells, &[(0, u), (5, &cell_start)]);
         let scatter = bind(device, &kernels.scatter, &[(0, u), (1, &cell_keys), (2, &values), (5, &cell_start), (6, &unordered)]);
+        let count = bind(device, &kernels.count_keys, &[(0, u), (2, &cell_keys), (3, &values), (5, &cell_start)]);
         let scan = PrefixScan::with_kernels(device, &kernels.scan, &cell_start, table_len);
         // Placeholders until `bind` below.
         let (hash, order) = (clear.clone(), clear.clone());
-        let mut sort = Self { cell_keys, unordered, values, cell_start, scan, clear, hash, scatter, order };
+        let mut sort = Self { cell_keys, unordered, values, cell_start, scan, clear, hash, count, scatter, order };
         sort.bind(device, kernels, inputs);
         sort
     }
@@ -97,11 +100,17 @@ impl CellSort {
     }
 
     /// Records one sort of `particles` slots of the simulation's `grid`; the kernels sort in
-    /// `grid.for_slots(particles)`, whose dims the uniform carries.
-    pub fn encode(&self, pass: &mut wgpu::ComputePass, kernels: &Kernels, grid: &SimGrid, particles: u32, max_groups: u32) {
+    /// `grid.for_slots(particles)`, whose dims the uniform carries. With `kept_keys` it counts the
+    /// keys in `cell_keys` (the caller knows them to be the particles' own) instead of hashing the
+    /// particles.
+    pub fn encode(&self, pass: &mut wgpu::ComputePass, kernels: &Kernels, grid: &SimGrid, particles: u32, max_groups: u32, kept_keys: bool) {
         let groups = particles.div_ceil(WORKGROUP_SIZE);
         dispatch(pass, &kernels.clear_cells, &self.clear, cell_table_len(grid, particles).div_ceil(WORKGROUP_SIZE), max_groups);
-        dispatch(pass, &kernels.hash, &self.hash, groups, max_groups);
+        if kept_keys {
+            dispatch(pass, &kernels.count_keys, &self.count, groups, max_groups);
+        } else {
+            dispatch(pass, &kernels.hash, &self.hash, groups, max_groups);
+        }
         self.scan.encode(pass, max_groups);
         dispatch(pass, &kernels.scatter, &self.scatter, groups, max_groups);
         dispatch(pass, &kernels.order_cells, &self.order, groups, max_groups);

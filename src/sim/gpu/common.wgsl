@@ -111,3 +111,11 @@ fn cell_id(c: vec3<i32>) -> u32 {
     let g = vec3<u32>(c & (vec3<i32>(sim.grid_dims) - vec3<i32>(1)));
     return g.x + g.y * sim.grid_dims.x + g.z * sim.grid_dims.x * sim.grid_dims.y;
 }
+
+// A particle's sort key: its cell, or num_cells (after every cell) where it is not in the grid.
+fn sort_key(p: Particle) -> u32 {
+    if !in_grid(p) {
+        return sim.num_cells;
+    }
+    return cell_id(cell_coord(p.pos_radius.xyz));
+}

@@ -2,10 +2,13 @@
 // the particles hashed to it, then (sim.num_cells + t) the removed particles of tile t (the
 // particles i with i / WORKGROUP_SIZE == t), then one zero: an exclusive scan turns it into
 // every cell's first sorted slot, the removed ones after every live one, in tile order.
-// Also clears the flow depth field around each particle.
+// `hash` reads each particle for its key (and clears the flow depth field around it);
+// `count_keys` counts the keys the last step wrote for the particles it moved, which are the
+// keys `hash` would compute, when nothing else has written the particles since.
 
 @group(0) @binding(1) var<storage, read> particles: array<Particle>;
-// The cell of particle i (slot i in the previous order); num_cells for a removed (or non-finite) one.
+// The cell of particle i (slot i in the previous order); num_cells for a removed (or non-finite)
+// one (`sort_key`).
 @group(0) @binding(2) var<storage, read_write> cell_keys: array<u32>;
 // Particle i's arrival rank in its cell: unique, but in no particular order (scatter and
 // order_cells in cells.wgsl restore the stable order).
@@ -44,15 +47,10 @@ fn hash(
         return;
     }
     let p = particles[i];
-    if !in_grid(p) {
-        cell_keys[i] = sim.num_cells;
-        atomicAdd(&cell_counts[sim.num_cells + i / WORKGROUP_SIZE], 1u);
-        return;
-    }
-    let key = cell_id(cell_coord(p.pos_radius.xyz));
+    let key = sort_key(p);
     cell_keys[i] = key;
-    ranks[i] = atomicAdd(&cell_counts[key], 1u);
-    if depth_averaged() {
+    count(i, key);
+    if key < sim.num_cells && depth_averaged() {
         let c = depth_cell(p.pos_radius.xz);
         for (var dz = -1; dz <= 1; dz++) {
             for (var dx = -1; dx <= 1; dx++) {
@@ -62,5 +60,27 @@ fn hash(
                 }
             }
         }
+    }
+}
+
+@compute @workgroup_size(256)
+fn count_keys(
+    @builtin(workgroup_id) wg: vec3<u32>,
+    @builtin(num_workgroups) num_wg: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+) {
+    let i = thread_index(wg, num_wg, lid);
+    if i < sim.num_particles {
+        count(i, cell_keys[i]);
+    }
+}
+
+// Counts particle i under `key`: a live one gets its arrival rank in its cell, a removed one
+// adds to its tile's count.
+fn count(i: u32, key: u32) {
+    if key < sim.num_cells {
+        ranks[i] = atomicAdd(&cell_counts[key], 1u);
+    } else {
+        atomicAdd(&cell_counts[sim.num_cells + i / WORKGROUP_SIZE], 1u);
     }
 }

@@ -2,11 +2,20 @@
 // responses of the terrain and the rigid bodies applied before the position update (so a particle
 // held by friction does not creep), removal of particles that left the terrain or stopped being
 // finite, then penetration resolution (terrain, then bodies). Reads the sorted copy, writes the
-// canonical buffer in sorted order.
+// canonical buffer in sorted order, with each particle's sort key for the next substep's count.
 
 @group(0) @binding(5) var<storage, read_write> particles: array<Particle>;
+// The sort keys of `particles` (hash.wgsl's `cell_keys`), as the next substep's hash would
+// compute them.
+@group(0) @binding(3) var<storage, read_write> cell_keys: array<u32>;
 // [0]: removed off the terrain, [1]: removed as non-finite.
 @group(0) @binding(6) var<storage, read_write> counters: array<atomic<u32>, 4>;
+
+// Writes particle j after this substep, and its sort key.
+fn emit(j: u32, p: Particle) {
+    particles[j] = p;
+    cell_keys[j] = sort_key(p);
+}
 
 // A removed particle keeps its slot with a negative radius.
 fn removed(c: vec3<f32>, r: f32, v: vec3<f32>, inv_mass: f32) -> Particle {
@@ -27,12 +36,12 @@ fn step(
     let r = p.pos_radius.w;
     let inv_mass = p.vel_inv_mass.w;
     if !is_alive(p) {
-        particles[j] = p;
+        emit(j, p);
         return;
     }
     if !in_grid(p) {
         atomicAdd(&counters[1], 1u);
-        particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
+        emit(j, removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass));
         return;
     }
     let here_triangle = triangle_under(p.pos_radius.xyz);
@@ -66,7 +75,7 @@ fn step(
     let c = p.pos_radius.xyz + v * sim.dt;
     if !(finite3(c) && finite3(v)) {
         atomicAdd(&counters[1], 1u);
-        particles[j] = removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass);
+        emit(j, removed(vec3<f32>(0.0), r, vec3<f32>(0.0), inv_mass));
         return;
     }
     // Most substeps end over the triangle they began over: its plane is already known.
@@ -77,13 +86,13 @@ fn step(
     }
     if !is_terrain(there) {
         atomicAdd(&counters[0], 1u);
-        particles[j] = removed(c, r, v, inv_mass);
+        emit(j, removed(c, r, v, inv_mass));
         return;
     }
     if sim.contact_model == CONTACT_GRANULAR {
         history_out[j].rest = rest_time(rest, v);
     }
-    particles[j] = Particle(vec4<f32>(bodies_project(terrain_project(there, c, r), r), r), vec4<f32>(v, inv_mass));
+    emit(j, Particle(vec4<f32>(bodies_project(terrain_project(there, c, r), r), r), vec4<f32>(v, inv_mass)));
 }
 
 // A particle's rest clock as its neighbours hold it (s): the least of its own and theirs, so a

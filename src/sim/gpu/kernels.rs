@@ -19,7 +19,7 @@ pub use crate::sim::bodies::BODIES_WGSL;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 6] = [
-    ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["clear_cells", "hash"]),
+    ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["clear_cells", "hash", "count_keys"]),
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["scatter", "order_cells"]),
     ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
     ("avalanche blast", &[DISPATCH_WGSL, COMMON_WGSL, BLAST_WGSL], &["blast"]),
@@ -33,6 +33,7 @@ pub const MODULES: [(&str, &[&str], &[&str]); 6] = [
 pub struct Kernels {
     pub clear_cells: wgpu::ComputePipeline,
     pub hash: wgpu::ComputePipeline,
+    pub count_keys: wgpu::ComputePipeline,
     pub scatter: wgpu::ComputePipeline,
     pub order_cells: wgpu::ComputePipeline,
     pub step: wgpu::ComputePipeline,
@@ -52,6 +53,7 @@ impl Kernels {
         Ok(Self {
             clear_cells: next(),
             hash: next(),
+            count_keys: next(),
             scatter: next(),
             order_cells: next(),
             step: next(),

@@ -23,7 +23,7 @@ use cells::{CellSort, SortInputs};
 use kernels::Kernels;
 
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
-pub const STEP_STORAGE_BUFFERS: u32 = 15;
+pub const STEP_STORAGE_BUFFERS: u32 = 16;
 
 /// Why the GPU simulation cannot be built as configured.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -109,8 +109,15 @@ pub struct GpuSim {
     contact_model: u32,
     /// The rigid bodies the particles collide with (see [`GpuSim::upload_bodies`]).
     pub bodies: GpuBodies,
-    /// Slots in use, as last written by [`GpuSim::set_num_particles`].
+    /// Slots in use, as last written by [`GpuSim::write_uniform`].
     num_particles: u32,
+    /// Whether `cells.cell_keys` holds the sort keys of the slots in use as a step wrote them
+    /// (with the sort grid of those slots) and nothing has written the particles since: the next
+    /// sort then counts them instead of hashing the particles.
+    keys_kept: bool,
+    /// Whether the uniform's law is depth-averaged: the hash then also clears the flow depth
+    /// field around each particle, so every sort hashes.
+    depth_averaged: bool,
     /// Particle tags (a u32 per slot, `tags[parity]` in the particles' order, 4 B per slot
     /// twice), with the carry pass's bind groups by parity.
     tags: ([wgpu::Buffer; 2], [wgpu::BindGroup; 2]),
@@ -191,6 +198,8 @@ impl GpuSim {
             contact_model: 0,
             bodies: GpuBodies::new(device, 1, 1, 1),
             num_particles: 0,
+            keys_kept: false,
+            depth_averaged: false,
             tags: (tags, carry_groups),
         })
     }
@@ -264,6 +273,7 @@ impl GpuSim {
                     (0, &self.uniform),
                     (1, &self.sorted),
                     (2, &self.cells.cell_start),
+                    (3, &self.cells.cell_keys),
                     (4, heights),
                     (5, &self.particles),
                     (6, &self.counters),
@@ -430,6 +440,7 @@ impl GpuSim {
         if !particles.is_empty() {
             queue.write_buffer(&self.particles, first as u64 * std::mem::size_of::<Particle>() as u64, cast_slice(particles));
             self.mark_stale(first..first + particles.len() as u32);
+            self.keys_kept = false;
         }
     }
 
@@ -484,9 +495,12 @@ impl GpuSim {
             self.contact_model = u.contact_model;
             self.mark_stale(0..self.capacity);
         }
+        self.depth_averaged = crate::sim::cpu::depth_averaged(&u);
         if n != self.num_particles {
             self.cells.set_len(queue, &self.grid, n);
             self.num_particles = n;
+            // The sort grid follows the slots in use, and the new slots have no keys.
+            self.keys_kept = false;
         }
         Ok(())
     }
@@ -496,21 +510,28 @@ impl GpuSim {
     }
 
     /// The counting sort by cell and the reorder (everything before the force pass): clear the
-    /// cell table, hash and count, scan the counts into first slots, scatter, stable order.
+    /// cell table, hash and count (or count the keys the last step wrote), scan the counts into
+    /// first slots, scatter, stable order.
     pub fn encode_grid(&self, pass: &mut wgpu::ComputePass) {
+        self.encode_sort(pass, self.keys_kept);
+    }
+
+    fn encode_sort(&self, pass: &mut wgpu::ComputePass, keys_kept: bool) {
         let n = self.num_particles;
         if n == 0 {
             return;
         }
-        self.cells.encode(pass, &self.kernels, &self.grid, n, self.max_groups);
+        self.cells.encode(pass, &self.kernels, &self.grid, n, self.max_groups, keys_kept && !self.depth_averaged);
     }
 
     /// Encodes this frame's blasts on the slots in use (before its substeps, after its new
     /// particles are written).
-    pub fn encode_blasts(&self, device: &wgpu::Device, encoder: &mut wgpu::CommandEncoder, blasts: &[Blast]) {
+    pub fn encode_blasts(&mut self, device: &wgpu::Device, encoder: &mut wgpu::CommandEncoder, blasts: &[Blast]) {
         if blasts.is_empty() || self.num_particles == 0 {
             return;
         }
+        // A blast can leave a velocity that is no longer finite, which changes the key.
+        self.keys_kept = false;
         let buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("avalanche blasts"),
             contents: cast_slice(blasts),
@@ -534,6 +555,8 @@ impl GpuSim {
         self.dispatch(&mut pass, &self.kernels.bake, &groups[self.parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
         drop(pass);
         self.deposit_laid = true;
+        // Baked particles are removed: their keys change.
+        self.keys_kept = false;
     }
 
     /// Empties the deposit (the substeps stop reading it from the next uniform on).
@@ -569,14 +592,17 @@ impl GpuSim {
         };
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche substeps"), timestamp_writes: None });
         let mut parity = self.parity;
+        let mut keys_kept = self.keys_kept;
         for _ in 0..substeps {
-            self.encode_grid(&mut pass);
+            self.encode_sort(&mut pass, keys_kept);
             self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
             self.dispatch(&mut pass, &self.kernels.carry_tags, &self.tags.1[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
             parity = 1 - parity;
+            keys_kept = true;
         }
         drop(pass);
         self.parity = parity;
+        self.keys_kept = true;
     }
 }
 

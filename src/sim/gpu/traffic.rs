@@ -4,7 +4,9 @@
 //! A test holds each pass's list of storage buffers equal to the ones its WGSL entry points
 //! touch (from naga's analysis), so no buffer goes uncounted. On a real GPU most of the gather's
 //! candidate reads hit caches; the logical count is what the passes ask of the memory system and
-//! what shrinking the layout or the gather cuts.
+//! what shrinking the layout or the gather cuts. The figures are a substep's after the first of a
+//! run of substeps: the first after particles are written, blasted or baked hashes them instead of
+//! counting the keys the last step wrote (not counted).
 
 use super::super::layout::{Particle, ParticleHistory};
 
@@ -81,6 +83,8 @@ pub enum Per {
     DepthCell,
     /// Each particle, with a depth-averaged law only.
     DepthParticle,
+    /// Each particle, without a depth-averaged law (the sort counts the keys the step wrote).
+    KeptKey,
     /// Each particle over the bodies' broad-phase columns.
     BodyColumn,
     /// Each candidate within the neighbourhood's reach, with a depth-averaged law only.
@@ -136,10 +140,13 @@ pub struct Pass {
 pub const PASSES: [Pass; 4] = [
     Pass {
         name: "hash",
-        entry_points: &["clear_cells", "hash"],
+        entry_points: &["clear_cells", "hash", "count_keys"],
         accesses: &[
-            access("particles", P, 0, Per::Particle),
-            access("cell_keys", 0, U32, Per::Particle),
+            // The keys the step wrote are counted; a depth-averaged law hashes the particles
+            // instead, as it clears the flow depth around each.
+            access("cell_keys", U32, 0, Per::KeptKey),
+            access("particles", P, 0, Per::DepthParticle),
+            access("cell_keys", 0, U32, Per::DepthParticle),
             access("ranks", 0, U32, Per::Particle),
             // Cleared, then one atomic add (read and write) per particle.
             access("cell_counts", 0, U32, Per::TableEntry),
@@ -194,9 +201,10 @@ pub const PASSES: [Pass; 4] = [
             access("sorted", P / 2, 0, Per::FlowNeighbour),
             granular("sorted_values", U32, 0, Per::ClockOnly),
             granular("history_in", U32, 0, Per::NeighbourClock),
-            // The particle itself for the integration, and its result.
+            // The particle itself for the integration, and its result with its sort key.
             access("sorted", P, 0, Per::Particle),
             access("particles", 0, P, Per::Particle),
+            access("cell_keys", 0, U32, Per::Particle),
             // Its id, its remembered contacts, spin and rest clock, and the new history.
             granular("sorted_values", U32, 0, Per::Particle),
             granular("history_in", H, 0, Per::Particle),
@@ -248,6 +256,7 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                     Per::TableEntry => w.table_entries,
                     Per::DepthCell => 9 * w.particles * w.depth_averaged as u64,
                     Per::DepthParticle => w.particles * w.depth_averaged as u64,
+                    Per::KeptKey => w.particles * !w.depth_averaged as u64,
                     Per::BodyColumn => w.body_columns,
                     Per::FlowNeighbour => w.near * w.depth_averaged as u64,
                     Per::NeighbourClock => w.near * w.neighbour_clocks as u64,
