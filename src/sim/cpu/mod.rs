@@ -535,8 +535,9 @@ pub struct CpuSim {
     /// sorted order: what the gather reads of a partner's history, 16 bytes a particle instead
     /// of its whole 256-byte history.
     spin_rest: Vec<Vec4>,
-    /// The sort's (cell, slot) pairs, kept for the next substep.
-    pairs: Vec<u64>,
+    /// The sort key of each slot of `particles` (its cell, or the dead key), kept for the next
+    /// substep.
+    slot_keys: Vec<u32>,
     /// The particles and history the last substep replaced, kept to be written by the next.
     spare: (Vec<Particle>, Vec<ParticleHistory>, Vec<u32>),
 }
@@ -564,7 +565,7 @@ impl CpuSim {
             sorted: Vec::new(),
             lists: NeighbourLists::new(),
             spin_rest: Vec::new(),
-            pairs: Vec::new(),
+            slot_keys: Vec::new(),
             spare: Default::default(),
         }
     }
@@ -670,34 +671,43 @@ impl CpuSim {
     }
 
     /// Hash, stable sort by cell, every cell's first slot and reorder into `sorted` (Eqs. 1–2, §2).
+    /// A counting sort, as on the GPU: count each cell's particles, turn the counts into each
+    /// cell's end, then place the slots from the last, so each cell keeps its slots in order (a
+    /// stable sort by key).
     pub fn build_grid(&mut self) {
         let grid = self.grid.for_slots(self.particles.len() as u32);
         self.sort_grid = grid;
-        self.cell_start.resize(grid.num_cells() as usize + 1, 0);
         let dead = grid.dead_key();
         // The buffers are kept from substep to substep: allocating them anew costs page faults
         // for every one of their pages.
-        let mut pairs = std::mem::take(&mut self.pairs);
-        pairs.clear();
-        pairs.par_extend(self.particles.par_iter().enumerate().map(|(i, p)| {
-            let key = if in_grid(p) { grid.cell_id(grid.cell_coord(p.position())) } else { dead };
-            ((key as u64) << 32) | i as u64
-        }));
-        // Values are distinct, so sorting whole pairs equals a stable sort by key.
-        pairs.par_sort_unstable();
-        self.keys.clear();
-        self.keys.par_extend(pairs.par_iter().map(|&kv| (kv >> 32) as u32));
-        self.values.clear();
-        self.values.par_extend(pairs.par_iter().map(|&kv| kv as u32));
-        self.pairs = pairs;
-        // cell_start[c] = the slots with a key below c: the keys ascend, so step through them once.
-        let mut j = 0;
-        for (c, start) in self.cell_start.iter_mut().enumerate() {
-            while j < self.keys.len() && (self.keys[j] as usize) < c {
-                j += 1;
-            }
-            *start = j as u32;
+        let mut slot_keys = std::mem::take(&mut self.slot_keys);
+        slot_keys.clear();
+        slot_keys.par_extend(self.particles.par_iter().map(|p| if in_grid(p) { grid.cell_id(grid.cell_coord(p.position())) } else { dead }));
+        // One entry per cell and one for the removed (the dead key): counts, then each one's end,
+        // then, as the slots are placed, each one's first slot (the removed ones' is the live count).
+        let starts = &mut self.cell_start;
+        starts.clear();
+        starts.resize(grid.num_cells() as usize + 1, 0);
+        for &k in &slot_keys {
+            starts[k as usize] += 1;
         }
+        let mut end = 0;
+        for s in starts.iter_mut() {
+            end += *s;
+            *s = end;
+        }
+        let n = slot_keys.len();
+        self.keys.clear();
+        self.keys.resize(n, 0);
+        self.values.clear();
+        self.values.resize(n, 0);
+        for (i, &k) in slot_keys.iter().enumerate().rev() {
+            let start = &mut starts[k as usize];
+            *start -= 1;
+            self.keys[*start as usize] = k;
+            self.values[*start as usize] = i as u32;
+        }
+        self.slot_keys = slot_keys;
         let particles = &self.particles;
         self.sorted.clear();
         self.sorted.par_extend(self.values.par_iter().map(|&i| particles[i as usize]));
