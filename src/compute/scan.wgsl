@@ -22,8 +22,18 @@ var<workgroup> totals: array<u32, WORKGROUP_SIZE>;
 // Elements of a block each thread scans in sequence.
 const ITEMS: u32 = SCAN_BLOCK / WORKGROUP_SIZE;
 
-// Each block's total: each thread sums its ITEMS elements (coalesced), then the 256 sums are
-// halved in a tree.
+// Element k·WORKGROUP_SIZE + lid of the block that starts at `base` (so a workgroup's loads are
+// coalesced), 0 past the level's end.
+fn element(base: u32, k: u32, lid: u32) -> u32 {
+    let e = base + k * WORKGROUP_SIZE + lid;
+    if e < level.len {
+        return data[e];
+    }
+    return 0u;
+}
+
+// Each block's total: each thread sums its ITEMS elements, then the 256 sums are halved in a
+// tree.
 @compute @workgroup_size(256)
 fn reduce_blocks(
     @builtin(workgroup_id) wg: vec3<u32>,
@@ -34,10 +44,7 @@ fn reduce_blocks(
     let base = block * SCAN_BLOCK;
     var run = 0u;
     for (var k = 0u; k < ITEMS; k++) {
-        let e = base + k * WORKGROUP_SIZE + lid;
-        if e < level.len {
-            run += data[e];
-        }
+        run += element(base, k, lid);
     }
     totals[lid] = run;
     workgroupBarrier();
@@ -65,12 +72,7 @@ fn scan_blocks(
     let block = group_index(wg, num_wg);
     let base = block * SCAN_BLOCK;
     for (var k = 0u; k < ITEMS; k++) {
-        let e = base + k * WORKGROUP_SIZE + lid;
-        var v = 0u;
-        if e < level.len {
-            v = data[e];
-        }
-        temp[k * WORKGROUP_SIZE + lid] = v;
+        temp[k * WORKGROUP_SIZE + lid] = element(base, k, lid);
     }
     workgroupBarrier();
     // Exclusive scan of this thread's run, in place; its total.
