@@ -762,8 +762,8 @@ impl CpuSim {
         for_each_row_piece(&self.sort_grid, &self.cell_start, pa, reach, |range| range.filter(|&k| k != j).for_each(&mut visit));
     }
 
-    /// Sum of contact forces on the particle at sorted slot `j` from the others, as on the GPU. With the granular law, also the torque, what resists rolling and the
-    /// new contact history (its spin is set by the step; its `rest` holds the least rest time of a
+    /// Sum of contact forces on the particle at sorted slot `j` from the others, as on the GPU.
+    /// With the granular law, also the torque, what resists rolling and the new contact history (its spin is set by the step; its `rest` holds the least rest time of a
     /// neighbour within [`NEIGHBOUR_REACH`] in the last substep, `f32::MAX` for none, until the step
     /// sets it). Last, for the depth-averaged laws, the mean velocity of the particle and its
     /// neighbours within [`NEIGHBOUR_REACH`] in the last substep (else its own).
