@@ -34,7 +34,8 @@ def fmt(v, spec=".2f"):
     return "—" if v is None else format(v, spec)
 
 
-print(f"Adapter: {adapter}. Million particle-steps per second; bytes per particle (B/p) and moved per particle-step (B/p-step) on the GPU.\n")
+staging = "staging its candidates" if bed["paper"] and bed["paper"][0].get("gpu_staging") else "not staging"
+print(f"Adapter: {adapter}, the step {staging}. Million particle-steps per second; bytes per particle (B/p) and moved per particle-step (B/p-step) on the GPU.\n")
 print("| particles | law | GPU | CPU | GPU/CPU | LAMMPS | CPU/LAMMPS | B/p (+ history) | B/p-step |")
 print("|---|---|---|---|---|---|---|---|---|")
 for law in ("paper", "granular"):

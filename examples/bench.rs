@@ -35,12 +35,16 @@ struct Args {
     /// ones baked into the deposit or resting as particles (what baking saves).
     #[arg(long)]
     baking: Option<u32>,
+    /// Whether the GPU step stages its tiles' candidates in workgroup memory (default: unless
+    /// the adapter is a CPU, as an app's).
+    #[arg(long)]
+    staging: Option<bool>,
 }
 
 fn main() {
     let args = Args::parse();
     let preset = if args.paper { SnowPreset::PAPER } else { SnowPreset::DRY_ICY };
-    let rows = match run_bench(&args.sizes, args.seconds, Paths { gpu: !args.no_gpu, cpu: !args.no_cpu }, preset) {
+    let rows = match run_bench(&args.sizes, args.seconds, Paths { gpu: !args.no_gpu, cpu: !args.no_cpu, gpu_staging: args.staging }, preset) {
         Ok(rows) => rows,
         Err(err) => {
             eprintln!("benchmark: {err}");
@@ -52,7 +56,8 @@ fn main() {
     } else {
         println!("{} · CPU oracle on {} threads · Mps/s = million particle-steps per second", rows[0].adapter, rayon::current_num_threads());
         print!("{}", table(&rows));
-        println!("GPU substep traffic, bytes read/written per particle-step (every storage load and store, before caches):");
+        let staging = if rows[0].gpu_staging { "staging its candidates" } else { "not staging" };
+        println!("GPU substep traffic, the step {staging}, bytes read/written per particle-step (every storage load and store, before caches):");
         print!("{}", traffic_table(&rows));
         if !args.paper {
             println!("granular contact history: {} B/particle more on the GPU", bevy_avalanche::sim::gpu::history_bytes_per_particle());

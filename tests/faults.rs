@@ -31,13 +31,14 @@ fn device_with(limit: impl FnOnce(&mut wgpu::Limits)) -> (wgpu::Device, wgpu::Qu
 #[test]
 fn a_kernel_the_device_refuses_is_an_error_naming_it() {
     let g = gpu();
-    let err = compile(&g.device, "broken module", &["@compute @workgroup_size(1) fn main( {"], &["main"]).expect_err("a WGSL syntax error");
+    let err = compile(&g.device, "broken module", &["@compute @workgroup_size(1) fn main( {"], &["main"], Default::default()).expect_err("a WGSL syntax error");
     assert_eq!(err.label, "broken module");
     assert!(!err.message.is_empty());
-    let err = compile(&g.device, "no such entry", &["@compute @workgroup_size(1) fn main() {}"], &["absent"]).expect_err("a missing entry point");
+    let err =
+        compile(&g.device, "no such entry", &["@compute @workgroup_size(1) fn main() {}"], &["absent"], Default::default()).expect_err("a missing entry point");
     assert_eq!(err.label, "no such entry");
     // The device goes on working.
-    assert!(compile(&g.device, "fine", &["@compute @workgroup_size(1) fn main() {}"], &["main"]).is_ok());
+    assert!(compile(&g.device, "fine", &["@compute @workgroup_size(1) fn main() {}"], &["main"], Default::default()).is_ok());
 }
 
 #[test]
@@ -48,13 +49,25 @@ fn too_little_workgroup_storage_refuses_the_kernels() {
     assert_eq!(err.label, "avalanche scan", "{err}");
     let err = GpuSim::new(&device, grid(UVec3::splat(8)), 64).err().expect("no simulation without its kernels");
     assert!(matches!(err, GpuSimError::Kernels(_)), "{err}");
+    // The staging step keeps its staged candidates and their bookkeeping within WebGPU's 16 KiB,
+    // and needs nearly all of them: below, staging is refused, and the kernels an adapter gets
+    // by default do not stage.
+    use bevy_avalanche::sim::gpu::kernels::STAGING_WORKGROUP_BYTES;
+    assert!((15 * 1024..=16 * 1024).contains(&STAGING_WORKGROUP_BYTES));
+    let (device, _) = device_with(|l| l.max_compute_workgroup_storage_size = 16 * 1024);
+    assert!(Kernels::with_staging(&device, true).is_ok_and(|k| k.stages));
+    let (device, _) = device_with(|l| l.max_compute_workgroup_storage_size = 15 * 1024);
+    let err = Kernels::with_staging(&device, true).err().expect("the staging step needs more than 15 KiB");
+    assert_eq!(err.label, "avalanche step", "{err}");
+    assert!(!Kernels::stages_on(&device));
+    assert!(Kernels::new(&device).is_ok_and(|k| !k.stages));
 }
 
 #[test]
 fn too_few_storage_buffers_per_stage_is_refused() {
-    // WebGPU's default of 8 storage buffers per stage is below the step's 15.
+    // WebGPU's default of 8 storage buffers per stage is below the step's 16.
     let (device, _) = device_with(|l| l.max_storage_buffers_per_shader_stage = 8);
-    let err = GpuSim::new(&device, grid(UVec3::splat(8)), 64).err().expect("the step binds 15");
+    let err = GpuSim::new(&device, grid(UVec3::splat(8)), 64).err().expect("the step binds 16");
     assert_eq!(err, GpuSimError::TooFewStorageBuffers { needed: 16, max: 8 });
 }
 
@@ -115,7 +128,7 @@ fn capacity_at_the_binding_limit_fits_and_one_past_is_refused() {
 fn the_benchmark_refuses_a_size_past_the_limits_in_its_row() {
     let (device, queue, info) = headless_device_with(|l| l.max_storage_buffer_binding_size = 1 << 20).expect("a device with lowered limits");
     // The granular history is 128 B a slot: 4,096 slots fit a 1 MiB binding, 16,384 do not.
-    let paths = avalanche_run::bench::Paths { gpu: true, cpu: false };
+    let paths = avalanche_run::bench::Paths { gpu: true, cpu: false, gpu_staging: None };
     let rows = avalanche_run::bench::run_bench_on(&device, &queue, &info, &[4096, 16_384], 0.05, paths, bevy_avalanche::params::SnowPreset::DRY_ICY)
         .expect("the benchmark runs");
     assert_eq!(rows.len(), 2);

@@ -149,12 +149,41 @@ fn the_oracle_counts_the_gathers_candidates() {
     assert_eq!(cpu.sort_grid, cpu.grid);
     // Within 1.25·(r_a + r_b) = 1.25 m lie the face neighbours alone (edge ones are 1.40–1.42 m
     // away).
-    let rows = GatherCounts { candidates: 16u64.pow(3) - 216, contacts: 0, near: 2 * 3 * 6 * 6 * 5, lookups: 216 * 9 * 2 };
-    assert_eq!(cpu.gather_counts(&u), rows);
+    let visits = |c: GatherCounts| (c.candidates, c.contacts, c.near, c.lookups);
+    let rows = (16u64.pow(3) - 216, 0, 2 * 3 * 6 * 6 * 5, 216 * 9 * 2);
+    assert_eq!(visits(cpu.gather_counts(&u)), rows);
     cpu.clear();
     cpu.append(&lattice(0.99));
     cpu.build_grid();
-    assert_eq!(cpu.gather_counts(&u), GatherCounts { contacts: 2 * 3 * 6 * 6 * 5, ..rows });
+    assert_eq!(visits(cpu.gather_counts(&u)), (rows.0, 2 * 3 * 6 * 6 * 5, rows.2, rows.3));
+}
+
+/// What a tile of the step stages, counted by the oracle's twin of the staging: a 3 × 3 × 3 block
+/// with one particle per cell is one tile, and every particle of it is a candidate of another, so
+/// the tile stages exactly its own 27 slots, and every candidate (per axis 2 cells at the faces
+/// and 3 inside: 7³ in all, less the particles themselves) is read there. The same holds with the
+/// block across the grid's x wrap, where rows split into cells.
+#[test]
+fn the_oracle_counts_what_a_tile_stages() {
+    use crate::common::{flat, uniform};
+    use bevy_avalanche::params::ActiveParams;
+    use bevy_avalanche::sim::cpu::CpuSim;
+    let g = grid(UVec3::splat(8));
+    let u = uniform(&ActiveParams::default(), &g, &flat(4), 27);
+    for corner in [Vec3::splat(1.5), Vec3::new(-0.5, 1.5, 1.5)] {
+        let block: Vec<Particle> =
+            (0..27u32).map(|i| particle(corner + Vec3::new((i % 3) as f32, (i / 3 % 3) as f32, (i / 9) as f32) * 1.002, Vec3::ZERO)).collect();
+        let mut cpu = CpuSim::new(g, 27);
+        cpu.append(&block);
+        cpu.build_grid();
+        let counts = cpu.gather_counts(&u);
+        let sort = cpu.sort_grid.dims;
+        assert_eq!(
+            (counts.candidates, counts.staged_candidates, counts.staged_slots),
+            (7u64.pow(3) - 27, 7u64.pow(3) - 27, 27),
+            "block at {corner}, sort grid {sort}"
+        );
+    }
 }
 
 /// After substeps the sort counts the keys the step wrote instead of hashing the particles: the

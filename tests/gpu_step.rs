@@ -140,3 +140,46 @@ fn tags_follow_their_particles_on_both_paths() {
     let worst = by_tag[0].iter().zip(&by_tag[1]).map(|(a, b)| a.distance(*b)).fold(0.0, f32::max);
     assert!(worst < 1e-3, "the particle of each tag on the GPU is the CPU's: {worst} m apart");
 }
+
+/// The step staging its tiles' candidates in workgroup memory (as on hardware adapters) gives the
+/// same particles and contact history, bit for bit, as the step reading them from storage (as on
+/// lavapipe): it reads the same candidates in the same order. The scene has tiles of both kinds
+/// (by the oracle's twin of the staging): the flow's, and those of a block packed with 27 small
+/// particles a cell, whose candidates overflow the staged copy.
+#[test]
+fn a_staging_step_gives_the_bits_of_one_reading_storage() {
+    use bevy::math::Vec3;
+    use bevy_avalanche::sim::cpu::CpuSim;
+    use bevy_avalanche::sim::gpu::kernels::Kernels;
+    use bevy_avalanche::sim::headless::HeadlessSim;
+    let voellmy = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
+    let (planes, mut particles) = dense_flow(12.0);
+    let (r, spacing) = (0.16, 0.33);
+    for i in 0..12u32.pow(3) {
+        let at = Vec3::new(80.0, 34.0, 60.0) + Vec3::new((i % 12) as f32, (i / 12 % 12) as f32, (i / 144) as f32) * spacing;
+        particles.push(Particle::new(at, Vec3::ZERO, r, 157.0 * (r / 0.5f32).powi(3)));
+    }
+    let g = grid(UVec3::new(64, 32, 64));
+    let n = particles.len() as u32;
+    let gpu = crate::common::gpu();
+    let kernels = [false, true].map(|stages| Kernels::with_staging(&gpu.device, stages).unwrap());
+    for preset in [SnowPreset::PAPER, voellmy] {
+        let a = ActiveParams::try_new(preset.dem, preset.terrain, Default::default(), 157.0).unwrap();
+        let u = uniform(&a, &g, &planes, n);
+        let mut oracle = CpuSim::new(g, n);
+        oracle.append(&particles);
+        oracle.build_grid();
+        let counts = oracle.gather_counts(&u);
+        assert!(0 < counts.staged_candidates && counts.staged_candidates < counts.candidates, "tiles of both kinds: {counts:?}");
+        let [plain, staged] = kernels.each_ref().map(|k| {
+            let mut sim = HeadlessSim::gpu_with(gpu.device.clone(), gpu.queue.clone(), Some(k), g, n, &planes, u).unwrap();
+            sim.add(&particles);
+            sim.step(24);
+            sim.state().unwrap()
+        });
+        let moved = plain.particles.iter().filter(|p| p.is_alive()).zip(&particles).filter(|(p, q)| p.position().distance(q.position()) > 0.01).count();
+        assert!(moved > particles.len() / 2, "the snow moved: {moved}");
+        assert!(bytemuck::cast_slice::<_, u32>(&plain.particles) == bytemuck::cast_slice::<_, u32>(&staged.particles), "particles, bit for bit");
+        assert!(bytemuck::cast_slice::<_, u32>(&plain.history) == bytemuck::cast_slice::<_, u32>(&staged.history), "contact history, bit for bit");
+    }
+}

@@ -33,10 +33,12 @@ fn every_module_validates() {
     }
 }
 
-/// The workgroup storage checked against the device's limit is the most any kernel declares
-/// (naga's layout of each module's `var<workgroup>` globals), and the scan's exactly.
+/// The workgroup storage checked against the device's limit (naga's layout of each module's
+/// `var<workgroup>` globals): the scan's exactly, which every device needs, and the staging
+/// step's exactly, the most any kernel declares, which `Kernels` checks before it stages.
 #[test]
 fn workgroup_storage_is_the_most_any_kernel_declares() {
+    use bevy_avalanche::sim::gpu::kernels::STAGING_WORKGROUP_BYTES;
     let mut most = 0;
     for (label, parts, _) in all_modules() {
         let module = parse(parts);
@@ -46,9 +48,12 @@ fn workgroup_storage_is_the_most_any_kernel_declares() {
         if label == scan::MODULE.0 {
             assert_eq!(bytes, scan::WORKGROUP_STORAGE_BYTES);
         }
+        if label == "avalanche step" {
+            assert_eq!(bytes, STAGING_WORKGROUP_BYTES);
+        }
         most = most.max(bytes);
     }
-    assert_eq!(most, scan::WORKGROUP_STORAGE_BYTES);
+    assert_eq!(most, STAGING_WORKGROUP_BYTES);
 }
 
 /// (member name, byte offset) pairs and the size of a WGSL struct.

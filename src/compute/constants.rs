@@ -19,6 +19,15 @@ shared_constants! {
     WORKGROUP_SIZE: u32 [u32] = 256;
     /// Elements one workgroup of the prefix scan handles.
     SCAN_BLOCK: u32 [u32] = 2048;
+    /// Threads per workgroup of the step: the sorted slots of one tile, whose gathers share
+    /// one staged copy of their candidates' positions (`sim::cpu::staging`).
+    STEP_TILE: u32 [u32] = 64;
+    /// Candidate positions a tile of the step stages in workgroup memory (16 B each): with the
+    /// staging's bookkeeping (1.4 KiB), within wgpu's default 16 KiB of workgroup storage.
+    STAGED_SLOTS: u32 [u32] = 928;
+    /// The intervals a tile stages its candidates in before merging them: one per row (dy, dz)
+    /// of the 27-cell gather and per wrap of that row in y, in z and (one cell's) in x.
+    STAGE_KEYS: u32 [u32] = 72;
     /// Terrain friction law, as stored in `SimUniform::friction_law`: viscous (the paper's).
     FRICTION_VISCOUS: u32 [u32] = 0;
     /// Friction law: Coulomb.

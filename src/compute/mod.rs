@@ -114,7 +114,13 @@ pub fn scoped<T>(device: &wgpu::Device, f: impl FnOnce() -> T) -> (T, Option<wgp
 
 /// Compiles one WGSL module (its `parts` joined) and a pipeline per entry point, layouts derived
 /// from the shader; what the device refuses is returned rather than raised.
-pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&str]) -> Result<Vec<wgpu::ComputePipeline>, KernelError> {
+pub fn compile(
+    device: &wgpu::Device,
+    label: &str,
+    parts: &[&str],
+    entries: &[&str],
+    options: wgpu::PipelineCompilationOptions,
+) -> Result<Vec<wgpu::ComputePipeline>, KernelError> {
     let (pipelines, error) = scoped(device, || {
         let source = wgpu::ShaderSource::Wgsl(Cow::Owned(wgsl_source(parts)));
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source });
@@ -127,7 +133,7 @@ pub fn compile(device: &wgpu::Device, label: &str, parts: &[&str], entries: &[&s
                     layout: None,
                     module: &module,
                     entry_point: Some(entry),
-                    compilation_options: Default::default(),
+                    compilation_options: options.clone(),
                     cache: None,
                 })
             })

@@ -58,7 +58,7 @@ impl ScanKernels {
         if needed > max {
             return Err(KernelError { label: label.into(), message: format!("needs {needed} bytes of workgroup storage; the device allows {max}") });
         }
-        let mut pipelines = compile(device, label, parts, entries)?.into_iter();
+        let mut pipelines = compile(device, label, parts, entries, Default::default())?.into_iter();
         Ok(Self { reduce_blocks: pipelines.next().expect("reduce_blocks"), scan_blocks: pipelines.next().expect("scan_blocks") })
     }
 }

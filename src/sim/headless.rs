@@ -4,6 +4,7 @@
 
 use super::bodies::scene::BodyScene;
 use super::cpu::CpuSim;
+use super::gpu::kernels::Kernels;
 use super::gpu::{GpuSim, GpuSimError, TAG_BYTES};
 use super::grid::SimGrid;
 use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZONE_COUNTED, ZoneRemovals};
@@ -81,7 +82,24 @@ impl<'a> HeadlessSim<'a> {
         planes: &'a TerrainPlanes,
         uniform: SimUniform,
     ) -> Result<Self, HeadlessError> {
-        let mut sim = GpuSim::new(&device, grid, capacity)?;
+        Self::gpu_with(device, queue, None, grid, capacity, planes, uniform)
+    }
+
+    /// [`HeadlessSim::gpu_on`] with pipelines compiled before (`Kernels::new` or
+    /// `Kernels::with_staging` on the same device), or compiled here for `None`.
+    pub fn gpu_with(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        kernels: Option<&Kernels>,
+        grid: SimGrid,
+        capacity: u32,
+        planes: &'a TerrainPlanes,
+        uniform: SimUniform,
+    ) -> Result<Self, HeadlessError> {
+        let mut sim = match kernels {
+            Some(kernels) => GpuSim::with_kernels(&device, kernels, grid, capacity)?,
+            None => GpuSim::new(&device, grid, capacity)?,
+        };
         sim.upload_terrain(&device, planes)?;
         sim.reset_counters(&queue);
         let mut out = Self { engine: Engine::Gpu { sim: Box::new(sim), device, queue }, planes, uniform, slots: 0, next_tag: 0 };

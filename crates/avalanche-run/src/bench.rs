@@ -10,6 +10,7 @@ use bevy_avalanche::compute::headless_device;
 use bevy_avalanche::params::ActiveParams;
 use bevy_avalanche::sim::build_uniform;
 use bevy_avalanche::sim::cpu::CpuSim;
+use bevy_avalanche::sim::gpu::kernels::Kernels;
 use bevy_avalanche::sim::gpu::traffic::{PassTraffic, Workload, substep_traffic};
 use bevy_avalanche::sim::gpu::{history_bytes_per_particle, state_bytes};
 use bevy_avalanche::sim::grid::SimGrid;
@@ -42,6 +43,8 @@ pub struct BenchRow {
     pub gpu_bytes_per_particle: f64,
     /// GPU memory per particle of the granular law's contact history (bytes; 0 with the paper's).
     pub gpu_history_bytes_per_particle: f64,
+    /// Whether the GPU step staged its tiles' candidates (and the traffic counts it so).
+    pub gpu_staging: bool,
     /// Bytes the GPU substep reads and writes, per pass (see `sim::gpu::traffic`).
     pub gpu_traffic: Vec<PassTraffic>,
     /// Those bytes over all passes, per particle-step.
@@ -91,8 +94,9 @@ fn time_gpu(
     u: SimUniform,
     particles: &[Particle],
     seconds: f64,
+    kernels: &Kernels,
 ) -> Result<PathTiming, String> {
-    let mut headless = HeadlessSim::gpu_on(device.clone(), queue.clone(), grid, n, planes, u).map_err(|e| e.to_string())?;
+    let mut headless = HeadlessSim::gpu_with(device.clone(), queue.clone(), Some(kernels), grid, n, planes, u).map_err(|e| e.to_string())?;
     headless.add(particles);
     let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
     let submit = |encode: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
@@ -118,6 +122,9 @@ fn time_gpu(
 pub struct Paths {
     pub gpu: bool,
     pub cpu: bool,
+    /// Whether the GPU step stages its candidates (`Kernels::with_staging`); `None` for the
+    /// adapter's default (`Kernels::stages_on`).
+    pub gpu_staging: Option<bool>,
 }
 
 /// Measures each size for about `seconds` per path and phase.
@@ -138,6 +145,8 @@ pub fn run_bench_on(
     preset: bevy_avalanche::params::SnowPreset,
 ) -> Result<Vec<BenchRow>, String> {
     let active = ActiveParams { dem: preset.dem, terrain: preset.terrain, ..ActiveParams::default() };
+    let staging = paths.gpu_staging.unwrap_or_else(|| Kernels::stages_on(device));
+    let kernels = if paths.gpu { Some(Kernels::with_staging(device, staging).map_err(|e| e.to_string())?) } else { None };
     let mut rows = Vec::new();
     for &n in sizes {
         let (map, particles) = dense_bed(n, 0.5, 20.0);
@@ -145,7 +154,7 @@ pub fn run_bench_on(
         let grid = grid_for(n);
         let u = build_uniform(&active, &grid, &planes, n);
         // A size past the device's limits is a row that says so, not the end of the benchmark.
-        let (gpu, gpu_refused) = match paths.gpu.then(|| time_gpu(device, queue, grid, n, &planes, u, &particles, seconds)) {
+        let (gpu, gpu_refused) = match kernels.as_ref().map(|k| time_gpu(device, queue, grid, n, &planes, u, &particles, seconds, k)) {
             Some(Err(why)) => (None, Some(why)),
             timed => (timed.and_then(Result::ok), None),
         };
@@ -160,13 +169,14 @@ pub fn run_bench_on(
         // The traffic of a substep of the bed as laid (the oracle counts the gather's candidates).
         let mut oracle = CpuSim::new(grid, n);
         oracle.append(&particles);
-        let gpu_traffic = substep_traffic(&Workload::of(&mut oracle, &u));
+        let gpu_traffic = substep_traffic(&Workload::of(&mut oracle, &u, staging));
         rows.push(BenchRow {
             particles: n,
             adapter: info.name.clone(),
             gpu,
             gpu_refused,
             cpu,
+            gpu_staging: staging,
             gpu_bytes_per_particle: state_bytes(&grid, n) as f64 / n as f64,
             gpu_history_bytes_per_particle: if u.contact_model == CONTACT_GRANULAR { history_bytes_per_particle() as f64 } else { 0.0 },
             gpu_bytes_per_particle_step: bytes_per_particle_step(&gpu_traffic, n),

@@ -81,7 +81,8 @@ pub struct MesherKernels {
 impl MesherKernels {
     /// Compiles the mesher's modules and the prefix scan.
     pub fn new(device: &wgpu::Device) -> Result<Self, KernelError> {
-        let pipelines = MODULES.iter().map(|(label, parts, entries)| compile(device, label, parts, entries)).collect::<Result<Vec<_>, _>>()?;
+        let pipelines =
+            MODULES.iter().map(|(label, parts, entries)| compile(device, label, parts, entries, Default::default())).collect::<Result<Vec<_>, _>>()?;
         Ok(Self { pipelines: pipelines.into_iter().flatten().collect(), scan: ScanKernels::new(device)? })
     }
 }

@@ -11,6 +11,7 @@ use bevy::math::{IVec2, IVec3, Vec2, Vec3, Vec3A, Vec4, Vec4Swizzles};
 use rayon::prelude::*;
 
 pub mod lists;
+pub mod staging;
 
 use self::lists::{CellOrder, NeighbourLists, PartnerBuf};
 use super::bake::{depth_counts, held_rest, rest_time};
@@ -25,7 +26,7 @@ use super::layout::{
     ZONE_COUNTED, ZoneRemovals, zone_place,
 };
 use super::response::{CONTACT_SKIN, normal_response};
-use crate::compute::constants::{NEIGHBOUR_REACH, SPAN_SLACK};
+use crate::compute::constants::{NEIGHBOUR_REACH, SPAN_SLACK, STEP_TILE};
 use crate::terrain::TerrainPlanes;
 
 /// Whether a particle takes part in contacts (twin of `in_grid` in common.wgsl).
@@ -282,19 +283,37 @@ pub fn gather_reach(u: &SimUniform, ra: f32) -> f32 {
 /// no particle within `reach`.
 #[inline]
 pub fn for_each_row_piece(grid: &SimGrid, cell_start: &[u32], p: Vec3, reach: f32, mut visit: impl FnMut(std::ops::Range<usize>)) {
+    for_each_keyed_row_piece(grid, cell_start, p, reach, |_, range| visit(range));
+}
+
+/// Whether the cells x − 1, x, x + 1 of every row around `home` have consecutive ids (x − 1 and
+/// x + 1 do not wrap); twin of `rows_contiguous` in grid.wgsl.
+#[inline]
+pub fn rows_contiguous(grid: &SimGrid, home: IVec3) -> bool {
+    let gx = home.x & (grid.dims.x as i32 - 1);
+    gx >= 1 && gx + 1 < grid.dims.x as i32
+}
+
+/// [`for_each_row_piece`], with each piece's staging key (< `STAGE_KEYS`, twin of
+/// `stage_key` in stage.wgsl): pieces of one key lie in one interval of the cell order whose
+/// particles sit near the particle's own cell, so a tile's pieces of one key span few slots.
+#[inline]
+pub fn for_each_keyed_row_piece(grid: &SimGrid, cell_start: &[u32], p: Vec3, reach: f32, mut visit: impl FnMut(usize, std::ops::Range<usize>)) {
     let home = grid.cell_coord(p);
     let span = Span::new(grid, p, home, reach);
-    let gx = home.x & (grid.dims.x as i32 - 1);
-    let contiguous = gx >= 1 && gx + 1 < grid.dims.x as i32;
+    let contiguous = rows_contiguous(grid, home);
+    let g = home & (grid.dims.as_ivec3() - IVec3::ONE);
+    let wraps = |c: i32, axis: u32| (c < 0 || c >= axis as i32) as usize;
     for dz in -1..=1 {
         for dy in -1..=1 {
             let Some((lo, hi)) = span.row(dy, dz) else { continue };
+            let key = ((dz + 1) * 3 + dy + 1) as usize * 8 + wraps(g.y + dy, grid.dims.y) * 4 + wraps(g.z + dz, grid.dims.z) * 2;
             if contiguous {
                 let first = grid.cell_id(home + IVec3::new(-1, dy, dz)) as usize;
-                visit(cell_start[first + (lo + 1) as usize] as usize..cell_start[first + (hi + 2) as usize] as usize);
+                visit(key, cell_start[first + (lo + 1) as usize] as usize..cell_start[first + (hi + 2) as usize] as usize);
             } else {
                 for dx in lo..=hi {
-                    visit(cell_range(cell_start, grid.cell_id(home + IVec3::new(dx, dy, dz))));
+                    visit(key + wraps(g.x + dx, grid.dims.x), cell_range(cell_start, grid.cell_id(home + IVec3::new(dx, dy, dz))));
                 }
             }
         }
@@ -485,6 +504,11 @@ pub struct GatherCounts {
     pub near: u64,
     /// Cell table entries read.
     pub lookups: u64,
+    /// The candidates whose positions a staging step reads from its tile's staged copy
+    /// ([`staging`]), not from storage.
+    pub staged_candidates: u64,
+    /// The slots a staging step's tiles stage, summed over tiles.
+    pub staged_slots: u64,
 }
 
 /// The particle state and grid arrays of the CPU path.
@@ -717,30 +741,40 @@ impl CpuSim {
     /// after [`CpuSim::build_grid`]: candidates (themselves excepted) in the cells within
     /// [`gather_reach`], the candidates that touch (each contact counted from both sides), the
     /// other candidates within the neighbourhood's reach and the cell table entries looked up
-    /// (two per row piece). The GPU's gathers visit the same.
+    /// (two per row piece); and what the step's tiles stage ([`staging`]). The GPU's gathers
+    /// visit the same.
     pub fn gather_counts(&self, u: &SimUniform) -> GatherCounts {
-        let live = self.sorted.par_iter().enumerate().filter(|(_, p)| p.is_alive() && in_grid(p));
-        live.map(|(j, p)| {
-            let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
-            let mut counts = GatherCounts::default();
-            for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
-                counts.lookups += 2;
-                for k in range.filter(|&k| k != j) {
-                    let b = &self.sorted[k];
-                    let reach = NEIGHBOUR_REACH * (ra + b.radius());
-                    counts.candidates += 1;
-                    counts.contacts += touching(pa, ra, b).is_some() as u64;
-                    counts.near += ((pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
+        let tiles = self.sorted.par_chunks(STEP_TILE as usize).enumerate();
+        tiles
+            .map(|(t, tile)| {
+                let mut counts = GatherCounts::default();
+                for (j, p) in tile.iter().enumerate().filter(|(_, p)| in_grid(p)) {
+                    let j = t * STEP_TILE as usize + j;
+                    let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
+                    for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
+                        counts.lookups += 2;
+                        for k in range.filter(|&k| k != j) {
+                            let b = &self.sorted[k];
+                            let reach = NEIGHBOUR_REACH * (ra + b.radius());
+                            counts.candidates += 1;
+                            counts.contacts += touching(pa, ra, b).is_some() as u64;
+                            counts.near += ((pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
+                        }
+                    });
                 }
-            });
-            counts
-        })
-        .reduce(GatherCounts::default, |a, b| GatherCounts {
-            candidates: a.candidates + b.candidates,
-            contacts: a.contacts + b.contacts,
-            near: a.near + b.near,
-            lookups: a.lookups + b.lookups,
-        })
+                let staged = staging::staged_slots(&self.sort_grid, &self.cell_start, tile, u);
+                counts.staged_slots = staged as u64;
+                counts.staged_candidates = if staged > 0 { counts.candidates } else { 0 };
+                counts
+            })
+            .reduce(GatherCounts::default, |a, b| GatherCounts {
+                candidates: a.candidates + b.candidates,
+                contacts: a.contacts + b.contacts,
+                near: a.near + b.near,
+                lookups: a.lookups + b.lookups,
+                staged_candidates: a.staged_candidates + b.staged_candidates,
+                staged_slots: a.staged_slots + b.staged_slots,
+            })
     }
 
     /// Σ over live particles of the live particles in its cell, itself included (Σ m² over cells),

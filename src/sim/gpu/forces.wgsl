@@ -67,7 +67,7 @@ fn flow_of(pa: vec3<f32>, ra: f32, k: u32, pb: vec4<f32>) -> vec4<f32> {
     return vec4<f32>(0.0);
 }
 
-// Granular contact of a (spin wa) with the particle b at sorted slot k: normal spring–dashpot
+// Granular contact of a (spin wa) with the particle b at sorted slot k (centre and radius pb): normal spring–dashpot
 // clamped at zero, tangential spring on the contact's displacement ξ with a dashpot, on the
 // contact point's velocity (spins included), capped at μ_p·F_n (sliding rescales ξ to the cap),
 // cohesion −β·d. Adds to `sums`; records ξ in a's new history at slot j. `remembered` is a's
@@ -83,12 +83,12 @@ fn granular_force(
     ra: f32,
     inv_ma: f32,
     k: u32,
+    pb: vec4<f32>,
     remembered: ptr<function, ParticleHistory>,
     kept: ptr<function, u32>,
     cursor: ptr<function, u32>,
     sums: ptr<function, GranularSums>,
 ) {
-    let pb = sorted[k].pos_radius;
     let near = pa - pb.xyz;
     let clock = reads_neighbourhood() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w);
     (*sums).flow += flow_of(pa, ra, k, pb);
@@ -203,28 +203,21 @@ fn gather_reach(ra: f32) -> f32 {
 
 // Total force of the paper's law on the particle at sorted slot j and pa, over the 27 cells
 // around it (z, then y, then x; within a cell by sorted slot) that lie within its reach, read as
-// up to 9 rows of up to three cells (grid.wgsl); adds the neighbourhood's velocities to `flow`
-// (see `flow_of`). The cells skipped hold no particle that would add anything, and the particle
-// itself, which would add exactly zero, is skipped too.
-fn gather_paper(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<f32>>) -> vec3<f32> {
-    let home = cell_coord(pa);
-    let span = span_of(pa, home, gather_reach(ra));
-    let contiguous = rows_contiguous(home);
+// up to 9 rows of up to three cells (`rows`, from `rows_of` after `stage_tile`); adds the
+// neighbourhood's velocities to `flow` (see `flow_of`). The cells skipped hold no particle that
+// would add anything, and the particle itself, which would add exactly zero, is skipped too.
+fn gather_paper(j: u32, rows: ptr<function, Rows>, pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<function, vec4<f32>>) -> vec3<f32> {
     var force = vec3<f32>(0.0);
-    for (var dz = -1; dz <= 1; dz++) {
-        for (var dy = -1; dy <= 1; dy++) {
-            let xs = row_span(span, dy, dz);
-            let pieces = row_pieces(xs, contiguous);
-            for (var piece = 0u; piece < pieces; piece++) {
-                let range = row_piece(home, dy, dz, xs, contiguous, piece);
-                for (var k = range.x; k < range.y; k++) {
-                    if k == j {
-                        continue;
-                    }
-                    let pb = sorted[k].pos_radius;
-                    force += contact_force(pa, va, ra, k, pb);
-                    *flow += flow_of(pa, ra, k, pb);
+    for (var r = 0u; r < 9u; r++) {
+        for (var piece = 0u; piece < piece_count(rows, r); piece++) {
+            let at = piece_of(rows, r, piece);
+            for (var k = at.range.x; k < at.range.y; k++) {
+                if k == j {
+                    continue;
                 }
+                let pb = candidate(at, k);
+                force += contact_force(pa, va, ra, k, pb);
+                *flow += flow_of(pa, ra, k, pb);
             }
         }
     }
@@ -235,26 +228,19 @@ fn gather_paper(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, flow: ptr<functio
 // skipped), and its new history's contacts (up to CONTACT_SLOTS, the rest cleared; the step
 // writes its spin). `remembered` is its history from the last substep. The two laws have a loop
 // each so that the paper's pays nothing for the granular one's state.
-fn gather_granular(j: u32, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, remembered: ptr<function, ParticleHistory>) -> GranularSums {
+fn gather_granular(j: u32, rows: ptr<function, Rows>, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, remembered: ptr<function, ParticleHistory>) -> GranularSums {
     let wa = (*remembered).spin;
     var kept = 0u;
     var cursor = 0u;
     var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38, vec4<f32>(0.0));
-    let home = cell_coord(pa);
-    let span = span_of(pa, home, gather_reach(ra));
-    let contiguous = rows_contiguous(home);
-    for (var dz = -1; dz <= 1; dz++) {
-        for (var dy = -1; dy <= 1; dy++) {
-            let xs = row_span(span, dy, dz);
-            let pieces = row_pieces(xs, contiguous);
-            for (var piece = 0u; piece < pieces; piece++) {
-                let range = row_piece(home, dy, dz, xs, contiguous, piece);
-                for (var k = range.x; k < range.y; k++) {
-                    if k == j {
-                        continue;
-                    }
-                    granular_force(j, pa, va, wa, ra, inv_ma, k, remembered, &kept, &cursor, &sums);
+    for (var r = 0u; r < 9u; r++) {
+        for (var piece = 0u; piece < piece_count(rows, r); piece++) {
+            let at = piece_of(rows, r, piece);
+            for (var k = at.range.x; k < at.range.y; k++) {
+                if k == j {
+                    continue;
                 }
+                granular_force(j, pa, va, wa, ra, inv_ma, k, candidate(at, k), remembered, &kept, &cursor, &sums);
             }
         }
     }

@@ -22,17 +22,28 @@ fn removed(c: vec3<f32>, r: f32, v: vec3<f32>, inv_mass: f32) -> Particle {
     return Particle(vec4<f32>(c, -r), vec4<f32>(v, inv_mass));
 }
 
-@compute @workgroup_size(256)
+// One tile (stage.wgsl) per workgroup: its threads stage their candidates together, then each
+// steps its particle.
+@compute @workgroup_size(STEP_TILE)
 fn step(
     @builtin(workgroup_id) wg: vec3<u32>,
     @builtin(num_workgroups) num_wg: vec3<u32>,
     @builtin(local_invocation_index) lid: u32,
 ) {
-    let j = thread_index(wg, num_wg, lid);
+    let j = group_index(wg, num_wg) * STEP_TILE + lid;
+    // Past the last slot, a removed placeholder that only takes part in the staging.
+    var p = Particle(vec4<f32>(0.0, 0.0, 0.0, -1.0), vec4<f32>(0.0));
+    if j < sim.num_particles {
+        p = sorted[j];
+    }
+    var rows: Rows;
+    if in_grid(p) {
+        rows = rows_of(p.pos_radius.xyz, gather_reach(p.pos_radius.w));
+    }
+    stage_tile(lid, in_grid(p), &rows);
     if j >= sim.num_particles {
         return;
     }
-    let p = sorted[j];
     let r = p.pos_radius.w;
     let inv_mass = p.vel_inv_mass.w;
     if !is_alive(p) {
@@ -51,7 +62,7 @@ fn step(
     var flow = vec4<f32>(0.0);
     if sim.contact_model == CONTACT_GRANULAR {
         var remembered = history_in[sorted_values[j]];
-        var sums = gather_granular(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass, &remembered);
+        var sums = gather_granular(j, &rows, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass, &remembered);
         force = sums.force;
         if is_terrain(here) {
             add_ground(&sums, ground_support(here, p.pos_radius.xyz, r, inv_mass), r);
@@ -60,7 +71,7 @@ fn step(
         rest = held_rest(remembered.rest, sums.partner_rest);
         flow = sums.flow;
     } else {
-        force = gather_paper(j, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, &flow);
+        force = gather_paper(j, &rows, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, &flow);
     }
     // The neighbourhood's mean velocity (the particle counts itself) for the depth-averaged laws.
     var mean_flow = p.vel_inv_mass.xyz;

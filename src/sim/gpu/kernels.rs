@@ -1,6 +1,7 @@
 //! Compiles the WGSL kernels. Each module is its pass file prefixed with the shared
 //! `dispatch.wgsl` (and `common.wgsl` where it reads the simulation uniform).
 
+use crate::compute::constants::{STAGE_KEYS, STAGED_SLOTS};
 use crate::compute::scan::ScanKernels;
 use crate::compute::{DISPATCH_WGSL, KernelError, compile};
 
@@ -8,6 +9,7 @@ pub const COMMON_WGSL: &str = concat!(include_str!("../particle.wgsl"), "\n", in
 pub const HASH_WGSL: &str = include_str!("hash.wgsl");
 pub const CELLS_WGSL: &str = include_str!("cells.wgsl");
 pub const GRID_WGSL: &str = include_str!("grid.wgsl");
+pub const STAGE_WGSL: &str = include_str!("stage.wgsl");
 pub const FORCES_WGSL: &str = include_str!("forces.wgsl");
 pub const TERRAIN_WGSL: &str = include_str!("terrain.wgsl");
 pub const INTEGRATE_WGSL: &str = include_str!("integrate.wgsl");
@@ -17,11 +19,15 @@ pub const TAGS_WGSL: &str = include_str!("tags.wgsl");
 pub const ZONES_WGSL: &str = include_str!("zones.wgsl");
 pub use crate::sim::bodies::BODIES_WGSL;
 
+/// Workgroup storage the staging step keeps (bytes): the staged positions, and per key its
+/// bounds, its shift and a run (stage.wgsl's workgroup variables), with two counts.
+pub const STAGING_WORKGROUP_BYTES: u32 = STAGED_SLOTS * 16 + STAGE_KEYS * (4 + 4 + 4 + 8) + 8;
+
 /// The source of each compiled module: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 6] = [
     ("avalanche hash", &[DISPATCH_WGSL, COMMON_WGSL, HASH_WGSL], &["clear_cells", "hash", "count_keys"]),
     ("avalanche cells", &[DISPATCH_WGSL, COMMON_WGSL, CELLS_WGSL], &["scatter", "order_cells"]),
-    ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
+    ("avalanche step", &[DISPATCH_WGSL, COMMON_WGSL, GRID_WGSL, STAGE_WGSL, FORCES_WGSL, TERRAIN_WGSL, BODIES_WGSL, INTEGRATE_WGSL], &["step"]),
     ("avalanche blast", &[DISPATCH_WGSL, COMMON_WGSL, BLAST_WGSL], &["blast"]),
     ("avalanche bake", &[DISPATCH_WGSL, COMMON_WGSL, ZONES_WGSL, BAKE_WGSL], &["bake"]),
     ("avalanche tags", &[DISPATCH_WGSL, COMMON_WGSL, ZONES_WGSL, TAGS_WGSL], &["carry_tags"]),
@@ -41,13 +47,43 @@ pub struct Kernels {
     pub bake: wgpu::ComputePipeline,
     pub carry_tags: wgpu::ComputePipeline,
     pub scan: ScanKernels,
+    /// Whether the step stages its tiles' candidates in workgroup memory (stage.wgsl).
+    pub stages: bool,
 }
 
 impl Kernels {
-    /// Compiles every module; the first the device refuses is the error.
-    #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point of a constant list")]
+    /// Compiles every module; the first the device refuses is the error. The step stages its
+    /// candidates except on a CPU adapter (lavapipe), where one thread runs a whole workgroup
+    /// and the staging only adds copies, atomics and barriers (measured on lavapipe: 1.5–1.7×
+    /// the substep).
     pub fn new(device: &wgpu::Device) -> Result<Self, KernelError> {
-        let compiled = MODULES.iter().map(|(label, parts, entries)| compile(device, label, parts, entries)).collect::<Result<Vec<_>, _>>()?;
+        Self::with_staging(device, Self::stages_on(device))
+    }
+
+    /// Whether [`Kernels::new`] makes a step that stages on `device`: unless it is a CPU adapter
+    /// or its workgroup storage is below [`STAGING_WORKGROUP_BYTES`].
+    pub fn stages_on(device: &wgpu::Device) -> bool {
+        device.adapter_info().device_type != wgpu::DeviceType::Cpu && device.limits().max_compute_workgroup_storage_size >= STAGING_WORKGROUP_BYTES
+    }
+
+    /// [`Kernels::new`] with the step staging its candidates or not, whatever the adapter; staging
+    /// on a device with too little workgroup storage is an error naming the step.
+    #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point of a constant list")]
+    pub fn with_staging(device: &wgpu::Device, stages: bool) -> Result<Self, KernelError> {
+        // wgpu does not check workgroup storage against the limit: a driver would fail unseen.
+        let max = device.limits().max_compute_workgroup_storage_size;
+        if stages && max < STAGING_WORKGROUP_BYTES {
+            let message = format!("staging needs {STAGING_WORKGROUP_BYTES} bytes of workgroup storage; the device allows {max}");
+            return Err(KernelError { label: "avalanche step".into(), message });
+        }
+        let staging = [("STAGE_CANDIDATES", f64::from(u8::from(stages)))];
+        let options = |parts: &[&str]| match parts.contains(&STAGE_WGSL) {
+            // The step initializes all the workgroup memory it reads, so it skips the zeroing
+            // (15 KiB a workgroup).
+            true => wgpu::PipelineCompilationOptions { constants: &staging, zero_initialize_workgroup_memory: false },
+            false => Default::default(),
+        };
+        let compiled = MODULES.iter().map(|(label, parts, entries)| compile(device, label, parts, entries, options(parts))).collect::<Result<Vec<_>, _>>()?;
         let mut it = compiled.into_iter().flatten();
         let mut next = || it.next().expect("one pipeline per entry point");
         Ok(Self {
@@ -61,6 +97,7 @@ impl Kernels {
             bake: next(),
             carry_tags: next(),
             scan: ScanKernels::new(device)?,
+            stages,
         })
     }
 }

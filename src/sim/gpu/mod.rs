@@ -14,6 +14,7 @@ use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
 use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZONE_COUNTED, ZoneRemovals};
+use crate::compute::constants::STEP_TILE;
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::bodies::layout::{BodyImpulse, CouplingUniform, GpuBody};
 use crate::sim::bodies::scene::BodyScene;
@@ -595,7 +596,7 @@ impl GpuSim {
         let mut keys_kept = self.keys_kept;
         for _ in 0..substeps {
             self.encode_sort(&mut pass, keys_kept);
-            self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
+            self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(STEP_TILE));
             self.dispatch(&mut pass, &self.kernels.carry_tags, &self.tags.1[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
             parity = 1 - parity;
             keys_kept = true;

@@ -16,8 +16,13 @@ pub struct Workload {
     /// Particle slots stepped.
     pub particles: u64,
     /// Neighbour candidates the 27-cell gathers visit, summed over particles (the particle
-    /// itself excepted, as the kernels skip it).
+    /// itself excepted, as the kernels skip it), in tiles that do not stage them.
     pub candidates: u64,
+    /// Whether the step stages its tiles' candidates (`Kernels::stages`).
+    pub staging: bool,
+    /// The slots the step's tiles stage in workgroup memory, summed over tiles (their
+    /// candidates read them there); 0 without staging.
+    pub staged_slots: u64,
     /// The candidates that touch (each contact counted from both sides).
     pub contacts: u64,
     /// The other candidates within the neighbourhood's reach (each pair counted from both sides).
@@ -42,15 +47,18 @@ pub struct Workload {
 }
 
 impl Workload {
-    /// The workload of the next substep of `cpu` (which builds its grid to count it) under `u`:
-    /// the GPU path holding the same particles does the same work.
-    pub fn of(cpu: &mut crate::sim::cpu::CpuSim, u: &crate::sim::layout::SimUniform) -> Self {
+    /// The workload of the next substep of `cpu` (which builds its grid to count it) under `u`,
+    /// with the step `staging` or not: the GPU path holding the same particles does the same
+    /// work.
+    pub fn of(cpu: &mut crate::sim::cpu::CpuSim, u: &crate::sim::layout::SimUniform, staging: bool) -> Self {
         cpu.build_grid();
         let gather = cpu.gather_counts(u);
         let n = cpu.particles.len() as u32;
         Self {
             particles: n as u64,
-            candidates: gather.candidates,
+            candidates: gather.candidates - if staging { gather.staged_candidates } else { 0 },
+            staging,
+            staged_slots: if staging { gather.staged_slots } else { 0 },
             contacts: gather.contacts,
             near: gather.near,
             cell_lookups: gather.lookups,
@@ -69,12 +77,16 @@ impl Workload {
 pub enum Per {
     /// Each particle slot.
     Particle,
-    /// Each neighbour candidate of the gather.
+    /// Each neighbour candidate of the gather, in a tile that does not stage them.
     Candidate,
+    /// Each slot a tile of the step stages.
+    StagedSlot,
     /// Each candidate that touches.
     Contact,
     /// Each cell table entry a gather reads.
     CellLookup,
+    /// Each cell table entry a gather reads, where the step stages (the staging reads it too).
+    StagingLookup,
     /// Each particle of a live particle's cell, summed over live particles.
     CellMate,
     /// Each entry of the cell table.
@@ -187,11 +199,14 @@ pub const PASSES: [Pass; 4] = [
         name: "step",
         entry_points: &["step"],
         accesses: &[
-            // The row pieces' ends.
+            // The row pieces' ends, for the gather and (where the step stages) for the staging.
             access("cell_start", U32, 0, Per::CellLookup),
-            // Each candidate's position (the particle itself skipped); a touching one's velocity,
-            // and with the granular law its id (once) and spin.
+            access("cell_start", U32, 0, Per::StagingLookup),
+            // Each candidate's position (the particle itself skipped), once a tile where the
+            // tile stages them; a touching one's velocity, and with the granular law its id
+            // (once) and spin.
             access("sorted", P / 2, 0, Per::Candidate),
+            access("sorted", P / 2, 0, Per::StagedSlot),
             access("sorted", P / 2, 0, Per::Contact),
             granular("sorted_values", U32, 0, Per::Contact),
             granular("history_in", SPIN, 0, Per::Contact),
@@ -250,8 +265,10 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                 let units = match a.per {
                     Per::Particle => w.particles,
                     Per::Candidate => w.candidates,
+                    Per::StagedSlot => w.staged_slots,
                     Per::Contact => w.contacts,
                     Per::CellLookup => w.cell_lookups,
+                    Per::StagingLookup => w.cell_lookups * w.staging as u64,
                     Per::CellMate => w.cell_mates,
                     Per::TableEntry => w.table_entries,
                     Per::DepthCell => 9 * w.particles * w.depth_averaged as u64,
