@@ -10,6 +10,7 @@ import sys
 
 work, out = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
 bed = {law: json.loads((work / f"bed_{law}.json").read_text()) for law in ("paper", "granular")}
+other_step = {law: json.loads(f.read_text()) for law in ("paper", "granular") if (f := work / f"other_step_{law}.json").exists()}
 lammps = []
 lammps_file = work / "lammps.txt"
 if lammps_file.exists():
@@ -19,7 +20,7 @@ if lammps_file.exists():
             lammps.append({"style": m[1], "atoms": int(m[2]), "how": m[3], "mparticle_steps_per_s": float(m[4]), "ms_per_step": float(m[5])})
 scenes = {p.stem.removeprefix("scene_"): json.loads(p.read_text()) for p in sorted(work.glob("scene_*.json"))}
 adapter = bed["paper"][0]["adapter"] if bed["paper"] else "?"
-out.write_text(json.dumps({"adapter": adapter, "dense_bed": bed, "lammps": lammps, "scenes": scenes}, indent=2))
+out.write_text(json.dumps({"adapter": adapter, "dense_bed": bed, "other_step": other_step, "lammps": lammps, "scenes": scenes}, indent=2))
 
 STYLE = {"paper": "gran/hooke", "granular": "gran/hooke/history"}
 
@@ -55,6 +56,20 @@ for law in ("paper", "granular"):
     for r in bed[law]:
         if r.get("gpu_refused"):
             print(f'\n{r["particles"]:,} particles, {law} law: the GPU path refused it: {r["gpu_refused"]}')
+if other_step:
+    print("\nThe GPU step staging its candidates in workgroup memory or not (million particle-steps per second):\n")
+    print("| particles | law | staging | not staging | B/p-step staging | B/p-step not |")
+    print("|---|---|---|---|---|---|")
+    for law, rows in other_step.items():
+        for o in rows:
+            r = next((r for r in bed[law] if r["particles"] == o["particles"]), None)
+            if r is None or not r.get("gpu") or not o.get("gpu"):
+                continue
+            staged, reads = (r, o) if r["gpu_staging"] else (o, r)
+            print(
+                f'| {o["particles"]:,} | {law} | {staged["gpu"]["mparticle_steps_per_s"]:.2f} | {reads["gpu"]["mparticle_steps_per_s"]:.2f} '
+                f'| {staged["gpu_bytes_per_particle_step"]:.0f} | {reads["gpu_bytes_per_particle_step"]:.0f} |'
+            )
 print("\nFrames by pass (GPU ms from timestamp queries; the frame wall clock), averaged over the later half of the run:\n")
 passes = ["simulation", "mesher", "surface", "sprites", "glitter"]
 print("| scene | slots | " + " | ".join(passes) + " | Bevy's passes | frame | frame / simulation |")
@@ -65,4 +80,5 @@ for name, s in scenes.items():
     bevy = sum(s["bevy_passes_gpu_ms"].values()) if s["bevy_passes_gpu_ms"] else None
     frame = s["frame_ms"]
     cells = " | ".join(fmt(gpu[p], ".0f") for p in passes)
+    name += f' (MSAA {s["msaa"]})' if "msaa" in s else ""
     print(f'| {name} | {s["slots"]:,} | {cells} | {fmt(bevy, ".0f")} | {fmt(frame, ".0f")} | {fmt(frame / sim if frame and sim else None)} |')

@@ -3,7 +3,9 @@
 # (12 contacts a particle, 20° slope) on the GPU path and the CPU oracle with both contact laws at
 # each size (throughput, GPU bytes per particle, bytes moved per particle-step), LAMMPS on the
 # same bed where `lmp` is found (gran/hooke against the paper's law, gran/hooke/history against
-# the granular one), and the frame split by pass of the avalanche and ice scenes. Prints the
+# the granular one), the step that stages its candidates against the one that does not at 128 K
+# and 1 M (the adapter's default is in the tables, the other beside it), and the frame split by
+# pass of the avalanche and ice scenes (the smallest ice scene also without MSAA). Prints the
 # tables as Markdown.
 #
 #   benches/gpu.sh [OUT=bench-all.json]
@@ -32,6 +34,13 @@ echo "dense bed, the paper's law…" >&2
 run bench --json --sizes "$sizes" --seconds "$seconds" --paper > "$work/bed_paper.json"
 echo "dense bed, the granular law…" >&2
 run bench --json --sizes "$sizes" --seconds "$seconds" > "$work/bed_granular.json"
+# The other kind of step (staging its candidates in workgroup memory or not) at two sizes, to
+# see what staging buys on this adapter.
+for law in paper granular; do
+  echo "dense bed, the $law law, the other step…" >&2
+  other=$(python3 -c "import json,sys; print(str(not json.load(open(sys.argv[1]))[0]['gpu_staging']).lower())" "$work/bed_$law.json")
+  run bench --json --sizes 131072,1048576 --seconds "$seconds" --no-cpu --staging "$other" $([ "$law" = paper ] && echo --paper) > "$work/other_step_$law.json"
+done
 if command -v lmp >/dev/null || command -v lmp_serial >/dev/null; then
   for n in ${sizes//,/ }; do
     echo "LAMMPS, $n…" >&2
@@ -46,4 +55,9 @@ for n in ${ice_sizes//,/ }; do
   frames=$([ "$n" -le 131072 ] && echo 30 || echo 16)
   run ice_slates --bench-json "$work/scene_ice_$n.json" --particles "$n" --break-at 0 --release-at 0 --frames "$frames" > /dev/null
 done
+# The smallest ice scene again without multisampling, which on a software renderer costs as
+# much as a third of the frame.
+n=${ice_sizes%%,*}
+echo "ice scene, $n, without MSAA…" >&2
+run ice_slates --bench-json "$work/scene_ice_${n}_msaa1.json" --particles "$n" --break-at 0 --release-at 0 --frames 30 --msaa 1 > /dev/null
 python3 "$here/benches/combine.py" "$work" "$out"

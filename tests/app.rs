@@ -280,7 +280,8 @@ fn the_particle_layout_is_a_shader_library() {
 }
 
 /// The example scenes put Bevy's sky (an `Atmosphere`) over their camera only on a hardware
-/// adapter (on the software one the tests run on, it crashes), keeping the flat clear colour.
+/// adapter (on the software one the tests run on, it crashes), keeping the flat clear colour;
+/// the camera multisamples as `--msaa` says, and a sample count Bevy lacks is refused.
 #[test]
 fn scene_sky_only_on_hardware() {
     use avalanche_examples::scene::{SceneArgs, scene_app, spawn_scene_camera, spawn_sun, wants_sky};
@@ -290,7 +291,9 @@ fn scene_sky_only_on_hardware() {
         #[command(flatten)]
         scene: SceneArgs,
     }
-    let args = Cli::parse_from(["scene", "--headless", "--width", "64", "--height", "36"]).scene;
+    let err = Cli::try_parse_from(["scene", "--msaa", "2"]).err().expect("2 samples (not guaranteed by WebGPU) are refused");
+    assert!(err.to_string().contains("--msaa"), "{err}");
+    let args = Cli::parse_from(["scene", "--headless", "--width", "64", "--height", "36", "--msaa", "1"]).scene;
     let mut app = scene_app(&args, "sky");
     app.add_systems(Startup, |mut commands: Commands, mut images: ResMut<Assets<Image>>, args: Res<SceneArgs>| {
         spawn_sun(&mut commands, Vec3::new(10.0, 10.0, 0.0), Vec3::ZERO);
@@ -307,4 +310,6 @@ fn scene_sky_only_on_hardware() {
     let suns: Vec<f32> = world.query::<&DirectionalLight>().iter(world).map(|l| l.illuminance).collect();
     let expected = if hardware { bevy::light::light_consts::lux::RAW_SUNLIGHT } else { 9_000.0 };
     assert_eq!(suns, vec![expected], "the sun is raw sunlight under the sky, else the scene's own");
+    let msaa: Vec<Msaa> = world.query_filtered::<&Msaa, With<Camera3d>>().iter(world).copied().collect();
+    assert_eq!(msaa, vec![Msaa::Off]);
 }

@@ -51,6 +51,28 @@ pub struct SceneArgs {
     /// Show the parameter panel from the start (windowed runs show it; toggle with F1).
     #[arg(long)]
     pub panel: bool,
+    /// Multisample anti-aliasing: samples per pixel, 4 (Bevy's default) or 1 (off, which on a
+    /// software renderer roughly halves the cost of drawing the terrain and the sprites).
+    #[arg(long, value_enum, default_value = "4")]
+    pub msaa: MsaaSamples,
+}
+
+/// The scene camera's multisampling, as `--msaa` names it: the sample counts WebGPU guarantees.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MsaaSamples {
+    #[value(name = "1")]
+    Off,
+    #[value(name = "4")]
+    Four,
+}
+
+impl From<MsaaSamples> for Msaa {
+    fn from(samples: MsaaSamples) -> Self {
+        match samples {
+            MsaaSamples::Off => Msaa::Off,
+            MsaaSamples::Four => Msaa::Sample4,
+        }
+    }
 }
 
 impl SceneArgs {
@@ -130,6 +152,7 @@ pub fn spawn_scene_camera(commands: &mut Commands, images: &mut Assets<Image>, a
         bevy::camera::Hdr,
         SnowRendering::default(),
         SnowGlitter::default(),
+        Msaa::from(args.msaa),
         FreeCamera::default(),
         SceneCamera,
     ));
@@ -230,8 +253,9 @@ fn print_bench(diagnostics: &DiagnosticsStore, stats: &SimStats, args: &SceneArg
         let later = &values[values.len() / 2..];
         (!later.is_empty()).then(|| later.iter().sum::<f64>() / later.len() as f64)
     };
-    let mut report = BenchReport { slots: stats.slots, substeps: args.substeps, width: args.width, height: args.height, ..default() };
-    println!("{} particles, {} substeps per frame, {}×{} px", stats.slots, args.substeps, args.width, args.height);
+    let msaa = Msaa::from(args.msaa).samples();
+    let mut report = BenchReport { slots: stats.slots, substeps: args.substeps, width: args.width, height: args.height, msaa, ..default() };
+    println!("{} particles, {} substeps per frame, {}×{} px, MSAA {msaa}", stats.slots, args.substeps, args.width, args.height);
     println!("{:<12} {:>12} {:>12}", "pass", "GPU ms", "CPU ms");
     let show = |v: Option<f64>| v.map_or("n/a".into(), |v| format!("{v:.3}"));
     for pass in ["simulation", "mesher", "surface", "sprites", "glitter"] {
@@ -272,6 +296,8 @@ struct BenchReport {
     substeps: u32,
     width: u32,
     height: u32,
+    /// Multisampling: samples per pixel.
+    msaa: u32,
     /// Ours, by pass.
     passes: std::collections::BTreeMap<String, PassTimes>,
     /// Bevy's own passes, GPU time.
