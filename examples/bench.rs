@@ -39,18 +39,23 @@ struct Args {
     /// the adapter is a CPU, as an app's).
     #[arg(long)]
     staging: Option<bool>,
+    /// Whether the CPU path evaluates each contact pair's force once, for both particles, where
+    /// the law allows (the default), or every particle its own.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    pairs: bool,
 }
 
 fn main() {
     let args = Args::parse();
     let preset = if args.paper { SnowPreset::PAPER } else { SnowPreset::DRY_ICY };
-    let rows = match run_bench(&args.sizes, args.seconds, Paths { gpu: !args.no_gpu, cpu: !args.no_cpu, gpu_staging: args.staging }, preset) {
-        Ok(rows) => rows,
-        Err(err) => {
-            eprintln!("benchmark: {err}");
-            std::process::exit(1);
-        }
-    };
+    let rows =
+        match run_bench(&args.sizes, args.seconds, Paths { gpu: !args.no_gpu, cpu: !args.no_cpu, gpu_staging: args.staging, cpu_pairs: args.pairs }, preset) {
+            Ok(rows) => rows,
+            Err(err) => {
+                eprintln!("benchmark: {err}");
+                std::process::exit(1);
+            }
+        };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows).unwrap());
     } else {

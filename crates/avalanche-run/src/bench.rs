@@ -12,7 +12,7 @@ use bevy_avalanche::sim::build_uniform;
 use bevy_avalanche::sim::cpu::CpuSim;
 use bevy_avalanche::sim::gpu::kernels::Kernels;
 use bevy_avalanche::sim::gpu::traffic::{PassTraffic, Workload, substep_traffic};
-use bevy_avalanche::sim::gpu::{history_bytes_per_particle, state_bytes};
+use bevy_avalanche::sim::gpu::{GpuSim, history_bytes_per_particle, state_bytes};
 use bevy_avalanche::sim::grid::SimGrid;
 use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, Particle, SimUniform};
@@ -28,6 +28,8 @@ pub struct PathTiming {
     pub grid_ms: f64,
     /// Forces, integration and terrain (ms per substep).
     pub forces_integrate_ms: f64,
+    /// The substeps timed from the laid bed: the 2nd to the (window + 1)th (see [`WINDOW`]).
+    pub window: u32,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -62,6 +64,36 @@ pub fn grid_for(n: u32) -> SimGrid {
     SimGrid { dims: UVec3::new(xz, 32, xz), cell_size: 1.0 }
 }
 
+/// Substeps of the bed timed from where it was laid at most: what `lammps_dense_bed.sh` runs of
+/// the same bed.
+pub const WINDOW: u32 = 200;
+
+/// Times `step(sim, k)` (k substeps, blocking) over the bed's first substeps from rest: each
+/// window starts from `reset(sim)` and one substep, untimed (as LAMMPS builds its lists and
+/// forces before its loop), then times up to [`WINDOW`] substeps, as many as fit `seconds`,
+/// repeated while `seconds` last. Returns seconds per substep and the window. So a size is
+/// timed over the stretch of the bed's motion LAMMPS times, not a small bed far down the slope
+/// (spread out, its lists rebuilt every substep) against a large one barely started; sizes too
+/// large for the whole window within `seconds` get its start.
+fn time_from_bed<S>(seconds: f64, sim: &mut S, reset: impl Fn(&mut S), step: impl Fn(&mut S, u32)) -> (f64, u32) {
+    reset(sim);
+    step(sim, 1);
+    let t = Instant::now();
+    step(sim, 1);
+    let one = t.elapsed().as_secs_f64().max(1e-6);
+    let window = ((seconds / one) as u32).clamp(1, WINDOW);
+    let (mut spent, mut substeps) = (0.0, 0u32);
+    while spent < seconds && substeps < 10 * WINDOW {
+        reset(sim);
+        step(sim, 1);
+        let t = Instant::now();
+        step(sim, window);
+        spent += t.elapsed().as_secs_f64();
+        substeps += window;
+    }
+    (spent / substeps as f64, window)
+}
+
 /// Runs `step(k)` (k substeps, blocking) for about `seconds`; returns seconds per substep.
 fn time_per_step(seconds: f64, mut step: impl FnMut(u32)) -> f64 {
     step(1);
@@ -74,8 +106,9 @@ fn time_per_step(seconds: f64, mut step: impl FnMut(u32)) -> f64 {
     t.elapsed().as_secs_f64() / k as f64
 }
 
-fn timing(n: u32, total: f64, grid: f64) -> PathTiming {
+fn timing(n: u32, (total, window): (f64, u32), grid: f64) -> PathTiming {
     PathTiming {
+        window,
         mparticle_steps_per_s: n as f64 / total / 1e6,
         ms_per_step: total * 1e3,
         grid_ms: grid * 1e3,
@@ -98,6 +131,16 @@ fn time_gpu(
 ) -> Result<PathTiming, String> {
     let mut headless = HeadlessSim::gpu_with(device.clone(), queue.clone(), Some(kernels), grid, n, planes, u).map_err(|e| e.to_string())?;
     headless.add(particles);
+    let bed = headless.state().map_err(|e| e.to_string())?;
+    let submit = |headless: &mut HeadlessSim, encode: &mut dyn FnMut(&mut GpuSim, &mut wgpu::CommandEncoder)| {
+        let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encode(sim, &mut encoder);
+        queue.submit([encoder.finish()]);
+        device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
+    };
+    let restore = |headless: &mut HeadlessSim| headless.restore(&bed).expect("the bed fits the simulation it came from");
+    let total = time_from_bed(seconds, &mut headless, restore, |h, k| submit(h, &mut |sim, e| sim.encode_substeps(e, k)));
     let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
     let submit = |encode: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
         let mut encoder = device.create_command_encoder(&Default::default());
@@ -105,7 +148,6 @@ fn time_gpu(
         queue.submit([encoder.finish()]);
         device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
     };
-    let total = time_per_step(seconds, |k| submit(&mut |e| sim.encode_substeps(e, k)));
     let grid_only = time_per_step(seconds / 2.0, |k| {
         submit(&mut |e| {
             let mut pass = e.begin_compute_pass(&Default::default());
@@ -125,6 +167,9 @@ pub struct Paths {
     /// Whether the GPU step stages its candidates (`Kernels::with_staging`); `None` for the
     /// adapter's default (`Kernels::stages_on`).
     pub gpu_staging: Option<bool>,
+    /// Whether the CPU path evaluates each pair's force once where its law allows
+    /// (`NeighbourLists::pairs`; the default) or every particle its own.
+    pub cpu_pairs: bool,
 }
 
 /// Measures each size for about `seconds` per path and phase.
@@ -161,7 +206,10 @@ pub fn run_bench_on(
         let cpu = paths.cpu.then(|| {
             let mut cpu = HeadlessSim::cpu(grid, n, &planes, u);
             cpu.add(&particles);
-            let total = time_per_step(seconds, |k| cpu.step(k));
+            cpu.cpu_sim().expect("the CPU path").lists.pairs = paths.cpu_pairs;
+            let bed = cpu.state().expect("the CPU path's state");
+            let restore = |cpu: &mut HeadlessSim| cpu.restore(&bed).expect("the bed fits the simulation it came from");
+            let total = time_from_bed(seconds, &mut cpu, restore, |cpu, k| cpu.step(k));
             let oracle = cpu.cpu_sim().expect("the CPU path");
             let grid_only = time_per_step(seconds / 2.0, |k| (0..k).for_each(|_| oracle.build_grid()));
             timing(n, total, grid_only)
@@ -201,6 +249,9 @@ pub fn table(rows: &[BenchRow]) -> String {
         let ratio = r.cpu.as_ref().zip(r.gpu.as_ref()).map_or("-".into(), |(c, g)| format!("{:.2}", c.ms_per_step / g.ms_per_step));
         s += &format!("{:>9} | {} | {} | {ratio:>7} | {:>6.1}\n", r.particles, cells(r.gpu.as_ref()), cells(r.cpu.as_ref()), r.gpu_bytes_per_particle);
     }
+    let window = |t: Option<&PathTiming>| t.map_or("-".into(), |t| t.window.to_string());
+    let windows: Vec<String> = rows.iter().map(|r| format!("{} GPU {} CPU {}", r.particles, window(r.gpu.as_ref()), window(r.cpu.as_ref()))).collect();
+    s += &format!("substeps timed from the laid bed, after one untimed (at most {WINDOW}): {}\n", windows.join(" · "));
     for r in rows {
         if let Some(why) = &r.gpu_refused {
             s += &format!("{:>9}: the GPU path refused it: {why}\n", r.particles);
@@ -290,9 +341,12 @@ pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingR
     let time = |scene: &BodyScene| -> Result<PathTiming, String> {
         let mut headless = HeadlessSim::gpu_on(device.clone(), queue.clone(), grid, n, &planes, u).map_err(|e| e.to_string())?;
         headless.add(&particles);
+        let bed = headless.state().map_err(|e| e.to_string())?;
         let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
         sim.upload_bodies(device, queue, scene).map_err(|e| e.to_string())?;
-        let total = time_per_step(seconds, |k| {
+        let restore = |headless: &mut HeadlessSim| headless.restore(&bed).expect("the bed fits the simulation it came from");
+        let total = time_from_bed(seconds, &mut headless, restore, |headless, k| {
+            let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
             let mut encoder = device.create_command_encoder(&Default::default());
             sim.encode_substeps(&mut encoder, k);
             queue.submit([encoder.finish()]);

@@ -121,7 +121,7 @@ fn main() -> ExitCode {
         return match avalanche_run::bench::run_bench(
             &args.sizes,
             2.0,
-            avalanche_run::bench::Paths { gpu: true, cpu: true, gpu_staging: None },
+            avalanche_run::bench::Paths { gpu: true, cpu: true, gpu_staging: None, cpu_pairs: true },
             bevy_avalanche::params::SnowPreset::DRY_ICY,
         ) {
             Ok(rows) => {

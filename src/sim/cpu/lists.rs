@@ -11,13 +11,20 @@
 //! flow means equal the cell gather's to the bit. A list never names a removed particle: every
 //! removal (off the terrain, non-finite, baked) and every added, dropped or restored particle
 //! drops the lists. Radii must not change while they are kept.
+//!
+//! With the paper's law the lists also halve the contact evaluations, as LAMMPS's half lists
+//! with Newton's third law do: each pair's force is evaluated once, by the particle of the lower
+//! id ([`NeighbourLists::pair_forces`]), and the other takes its negation. The law's force is
+//! antisymmetric in IEEE arithmetic (every operation on the swapped pair is the same operation
+//! on negated operands), up to the sign of zero components, which a sum that starts at +0 never
+//! sees; so each particle, summing in the gather's order, gets the cell gather's force to the bit.
 
 use bevy::math::{IVec3, Vec3A};
 use rayon::prelude::*;
 
-use super::in_grid;
+use super::{contact_force, in_grid};
 use crate::sim::grid::SimGrid;
-use crate::sim::layout::Particle;
+use crate::sim::layout::{Particle, SimUniform};
 
 /// Partners a list may hold for the list to be used; a particle with more (a pile-up far
 /// denser than a packing) is gathered from the cells instead.
@@ -26,6 +33,9 @@ pub(super) const LIST_MAX: usize = 48;
 /// The skin as a fraction of the grid's cell size: a list holds partners up to this far (m)
 /// beyond the law's reach. Smaller lists against more frequent builds.
 pub const SKIN_OF_CELL: f32 = 0.1;
+
+/// The flag of a [`NeighbourLists`] source entry whose force is negated.
+const NEGATED: u32 = 1 << 31;
 
 /// Particles per list-building task.
 const CHUNK: usize = 2048;
@@ -42,9 +52,14 @@ pub struct NeighbourLists {
     ids: Vec<u32>,
     /// The slot of each id.
     slots: Vec<u32>,
-    /// The partners (ids) of id i are `partners[start[i]..start[i + 1]]`.
+    /// The partners (ids) of id i are `partners[start[i]..start[i + 1]]`: entry e of the
+    /// lists names partner `partners[e]` of id `owners[e]`, and `sources[e]` the entry whose
+    /// pair force is this entry's: e itself where the owner's id is the lower, else, with
+    /// [`NEGATED`] set, the same pair's entry in the partner's list (the lists are symmetric).
     start: Vec<u32>,
     partners: Vec<u32>,
+    owners: Vec<u32>,
+    sources: Vec<u32>,
     /// Each id's position at the build (NaN where it was not in the grid).
     anchors: Vec<Vec3A>,
     /// The mean displacement since the build, as of the last check (m).
@@ -53,13 +68,20 @@ pub struct NeighbourLists {
     factor: f32,
     /// The skin they were built with (m).
     skin: f32,
+    /// Whether each pair's force is evaluated once where it can be (else every particle
+    /// evaluates its own); on unless turned off.
+    pub pairs: bool,
+    /// Substeps that evaluated each pair once so far.
+    pub pair_substeps: u64,
+    /// Whether every entry has a source (see `sources`).
+    symmetric: bool,
     ids_spare: Vec<u32>,
 }
 
 impl NeighbourLists {
     /// Lists in use, none built yet.
     pub fn new() -> Self {
-        Self { enabled: true, ..Self::default() }
+        Self { enabled: true, pairs: true, ..Self::default() }
     }
 
     /// Drops the lists (the next substep builds them anew).
@@ -170,6 +192,21 @@ impl NeighbourLists {
             }));
             self.partners.extend_from_slice(partners);
         }
+        self.owners.clear();
+        for (i, w) in self.start.windows(2).enumerate() {
+            self.owners.extend(std::iter::repeat_n(i as u32, (w[1] - w[0]) as usize));
+        }
+        let (start, partners) = (&self.start, &self.partners);
+        self.sources.clear();
+        self.sources.par_extend(self.owners.par_iter().zip(partners.par_iter()).enumerate().map(|(e, (&i, &m))| {
+            if i < m {
+                return e as u32;
+            }
+            (start[m as usize]..start[m as usize + 1]).find(|&f| partners[f as usize] == i).map_or(u32::MAX, |f| f | NEGATED)
+        }));
+        // The distance test is symmetric, but a radius over half a cell (which the grid's
+        // invariant rules out) can hide a partner's cell from the scan.
+        self.symmetric = !self.sources.contains(&u32::MAX) && self.partners.len() < NEGATED as usize;
         let n = sorted.len() as u32;
         self.ids.clear();
         self.ids.extend(0..n);
@@ -183,8 +220,40 @@ impl NeighbourLists {
         self.builds += 1;
     }
 
-    /// The partners of the particle in slot `j` in the cell gather's order, as slots, into
-    /// `out`; `false` if its list is longer than [`LIST_MAX`] (gather it from the cells).
+    /// Whether [`NeighbourLists::pair_forces`] can stand in for each particle's own evaluations.
+    pub(super) fn pairs_usable(&self) -> bool {
+        self.valid() && self.pairs && self.symmetric
+    }
+
+    /// Evaluates the paper's law once per pair of the lists into `forces` (by entry): on the
+    /// owner, the particle of the lower id, from the other; entries of the other side are left
+    /// as they were (see [`NeighbourLists::pair_force`]). `sorted` are the particles in slot
+    /// order.
+    pub(super) fn pair_forces(&mut self, u: &SimUniform, sorted: &[Particle], forces: &mut Vec<Vec3A>) {
+        forces.resize(self.partners.len(), Vec3A::ZERO);
+        let (owners, partners, slots) = (&self.owners, &self.partners, &self.slots);
+        forces.par_chunks_mut(CHUNK).enumerate().for_each(|(c, chunk)| {
+            for (e, f) in (c * CHUNK..).zip(chunk) {
+                let (i, m) = (owners[e], partners[e]);
+                if i < m {
+                    let a = &sorted[slots[i as usize] as usize];
+                    *f = contact_force(u, Vec3A::from_vec4(a.pos_radius), Vec3A::from_vec4(a.vel_inv_mass), a.radius(), &sorted[slots[m as usize] as usize]);
+                }
+            }
+        });
+        self.pair_substeps += 1;
+    }
+
+    /// The force of entry `e`'s partner on its owner, from the [`NeighbourLists::pair_forces`] of this substep.
+    #[inline]
+    pub(super) fn pair_force(&self, forces: &[Vec3A], e: u32) -> Vec3A {
+        let source = self.sources[e as usize];
+        let f = forces[(source & !NEGATED) as usize];
+        if source & NEGATED != 0 { -f } else { f }
+    }
+
+    /// The partners of the particle in slot `j` in the cell gather's order, as slots (and
+    /// their entries in the lists), into `out`; `false` if its list is longer than [`LIST_MAX`] (gather it from the cells).
     /// `keys` are the slots' cell ids. Partners beyond the 27 cells are looked for only where
     /// the law reaches past touching: a touching partner is within one cell (the grid's
     /// invariant), so it is always among them.
@@ -199,7 +268,7 @@ impl NeighbourLists {
         out.len = 0;
         let home = cells.coords(keys[j]);
         let interior = cells.interior(home);
-        for &m in list {
+        for (e, &m) in (self.start[id]..).zip(list) {
             let k = self.slots[m as usize];
             let key = if interior && !beyond_cell {
                 k as u64
@@ -213,9 +282,11 @@ impl NeighbourLists {
             let mut i = out.len;
             while i > 0 && out.keys[i - 1] > key {
                 out.keys[i] = out.keys[i - 1];
+                out.entries[i] = out.entries[i - 1];
                 i -= 1;
             }
             out.keys[i] = key;
+            out.entries[i] = e;
             out.len += 1;
         }
         true
@@ -231,12 +302,20 @@ fn nan_max(a: f32, b: f32) -> f32 {
 /// particle.
 pub(super) struct PartnerBuf {
     keys: [u64; LIST_MAX],
+    /// Each partner's entry in the lists.
+    entries: [u32; LIST_MAX],
     len: usize,
 }
 
 impl PartnerBuf {
     pub(super) fn new() -> Self {
-        Self { keys: [0; LIST_MAX], len: 0 }
+        Self { keys: [0; LIST_MAX], entries: [0; LIST_MAX], len: 0 }
+    }
+
+    /// The partners' entries in the lists, in order.
+    #[inline]
+    pub(super) fn entries(&self) -> &[u32] {
+        &self.entries[..self.len]
     }
 
     /// The partners' slots, in order.

@@ -564,6 +564,10 @@ pub struct CpuSim {
     slot_keys: Vec<u32>,
     /// The particles and history the last substep replaced, kept to be written by the next.
     spare: (Vec<Particle>, Vec<ParticleHistory>, Vec<u32>),
+    /// The paper's law's force of each pair of the lists this substep, by list entry
+    /// ([`NeighbourLists::pair_forces`]), while `pairs_evaluated`.
+    pair_forces: Vec<Vec3A>,
+    pairs_evaluated: bool,
 }
 
 impl CpuSim {
@@ -591,6 +595,8 @@ impl CpuSim {
             spin_rest: Vec::new(),
             slot_keys: Vec::new(),
             spare: Default::default(),
+            pair_forces: Vec::new(),
+            pairs_evaluated: false,
         }
     }
 
@@ -709,28 +715,14 @@ impl CpuSim {
         slot_keys.par_extend(self.particles.par_iter().map(|p| if in_grid(p) { grid.cell_id(grid.cell_coord(p.position())) } else { dead }));
         // One entry per cell and one for the removed (the dead key): counts, then each one's end,
         // then, as the slots are placed, each one's first slot (the removed ones' is the live count).
-        let starts = &mut self.cell_start;
-        starts.clear();
-        starts.resize(grid.num_cells() as usize + 1, 0);
-        for &k in &slot_keys {
-            starts[k as usize] += 1;
-        }
-        let mut end = 0;
-        for s in starts.iter_mut() {
-            end += *s;
-            *s = end;
-        }
+        self.cell_start.clear();
+        self.cell_start.resize(grid.num_cells() as usize + 1, 0);
         let n = slot_keys.len();
         self.keys.clear();
         self.keys.resize(n, 0);
         self.values.clear();
         self.values.resize(n, 0);
-        for (i, &k) in slot_keys.iter().enumerate().rev() {
-            let start = &mut starts[k as usize];
-            *start -= 1;
-            self.keys[*start as usize] = k;
-            self.values[*start as usize] = i as u32;
-        }
+        counting_sort(&slot_keys, &mut self.cell_start, &mut self.keys, &mut self.values);
         self.slot_keys = slot_keys;
         let particles = &self.particles;
         self.sorted.clear();
@@ -844,6 +836,11 @@ impl CpuSim {
                     kept += 1;
                 }
             });
+        } else if self.pairs_evaluated && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
+            // The law reads nothing but the contacts (no flow mean to take).
+            for &e in partners.entries() {
+                force += self.lists.pair_force(&self.pair_forces, e);
+            }
         } else {
             self.for_each_candidate(j, p.position(), reach, partners, |k| {
                 force += contact_force(u, pa, va, ra, &self.sorted[k]);
@@ -933,6 +930,12 @@ impl CpuSim {
             lists.build(&self.sort_grid, &self.cell_start, &self.sorted, reach);
             self.lists = lists;
         }
+        // The paper's law without a flow mean reads nothing of a partner but what the pair's
+        // force needs: each pair once.
+        self.pairs_evaluated = u.contact_model != CONTACT_GRANULAR && !reads_neighbourhood(u) && self.lists.pairs_usable();
+        if self.pairs_evaluated {
+            self.lists.pair_forces(u, &self.sorted, &mut self.pair_forces);
+        }
         if u.contact_model == CONTACT_GRANULAR {
             let history = &self.history;
             self.spin_rest.clear();
@@ -984,6 +987,68 @@ impl CpuSim {
     pub fn take_impulses(&mut self) -> Vec<BodyImpulse> {
         std::mem::take(&mut self.impulses)
     }
+}
+
+/// The stable counting sort of `slot_keys` (each < `starts.len()`): `keys` and `values` get the
+/// keys in order and each one's slot, `starts[c]` the first place of key c (all of `starts`
+/// zero before; `keys` and `values` as long as `slot_keys`). In parallel by key range: each
+/// task counts, sums and places the keys of its range, which fill one stretch of the output,
+/// scanning all of `slot_keys` (cheap, in order); the ranges split the slots about evenly, as
+/// the keys are nearly in order (those of the last substep's order).
+fn counting_sort(slot_keys: &[u32], starts: &mut [u32], keys: &mut [u32], values: &mut [u32]) {
+    let (n, cells) = (slot_keys.len(), starts.len() as u32);
+    let tasks = rayon::current_num_threads().clamp(1, 64);
+    let mut bounds: Vec<u32> = (0..tasks).map(|t| if t == 0 { 0 } else { slot_keys.get(t * n / tasks).map_or(cells, |&k| k.min(cells)) }).collect();
+    bounds.push(cells);
+    for t in 1..bounds.len() {
+        bounds[t] = bounds[t].max(bounds[t - 1]);
+    }
+    // Counts, then each key's end within its range; a range's total.
+    let mut ranges: Vec<(u32, &mut [u32])> = Vec::with_capacity(tasks);
+    let mut rest = starts;
+    for w in bounds.windows(2) {
+        let (range, tail) = rest.split_at_mut((w[1] - w[0]) as usize);
+        ranges.push((w[0], range));
+        rest = tail;
+    }
+    let totals: Vec<u32> = ranges
+        .par_iter_mut()
+        .map(|(first, range)| {
+            let (first, len) = (*first, range.len() as u32);
+            for &k in slot_keys {
+                if k.wrapping_sub(first) < len {
+                    range[(k - first) as usize] += 1;
+                }
+            }
+            let mut end = 0;
+            for s in range.iter_mut() {
+                end += *s;
+                *s = end;
+            }
+            end
+        })
+        .collect();
+    // Each range's stretch of the output; the slots placed from the last, so the sort is stable.
+    let mut stretches = Vec::with_capacity(tasks);
+    let (mut keys, mut values, mut offset) = (keys, values, 0u32);
+    for ((first, range), &total) in ranges.into_iter().zip(&totals) {
+        let (k, kt) = keys.split_at_mut(total as usize);
+        let (v, vt) = values.split_at_mut(total as usize);
+        stretches.push((first, range, k, v, offset));
+        (keys, values, offset) = (kt, vt, offset + total);
+    }
+    stretches.into_par_iter().for_each(|(first, range, keys, values, offset)| {
+        let len = range.len() as u32;
+        for (i, &k) in slot_keys.iter().enumerate().rev() {
+            if k.wrapping_sub(first) < len {
+                let start = &mut range[(k - first) as usize];
+                *start -= 1;
+                keys[*start as usize] = k;
+                values[*start as usize] = i as u32;
+            }
+        }
+        range.iter_mut().for_each(|s| *s += offset);
+    });
 }
 
 /// The particles a substep removed: each one's tag and cause. Removals are rare, so a list.
