@@ -52,6 +52,12 @@ for law in ("paper", "granular"):
             f'| {r["particles"]:,} | {law} | {gpu_cell} | {fmt(cpu)} | {fmt(gpu / cpu if gpu and cpu else None)} '
             f"| {fmt(lmp_mps)} | {fmt(cpu / lmp_mps if cpu and lmp_mps else None)} | {memory} | {moved:.0f} |"
         )
+windows = []
+for law in ("paper", "granular"):
+    for r in bed[law]:
+        w = lambda path: str(r[path]["window"]) if r.get(path) and "window" in r[path] else "—"
+        windows.append(f'{r["particles"]:,} {law}: GPU {w("gpu")}, CPU {w("cpu")}')
+print("\nSubsteps timed from the laid bed, after one untimed (at most 200, as LAMMPS runs): " + "; ".join(windows) + ".")
 for law in ("paper", "granular"):
     for r in bed[law]:
         if r.get("gpu_refused"):

@@ -793,7 +793,7 @@ impl CpuSim {
     /// neighbour within [`NEIGHBOUR_REACH`] in the last substep, `f32::MAX` for none, until the step
     /// sets it). Last, for the depth-averaged laws, the mean velocity of the particle and its
     /// neighbours within [`NEIGHBOUR_REACH`] in the last substep (else its own).
-    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle, partners: &mut PartnerBuf) -> (Vec3, Vec3A, RollingSums, ParticleHistory, Vec3) {
+    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle, partners: &mut PartnerBuf, next: &mut ParticleHistory) -> (Vec3, Vec3A, RollingSums, Vec3) {
         let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
         let averaged = depth_averaged(u);
         let reach = gather_reach(u, ra);
@@ -808,7 +808,7 @@ impl CpuSim {
         let mut force = Vec3A::ZERO;
         let mut torque = Vec3A::ZERO;
         let mut rolling = RollingSums::default();
-        let mut next = ParticleHistory { rest: f32::MAX, ..ParticleHistory::default() };
+        *next = ParticleHistory { rest: f32::MAX, ..ParticleHistory::default() };
         if u.contact_model == CONTACT_GRANULAR {
             let mine = &self.history[self.values[j] as usize];
             let wa = Vec3A::from_array(mine.spin);
@@ -837,9 +837,9 @@ impl CpuSim {
                 }
             });
         } else if self.pairs_evaluated && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
-            // The law reads nothing but the contacts (no flow mean to take).
-            for &e in partners.entries() {
+            for (k, &e) in partners.slots().zip(partners.entries()) {
                 force += self.lists.pair_force(&self.pair_forces, e);
+                add_flow(&self.sorted[k]);
             }
         } else {
             self.for_each_candidate(j, p.position(), reach, partners, |k| {
@@ -849,11 +849,12 @@ impl CpuSim {
         }
         // The particle counts itself, after its neighbours.
         let mean = if averaged { (va + flow.0) / (1.0 + flow.1) } else { va };
-        (force.into(), torque, rolling, next, mean.into())
+        (force.into(), torque, rolling, mean.into())
     }
 
-    /// The particle at sorted slot `j` after this substep, and its new history (the law's
-    /// default where it keeps none), counting removals in `counts`.
+    /// The particle at sorted slot `j` after this substep, counting removals in `counts`; its
+    /// new history into `history` (the law's default where it keeps none; written in place, as
+    /// 128 bytes are too many to pass back).
     fn step_particle(
         &self,
         u: &SimUniform,
@@ -861,20 +862,22 @@ impl CpuSim {
         j: usize,
         (sums, counts): (&ImpulseSums, &RemovalCounts),
         partners: &mut PartnerBuf,
-    ) -> (Particle, ParticleHistory) {
-        let none = ParticleHistory::default();
+        history: &mut ParticleHistory,
+    ) -> Particle {
         let p = self.sorted[j];
         let (r, inv_mass) = (p.radius(), p.vel_inv_mass.w);
         let removed = |c: Vec3, v: Vec3| Particle { pos_radius: c.extend(-r), vel_inv_mass: v.extend(inv_mass) };
         if !p.is_alive() {
-            return (p, none);
+            *history = ParticleHistory::default();
+            return p;
         }
         let tag = || self.tags.get(self.values[j] as usize).copied().unwrap_or(0);
         if !in_grid(&p) {
             counts.remove(tag(), REMOVAL_NON_FINITE);
-            return (removed(Vec3::ZERO, Vec3::ZERO), none);
+            *history = ParticleHistory::default();
+            return removed(Vec3::ZERO, Vec3::ZERO);
         }
-        let (force, torque, mut rolling, mut history, flow) = self.gather_force(u, j, &p, partners);
+        let (force, torque, mut rolling, flow) = self.gather_force(u, j, &p, partners, history);
         let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
         let here_triangle = planes.triangle_at(p.position().x, p.position().z);
         let here = here_triangle.and_then(|t| planes.triangle_plane(t));
@@ -892,20 +895,20 @@ impl CpuSim {
         let c = p.position() + v * u.dt;
         if !(c.is_finite() && v.is_finite()) {
             counts.remove(tag(), REMOVAL_NON_FINITE);
-            return (removed(Vec3::ZERO, Vec3::ZERO), history);
+            return removed(Vec3::ZERO, Vec3::ZERO);
         }
         // Most substeps end over the triangle they began over: its plane is already known.
         let there_triangle = planes.triangle_at(c.x, c.z);
         let there = if there_triangle == here_triangle { here } else { there_triangle.and_then(|t| planes.triangle_plane(t)) };
         let Some(there) = there else {
             counts.remove(tag(), REMOVAL_OUTSIDE);
-            return (removed(c, v), history);
+            return removed(c, v);
         };
         let c = bodies_project(&self.bodies, terrain_project(there, c, r), r);
         if u.contact_model == CONTACT_GRANULAR {
             history.rest = rest_time(u, held_rest(u, self.history[self.values[j] as usize].rest, history.rest), v);
         }
-        (Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }, history)
+        Particle { pos_radius: c.extend(r), vel_inv_mass: v.extend(inv_mass) }
     }
 
     /// One substep on `planes` raised by the deposit (`u.num_particles` is ignored: every stored
@@ -930,9 +933,8 @@ impl CpuSim {
             lists.build(&self.sort_grid, &self.cell_start, &self.sorted, reach);
             self.lists = lists;
         }
-        // The paper's law without a flow mean reads nothing of a partner but what the pair's
-        // force needs: each pair once.
-        self.pairs_evaluated = u.contact_model != CONTACT_GRANULAR && !reads_neighbourhood(u) && self.lists.pairs_usable();
+        // The paper's law keeps no history of a contact: each pair once.
+        self.pairs_evaluated = u.contact_model != CONTACT_GRANULAR && self.lists.pairs_usable();
         if self.pairs_evaluated {
             self.lists.pair_forces(u, &self.sorted, &mut self.pair_forces);
         }
@@ -953,13 +955,14 @@ impl CpuSim {
         if u.contact_model == CONTACT_GRANULAR {
             next_history.resize(n, ParticleHistory::default());
             next.par_iter_mut().zip(next_history.par_iter_mut()).enumerate().for_each_init(PartnerBuf::new, |partners, (j, (p, h))| {
-                (*p, *h) = this.step_particle(u, planes, j, (&sums, &counts), partners);
+                *p = this.step_particle(u, planes, j, (&sums, &counts), partners, h);
             });
             std::mem::swap(&mut self.history, &mut next_history);
         } else {
-            next.par_iter_mut()
-                .enumerate()
-                .for_each_init(PartnerBuf::new, |partners, (j, p)| *p = this.step_particle(u, planes, j, (&sums, &counts), partners).0);
+            next.par_iter_mut().enumerate().for_each_init(
+                || (PartnerBuf::new(), ParticleHistory::default()),
+                |(partners, none), (j, p)| *p = this.step_particle(u, planes, j, (&sums, &counts), partners, none),
+            );
         }
         std::mem::swap(&mut self.particles, &mut next);
         self.tags.resize(n, 0);
