@@ -23,6 +23,7 @@ use bevy::math::{IVec3, Vec3A};
 use rayon::prelude::*;
 
 use super::{contact_force, in_grid};
+use crate::compute::constants::NEIGHBOUR_REACH;
 use crate::sim::grid::SimGrid;
 use crate::sim::layout::{Particle, SimUniform};
 
@@ -31,8 +32,14 @@ use crate::sim::layout::{Particle, SimUniform};
 pub(super) const LIST_MAX: usize = 48;
 
 /// The skin as a fraction of the grid's cell size: a list holds partners up to this far (m)
-/// beyond the law's reach. Smaller lists against more frequent builds.
-pub const SKIN_OF_CELL: f32 = 0.1;
+/// beyond the law's reach. Smaller lists against more frequent builds: in the benchmark's bed
+/// 0.2 (LAMMPS's 0.2 m for its 1 m grains) made the paper's law 7–18 % faster than 0.1 at 16 K
+/// and 8 % at 128 K, and 0.3 no faster than 0.2.
+pub const SKIN_OF_CELL: f32 = 0.2;
+
+// A list's reach, at most NEIGHBOUR_REACH·(half a cell + half a cell) + the skin, must stay
+// under 1.5 cells, so that the cells a build scans span at most four a side.
+const _: () = assert!(NEIGHBOUR_REACH + SKIN_OF_CELL < 1.5);
 
 /// The flag of a [`NeighbourLists`] source entry whose force is negated.
 const NEGATED: u32 = 1 << 31;
