@@ -17,7 +17,8 @@
 //! id ([`NeighbourLists::pair_forces`]), and the other takes its negation. The law's force is
 //! antisymmetric in IEEE arithmetic (every operation on the swapped pair is the same operation
 //! on negated operands), up to the sign of zero components, which a sum that starts at +0 never
-//! sees; so each particle, summing in the gather's order, gets the cell gather's force to the bit.
+//! sees; so each particle, summing in the gather's order, gets the cell gather's force to the bit
+//! (and takes a depth-averaged law's flow mean over the same partners, as the gather does).
 
 use bevy::math::{IVec3, Vec3A};
 use rayon::prelude::*;
@@ -251,7 +252,8 @@ impl NeighbourLists {
         self.pair_substeps += 1;
     }
 
-    /// The force of entry `e`'s partner on its owner, from the [`NeighbourLists::pair_forces`] of this substep.
+    /// The force of entry `e`'s partner on its owner, from this substep's
+    /// [`NeighbourLists::pair_forces`].
     #[inline]
     pub(super) fn pair_force(&self, forces: &[Vec3A], e: u32) -> Vec3A {
         let source = self.sources[e as usize];
@@ -260,7 +262,8 @@ impl NeighbourLists {
     }
 
     /// The partners of the particle in slot `j` in the cell gather's order, as slots (and
-    /// their entries in the lists), into `out`; `false` if its list is longer than [`LIST_MAX`] (gather it from the cells).
+    /// their entries in the lists), into `out`; `false` if its list is longer than
+    /// [`LIST_MAX`] (gather it from the cells).
     /// `keys` are the slots' cell ids. Partners beyond the 27 cells are looked for only where
     /// the law reaches past touching: a touching partner is within one cell (the grid's
     /// invariant), so it is always among them.
