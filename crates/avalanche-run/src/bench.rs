@@ -132,24 +132,10 @@ fn time_gpu(
     let mut headless = HeadlessSim::gpu_with(device.clone(), queue.clone(), Some(kernels), grid, n, planes, u).map_err(|e| e.to_string())?;
     headless.add(particles);
     let bed = headless.state().map_err(|e| e.to_string())?;
-    let submit = |headless: &mut HeadlessSim, encode: &mut dyn FnMut(&mut GpuSim, &mut wgpu::CommandEncoder)| {
-        let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
-        let mut encoder = device.create_command_encoder(&Default::default());
-        encode(sim, &mut encoder);
-        queue.submit([encoder.finish()]);
-        device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
-    };
     let restore = |headless: &mut HeadlessSim| headless.restore(&bed).expect("the bed fits the simulation it came from");
-    let total = time_from_bed(seconds, &mut headless, restore, |h, k| submit(h, &mut |sim, e| sim.encode_substeps(e, k)));
-    let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
-    let submit = |encode: &mut dyn FnMut(&mut wgpu::CommandEncoder)| {
-        let mut encoder = device.create_command_encoder(&Default::default());
-        encode(&mut encoder);
-        queue.submit([encoder.finish()]);
-        device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
-    };
+    let total = time_from_bed(seconds, &mut headless, restore, |h, k| submit(h, |sim, e| sim.encode_substeps(e, k)));
     let grid_only = time_per_step(seconds / 2.0, |k| {
-        submit(&mut |e| {
+        submit(&mut headless, |sim, e| {
             let mut pass = e.begin_compute_pass(&Default::default());
             for _ in 0..k {
                 sim.encode_grid(&mut pass);
@@ -157,6 +143,15 @@ fn time_gpu(
         })
     });
     Ok(timing(n, total, grid_only))
+}
+
+/// Records `encode` into one command buffer of a GPU `headless` simulation, submits it and waits.
+fn submit(headless: &mut HeadlessSim, encode: impl FnOnce(&mut GpuSim, &mut wgpu::CommandEncoder)) {
+    let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
+    let mut encoder = device.create_command_encoder(&Default::default());
+    encode(sim, &mut encoder);
+    queue.submit([encoder.finish()]);
+    device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
 }
 
 /// Which paths [`run_bench`] times.
@@ -345,13 +340,7 @@ pub fn run_coupling_bench(n: u32, slates: u32, seconds: f64) -> Result<CouplingR
         let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
         sim.upload_bodies(device, queue, scene).map_err(|e| e.to_string())?;
         let restore = |headless: &mut HeadlessSim| headless.restore(&bed).expect("the bed fits the simulation it came from");
-        let total = time_from_bed(seconds, &mut headless, restore, |headless, k| {
-            let (sim, device, queue) = headless.gpu_sim().expect("the GPU path");
-            let mut encoder = device.create_command_encoder(&Default::default());
-            sim.encode_substeps(&mut encoder, k);
-            queue.submit([encoder.finish()]);
-            device.poll(wgpu::PollType::wait_indefinitely()).expect("poll");
-        });
+        let total = time_from_bed(seconds, &mut headless, restore, |h, k| submit(h, |sim, e| sim.encode_substeps(e, k)));
         Ok(timing(n, total, 0.0))
     };
     let without = time(&BodyScene::default())?;
