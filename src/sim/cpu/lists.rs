@@ -14,7 +14,7 @@
 //!
 //! With the paper's law the lists also halve the contact evaluations, as LAMMPS's half lists
 //! with Newton's third law do: each pair's force is evaluated once, by the particle of the lower
-//! id ([`NeighbourLists::pair_forces`]), and the other takes its negation. The law's force is
+//! id (`NeighbourLists::pair_forces`), and the other takes its negation. The law's force is
 //! antisymmetric in IEEE arithmetic (every operation on the swapped pair is the same operation
 //! on negated operands), up to the sign of zero components, which a sum that starts at +0 never
 //! sees; so each particle, summing in the gather's order, gets the cell gather's force to the bit
