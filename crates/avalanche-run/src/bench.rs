@@ -134,6 +134,8 @@ fn time_gpu(
     let bed = headless.state().map_err(|e| e.to_string())?;
     let restore = |headless: &mut HeadlessSim| headless.restore(&bed).expect("the bed fits the simulation it came from");
     let total = time_from_bed(seconds, &mut headless, restore, |h, k| submit(h, |sim, e| sim.encode_substeps(e, k)));
+    // The grid alone, of the laid bed too (not of wherever the last window left it).
+    restore(&mut headless);
     let grid_only = time_per_step(seconds / 2.0, |k| {
         submit(&mut headless, |sim, e| {
             let mut pass = e.begin_compute_pass(&Default::default());
@@ -205,6 +207,7 @@ pub fn run_bench_on(
             let bed = cpu.state().expect("the CPU path's state");
             let restore = |cpu: &mut HeadlessSim| cpu.restore(&bed).expect("the bed fits the simulation it came from");
             let total = time_from_bed(seconds, &mut cpu, restore, |cpu, k| cpu.step(k));
+            restore(&mut cpu);
             let oracle = cpu.cpu_sim().expect("the CPU path");
             let grid_only = time_per_step(seconds / 2.0, |k| (0..k).for_each(|_| oracle.build_grid()));
             timing(n, total, grid_only)

@@ -97,6 +97,10 @@ impl BodyScene {
     /// Body indices of the column under `p`; none outside the columns (twin of `broad_range` in
     /// bodies.wgsl).
     pub fn candidates(&self, p: Vec3) -> &[u32] {
+        // Without bodies there are no columns: not even the division that would find none.
+        if self.is_empty() {
+            return &[];
+        }
         let Some(c) = self.column(p) else { return &[] };
         let start = self.broad[2 * c] as usize;
         &self.broad[start..start + self.broad[2 * c + 1] as usize]
