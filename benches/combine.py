@@ -9,7 +9,8 @@ import re
 import sys
 
 work, out = pathlib.Path(sys.argv[1]), pathlib.Path(sys.argv[2])
-bed = {law: json.loads((work / f"bed_{law}.json").read_text()) for law in ("paper", "granular")}
+# One file per law and size (benches/gpu.sh runs LAMMPS just before each size), in size order.
+bed = {law: sorted((row for f in work.glob(f"bed_{law}_*.json") for row in json.loads(f.read_text())), key=lambda r: r["particles"]) for law in ("paper", "granular")}
 other_step = {law: json.loads(f.read_text()) for law in ("paper", "granular") if (f := work / f"other_step_{law}.json").exists()}
 lammps = []
 lammps_file = work / "lammps.txt"

@@ -30,23 +30,26 @@ run() {
   shift
   if [ -n "${BIN:-}" ]; then "$BIN/$name" "$@"; else (cd "$here" && cargo run --quiet --example "$name" -- "$@"); fi
 }
-echo "dense bed, the paper's law…" >&2
-run bench --json --sizes "$sizes" --seconds "$seconds" --paper > "$work/bed_paper.json"
-echo "dense bed, the granular law…" >&2
-run bench --json --sizes "$sizes" --seconds "$seconds" > "$work/bed_granular.json"
+have_lammps() { command -v lmp >/dev/null || command -v lmp_serial >/dev/null; }
+# Size by size, LAMMPS just before the two paths on its bed: this machine's pace drifts over
+# minutes, and a ratio taken across them would carry the drift.
+for n in ${sizes//,/ }; do
+  if have_lammps; then
+    echo "LAMMPS, $n…" >&2
+    LAMMPS_ONLY=1 "$here/crates/avalanche-run/lammps_dense_bed.sh" "$n" 200 >> "$work/lammps.txt"
+  fi
+  echo "dense bed, $n, the paper's law…" >&2
+  run bench --json --sizes "$n" --seconds "$seconds" --paper > "$work/bed_paper_$n.json"
+  echo "dense bed, $n, the granular law…" >&2
+  run bench --json --sizes "$n" --seconds "$seconds" > "$work/bed_granular_$n.json"
+done
 # The other kind of step (staging its candidates in workgroup memory or not) at two sizes, to
 # see what staging buys on this adapter.
 for law in paper granular; do
   echo "dense bed, the $law law, the other step…" >&2
-  other=$(python3 -c "import json,sys; print(str(not json.load(open(sys.argv[1]))[0]['gpu_staging']).lower())" "$work/bed_$law.json")
+  other=$(python3 -c "import json,sys; print(str(not json.load(open(sys.argv[1]))[0]['gpu_staging']).lower())" "$work/bed_${law}_${sizes%%,*}.json")
   run bench --json --sizes 131072,1048576 --seconds "$seconds" --no-cpu --staging "$other" $([ "$law" = paper ] && echo --paper) > "$work/other_step_$law.json"
 done
-if command -v lmp >/dev/null || command -v lmp_serial >/dev/null; then
-  for n in ${sizes//,/ }; do
-    echo "LAMMPS, $n…" >&2
-    LAMMPS_ONLY=1 "$here/crates/avalanche-run/lammps_dense_bed.sh" "$n" 200 >> "$work/lammps.txt"
-  done
-fi
 echo "avalanche scene…" >&2
 run avalanche --bench-json "$work/scene_avalanche.json" --frames 30 > /dev/null
 for n in ${ice_sizes//,/ }; do
