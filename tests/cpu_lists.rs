@@ -1,6 +1,7 @@
 //! The CPU path's Verlet neighbour lists change its loop, not its results: substeps with the
 //! lists equal those gathering from the 27 cells, bit for bit, for every law; so do those that
-//! evaluate each pair's force once for both particles (the paper's law).
+//! evaluate each pair's force once for both particles, and those that keep each list's order
+//! from substep to substep where no particle of it changed cells.
 
 use bevy::math::{UVec3, Vec2};
 use bevy_avalanche::params::{ActiveParams, FrictionLaw, SnowPreset, TerrainContact};
@@ -67,6 +68,10 @@ fn substeps_with_neighbour_lists_equal_the_cell_gather_bit_for_bit() {
         let builds = listed.lists.builds;
         assert!((3..steps as u64 / 2).contains(&builds), "{name}: {builds} builds in {steps} substeps");
         assert_eq!(cells.lists.builds, 0, "{name}: no lists when turned off");
+        // Each build orders every list; between builds only the particles whose neighbourhood
+        // changed cells are ordered anew, and the rest keep their order.
+        let (taken, n) = (listed.lists.orders_taken, particles.len() as u64);
+        assert!(taken > builds * (n - 1) && taken < steps as u64 * n / 4, "{name}: {taken} orders taken, {builds} builds of {n} lists");
         // Each pair once with either law: every substep but those whose lists a removal had
         // dropped.
         let pairs = listed.lists.pair_substeps;

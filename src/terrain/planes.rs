@@ -85,11 +85,11 @@ impl TerrainPlanes {
     /// positions over one triangle have one plane ([`TerrainPlanes::triangle_plane`]).
     #[inline]
     pub fn triangle_at(&self, x: f32, z: f32) -> Option<[u32; 3]> {
-        if !self.in_extent(x, z) {
+        let (fx, fz) = ((x - self.origin.x) / self.cell_size, (z - self.origin.y) / self.cell_size);
+        // As `in_extent`, from the same fractions.
+        if !(fx >= 0.0 && fz >= 0.0 && fx < self.cells.x as f32 && fz < self.cells.y as f32) {
             return None;
         }
-        let fx = (x - self.origin.x) / self.cell_size;
-        let fz = (z - self.origin.y) / self.cell_size;
         // Within the extent fx, fz ≥ 0, where truncation is the floor (and no libm call).
         let (tx, tz) = (fx as u32, fz as u32);
         let (ix, iz) = (tx.min(self.cells.x - 1), tz.min(self.cells.y - 1));

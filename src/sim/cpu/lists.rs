@@ -10,7 +10,10 @@
 //! its list is beyond the reach of anything the gather lets act, so forces, contact history and
 //! flow means equal the cell gather's to the bit. A list never names a removed particle: every
 //! removal (off the terrain, non-finite, baked) and every added, dropped or restored particle
-//! drops the lists. Radii must not change while they are kept.
+//! drops the lists. Radii must not change while they are kept. Each list keeps that order from
+//! substep to substep and takes it anew only where the list's particle or one of its partners
+//! has changed cells (the sort by cell is stable), a few lists in a hundred a substep in a
+//! flowing bed; a build finds each pair once, from its lower slot.
 //!
 //! The lists also halve the contact evaluations, as LAMMPS's half lists with Newton's third law
 //! do: each pair is evaluated once, as the particle of the lower id sees it
@@ -50,6 +53,12 @@ const NEGATED: u32 = 1 << 31;
 /// Particles per list-building task.
 const CHUNK: usize = 2048;
 
+/// An id's [`NeighbourLists`] `ordered` count while its order is to be taken anew.
+const UNORDERED: u32 = u32::MAX;
+
+/// An id's `ordered` count where its list is longer than [`LIST_MAX`] (gathered from the cells).
+const OVERLONG: u32 = u32::MAX - 1;
+
 /// The lists, kept by identity: a particle's id is its slot at the last build, and it follows
 /// the particle through every reorder since.
 #[derive(Clone, Debug, Default)]
@@ -85,9 +94,23 @@ pub struct NeighbourLists {
     pub pairs: bool,
     /// Substeps that evaluated each pair once so far.
     pub pair_substeps: u64,
-    /// Whether every entry has a source (see `sources`).
+    /// Whether every entry has a source (see `sources`): the lists are built so, as long as
+    /// the entries' count leaves [`NEGATED`] free.
     symmetric: bool,
     ids_spare: Vec<u32>,
+    /// Each id's entries in the cell gather's order, in the id's range of the lists: the gather
+    /// visits `order[start[i]..start[i] + ordered[i]]` (`ordered[i]` may also be [`UNORDERED`]
+    /// or [`OVERLONG`]). An order stays the gather's while no particle of the id's list or the
+    /// id itself changes cells: the sort by cell is stable, so two particles that both keep
+    /// their cells keep their order of slots, and the rank of their cells among the 27.
+    order: Vec<u32>,
+    ordered: Vec<u32>,
+    /// Each id's cell when its neighbourhood's order was last checked.
+    cells: Vec<u32>,
+    /// The grid's dimensions the orders were taken in.
+    order_dims: [u32; 3],
+    /// Orders taken anew so far (a particle's, after it or one of its partners changed cells).
+    pub orders_taken: u64,
 }
 
 impl NeighbourLists {
@@ -150,14 +173,17 @@ impl NeighbourLists {
 
     /// Builds the lists of `sorted` from the cells: every particle in the grid within
     /// `factor`·(r_a + r_b) + skin, the particle itself excepted. That reaches past the 27
-    /// cells around a particle: a partner two cells away now may be one cell away later.
+    /// cells around a particle: a partner two cells away now may be one cell away later. Each
+    /// pair is found once, from its lower slot (the distance test is symmetric), and entered
+    /// in both lists.
     pub(super) fn build(&mut self, grid: &SimGrid, cell_start: &[u32], sorted: &[Particle], factor: f32) {
         let skin = SKIN_OF_CELL * grid.cell_size;
+        // Each particle's partners of higher slots, by runs of slots.
         let chunks: Vec<(Vec<u32>, Vec<u32>)> = sorted
             .par_chunks(CHUNK)
             .enumerate()
             .map(|(c, chunk)| {
-                let (mut counts, mut partners) = (Vec::with_capacity(chunk.len()), Vec::with_capacity(chunk.len() * 16));
+                let (mut counts, mut partners) = (Vec::with_capacity(chunk.len()), Vec::with_capacity(chunk.len() * 8));
                 for (j, p) in (c * CHUNK..).zip(chunk) {
                     let before = partners.len();
                     if in_grid(p) {
@@ -167,8 +193,8 @@ impl NeighbourLists {
                         let far = factor * (ra + 0.5 * grid.cell_size) + skin;
                         let (lo, hi) = (grid.cell_coord(p.position() - far), grid.cell_coord(p.position() + far));
                         let mut scan = |range: std::ops::Range<usize>| {
-                            for k in range.filter(|&k| k != j) {
-                                let b = &sorted[k];
+                            let first = range.start.max(j + 1);
+                            for (k, b) in (first..).zip(&sorted[first.min(range.end)..range.end]) {
                                 let reach = factor * (ra + b.radius()) + skin;
                                 if (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
                                     partners.push(k as u32);
@@ -193,41 +219,52 @@ impl NeighbourLists {
                 (counts, partners)
             })
             .collect();
+        // The pairs, numbered in the order of their lower slots; each slot's count of partners.
+        let n = sorted.len();
+        let (mut degree, mut upper) = (vec![0u32; n], Vec::with_capacity(n));
+        self.pair_ids.clear();
+        let mut j = 0u32;
+        for (counts, partners) in &chunks {
+            let mut partners = partners.iter();
+            for &count in counts {
+                upper.push(count);
+                degree[j as usize] += count;
+                for &k in partners.by_ref().take(count as usize) {
+                    degree[k as usize] += 1;
+                    self.pair_ids.push([j, k]);
+                }
+                j += 1;
+            }
+        }
+        drop(chunks);
         self.start.clear();
         self.start.push(0);
-        self.partners.clear();
         let mut total = 0;
-        for (counts, partners) in &chunks {
-            self.start.extend(counts.iter().map(|&n| {
-                total += n;
-                total
-            }));
-            self.partners.extend_from_slice(partners);
+        self.start.extend(degree.iter().map(|&d| {
+            total += d;
+            total
+        }));
+        // A list holds its partners of lower slots (in order), then those of higher slots.
+        let total = total as usize;
+        self.partners.clear();
+        self.partners.resize(total, 0);
+        self.sources.clear();
+        self.sources.resize(total, 0);
+        let mut lower: Vec<u32> = self.start[..n].to_vec();
+        let mut higher: Vec<u32> = (0..n).map(|i| self.start[i + 1] - upper[i]).collect();
+        for (pair, &[i, k]) in self.pair_ids.iter().enumerate() {
+            let (e, f) = (higher[i as usize] as usize, lower[k as usize] as usize);
+            (self.partners[e], self.sources[e]) = (k, pair as u32);
+            (self.partners[f], self.sources[f]) = (i, pair as u32 | NEGATED);
+            higher[i as usize] += 1;
+            lower[k as usize] += 1;
         }
         self.owners.clear();
         for (i, w) in self.start.windows(2).enumerate() {
             self.owners.extend(std::iter::repeat_n(i as u32, (w[1] - w[0]) as usize));
         }
-        // Each entry of a lower id opens a pair, numbered in entry order.
-        let mut opened = Vec::with_capacity(self.partners.len());
-        self.pair_ids.clear();
-        for (&i, &m) in self.owners.iter().zip(&self.partners) {
-            opened.push(self.pair_ids.len() as u32);
-            if i < m {
-                self.pair_ids.push([i, m]);
-            }
-        }
-        let (start, partners) = (&self.start, &self.partners);
-        self.sources.clear();
-        self.sources.par_extend(self.owners.par_iter().zip(partners.par_iter()).enumerate().map(|(e, (&i, &m))| {
-            if i < m {
-                return opened[e];
-            }
-            (start[m as usize]..start[m as usize + 1]).find(|&f| partners[f as usize] == i).map_or(u32::MAX, |f| opened[f as usize] | NEGATED)
-        }));
-        // The distance test is symmetric, but a radius over half a cell (which the grid's
-        // invariant rules out) can hide a partner's cell from the scan.
-        self.symmetric = !self.sources.contains(&u32::MAX) && self.partners.len() < NEGATED as usize;
+        // Both sides of every pair are entered, so a pair's force can stand in for both sides'.
+        self.symmetric = self.partners.len() < NEGATED as usize;
         let n = sorted.len() as u32;
         self.ids.clear();
         self.ids.extend(0..n);
@@ -236,6 +273,10 @@ impl NeighbourLists {
         self.anchors.clear();
         self.anchors.par_extend(sorted.par_iter().map(|p| if in_grid(p) { Vec3A::from_vec4(p.pos_radius) } else { Vec3A::NAN }));
         self.drift = Vec3A::ZERO;
+        self.cells.clear();
+        self.ordered.clear();
+        self.order.clear();
+        self.order.resize(self.partners.len(), 0);
         self.factor = factor;
         self.skin = skin;
         self.builds += 1;
@@ -313,25 +354,82 @@ impl NeighbourLists {
         Some(if source & NEGATED != 0 { c.mirrored() } else { c })
     }
 
-    /// The partners of the particle in slot `j` in the cell gather's order, as slots (and
-    /// their entries in the lists), into `out`; `false` if its list is longer than
-    /// [`LIST_MAX`] (gather it from the cells).
-    /// `keys` are the slots' cell ids. Partners beyond the 27 cells are looked for only where
-    /// the law reaches past touching: a touching partner is within one cell (the grid's
-    /// invariant), so it is always among them.
-    #[inline]
-    pub(super) fn partners_in_order(&self, cells: &CellOrder, keys: &[u32], j: usize, out: &mut PartnerBuf) -> bool {
-        let beyond_cell = self.factor > 1.0;
-        let id = self.ids[j] as usize;
-        let list = &self.partners[self.start[id] as usize..self.start[id + 1] as usize];
-        if list.len() > LIST_MAX {
-            return false;
+    /// Brings each particle's order of partners up to date with the sort (`keys` are the slots'
+    /// cell ids in `grid`): the particles that changed cells since the last check make their own
+    /// and their partners' orders stale, and those are taken anew (in the dense bed a few in a
+    /// hundred a substep). Call after every reorder and build, before the gathers.
+    pub(super) fn refresh_order(&mut self, grid: &SimGrid, keys: &[u32]) {
+        if !self.valid() || keys.len() != self.ids.len() {
+            return;
         }
-        out.len = 0;
-        let home = cells.coords(keys[j]);
+        let cells = CellOrder::new(grid);
+        let n = self.ids.len();
+        if self.cells.len() != n || self.order_dims != cells.dims {
+            self.cells.resize(n, 0);
+            for (&id, &key) in self.ids.iter().zip(keys) {
+                self.cells[id as usize] = key;
+            }
+            self.ordered.clear();
+            self.ordered.resize(n, UNORDERED);
+            self.order_dims = cells.dims;
+        } else {
+            let movers: Vec<u32> = self.ids.par_iter().zip(keys.par_iter()).filter(|&(&id, &key)| self.cells[id as usize] != key).map(|(&id, _)| id).collect();
+            for id in movers {
+                let id = id as usize;
+                self.cells[id] = keys[self.slots[id] as usize];
+                self.ordered[id] = UNORDERED;
+                for &m in &self.partners[self.start[id] as usize..self.start[id + 1] as usize] {
+                    self.ordered[m as usize] = UNORDERED;
+                }
+            }
+        }
+        // Each task takes the stale orders of a run of ids, in that run's part of `order`.
+        let (mut order, mut ordered) = (std::mem::take(&mut self.order), std::mem::take(&mut self.ordered));
+        let mut pieces = Vec::with_capacity(n.div_ceil(CHUNK));
+        let (mut order_rest, mut ordered_rest) = (&mut order[..], &mut ordered[..]);
+        for first in (0..n).step_by(CHUNK) {
+            let last = (first + CHUNK).min(n);
+            let (o, tail) = std::mem::take(&mut order_rest).split_at_mut((self.start[last] - self.start[first]) as usize);
+            order_rest = tail;
+            let (c, tail) = std::mem::take(&mut ordered_rest).split_at_mut(last - first);
+            ordered_rest = tail;
+            pieces.push((first, o, c));
+        }
+        let this = &*self;
+        let taken: u64 = pieces
+            .into_par_iter()
+            .map(|(first, order, counts)| {
+                let base = this.start[first];
+                let mut taken = 0;
+                for (id, count) in (first..).zip(counts.iter_mut()).filter(|(_, c)| **c == UNORDERED) {
+                    let range = (this.start[id] - base) as usize..(this.start[id + 1] - base) as usize;
+                    *count = this.take_order(&cells, keys, id, &mut order[range]);
+                    taken += 1;
+                }
+                taken
+            })
+            .sum();
+        (self.order, self.ordered) = (order, ordered);
+        self.orders_taken += taken;
+    }
+
+    /// The entries of id `id`'s list in the cell gather's order into `out` (its range of
+    /// `order`), returning how many the gather visits, or [`OVERLONG`] if its list is longer
+    /// than [`LIST_MAX`]. Partners beyond the 27 cells are looked for only where the law
+    /// reaches past touching: a touching partner is within one cell (the grid's invariant), so
+    /// it is always among them. The order is by slot where none of the 27 cells wraps around
+    /// the grid, else by the cell's place among the 27, then by slot.
+    fn take_order(&self, cells: &CellOrder, keys: &[u32], id: usize, out: &mut [u32]) -> u32 {
+        if out.len() > LIST_MAX {
+            return OVERLONG;
+        }
+        let beyond_cell = self.factor > 1.0;
+        let home = cells.coords(keys[self.slots[id] as usize]);
         let interior = cells.interior(home);
-        for (e, &m) in (self.start[id]..).zip(list) {
-            let k = self.slots[m as usize];
+        let mut sort_keys = [0u64; LIST_MAX];
+        let mut len = 0;
+        for e in self.start[id]..self.start[id + 1] {
+            let k = self.slots[self.partners[e as usize] as usize];
             let key = if interior && !beyond_cell {
                 k as u64
             } else {
@@ -339,19 +437,39 @@ impl NeighbourLists {
                 // Away from the grid's wrap the gather's order is the slots' order.
                 if interior { k as u64 } else { (rank as u64) << 32 | k as u64 }
             };
-            // Insertion: the order changes only where a partner has changed cells, so this is
-            // nearly always an append.
-            let mut i = out.len;
-            while i > 0 && out.keys[i - 1] > key {
-                out.keys[i] = out.keys[i - 1];
-                out.entries[i] = out.entries[i - 1];
+            // Insertion: the lists are built in slot order, so this is nearly always an append.
+            let mut i = len;
+            while i > 0 && sort_keys[i - 1] > key {
+                sort_keys[i] = sort_keys[i - 1];
+                out[i] = out[i - 1];
                 i -= 1;
             }
-            out.keys[i] = key;
-            out.entries[i] = e;
-            out.len += 1;
+            sort_keys[i] = key;
+            out[i] = e;
+            len += 1;
         }
-        true
+        len as u32
+    }
+
+    /// The entries of the list of the particle in slot `j` in the cell gather's order, as of the
+    /// last [`NeighbourLists::refresh_order`]; `None` if its list is longer than [`LIST_MAX`]
+    /// (gather it from the cells).
+    #[inline]
+    pub(super) fn entries_in_order(&self, j: usize) -> Option<&[u32]> {
+        let id = self.ids[j] as usize;
+        let count = self.ordered[id];
+        debug_assert_ne!(count, UNORDERED, "the lists' order is refreshed before the gathers");
+        if count >= OVERLONG {
+            return None;
+        }
+        let first = self.start[id] as usize;
+        Some(&self.order[first..first + count as usize])
+    }
+
+    /// The slot of entry `e`'s partner.
+    #[inline]
+    pub(super) fn partner_slot(&self, e: u32) -> usize {
+        self.slots[self.partners[e as usize] as usize] as usize
     }
 }
 
@@ -395,33 +513,6 @@ impl PairContact {
 /// The larger of two deviations, NaN if either is (a position that is no longer finite).
 fn nan_max(a: f32, b: f32) -> f32 {
     if a.is_nan() || b.is_nan() { f32::NAN } else { a.max(b) }
-}
-
-/// A particle's partners, in the gather's order: one buffer per task, reused particle by
-/// particle.
-pub(super) struct PartnerBuf {
-    keys: [u64; LIST_MAX],
-    /// Each partner's entry in the lists.
-    entries: [u32; LIST_MAX],
-    len: usize,
-}
-
-impl PartnerBuf {
-    pub(super) fn new() -> Self {
-        Self { keys: [0; LIST_MAX], entries: [0; LIST_MAX], len: 0 }
-    }
-
-    /// The partners' entries in the lists, in order.
-    #[inline]
-    pub(super) fn entries(&self) -> &[u32] {
-        &self.entries[..self.len]
-    }
-
-    /// The partners' slots, in order.
-    #[inline]
-    pub(super) fn slots(&self) -> impl Iterator<Item = usize> + '_ {
-        self.keys[..self.len].iter().map(|&k| k as u32 as usize)
-    }
 }
 
 /// Where a cell falls in the cell gather's visit of the 27 cells around another.

@@ -13,7 +13,7 @@ use rayon::prelude::*;
 pub mod lists;
 pub mod staging;
 
-use self::lists::{CellOrder, NeighbourLists, PairContact, PartnerBuf};
+use self::lists::{NeighbourLists, PairContact};
 use super::bake::{depth_counts, held_rest, rest_time};
 use super::bodies::contact::{ImpulseSums, bodies_project, bodies_velocity};
 use super::bodies::layout::BodyImpulse;
@@ -817,12 +817,19 @@ impl CpuSim {
     /// neighbour list where one is kept (the candidates that can act, [`lists`]), else over those
     /// of the 27 surrounding cells within `reach` m.
     #[inline]
-    fn for_each_candidate(&self, j: usize, pa: Vec3, reach: f32, partners: &mut PartnerBuf, mut visit: impl FnMut(usize)) {
-        if self.lists.valid() && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
-            partners.slots().for_each(visit);
+    fn for_each_candidate(&self, j: usize, pa: Vec3, reach: f32, mut visit: impl FnMut(usize)) {
+        if let Some(entries) = self.lists_in_order(j) {
+            entries.iter().for_each(|&e| visit(self.lists.partner_slot(e)));
             return;
         }
         for_each_row_piece(&self.sort_grid, &self.cell_start, pa, reach, |range| range.filter(|&k| k != j).for_each(&mut visit));
+    }
+
+    /// The entries of the list of the particle at sorted slot `j` in the gather's order, where
+    /// lists are kept and its list is not too long.
+    #[inline]
+    fn lists_in_order(&self, j: usize) -> Option<&[u32]> {
+        self.lists.valid().then(|| self.lists.entries_in_order(j)).flatten()
     }
 
     /// Sum of contact forces on the particle at sorted slot `j` from the others, as on the GPU.
@@ -830,7 +837,7 @@ impl CpuSim {
     /// neighbour within [`NEIGHBOUR_REACH`] in the last substep, `f32::MAX` for none, until the step
     /// sets it). Last, for the depth-averaged laws, the mean velocity of the particle and its
     /// neighbours within [`NEIGHBOUR_REACH`] in the last substep (else its own).
-    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle, partners: &mut PartnerBuf, next: &mut ParticleHistory) -> (Vec3, Vec3A, RollingSums, Vec3) {
+    fn gather_force(&self, u: &SimUniform, j: usize, p: &Particle, next: &mut ParticleHistory) -> (Vec3, Vec3A, RollingSums, Vec3) {
         let (pa, va, ra) = (Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius());
         let averaged = depth_averaged(u);
         let reach = gather_reach(u, ra);
@@ -845,8 +852,8 @@ impl CpuSim {
         let mut force = Vec3A::ZERO;
         let mut torque = Vec3A::ZERO;
         let mut rolling = RollingSums::default();
-        *next = ParticleHistory { rest: f32::MAX, ..ParticleHistory::default() };
         if u.contact_model == CONTACT_GRANULAR {
+            *next = ParticleHistory { rest: f32::MAX, ..ParticleHistory::default() };
             let before = self.values[j];
             let wa = Vec3A::from_array(self.history[before as usize].spin);
             let clocks = reads_neighbourhood(u);
@@ -871,25 +878,27 @@ impl CpuSim {
                     kept += 1;
                 }
             };
-            if self.pairs_evaluated && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
-                for (k, &e) in partners.slots().zip(partners.entries()) {
-                    meet(k, self.lists.granular_contact(&self.pair_contacts, e));
+            if let Some(entries) = self.pairs_evaluated.then(|| self.lists_in_order(j)).flatten() {
+                for &e in entries {
+                    meet(self.lists.partner_slot(e), self.lists.granular_contact(&self.pair_contacts, e));
                 }
             } else {
                 let mut cursor = 0;
-                self.for_each_candidate(j, p.position(), reach, partners, |k| {
+                self.for_each_candidate(j, p.position(), reach, |k| {
                     let xi_old = || remembered(&self.history, (before, &mut cursor), self.values[k]);
                     let wb = Vec3A::from_vec4(self.spin_rest[k]);
                     meet(k, granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, &self.sorted[k], wb, xi_old));
                 });
             }
-        } else if self.pairs_evaluated && self.lists.partners_in_order(&CellOrder::new(&self.sort_grid), &self.keys, j, partners) {
-            for (k, &e) in partners.slots().zip(partners.entries()) {
+        } else if let Some(entries) = self.pairs_evaluated.then(|| self.lists_in_order(j)).flatten() {
+            for &e in entries {
                 force += self.lists.pair_force(&self.pair_forces, e);
-                add_flow(&self.sorted[k]);
+                if averaged {
+                    add_flow(&self.sorted[self.lists.partner_slot(e)]);
+                }
             }
         } else {
-            self.for_each_candidate(j, p.position(), reach, partners, |k| {
+            self.for_each_candidate(j, p.position(), reach, |k| {
                 force += contact_force(u, pa, va, ra, &self.sorted[k]);
                 add_flow(&self.sorted[k]);
             });
@@ -900,7 +909,7 @@ impl CpuSim {
     }
 
     /// The particle at sorted slot `j` after this substep, counting removals in `counts`; its
-    /// new history into `history` (the law's default where it keeps none; written in place, as
+    /// new history into `history` (left as it is where the law keeps none; written in place, as
     /// 128 bytes are too many to pass back).
     fn step_particle(
         &self,
@@ -908,7 +917,6 @@ impl CpuSim {
         planes: &TerrainPlanes,
         j: usize,
         (sums, counts): (&ImpulseSums, &RemovalCounts),
-        partners: &mut PartnerBuf,
         history: &mut ParticleHistory,
     ) -> Particle {
         let p = self.sorted[j];
@@ -924,7 +932,7 @@ impl CpuSim {
             *history = ParticleHistory::default();
             return removed(Vec3::ZERO, Vec3::ZERO);
         }
-        let (force, torque, mut rolling, flow) = self.gather_force(u, j, &p, partners, history);
+        let (force, torque, mut rolling, flow) = self.gather_force(u, j, &p, history);
         let mut v = p.velocity() + (force * inv_mass + u.gravity) * u.dt;
         let here_triangle = planes.triangle_at(p.position().x, p.position().z);
         let here = here_triangle.and_then(|t| planes.triangle_plane(t));
@@ -980,6 +988,7 @@ impl CpuSim {
             lists.build(&self.sort_grid, &self.cell_start, &self.sorted, reach);
             self.lists = lists;
         }
+        self.lists.refresh_order(&self.sort_grid, &self.keys);
         if u.contact_model == CONTACT_GRANULAR {
             let history = &self.history;
             self.spin_rest.clear();
@@ -1003,15 +1012,14 @@ impl CpuSim {
         let this = &*self;
         if u.contact_model == CONTACT_GRANULAR {
             next_history.resize(n, ParticleHistory::default());
-            next.par_iter_mut().zip(next_history.par_iter_mut()).enumerate().for_each_init(PartnerBuf::new, |partners, (j, (p, h))| {
-                *p = this.step_particle(u, planes, j, (&sums, &counts), partners, h);
+            next.par_iter_mut().zip(next_history.par_iter_mut()).enumerate().for_each(|(j, (p, h))| {
+                *p = this.step_particle(u, planes, j, (&sums, &counts), h);
             });
             std::mem::swap(&mut self.history, &mut next_history);
         } else {
-            next.par_iter_mut().enumerate().for_each_init(
-                || (PartnerBuf::new(), ParticleHistory::default()),
-                |(partners, none), (j, p)| *p = this.step_particle(u, planes, j, (&sums, &counts), partners, none),
-            );
+            next.par_iter_mut()
+                .enumerate()
+                .for_each_init(ParticleHistory::default, |none, (j, p)| *p = this.step_particle(u, planes, j, (&sums, &counts), none));
         }
         std::mem::swap(&mut self.particles, &mut next);
         self.tags.resize(n, 0);
