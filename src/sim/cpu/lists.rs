@@ -378,6 +378,7 @@ impl NeighbourLists {
                 let id = id as usize;
                 self.cells[id] = keys[self.slots[id] as usize];
                 self.ordered[id] = UNORDERED;
+                // The lists are symmetric: these are all the lists that name the mover.
                 for &m in &self.partners[self.start[id] as usize..self.start[id + 1] as usize] {
                     self.ordered[m as usize] = UNORDERED;
                 }
