@@ -94,9 +94,6 @@ pub struct NeighbourLists {
     pub pairs: bool,
     /// Substeps that evaluated each pair once so far.
     pub pair_substeps: u64,
-    /// Whether every entry has a source (see `sources`): the lists are built so, as long as
-    /// the entries' count leaves [`NEGATED`] free.
-    symmetric: bool,
     ids_spare: Vec<u32>,
     /// Each id's entries in the cell gather's order, in the id's range of the lists: the gather
     /// visits `order[start[i]..start[i] + ordered[i]]` (`ordered[i]` may also be [`UNORDERED`]
@@ -263,8 +260,6 @@ impl NeighbourLists {
         for (i, w) in self.start.windows(2).enumerate() {
             self.owners.extend(std::iter::repeat_n(i as u32, (w[1] - w[0]) as usize));
         }
-        // Both sides of every pair are entered, so a pair's force can stand in for both sides'.
-        self.symmetric = self.partners.len() < NEGATED as usize;
         let n = sorted.len() as u32;
         self.ids.clear();
         self.ids.extend(0..n);
@@ -282,9 +277,11 @@ impl NeighbourLists {
         self.builds += 1;
     }
 
-    /// Whether [`NeighbourLists::pair_forces`] can stand in for each particle's own evaluations.
+    /// Whether [`NeighbourLists::pair_forces`] can stand in for each particle's own evaluations:
+    /// a build enters both sides of every pair, so each entry has a source wherever the pairs'
+    /// indices leave [`NEGATED`] free.
     pub(super) fn pairs_usable(&self) -> bool {
-        self.valid() && self.pairs && self.symmetric
+        self.valid() && self.pairs && self.pair_ids.len() < NEGATED as usize
     }
 
     /// Evaluates the paper's law once per pair of the lists into `forces` (by pair), as the
