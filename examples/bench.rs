@@ -43,19 +43,28 @@ struct Args {
     /// the law allows (the default), or every particle its own.
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pairs: bool,
+    /// Time exactly this many CPU substeps from the bed, after the untimed one, instead of about
+    /// `seconds` (for instruction counts: run twice under callgrind with two counts and take the
+    /// difference, which leaves out setting up).
+    #[arg(long)]
+    cpu_substeps: Option<u32>,
 }
 
 fn main() {
     let args = Args::parse();
     let preset = if args.paper { SnowPreset::PAPER } else { SnowPreset::DRY_ICY };
-    let rows =
-        match run_bench(&args.sizes, args.seconds, Paths { gpu: !args.no_gpu, cpu: !args.no_cpu, gpu_staging: args.staging, cpu_pairs: args.pairs }, preset) {
-            Ok(rows) => rows,
-            Err(err) => {
-                eprintln!("benchmark: {err}");
-                std::process::exit(1);
-            }
-        };
+    let rows = match run_bench(
+        &args.sizes,
+        args.seconds,
+        Paths { gpu: !args.no_gpu, cpu: !args.no_cpu, gpu_staging: args.staging, cpu_pairs: args.pairs, cpu_substeps: args.cpu_substeps },
+        preset,
+    ) {
+        Ok(rows) => rows,
+        Err(err) => {
+            eprintln!("benchmark: {err}");
+            std::process::exit(1);
+        }
+    };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&rows).unwrap());
     } else {

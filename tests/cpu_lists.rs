@@ -1,15 +1,17 @@
 //! The CPU path's Verlet neighbour lists change its loop, not its results: substeps with the
 //! lists equal those gathering from the 27 cells, bit for bit, for every law; so do those that
 //! evaluate each pair's force once for both particles, and those that keep each list's order
-//! from substep to substep where no particle of it changed cells.
+//! from substep to substep where no particle of it changed cells; so do the pair pass's four
+//! contacts at a time in SIMD lanes.
 
-use bevy::math::{UVec3, Vec2};
+use bevy::math::{UVec3, Vec2, Vec3, Vec3A};
 use bevy_avalanche::params::{ActiveParams, FrictionLaw, SnowPreset, TerrainContact};
-use bevy_avalanche::sim::cpu::CpuSim;
+use bevy_avalanche::sim::cpu::{CpuSim, contact_force, lanes};
 use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::{Particle, SimUniform};
 use bevy_avalanche::sim::spawn::{ReleaseZone, release_particles};
 use bevy_avalanche::terrain::{Heightmap, TerrainPlanes};
+use proptest::prelude::*;
 
 use crate::common::{grid, uniform};
 
@@ -76,5 +78,36 @@ fn substeps_with_neighbour_lists_equal_the_cell_gather_bit_for_bit() {
         // dropped.
         let pairs = listed.lists.pair_substeps;
         assert!(pairs > steps as u64 / 2, "{name}: {pairs} of {steps} substeps evaluated each pair once");
+    }
+}
+
+/// A particle near the origin; some pairs of them touch, some do not, some coincide.
+fn near_particle() -> impl Strategy<Value = Particle> {
+    let coordinate = prop_oneof![1 => Just(0.0f32), 8 => -0.8f32..0.8];
+    let velocity = prop_oneof![1 => Just(0.0f32), 16 => -20.0f32..20.0, 1 => Just(f32::NAN), 1 => Just(f32::INFINITY)];
+    ([coordinate.clone(), coordinate.clone(), coordinate], [velocity.clone(), velocity.clone(), velocity], 0.05f32..0.6, 10.0f32..200.0)
+        .prop_map(|(p, v, r, m)| Particle::new(Vec3::from_array(p), Vec3::from_array(v), r, m))
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 300, ..ProptestConfig::default() })]
+    /// Four pairs in SIMD lanes give each pair's force bit for bit as one at a time, touching
+    /// or not, coincident, with velocities that are not finite, under two presets' constants.
+    #[test]
+    fn four_contacts_in_lanes_equal_one_at_a_time_bit_for_bit(
+        pairs in prop::array::uniform4((near_particle(), near_particle())),
+        wet in any::<bool>(),
+    ) {
+        let dem = if wet { SnowPreset::WET_SLUSHY.dem } else { SnowPreset::PAPER.dem };
+        let a = ActiveParams::try_new(dem, SnowPreset::PAPER.terrain, Default::default(), 157.0).unwrap();
+        let planes = TerrainPlanes::from_heightmap(&Heightmap::inclined(8, 1.0, 0.3), 1);
+        let u = uniform(&a, &grid(UVec3::new(8, 8, 8)), &planes, 8);
+        let one = |(p, q): &(Particle, Particle)| contact_force(&u, Vec3A::from_vec4(p.pos_radius), Vec3A::from_vec4(p.vel_inv_mass), p.radius(), q);
+        let four = lanes::contact_forces(&u, pairs.each_ref().map(|(p, _)| p), pairs.each_ref().map(|(_, q)| q));
+        // NaN for NaN: Rust leaves a NaN's sign and payload unspecified.
+        let bits = |f: Vec3A| f.to_array().map(|c| if c.is_nan() { f32::NAN.to_bits() } else { c.to_bits() });
+        for (pair, lane) in pairs.iter().zip(four) {
+            prop_assert_eq!(bits(lane), bits(one(pair)), "{:?}", pair);
+        }
     }
 }

@@ -128,7 +128,7 @@ fn capacity_at_the_binding_limit_fits_and_one_past_is_refused() {
 fn the_benchmark_refuses_a_size_past_the_limits_in_its_row() {
     let (device, queue, info) = headless_device_with(|l| l.max_storage_buffer_binding_size = 1 << 20).expect("a device with lowered limits");
     // The granular history is 128 B a slot: 4,096 slots fit a 1 MiB binding, 16,384 do not.
-    let paths = avalanche_run::bench::Paths { gpu: true, cpu: false, gpu_staging: None, cpu_pairs: true };
+    let paths = avalanche_run::bench::Paths { gpu: true, cpu: false, gpu_staging: None, cpu_pairs: true, cpu_substeps: None };
     let rows = avalanche_run::bench::run_bench_on(&device, &queue, &info, &[4096, 16_384], 0.05, paths, bevy_avalanche::params::SnowPreset::DRY_ICY)
         .expect("the benchmark runs");
     assert_eq!(rows.len(), 2);

@@ -3,7 +3,7 @@
 use bevy::math::{Vec2, Vec3};
 use bevy_avalanche::terrain::asc::{parse_asc, write_asc};
 use bevy_avalanche::terrain::png::parse_png;
-use bevy_avalanche::terrain::{Heightmap, HeightmapError, ProceduralMountain, TerrainPlanes};
+use bevy_avalanche::terrain::{Heightmap, HeightmapError, PlaneCache, ProceduralMountain, TerrainPlanes};
 
 const GRID: &str = "ncols 3\nnrows 2\nxllcorner 1000\nyllcorner 2000\ncellsize 10\nNODATA_value -9999\n1 2 3\n4 5 6\n";
 
@@ -289,4 +289,34 @@ fn two_million_particles_fit_the_default_limits_with_the_papers_law() {
     let err = sim.write_uniform(&device, &queue, &build_uniform(&granular, &grid, &planes, n), n).unwrap_err();
     assert_eq!(err, GpuSimError::BufferTooLarge { what: "the granular history", bytes: n as u64 * 128, max });
     assert!(err.to_string().contains("granular history"), "{err}");
+}
+
+/// A task's table of planes gives each triangle's plane as computed from the heights, bit for
+/// bit, holes included, whichever triangles came before: rows of cells that fill the table and
+/// wrap around it, jumps that evict an entry, and positions off the terrain.
+#[test]
+fn a_plane_cache_gives_the_planes_of_the_heights() {
+    // 300 × 40 cells, so a row has more triangles than the table's 256 entries; one hole.
+    let (w, d) = (301, 41);
+    let mut heights: Vec<f32> = (0..w * d).map(|i| ((i % w) as f32 * 0.37).sin() * 3.0 + (i / w) as f32 * 0.25).collect();
+    heights[(20 * w + 150) as usize] = f32::NAN;
+    let planes = TerrainPlanes::from_heightmap(&Heightmap::new(w, d, 0.5, Vec2::new(-10.0, 4.0), heights).unwrap(), 1);
+    let mut cache = PlaneCache::new(&planes);
+    let bits = |p: Option<bevy::math::Vec4>| p.map(|p| p.to_array().map(f32::to_bits));
+    let (mut lookups, mut holes) = (0, 0);
+    for pass in 0..3 {
+        for z in 0..90 {
+            for x in 0..330 {
+                // Row by row, then in a scrambled order; each past the terrain's edges.
+                let (x, z) = if pass < 2 { (x, z) } else { ((x * 97 + z * 31) % 330, (z * 53 + x) % 90) };
+                let (px, pz) = (-12.0 + x as f32 * 0.51, 2.0 + z as f32 * 0.26);
+                let Some(t) = planes.triangle_at(px, pz) else { continue };
+                let (cached, computed) = (cache.triangle_plane(&planes, t), planes.triangle_plane(t));
+                assert_eq!(bits(cached), bits(computed), "triangle {t:?} in pass {pass}");
+                lookups += 1;
+                holes += computed.is_none() as u32;
+            }
+        }
+    }
+    assert!(lookups > 50_000 && holes > 0, "{lookups} lookups, {holes} over the hole");
 }

@@ -14,7 +14,7 @@ use bevy::prelude::*;
 
 pub use heightmap::{Heightmap, HeightmapError};
 pub use mesh::TerrainLod;
-pub use planes::TerrainPlanes;
+pub use planes::{PlaneCache, TerrainPlanes};
 pub use procedural::ProceduralMountain;
 
 use crate::AvalancheSystems;

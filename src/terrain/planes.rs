@@ -109,3 +109,46 @@ impl TerrainPlanes {
         self.plane_at(x, z).map(|p| (p.w - p.x * x - p.z * z) / p.y)
     }
 }
+
+/// Planes of recently met triangles, for one task stepping particles in cell order: a direct
+/// mapped table keyed by triangle, which the particles of one row of cells fill and those of the
+/// rows above them (the same triangles) meet again. It gives exactly
+/// [`TerrainPlanes::triangle_plane`]'s values; a plane from the heights costs about a hundred
+/// instructions, a hit a fifth of that.
+pub struct PlaneCache {
+    /// Cells along x of the planes it serves.
+    row: u32,
+    /// Whether every triangle has a key below `u32::MAX` (else none is kept).
+    keyed: bool,
+    /// Each entry's triangle (`(iz·row + ix)·2 + tri`), `u32::MAX` for none.
+    keys: Box<[u32; PLANE_CACHE]>,
+    /// Each entry's plane as [`TerrainPlanes::plane`] gives it.
+    planes: Box<[Vec4; PLANE_CACHE]>,
+}
+
+/// Entries of a [`PlaneCache`] (a power of two): rows of up to half as many cells fit whole.
+const PLANE_CACHE: usize = 256;
+
+impl PlaneCache {
+    /// An empty cache for `planes` (and only them).
+    pub fn new(planes: &TerrainPlanes) -> Self {
+        let triangles = planes.cells.x as u64 * planes.cells.y as u64 * 2;
+        Self { row: planes.cells.x, keyed: triangles < u32::MAX as u64, keys: Box::new([u32::MAX; PLANE_CACHE]), planes: Box::new([Vec4::ZERO; PLANE_CACHE]) }
+    }
+
+    /// [`TerrainPlanes::triangle_plane`] of the cache's `planes`, from the table where it holds
+    /// the triangle.
+    #[inline]
+    pub fn triangle_plane(&mut self, planes: &TerrainPlanes, [ix, iz, tri]: [u32; 3]) -> Option<Vec4> {
+        if !self.keyed {
+            return planes.triangle_plane([ix, iz, tri]);
+        }
+        let key = (iz * self.row + ix) * 2 + tri;
+        let e = key as usize & (PLANE_CACHE - 1);
+        if self.keys[e] != key {
+            self.keys[e] = key;
+            self.planes[e] = planes.plane(ix, iz, tri);
+        }
+        Some(self.planes[e]).filter(|p| p.y > 0.0)
+    }
+}

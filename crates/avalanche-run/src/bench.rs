@@ -84,14 +84,21 @@ fn time_from_bed<S>(seconds: f64, sim: &mut S, reset: impl Fn(&mut S), step: imp
     let window = ((seconds / one) as u32).clamp(1, WINDOW);
     let (mut spent, mut substeps) = (0.0, 0u32);
     while spent < seconds && substeps < 10 * WINDOW {
-        reset(sim);
-        step(sim, 1);
-        let t = Instant::now();
-        step(sim, window);
-        spent += t.elapsed().as_secs_f64();
+        spent += time_window(sim, &reset, &step, window).0 * window as f64;
         substeps += window;
     }
     (spent / substeps as f64, window)
+}
+
+/// Times one window of `window` substeps from `reset(sim)` and one substep, untimed, as each of
+/// [`time_from_bed`]'s; returns seconds per substep and the window.
+fn time_window<S>(sim: &mut S, reset: impl Fn(&mut S), step: impl Fn(&mut S, u32), window: u32) -> (f64, u32) {
+    let window = window.max(1);
+    reset(sim);
+    step(sim, 1);
+    let t = Instant::now();
+    step(sim, window);
+    (t.elapsed().as_secs_f64() / window as f64, window)
 }
 
 /// Runs `step(k)` (k substeps, blocking) for about `seconds`; returns seconds per substep.
@@ -167,6 +174,10 @@ pub struct Paths {
     /// Whether the CPU path evaluates each pair's force once where its law allows
     /// (`NeighbourLists::pairs`; the default) or every particle its own.
     pub cpu_pairs: bool,
+    /// Times exactly this many CPU substeps after the untimed one (and one grid rebuild alone)
+    /// instead of as many as fit the seconds: the same work from run to run, so that two runs
+    /// that differ only here give an instruction count per substep under callgrind.
+    pub cpu_substeps: Option<u32>,
 }
 
 /// Measures each size for about `seconds` per path and phase.
@@ -206,10 +217,20 @@ pub fn run_bench_on(
             cpu.cpu_sim().expect("the CPU path").lists.pairs = paths.cpu_pairs;
             let bed = cpu.state().expect("the CPU path's state");
             let restore = |cpu: &mut HeadlessSim| cpu.restore(&bed).expect("the bed fits the simulation it came from");
-            let total = time_from_bed(seconds, &mut cpu, restore, |cpu, k| cpu.step(k));
+            let total = match paths.cpu_substeps {
+                Some(k) => time_window(&mut cpu, restore, |cpu, k| cpu.step(k), k),
+                None => time_from_bed(seconds, &mut cpu, restore, |cpu, k| cpu.step(k)),
+            };
             restore(&mut cpu);
             let oracle = cpu.cpu_sim().expect("the CPU path");
-            let grid_only = time_per_step(seconds / 2.0, |k| (0..k).for_each(|_| oracle.build_grid()));
+            let grid_only = match paths.cpu_substeps {
+                Some(_) => {
+                    let t = Instant::now();
+                    oracle.build_grid();
+                    t.elapsed().as_secs_f64()
+                }
+                None => time_per_step(seconds / 2.0, |k| (0..k).for_each(|_| oracle.build_grid())),
+            };
             timing(n, total, grid_only)
         });
         // The traffic of a substep of the bed as laid (the oracle counts the gather's candidates).

@@ -121,7 +121,7 @@ fn main() -> ExitCode {
         return match avalanche_run::bench::run_bench(
             &args.sizes,
             2.0,
-            avalanche_run::bench::Paths { gpu: true, cpu: true, gpu_staging: None, cpu_pairs: true },
+            avalanche_run::bench::Paths { gpu: true, cpu: true, gpu_staging: None, cpu_pairs: true, cpu_substeps: None },
             bevy_avalanche::params::SnowPreset::DRY_ICY,
         ) {
             Ok(rows) => {

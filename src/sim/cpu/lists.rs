@@ -28,7 +28,7 @@
 use bevy::math::{IVec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
-use super::{GranularContact, contact_force, granular_force, in_grid, remembered};
+use super::{GranularContact, contact_force, granular_force, in_grid, lanes, remembered};
 use crate::compute::constants::NEIGHBOUR_REACH;
 use crate::sim::grid::SimGrid;
 use crate::sim::layout::{Particle, ParticleHistory, SimUniform};
@@ -290,10 +290,19 @@ impl NeighbourLists {
     pub(super) fn pair_forces(&mut self, u: &SimUniform, sorted: &[Particle], forces: &mut Vec<Vec3A>) {
         forces.resize(self.pair_ids.len(), Vec3A::ZERO);
         let slots = &self.slots;
+        let particle = |id: u32| &sorted[slots[id as usize] as usize];
         forces.par_chunks_mut(CHUNK).zip(self.pair_ids.par_chunks(CHUNK)).for_each(|(forces, pairs)| {
-            for (f, &[i, m]) in forces.iter_mut().zip(pairs) {
-                let a = &sorted[slots[i as usize] as usize];
-                *f = contact_force(u, Vec3A::from_vec4(a.pos_radius), Vec3A::from_vec4(a.vel_inv_mass), a.radius(), &sorted[slots[m as usize] as usize]);
+            // Four pairs at a time in SIMD lanes, the same bits as one at a time.
+            let (mut fours, mut pair_fours) = (forces.chunks_exact_mut(4), pairs.chunks_exact(4));
+            for (f, four) in (&mut fours).zip(&mut pair_fours) {
+                let [p, q, r, s] = [four[0], four[1], four[2], four[3]];
+                let a = [particle(p[0]), particle(q[0]), particle(r[0]), particle(s[0])];
+                let b = [particle(p[1]), particle(q[1]), particle(r[1]), particle(s[1])];
+                f.copy_from_slice(&lanes::contact_forces(u, a, b));
+            }
+            for (f, &[i, m]) in fours.into_remainder().iter_mut().zip(pair_fours.remainder()) {
+                let a = particle(i);
+                *f = contact_force(u, Vec3A::from_vec4(a.pos_radius), Vec3A::from_vec4(a.vel_inv_mass), a.radius(), particle(m));
             }
         });
         self.pair_substeps += 1;
