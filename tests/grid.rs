@@ -22,6 +22,23 @@ fn cells(g: SimGrid) -> u64 {
 proptest! {
     #![proptest_config(ProptestConfig { cases: 500, ..ProptestConfig::default() })]
 
+    /// A position's cell is ⌊p / cell⌋ as `f32::floor` and a saturating cast give it, for any
+    /// coordinate: fractions either side of zero, −0, integers, values past 2²³ and past
+    /// `i32`, infinities and NaN (cell 0).
+    #[test]
+    fn a_position_s_cell_is_the_floor_of_its_coordinates(
+        p in prop::array::uniform3(prop_oneof![
+            4 => -40.0f32..40.0,
+            1 => prop::num::f32::ANY,
+            1 => prop::sample::select(vec![-0.0f32, 0.0, -1.0, 1.0, 8_388_607.5, -8_388_609.0, 3e9, -3e9, f32::INFINITY, f32::NEG_INFINITY, f32::NAN]),
+        ]),
+        cell_size in prop_oneof![Just(1.0f32), 0.1f32..3.0],
+    ) {
+        let g = SimGrid { dims: UVec3::new(16, 8, 16), cell_size };
+        let expected = Vec3::from_array(p).to_array().map(|x| (x / cell_size).floor() as i32);
+        prop_assert_eq!(g.cell_coord(Vec3::from_array(p)).to_array(), expected, "{:?} / {}", p, cell_size);
+    }
+
     /// Growth adds x and z cells up to four a slot of the capacity and nothing else; a sort of
     /// no more slots than the configured grid serves wraps to exactly that grid's own grids.
     #[test]

@@ -1,6 +1,6 @@
 //! The uniform neighbour grid (paper Eqs. 1–2): wrapped cell coordinates and linear cell ids.
 
-use bevy::math::{IVec3, UVec3, Vec3};
+use bevy::math::{IVec3, UVec3, Vec3, Vec3A};
 
 /// The longest axis (cells) that [`SimGrid::grown_to`] makes.
 pub const MAX_GROWN_AXIS: u32 = 1 << 20;
@@ -106,11 +106,12 @@ impl SimGrid {
         self.num_cells()
     }
 
-    /// Unwrapped integer cell of a position (Eq. 1 before the modulo).
+    /// Unwrapped integer cell of a position (Eq. 1 before the modulo), saturating like
+    /// `x.floor() as i32` (NaN gives 0). In SIMD lanes: glam's `Vec3A::floor` is SSE2 arithmetic
+    /// on the default x86-64 target, where `f32::floor` (SSE4.1's) is a libm call.
     #[inline]
     pub fn cell_coord(&self, p: Vec3) -> IVec3 {
-        let q = p / self.cell_size;
-        IVec3::new(floor_i32(q.x), floor_i32(q.y), floor_i32(q.z))
+        (Vec3A::from(p) / self.cell_size).floor().as_ivec3()
     }
 
     /// Linear id (Eq. 2) of a possibly out-of-range cell coordinate, wrapped on every axis.
@@ -120,13 +121,4 @@ impl SimGrid {
         let g = (c & m).as_uvec3();
         g.x + g.y * self.dims.x + g.z * self.dims.x * self.dims.y
     }
-}
-
-/// ⌊x⌋ as an integer, saturating like `x.floor() as i32` (NaN gives 0). Without SSE4.1, which
-/// the default x86-64 target lacks, `f32::floor` is a libm call: it took a tenth of the CPU
-/// substep.
-#[inline]
-fn floor_i32(x: f32) -> i32 {
-    let t = x as i32;
-    t.saturating_sub((t as f32 > x) as i32)
 }
