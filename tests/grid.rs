@@ -35,7 +35,7 @@ proptest! {
         cell_size in prop_oneof![Just(1.0f32), 0.1f32..3.0],
     ) {
         let g = SimGrid { dims: UVec3::new(16, 8, 16), cell_size };
-        let expected = Vec3::from_array(p).to_array().map(|x| (x / cell_size).floor() as i32);
+        let expected = p.map(|x| (x / cell_size).floor() as i32);
         prop_assert_eq!(g.cell_coord(Vec3::from_array(p)).to_array(), expected, "{:?} / {}", p, cell_size);
     }
 

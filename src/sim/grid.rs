@@ -107,8 +107,9 @@ impl SimGrid {
     }
 
     /// Unwrapped integer cell of a position (Eq. 1 before the modulo), saturating like
-    /// `x.floor() as i32` (NaN gives 0). In SIMD lanes: glam's `Vec3A::floor` is SSE2 arithmetic
-    /// on the default x86-64 target, where `f32::floor` (SSE4.1's) is a libm call.
+    /// `x.floor() as i32` (NaN gives 0). In SIMD lanes: the default x86-64 target lacks SSE4.1's
+    /// rounding, so `f32::floor` is a libm call there, where glam's `Vec3A::floor` is SSE2
+    /// arithmetic on all three coordinates at once.
     #[inline]
     pub fn cell_coord(&self, p: Vec3) -> IVec3 {
         (Vec3A::from(p) / self.cell_size).floor().as_ivec3()
