@@ -158,6 +158,38 @@ fn the_oracle_counts_the_gathers_candidates() {
     assert_eq!(visits(cpu.gather_counts(&u)), (rows.0, 2 * 3 * 6 * 6 * 5, rows.2, rows.3));
 }
 
+/// What the granular law's contacts read of the last history, counted by the oracle: four
+/// particles pressed into a square, slots 0 1 (the lower row) and 2 3, touch along its sides (the
+/// diagonals lie 1.40 m apart). With no history each of the 8 contact sides reads one id, an
+/// empty one, and finds nothing. After a substep the owners' entries in gather order are
+/// 0: [1, 2], 1: [3], 2: [3]: 0 finds 1 and 2 at its cursor (one id each), 1 finds its contact
+/// with 0 first in 0's entries and its own with 3, 2 finds its contact with 0 second in 0's
+/// (two ids) and its own, 3 finds each of its first in 1's and 2's: 9 ids, 8 found.
+#[test]
+fn the_oracle_counts_the_history_searches() {
+    use crate::common::{flat, uniform};
+    use bevy_avalanche::params::{ActiveParams, SimSettings, SnowPreset};
+    use bevy_avalanche::sim::cpu::CpuSim;
+    let dry = SnowPreset::DRY_ICY;
+    let active = ActiveParams::try_new(dry.dem, dry.terrain, SimSettings::default(), 157.0).unwrap();
+    let (g, ground) = (grid(UVec3::splat(8)), flat(8));
+    let u = uniform(&active, &g, &ground, 4);
+    let square: Vec<Particle> =
+        [(0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)].map(|(x, y)| particle(Vec3::new(1.5 + 0.99 * x, 1.5 + 0.99 * y, 1.5), Vec3::ZERO)).to_vec();
+    let mut cpu = CpuSim::new(g, 4);
+    cpu.append(&square);
+    cpu.build_grid();
+    let searches = |cpu: &CpuSim| {
+        let c = cpu.gather_counts(&u);
+        (c.contacts, c.history_ids, c.history_found)
+    };
+    assert_eq!(searches(&cpu), (8, 8, 0), "an empty history");
+    cpu.step(&u, &ground);
+    cpu.build_grid();
+    assert_eq!(cpu.values, [0, 1, 2, 3], "the same order");
+    assert_eq!(searches(&cpu), (8, 9, 8), "the history of a substep");
+}
+
 /// What a tile of the step stages, counted by the oracle's twin of the staging: a 3 × 3 × 3 block
 /// with one particle per cell is one tile, and every particle of it is a candidate of another, so
 /// the tile stages exactly its own 27 slots, and every candidate (per axis 2 cells at the faces

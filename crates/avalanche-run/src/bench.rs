@@ -233,9 +233,11 @@ pub fn run_bench_on(
             };
             timing(n, total, grid_only)
         });
-        // The traffic of a substep of the bed as laid (the oracle counts the gather's candidates).
+        // The traffic of the bed's second substep (the oracle counts the gather's candidates and
+        // the searches of the history the first left: they would meet an empty one in the first).
         let mut oracle = CpuSim::new(grid, n);
         oracle.append(&particles);
+        oracle.step(&u, &planes);
         let gpu_traffic = substep_traffic(&Workload::of(&mut oracle, &u, staging));
         rows.push(BenchRow {
             particles: n,

@@ -210,39 +210,58 @@ pub fn blast_push(b: &Blast, pos: Vec3, inv_mass: f32) -> Vec3 {
     dir * (b.impulse * (1.0 - dist / r) * inv_mass)
 }
 
-/// ξ of the entry for `partner` (slot + 1) among `remembered`, if any. A partner has one entry
-/// at most, so the search may start anywhere: it starts at `cursor`, just past the last entry
-/// found, since a substep meets its contacts in nearly the order of the last.
-#[inline]
-fn remembered_xi(remembered: &[ContactSlot], partner: u32, cursor: &mut usize) -> Option<Vec3A> {
-    let n = remembered.len();
-    let mut i = *cursor;
-    for _ in 0..n {
-        if i >= n {
-            i = 0;
+/// Where the entry for `partner` (slot + 1) lies among `remembered`, if it has one, and how many
+/// partner ids the search read. Entries fill from the front, so the first empty one ends them, and
+/// a partner has one entry at most, so the search may start at any `cursor` up to the entries'
+/// count: it reads from there to the end, then from the front up to `cursor`. Twin of
+/// `remembered_xi` in forces.wgsl (the traffic model counts the ids it reads).
+#[inline(always)]
+pub fn find_remembered(remembered: &[ContactSlot; CONTACT_SLOTS], partner: u32, cursor: usize) -> (Option<usize>, u32) {
+    let (mut i, mut reads) = (cursor, 0);
+    while i < CONTACT_SLOTS {
+        reads += 1;
+        match remembered[i].partner {
+            id if id == partner => return (Some(i), reads),
+            0 => break,
+            _ => i += 1,
         }
+    }
+    i = 0;
+    while i < cursor.min(CONTACT_SLOTS) {
+        reads += 1;
         if remembered[i].partner == partner {
-            *cursor = i + 1;
-            return Some(Vec3A::from_array(remembered[i].xi));
+            return (Some(i), reads);
         }
         i += 1;
     }
-    None
+    (None, reads)
 }
 
 /// ξ of the contact of the particle of slot `mine` with that of slot `partner` (both in the order
 /// of the last substep) as it left the last substep, from its owner's `history` (see
 /// [`ContactSlot`]): as remembered where the particle owned it, negated where its partner did
-/// (ξ is antisymmetric), zero where neither remembered it. `cursor` carries the search of the
-/// particle's own entries from contact to contact.
-#[inline]
-fn remembered(history: &[ParticleHistory], (mine, cursor): (u32, &mut usize), partner: u32) -> Vec3A {
-    let xi = if mine < partner {
-        remembered_xi(&history[mine as usize].contacts, partner + 1, cursor)
+/// (ξ is antisymmetric), `None` where neither remembered it; and the ids the search read
+/// ([`find_remembered`]). The particle's own entries are searched from `cursor`, which is left
+/// just past the entry found (a substep meets its contacts in nearly the order of the last), the
+/// partner's from the front.
+#[inline(always)]
+pub fn search_contact(history: &[ParticleHistory], (mine, cursor): (u32, &mut usize), partner: u32) -> (Option<Vec3A>, u32) {
+    if mine < partner {
+        let own = &history[mine as usize].contacts;
+        let (found, reads) = find_remembered(own, partner + 1, *cursor);
+        *cursor = found.map_or(*cursor, |i| i + 1);
+        (found.map(|i| Vec3A::from_array(own[i].xi)), reads)
     } else {
-        remembered_xi(&history[partner as usize].contacts, mine + 1, &mut 0).map(|xi| -xi)
-    };
-    xi.unwrap_or(Vec3A::ZERO)
+        let theirs = &history[partner as usize].contacts;
+        let (found, reads) = find_remembered(theirs, mine + 1, 0);
+        (found.map(|i| -Vec3A::from_array(theirs[i].xi)), reads)
+    }
+}
+
+/// ξ of the contact as [`search_contact`] finds it, zero where neither remembered it.
+#[inline]
+fn remembered(history: &[ParticleHistory], mine: (u32, &mut usize), partner: u32) -> Vec3A {
+    search_contact(history, mine, partner).0.unwrap_or(Vec3A::ZERO)
 }
 
 /// The sorted slots of cell `c` from every cell's first slot `cell_start` (twin of `cell_range` in
@@ -543,6 +562,12 @@ pub struct GatherCounts {
     pub staged_candidates: u64,
     /// The slots a staging step's tiles stage, summed over tiles.
     pub staged_slots: u64,
+    /// With the granular law, the partner ids its contacts' searches of the last history read
+    /// ([`find_remembered`]: a particle's own entries from its cursor, its partner's from the
+    /// front).
+    pub history_ids: u64,
+    /// With the granular law, the contacts whose ξ those searches found (and read).
+    pub history_found: u64,
 }
 
 /// The particle state and grid arrays of the CPU path.
@@ -774,6 +799,7 @@ impl CpuSim {
     /// (two per row piece); and what the step's tiles stage ([`staging`]). The GPU's gathers
     /// visit the same.
     pub fn gather_counts(&self, u: &SimUniform) -> GatherCounts {
+        let granular = u.contact_model == CONTACT_GRANULAR;
         let tiles = self.sorted.par_chunks(STEP_TILE as usize).enumerate();
         tiles
             .map(|(t, tile)| {
@@ -781,14 +807,24 @@ impl CpuSim {
                 for (j, p) in tile.iter().enumerate().filter(|(_, p)| in_grid(p)) {
                     let j = t * STEP_TILE as usize + j;
                     let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
+                    let mine = self.values[j];
+                    let mut cursor = 0;
                     for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
                         counts.lookups += 2;
                         for k in range.filter(|&k| k != j) {
                             let b = &self.sorted[k];
                             let reach = NEIGHBOUR_REACH * (ra + b.radius());
                             counts.candidates += 1;
-                            counts.contacts += touching(pa, ra, b).is_some() as u64;
                             counts.near += ((pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
+                            if touching(pa, ra, b).is_none() {
+                                continue;
+                            }
+                            counts.contacts += 1;
+                            if granular {
+                                let (found, ids) = search_contact(&self.history, (mine, &mut cursor), self.values[k]);
+                                counts.history_ids += ids as u64;
+                                counts.history_found += found.is_some() as u64;
+                            }
                         }
                     });
                 }
@@ -804,6 +840,8 @@ impl CpuSim {
                 lookups: a.lookups + b.lookups,
                 staged_candidates: a.staged_candidates + b.staged_candidates,
                 staged_slots: a.staged_slots + b.staged_slots,
+                history_ids: a.history_ids + b.history_ids,
+                history_found: a.history_found + b.history_found,
             })
     }
 

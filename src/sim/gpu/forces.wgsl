@@ -67,15 +67,44 @@ fn flow_of(pa: vec3<f32>, ra: f32, k: u32, pb: vec4<f32>) -> vec4<f32> {
     return vec4<f32>(0.0);
 }
 
+// ξ of the entry for `partner` (slot + 1) in the last history of the particle at slot `owner`,
+// with 1 in w, or 0 where it has none. Entries fill from the front, so the first empty one ends
+// them, and a partner has one entry at most: the search reads from `*cursor` (at most the entries'
+// count) to the end, then from the front up to `*cursor`, and leaves `*cursor` just past the entry
+// found. Each id it reads is a load the traffic model counts; twin of `find_remembered` in
+// cpu/mod.rs.
+fn remembered_xi(owner: u32, partner: u32, cursor: ptr<function, u32>) -> vec4<f32> {
+    var found = CONTACT_SLOTS;
+    for (var e = *cursor; e < CONTACT_SLOTS; e++) {
+        let id = history_in[owner].contacts[e].partner;
+        if id == partner {
+            found = e;
+            break;
+        }
+        if id == 0u {
+            break;
+        }
+    }
+    for (var e = 0u; found == CONTACT_SLOTS && e < *cursor; e++) {
+        if history_in[owner].contacts[e].partner == partner {
+            found = e;
+        }
+    }
+    if found == CONTACT_SLOTS {
+        return vec4<f32>(0.0);
+    }
+    *cursor = found + 1u;
+    let x = history_in[owner].contacts[found].xi;
+    return vec4<f32>(x[0], x[1], x[2], 1.0);
+}
+
 // Granular contact of a (spin wa) with the particle b at sorted slot k (centre and radius pb): normal spring–dashpot
 // clamped at zero, tangential spring on the contact's displacement ξ with a dashpot, on the
 // contact point's velocity (spins included), capped at μ_p·F_n (sliding rescales ξ to the cap),
 // cohesion −β·d. Adds to `sums`; records ξ in a's new history at slot j where a owns the contact
-// (j < k: the lower slot remembers it, see `ContactSlot` in layout.rs). `remembered` is a's
-// history from the last substep (where a had slot `mine`), `kept` how many new entries are
-// written, `cursor` where the search of `remembered` starts (just past the last entry found: a
-// partner has one entry at most, and a substep meets its contacts in nearly the last one's
-// order; twin of `remembered` and `remembered_xi` in cpu/mod.rs).
+// (j < k: the lower slot remembers it, see `ContactSlot` in layout.rs), from the last substep's
+// history, where a had slot `mine`. `kept` is how many new entries are written, `cursor` where the
+// search of a's own entries starts (`remembered_xi`; twin of `remembered` in cpu/mod.rs).
 fn granular_force(
     j: u32,
     mine: u32,
@@ -86,7 +115,6 @@ fn granular_force(
     inv_ma: f32,
     k: u32,
     pb: vec4<f32>,
-    remembered: ptr<function, ParticleHistory>,
     kept: ptr<function, u32>,
     cursor: ptr<function, u32>,
     sums: ptr<function, GranularSums>,
@@ -122,26 +150,15 @@ fn granular_force(
     // that was b), turned into the current tangent plane.
     var xi = vec3<f32>(0.0);
     if mine < before {
-        var e = *cursor;
-        for (var tries = 0u; tries < CONTACT_SLOTS; tries++) {
-            if e >= CONTACT_SLOTS {
-                e = 0u;
-            }
-            if (*remembered).contacts[e].partner == before + 1u {
-                let x = (*remembered).contacts[e].xi;
-                xi = vec3<f32>(x[0], x[1], x[2]);
-                *cursor = e + 1u;
-                break;
-            }
-            e++;
+        let found = remembered_xi(mine, before + 1u, cursor);
+        if found.w > 0.0 {
+            xi = found.xyz;
         }
     } else {
-        for (var e = 0u; e < CONTACT_SLOTS; e++) {
-            if history_in[before].contacts[e].partner == mine + 1u {
-                let x = history_in[before].contacts[e].xi;
-                xi = -vec3<f32>(x[0], x[1], x[2]);
-                break;
-            }
+        var start = 0u;
+        let found = remembered_xi(before, mine + 1u, &start);
+        if found.w > 0.0 {
+            xi = -found.xyz;
         }
     }
     let len = length(xi);
@@ -240,11 +257,10 @@ fn gather_paper(j: u32, rows: ptr<function, Rows>, pa: vec3<f32>, va: vec3<f32>,
 
 // The granular sums of the particle at sorted slot j over the same cells in the same order (itself
 // skipped), and its new history's contacts (those it owns, up to CONTACT_SLOTS, the rest
-// cleared; the step writes its spin). `remembered` is its history from the last substep, in
+// cleared; the step writes its spin), from its spin `wa` and history in the last substep, in
 // which it had slot `mine`. The two laws have a loop
 // each so that the paper's pays nothing for the granular one's state.
-fn gather_granular(j: u32, mine: u32, rows: ptr<function, Rows>, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, remembered: ptr<function, ParticleHistory>) -> GranularSums {
-    let wa = (*remembered).spin;
+fn gather_granular(j: u32, mine: u32, rows: ptr<function, Rows>, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, wa: vec3<f32>) -> GranularSums {
     var kept = 0u;
     var cursor = 0u;
     var sums = GranularSums(vec3<f32>(0.0), vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0.0, 3.4e38, vec4<f32>(0.0));
@@ -255,7 +271,7 @@ fn gather_granular(j: u32, mine: u32, rows: ptr<function, Rows>, pa: vec3<f32>, 
                 if k == j {
                     continue;
                 }
-                granular_force(j, mine, pa, va, wa, ra, inv_ma, k, candidate(at, k), remembered, &kept, &cursor, &sums);
+                granular_force(j, mine, pa, va, wa, ra, inv_ma, k, candidate(at, k), &kept, &cursor, &sums);
             }
         }
     }

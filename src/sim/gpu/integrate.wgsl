@@ -62,14 +62,16 @@ fn step(
     var flow = vec4<f32>(0.0);
     if sim.contact_model == CONTACT_GRANULAR {
         let mine = sorted_values[j];
-        var remembered = history_in[mine];
-        var sums = gather_granular(j, mine, &rows, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass, &remembered);
+        // Its spin and rest clock; its contacts are read as its gather meets them.
+        let spin_before = history_in[mine].spin;
+        let rest_before = history_in[mine].rest;
+        var sums = gather_granular(j, mine, &rows, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass, spin_before);
         force = sums.force;
         if is_terrain(here) {
             add_ground(&sums, ground_support(here, p.pos_radius.xyz, r, inv_mass), r);
         }
-        history_out[j].spin = spin_response(remembered.spin, sums, inv_mass, r);
-        rest = held_rest(remembered.rest, sums.partner_rest);
+        history_out[j].spin = spin_response(spin_before, sums, inv_mass, r);
+        rest = held_rest(rest_before, sums.partner_rest);
         flow = sums.flow;
     } else {
         force = gather_paper(j, &rows, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, &flow);

@@ -8,7 +8,7 @@
 //! run of substeps: the first after particles are written, blasted or baked hashes them instead of
 //! counting the keys the last step wrote (not counted).
 
-use super::super::layout::{CONTACT_SLOTS, Particle, ParticleHistory};
+use super::super::layout::{Particle, ParticleHistory};
 
 /// What one substep's traffic depends on.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -29,6 +29,10 @@ pub struct Workload {
     pub near: u64,
     /// Cell table entries the gathers read (two per row piece).
     pub cell_lookups: u64,
+    /// With the granular law, the partner ids the contacts' searches of the last history read.
+    pub history_ids: u64,
+    /// With the granular law, the contacts whose ξ those searches found.
+    pub history_found: u64,
     /// Σ over live particles of the live particles in its cell (itself included): what the stable
     /// ordering reads.
     pub cell_mates: u64,
@@ -62,6 +66,8 @@ impl Workload {
             contacts: gather.contacts,
             near: gather.near,
             cell_lookups: gather.lookups,
+            history_ids: gather.history_ids,
+            history_found: gather.history_found,
             cell_mates: cpu.cell_mates(),
             table_entries: super::cell_table_len(&cpu.grid, n) as u64,
             granular: u.contact_model == crate::sim::layout::CONTACT_GRANULAR,
@@ -85,6 +91,10 @@ pub enum Per {
     Contact,
     /// Each cell table entry a gather reads.
     CellLookup,
+    /// Each partner id a contact's search of the last history reads.
+    HistoryId,
+    /// Each contact whose ξ that search finds.
+    HistoryFound,
     /// Each cell table entry a gather reads, where the step stages (the staging reads it too).
     StagingLookup,
     /// Each particle of a live particle's cell, summed over live particles.
@@ -137,8 +147,6 @@ const H: u64 = size_of::<ParticleHistory>() as u64;
 /// A spin (three f32s).
 const SPIN: u64 = 12;
 const U32: u64 = 4;
-/// Reading a contact's ξ from the partner that owns it: its partner ids, then the ξ found.
-const PARTNER_LOOKUP: u64 = CONTACT_SLOTS as u64 * U32 + 3 * U32;
 
 /// One pass of the substep: its entry points and the buffers it touches.
 pub struct Pass {
@@ -212,9 +220,11 @@ pub const PASSES: [Pass; 4] = [
             access("sorted", P / 2, 0, Per::Contact),
             granular("sorted_values", U32, 0, Per::Contact),
             granular("history_in", SPIN, 0, Per::Contact),
-            // Half the contacts are owned by the partner: their ξ is read from its entries (every
-            // partner id at most, then the entry's ξ).
-            granular("history_in", PARTNER_LOOKUP / 2, 0, Per::Contact),
+            // Each contact's ξ, searched for in its owner's last entries (the particle's own from
+            // where its last search stopped, the partner's from the front, either until an empty
+            // one): every partner id read, then the ξ found.
+            granular("history_in", U32, 0, Per::HistoryId),
+            granular("history_in", 3 * U32, 0, Per::HistoryFound),
             // A depth-averaged law's column velocity: the velocity of each neighbour within reach
             // (the particle's own is at hand); the granular law's rest clocks of those neighbours
             // while baking (and the ids of those that do not touch).
@@ -225,9 +235,10 @@ pub const PASSES: [Pass; 4] = [
             access("sorted", P, 0, Per::Particle),
             access("particles", 0, P, Per::Particle),
             access("cell_keys", 0, U32, Per::Particle),
-            // Its id, its remembered contacts, spin and rest clock, and the new history.
+            // Its id, its spin and rest clock (its entries are searched above), and the new
+            // history.
             granular("sorted_values", U32, 0, Per::Particle),
-            granular("history_in", H, 0, Per::Particle),
+            granular("history_in", SPIN + U32, 0, Per::Particle),
             granular("history_out", 0, H, Per::Particle),
             // The terrain plane under the particle (4 corners); after the move only where it
             // crossed into another triangle, a few in a hundred a substep (not counted).
@@ -273,6 +284,8 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                     Per::StagedSlot => w.staged_slots,
                     Per::Contact => w.contacts,
                     Per::CellLookup => w.cell_lookups,
+                    Per::HistoryId => w.history_ids,
+                    Per::HistoryFound => w.history_found,
                     Per::StagingLookup => w.cell_lookups * w.staging as u64,
                     Per::CellMate => w.cell_mates,
                     Per::TableEntry => w.table_entries,
