@@ -164,7 +164,8 @@ fn the_oracle_counts_the_gathers_candidates() {
 /// empty one, and finds nothing. After a substep the owners' entries in gather order are
 /// 0: [1, 2], 1: [3], 2: [3]: 0 finds 1 and 2 at its cursor (one id each), 1 finds its contact
 /// with 0 first in 0's entries and its own with 3, 2 finds its contact with 0 second in 0's
-/// (two ids) and its own, 3 finds each of its first in 1's and 2's: 9 ids, 8 found.
+/// (two ids) and its own, 3 finds each of its first in 1's and 2's: 9 ids, 8 found. Either way
+/// the new history fills 4 entries.
 #[test]
 fn the_oracle_counts_the_history_searches() {
     use crate::common::{flat, uniform};
@@ -181,13 +182,14 @@ fn the_oracle_counts_the_history_searches() {
     cpu.build_grid();
     let searches = |cpu: &CpuSim| {
         let c = cpu.gather_counts(&u);
-        (c.contacts, c.history_ids, c.history_found)
+        (c.contacts, c.history_ids, c.history_found, c.history_kept)
     };
-    assert_eq!(searches(&cpu), (8, 8, 0), "an empty history");
+    assert_eq!(searches(&cpu), (8, 8, 0, 4), "an empty history");
     cpu.step(&u, &ground);
     cpu.build_grid();
     assert_eq!(cpu.values, [0, 1, 2, 3], "the same order");
-    assert_eq!(searches(&cpu), (8, 9, 8), "the history of a substep");
+    assert_eq!(cpu.history.iter().map(|h| h.contacts.iter().filter(|e| e.partner != 0).count()).collect::<Vec<_>>(), [2, 1, 1, 0], "the entries kept");
+    assert_eq!(searches(&cpu), (8, 9, 8, 4), "the history of a substep");
 }
 
 /// What a tile of the step stages, counted by the oracle's twin of the staging: a 3 × 3 × 3 block

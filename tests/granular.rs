@@ -153,6 +153,35 @@ fn a_glancing_collision_spins_both_and_conserves_angular_momentum() {
     }
 }
 
+/// The GPU step writes only the id of an entry it leaves empty, so a contact that has ended leaves
+/// its last ξ in the buffer. A state read back zeroes it and reads as the CPU path's: after a
+/// glancing collision every entry is empty with ξ zero on both paths, though the GPU's buffer
+/// still holds a ξ.
+#[test]
+fn a_state_read_back_holds_no_displacement_of_an_ended_contact() {
+    let planes = flat(64);
+    let g = grid(UVec3::splat(32));
+    let ps = [particle(Vec3::new(20.0, 20.3, 20.0), Vec3::X * 2.0), particle(Vec3::new(21.2, 20.0, 20.0), -Vec3::X * 2.0)];
+    let dem = DemParams { friction: 0.5, ..SnowPreset::DRY_ICY.dem };
+    let settings = SimSettings { gravity: Vec3::ZERO, ..Default::default() };
+    let u = uniform(&ActiveParams::try_new(dem, TerrainContact::default(), settings, 157.0).unwrap(), &g, &planes, 2);
+    let entries = |h: &[ParticleHistory]| h.iter().flat_map(|h| h.contacts).collect::<Vec<ContactSlot>>();
+    for on_gpu in [false, true] {
+        let mut sim = headless(on_gpu, g, 2, &planes, u);
+        sim.add(&ps);
+        sim.step((1.0 / u.dt) as u32);
+        let state = sim.state().unwrap();
+        assert!(state.particles[0].position().distance(state.particles[1].position()) > 1.0, "contact is over");
+        assert!(entries(&state.history).iter().all(|e| e.partner == 0 && e.xi == [0.0; 3]), "gpu {on_gpu}: {:?}", state.history);
+        if let Some((gpu_sim, device, queue)) = sim.gpu_sim() {
+            let bytes = 2 * size_of::<ParticleHistory>() as u64;
+            let raw: Vec<ParticleHistory> =
+                bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(device, queue, gpu_sim.history_buffer(), bytes).unwrap());
+            assert!(entries(&raw).iter().any(|e| e.partner == 0 && e.xi != [0.0; 3]), "the buffer keeps the ended contact's ξ");
+        }
+    }
+}
+
 #[test]
 fn pair_restitution_matches_the_clamped_dashpot() {
     let planes = flat(64);

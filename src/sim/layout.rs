@@ -66,9 +66,10 @@ impl Particle {
 /// third law, tangentially too); a particle's slots hold only the contacts it owns, about half
 /// of them (6 of the 12 of a dense packing).
 ///
-/// Invariant: `partner == 0` marks an empty entry; otherwise `partner − 1` is the partner's slot
-/// in the particle order the entry was written in (the order of the substep that wrote it), and
-/// higher than the owner's.
+/// Invariant: `partner == 0` marks an empty entry, whose `xi` means nothing (the GPU step writes
+/// only the id of the entries it leaves empty; a state read back has their ξ zeroed, as the CPU
+/// path keeps it); otherwise `partner − 1` is the partner's slot in the particle order the entry
+/// was written in (the order of the substep that wrote it), and higher than the owner's.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct ContactSlot {

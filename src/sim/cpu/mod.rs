@@ -568,6 +568,9 @@ pub struct GatherCounts {
     pub history_ids: u64,
     /// With the granular law, the contacts whose ξ those searches found (and read).
     pub history_found: u64,
+    /// With the granular law, the entries the new history fills: the contacts each particle owns
+    /// (its partner's slot is the higher), at most [`CONTACT_SLOTS`] a particle.
+    pub history_kept: u64,
 }
 
 /// The particle state and grid arrays of the CPU path.
@@ -808,7 +811,7 @@ impl CpuSim {
                     let j = t * STEP_TILE as usize + j;
                     let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
                     let mine = self.values[j];
-                    let mut cursor = 0;
+                    let (mut cursor, mut owned) = (0, 0);
                     for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
                         counts.lookups += 2;
                         for k in range.filter(|&k| k != j) {
@@ -824,9 +827,11 @@ impl CpuSim {
                                 let (found, ids) = search_contact(&self.history, (mine, &mut cursor), self.values[k]);
                                 counts.history_ids += ids as u64;
                                 counts.history_found += found.is_some() as u64;
+                                owned += (j < k) as u64;
                             }
                         }
                     });
+                    counts.history_kept += owned.min(CONTACT_SLOTS as u64);
                 }
                 let staged = staging::staged_slots(&self.sort_grid, &self.cell_start, tile, u);
                 counts.staged_slots = staged as u64;
@@ -842,6 +847,7 @@ impl CpuSim {
                 staged_slots: a.staged_slots + b.staged_slots,
                 history_ids: a.history_ids + b.history_ids,
                 history_found: a.history_found + b.history_found,
+                history_kept: a.history_kept + b.history_kept,
             })
     }
 

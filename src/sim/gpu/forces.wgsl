@@ -257,7 +257,7 @@ fn gather_paper(j: u32, rows: ptr<function, Rows>, pa: vec3<f32>, va: vec3<f32>,
 
 // The granular sums of the particle at sorted slot j over the same cells in the same order (itself
 // skipped), and its new history's contacts (those it owns, up to CONTACT_SLOTS, the rest
-// cleared; the step writes its spin), from its spin `wa` and history in the last substep, in
+// emptied; the step writes its spin), from its spin `wa` and history in the last substep, in
 // which it had slot `mine`. The two laws have a loop
 // each so that the paper's pays nothing for the granular one's state.
 fn gather_granular(j: u32, mine: u32, rows: ptr<function, Rows>, pa: vec3<f32>, va: vec3<f32>, ra: f32, inv_ma: f32, wa: vec3<f32>) -> GranularSums {
@@ -275,8 +275,9 @@ fn gather_granular(j: u32, mine: u32, rows: ptr<function, Rows>, pa: vec3<f32>, 
             }
         }
     }
+    // An empty entry is its partner id alone: its ξ is never read (see `ContactSlot`).
     for (var e = kept; e < CONTACT_SLOTS; e++) {
-        history_out[j].contacts[e] = ContactSlot(0u, array<f32, 3>(0.0, 0.0, 0.0));
+        history_out[j].contacts[e].partner = 0u;
     }
     return sums;
 }

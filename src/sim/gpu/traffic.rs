@@ -8,7 +8,7 @@
 //! run of substeps: the first after particles are written, blasted or baked hashes them instead of
 //! counting the keys the last step wrote (not counted).
 
-use super::super::layout::{Particle, ParticleHistory};
+use super::super::layout::{CONTACT_SLOTS, Particle};
 
 /// What one substep's traffic depends on.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -33,6 +33,8 @@ pub struct Workload {
     pub history_ids: u64,
     /// With the granular law, the contacts whose ξ those searches found.
     pub history_found: u64,
+    /// With the granular law, the entries the new history fills.
+    pub history_kept: u64,
     /// Σ over live particles of the live particles in its cell (itself included): what the stable
     /// ordering reads.
     pub cell_mates: u64,
@@ -68,6 +70,7 @@ impl Workload {
             cell_lookups: gather.lookups,
             history_ids: gather.history_ids,
             history_found: gather.history_found,
+            history_kept: gather.history_kept,
             cell_mates: cpu.cell_mates(),
             table_entries: super::cell_table_len(&cpu.grid, n) as u64,
             granular: u.contact_model == crate::sim::layout::CONTACT_GRANULAR,
@@ -95,6 +98,8 @@ pub enum Per {
     HistoryId,
     /// Each contact whose ξ that search finds.
     HistoryFound,
+    /// Each entry the new history fills.
+    KeptEntry,
     /// Each cell table entry a gather reads, where the step stages (the staging reads it too).
     StagingLookup,
     /// Each particle of a live particle's cell, summed over live particles.
@@ -143,7 +148,6 @@ const fn granular(buffer: &'static str, read: u64, written: u64, per: Per) -> Ac
 }
 
 const P: u64 = size_of::<Particle>() as u64;
-const H: u64 = size_of::<ParticleHistory>() as u64;
 /// A spin (three f32s).
 const SPIN: u64 = 12;
 const U32: u64 = 4;
@@ -236,10 +240,12 @@ pub const PASSES: [Pass; 4] = [
             access("particles", 0, P, Per::Particle),
             access("cell_keys", 0, U32, Per::Particle),
             // Its id, its spin and rest clock (its entries are searched above), and the new
-            // history.
+            // history: spin, rest clock and every entry's partner id, and the ξ of the entries
+            // it fills (an empty one is its id alone).
             granular("sorted_values", U32, 0, Per::Particle),
             granular("history_in", SPIN + U32, 0, Per::Particle),
-            granular("history_out", 0, H, Per::Particle),
+            granular("history_out", 0, SPIN + U32 + CONTACT_SLOTS as u64 * U32, Per::Particle),
+            granular("history_out", 0, 3 * U32, Per::KeptEntry),
             // The terrain plane under the particle (4 corners); after the move only where it
             // crossed into another triangle, a few in a hundred a substep (not counted).
             access("heights", 4 * U32, 0, Per::Particle),
@@ -286,6 +292,7 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                     Per::CellLookup => w.cell_lookups,
                     Per::HistoryId => w.history_ids,
                     Per::HistoryFound => w.history_found,
+                    Per::KeptEntry => w.history_kept,
                     Per::StagingLookup => w.cell_lookups * w.staging as u64,
                     Per::CellMate => w.cell_mates,
                     Per::TableEntry => w.table_entries,
