@@ -799,8 +799,9 @@ impl CpuSim {
     /// after [`CpuSim::build_grid`]: candidates (themselves excepted) in the cells within
     /// [`gather_reach`], the candidates that touch (each contact counted from both sides), the
     /// other candidates within the neighbourhood's reach and the cell table entries looked up
-    /// (two per row piece); and what the step's tiles stage ([`staging`]). The GPU's gathers
-    /// visit the same.
+    /// (two per row piece); what the step's tiles stage ([`staging`]); and with the granular law
+    /// what the contacts' searches of the last history read and the entries the new one fills.
+    /// The GPU's gathers visit and read the same.
     pub fn gather_counts(&self, u: &SimUniform) -> GatherCounts {
         let granular = u.contact_model == CONTACT_GRANULAR;
         let tiles = self.sorted.par_chunks(STEP_TILE as usize).enumerate();

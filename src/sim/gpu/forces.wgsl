@@ -104,7 +104,7 @@ fn remembered_xi(owner: u32, partner: u32, cursor: ptr<function, u32>) -> vec4<f
 // cohesion −β·d. Adds to `sums`; records ξ in a's new history at slot j where a owns the contact
 // (j < k: the lower slot remembers it, see `ContactSlot` in layout.rs), from the last substep's
 // history, where a had slot `mine`. `kept` is how many new entries are written, `cursor` where the
-// search of a's own entries starts (`remembered_xi`; twin of `remembered` in cpu/mod.rs).
+// search of a's own entries starts (`remembered_xi`; twin of `search_contact` in cpu/mod.rs).
 fn granular_force(
     j: u32,
     mine: u32,
