@@ -220,6 +220,31 @@ fn the_oracle_counts_what_a_tile_stages() {
     }
 }
 
+/// Where a tile's runs overflow the staged copy, it stages them shortest first while they fit:
+/// intervals of four keys (two overlapping) merge into runs of 600, 300 and 100 slots, 1,000 in
+/// all against 928; the 100 and the 300 are staged, the 600 is left to storage.
+#[test]
+fn a_tile_whose_runs_overflow_stages_the_shortest() {
+    use bevy_avalanche::compute::constants::{STAGE_KEYS, STAGED_SLOTS};
+    use bevy_avalanche::sim::cpu::staging::staged_runs;
+    let mut bounds = [(0, 0); STAGE_KEYS as usize];
+    bounds[9] = (2000, 2100);
+    bounds[3] = (400, 600);
+    bounds[17] = (1000, 1300);
+    bounds[40] = (0, 500);
+    let staging = staged_runs(bounds);
+    // The expectations hold for a staged copy of 900 to 999 slots.
+    const { assert!(900 <= STAGED_SLOTS && STAGED_SLOTS < 1000) };
+    assert_eq!((staging.slots, staging.runs_left), (400, 1));
+    let staged: Vec<usize> = (0..STAGE_KEYS as usize).filter(|&k| staging.stages(k)).collect();
+    assert_eq!(staged, [9, 17], "the keys of the two shorter runs");
+    // Runs that fit are all staged, touching intervals merged into one.
+    bounds[40] = (100, 400);
+    let staging = staged_runs(bounds);
+    assert_eq!((staging.slots, staging.runs_left), (900, 0));
+    assert!([3, 9, 17, 40].iter().all(|&k| staging.stages(k)) && !staging.stages(0));
+}
+
 /// After substeps the sort counts the keys the step wrote instead of hashing the particles: the
 /// grid it builds equals the oracle's from the particles as read back, a few of them removed
 /// off the terrain's edge in the meantime.

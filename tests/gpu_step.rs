@@ -144,12 +144,15 @@ fn tags_follow_their_particles_on_both_paths() {
 /// The step staging its tiles' candidates in workgroup memory (as on hardware adapters) gives the
 /// same particles and contact history, bit for bit, as the step reading them from storage (as on
 /// lavapipe): it reads the same candidates in the same order. The scene has tiles of both kinds
-/// (by the oracle's twin of the staging): the flow's, and those of a block packed with 27 small
-/// particles a cell, whose candidates overflow the staged copy.
+/// (by the oracle's twin of the staging): the flow's, which stage all their candidates, and
+/// those of a block packed with 27 small particles a cell, whose candidates overflow the staged
+/// copy, so they stage the runs that fit and read the others from storage.
 #[test]
 fn a_staging_step_gives_the_bits_of_one_reading_storage() {
     use bevy::math::Vec3;
+    use bevy_avalanche::compute::constants::STEP_TILE;
     use bevy_avalanche::sim::cpu::CpuSim;
+    use bevy_avalanche::sim::cpu::staging::stage_tile;
     use bevy_avalanche::sim::gpu::kernels::Kernels;
     use bevy_avalanche::sim::headless::HeadlessSim;
     let voellmy = SnowPreset { terrain: TerrainContact { friction_law: FrictionLaw::Voellmy, ..SnowPreset::DRY_ICY.terrain }, ..SnowPreset::DRY_ICY };
@@ -171,6 +174,8 @@ fn a_staging_step_gives_the_bits_of_one_reading_storage() {
         oracle.build_grid();
         let counts = oracle.gather_counts(&u);
         assert!(0 < counts.staged_candidates && counts.staged_candidates < counts.candidates, "tiles of both kinds: {counts:?}");
+        let mut tiles = oracle.sorted().chunks(STEP_TILE as usize).map(|t| stage_tile(&oracle.sort_grid, &oracle.cell_start, t, &u));
+        assert!(tiles.any(|t| t.slots > 0 && t.runs_left > 0), "tiles that stage part of their runs");
         let [plain, staged] = kernels.each_ref().map(|k| {
             let mut sim = HeadlessSim::gpu_with(gpu.device.clone(), gpu.queue.clone(), Some(k), g, n, &planes, u).unwrap();
             sim.add(&particles);

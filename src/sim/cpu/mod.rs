@@ -808,17 +808,20 @@ impl CpuSim {
         tiles
             .map(|(t, tile)| {
                 let mut counts = GatherCounts::default();
+                let staging = staging::stage_tile(&self.sort_grid, &self.cell_start, tile, u);
                 for (j, p) in tile.iter().enumerate().filter(|(_, p)| in_grid(p)) {
                     let j = t * STEP_TILE as usize + j;
                     let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
                     let mine = self.values[j];
                     let (mut cursor, mut owned) = (0, 0);
-                    for_each_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |range| {
+                    for_each_keyed_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |key, range| {
                         counts.lookups += 2;
+                        let staged = staging.stages(key);
                         for k in range.filter(|&k| k != j) {
                             let b = &self.sorted[k];
                             let reach = NEIGHBOUR_REACH * (ra + b.radius());
                             counts.candidates += 1;
+                            counts.staged_candidates += staged as u64;
                             counts.near += ((pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
                             if touching(pa, ra, b).is_none() {
                                 continue;
@@ -834,9 +837,7 @@ impl CpuSim {
                     });
                     counts.history_kept += owned.min(CONTACT_SLOTS as u64);
                 }
-                let staged = staging::staged_slots(&self.sort_grid, &self.cell_start, tile, u);
-                counts.staged_slots = staged as u64;
-                counts.staged_candidates = if staged > 0 { counts.candidates } else { 0 };
+                counts.staged_slots = staging.slots as u64;
                 counts
             })
             .reduce(GatherCounts::default, |a, b| GatherCounts {

@@ -4,10 +4,10 @@
 // gather has a key (`stage_key`); per key the tile stages the slots from the least start to the
 // greatest end of its particles' pieces, those intervals merged where they overlap. Particles
 // sorted by cell make each interval hug the tile, so a tile loads a few slots a particle where
-// its gathers visit ~25 candidates each. Where the merged intervals hold more than STAGED_SLOTS
-// the tile reads its candidates from storage. The candidates and their order are the same either
-// way, and so are the forces, bit for bit. Twin of `sim::cpu::staging` (which the traffic model
-// counts with).
+// its gathers visit ~25 candidates each. Where the merged intervals (runs) hold more than
+// STAGED_SLOTS the tile stages its runs shortest first while they fit and reads the pieces of the
+// others from storage. The candidates and their order are the same either way, and so are the
+// forces, bit for bit. Twin of `sim::cpu::staging` (which the traffic model counts with).
 
 // Whether the step stages (set per adapter when the pipeline is made, see `Kernels`): on a CPU
 // adapter the staging only adds work, as one thread runs a whole workgroup.
@@ -18,12 +18,15 @@ var<workgroup> staged: array<vec4<f32>, STAGED_SLOTS>;
 // Per key: the least first slot and the greatest end of the tile's pieces.
 var<workgroup> stage_lo: array<atomic<u32>, STAGE_KEYS>;
 var<workgroup> stage_hi: array<atomic<u32>, STAGE_KEYS>;
-// Per key: slot k of the key's pieces is staged at staged[k - stage_shift[key]].
+// The shift of a key whose pieces are read from storage.
+const UNSTAGED: u32 = 0xffffffffu;
+// Per key: slot k of the key's pieces is staged at staged[k - stage_shift[key]] (or UNSTAGED).
+// A run's shift, its first slot less the staged slots of the runs before it, is at most that slot.
 var<workgroup> stage_shift: array<u32, STAGE_KEYS>;
-// The merged intervals: (first slot, its index in `staged`), in slot order.
+// The staged runs: (first slot, its index in `staged`), in slot order.
 var<workgroup> stage_runs: array<vec2<u32>, STAGE_KEYS>;
 var<workgroup> stage_run_count: u32;
-// Slots staged; 0 where the tile reads storage.
+// Slots staged.
 var<workgroup> staged_len: u32;
 
 // A particle's 27-cell neighbourhood as the gathers read it: its cell, the span of cells within
@@ -86,7 +89,8 @@ fn piece_slots(rows: ptr<function, Rows>, r: u32, piece: u32) -> vec3<u32> {
 // Piece `piece` of row r, as the gather reads it after `stage_tile`.
 fn piece_of(rows: ptr<function, Rows>, r: u32, piece: u32) -> Piece {
     let s = piece_slots(rows, r, piece);
-    return Piece(s.xy, stage_shift[s.z], STAGE_CANDIDATES && staged_len > 0u);
+    let shift = stage_shift[s.z];
+    return Piece(s.xy, shift, STAGE_CANDIDATES && shift != UNSTAGED);
 }
 
 // The centre and radius of the candidate at sorted slot k of `piece`.
@@ -135,8 +139,10 @@ fn stage_tile(lid: u32, live: bool, rows: ptr<function, Rows>) {
     workgroupBarrier();
 }
 
-// One thread's share of `stage_tile`: sorts the keys' intervals by first slot, merges the ones
-// that overlap or touch into runs, and gives each key its shift.
+// One thread's share of `stage_tile`: sorts the keys' intervals by first slot and merges the
+// ones that overlap or touch into runs, then stages the runs shortest first while they fit
+// (twin of `sim::cpu::staging::stage_tile`), laid out in slot order, and gives each key its shift
+// (UNSTAGED where its run is not staged).
 fn merge_stage() {
     var order: array<u32, STAGE_KEYS>;
     var count = 0u;
@@ -153,25 +159,66 @@ fn merge_stage() {
         order[t] = key;
         count++;
     }
+    // The runs in slot order, as (first slot, end) in `stage_runs` until they are placed; each
+    // key's run in its shift.
     var runs = 0u;
-    var len = 0u;
-    var end = 0u;
     for (var t = 0u; t < count; t++) {
         let key = order[t];
         let lo = atomicLoad(&stage_lo[key]);
         let hi = atomicLoad(&stage_hi[key]);
-        if runs == 0u || lo > end {
-            stage_runs[runs] = vec2<u32>(lo, len);
+        if runs == 0u || lo > stage_runs[runs - 1u].y {
+            stage_runs[runs] = vec2<u32>(lo, hi);
             runs++;
-            end = lo;
         }
-        let run = stage_runs[runs - 1u];
-        stage_shift[key] = run.x - run.y;
-        if hi > end {
-            len += hi - end;
-            end = hi;
+        stage_runs[runs - 1u].y = max(stage_runs[runs - 1u].y, hi);
+        stage_shift[key] = runs - 1u;
+    }
+    // The runs by length (a stable insertion sort, so ties keep slot order), staged while they fit.
+    for (var m = 0u; m < runs; m++) {
+        let len = run_len(m);
+        var t = m;
+        while t > 0u && run_len(order[t - 1u]) > len {
+            order[t] = order[t - 1u];
+            t--;
+        }
+        order[t] = m;
+    }
+    var placed: array<u32, STAGE_KEYS>;
+    for (var m = 0u; m < runs; m++) {
+        placed[m] = UNSTAGED;
+    }
+    var len = 0u;
+    for (var t = 0u; t < runs; t++) {
+        let m = order[t];
+        if len + run_len(m) > STAGED_SLOTS {
+            break;
+        }
+        len += run_len(m);
+        placed[m] = 0u;
+    }
+    // The staged runs in slot order, as (first slot, its index in `staged`): run m moves to an
+    // index at most m, after it is read.
+    var staged_runs = 0u;
+    var at = 0u;
+    for (var m = 0u; m < runs; m++) {
+        if placed[m] != UNSTAGED {
+            let run = stage_runs[m];
+            stage_runs[staged_runs] = vec2<u32>(run.x, at);
+            staged_runs++;
+            placed[m] = run.x - at;
+            at += run.y - run.x;
         }
     }
-    stage_run_count = runs;
-    staged_len = select(0u, len, len <= STAGED_SLOTS);
+    for (var key = 0u; key < STAGE_KEYS; key++) {
+        if atomicLoad(&stage_lo[key]) < atomicLoad(&stage_hi[key]) {
+            stage_shift[key] = placed[stage_shift[key]];
+        }
+    }
+    stage_run_count = staged_runs;
+    staged_len = len;
+}
+
+// The slots of run m while `merge_stage` holds the runs as (first slot, end).
+fn run_len(m: u32) -> u32 {
+    return stage_runs[m].y - stage_runs[m].x;
 }
