@@ -196,7 +196,8 @@ fn the_oracle_counts_the_history_searches() {
 /// with one particle per cell is one tile, and every particle of it is a candidate of another, so
 /// the tile stages exactly its own 27 slots, and every candidate (per axis 2 cells at the faces
 /// and 3 inside: 7³ in all, less the particles themselves) is read there. The same holds with the
-/// block across the grid's x wrap, where rows split into cells.
+/// block across the grid's x wrap, where rows split into cells (and a staging step reads their
+/// cell table entries again for the gathers).
 #[test]
 fn the_oracle_counts_what_a_tile_stages() {
     use crate::common::{flat, uniform};
@@ -204,7 +205,11 @@ fn the_oracle_counts_what_a_tile_stages() {
     use bevy_avalanche::sim::cpu::CpuSim;
     let g = grid(UVec3::splat(8));
     let u = uniform(&ActiveParams::default(), &g, &flat(4), 27);
-    for corner in [Vec3::splat(1.5), Vec3::new(-0.5, 1.5, 1.5)] {
+    // The sort grid of 27 slots is 4 × 8 × 4 cells, so the particles of the sort's cells x = 0
+    // and 3 split their rows into cells, all 27 within reach: 27 pieces of 2 lookups each, which a
+    // staging step reads twice. The first block has a face of 9 in x = 3, the second two of 9, in
+    // x = −1 (3) and 0.
+    for (corner, wrapped) in [(Vec3::splat(1.5), 9 * 27 * 2), (Vec3::new(-0.5, 1.5, 1.5), 18 * 27 * 2)] {
         let block: Vec<Particle> =
             (0..27u32).map(|i| particle(corner + Vec3::new((i % 3) as f32, (i / 3 % 3) as f32, (i / 9) as f32) * 1.002, Vec3::ZERO)).collect();
         let mut cpu = CpuSim::new(g, 27);
@@ -212,9 +217,10 @@ fn the_oracle_counts_what_a_tile_stages() {
         cpu.build_grid();
         let counts = cpu.gather_counts(&u);
         let sort = cpu.sort_grid.dims;
+        assert_eq!(sort, UVec3::new(4, 8, 4));
         assert_eq!(
-            (counts.candidates, counts.staged_candidates, counts.staged_slots),
-            (7u64.pow(3) - 27, 7u64.pow(3) - 27, 27),
+            (counts.candidates, counts.staged_candidates, counts.staged_slots, counts.wrapped_lookups),
+            (7u64.pow(3) - 27, 7u64.pow(3) - 27, 27, wrapped),
             "block at {corner}, sort grid {sort}"
         );
     }

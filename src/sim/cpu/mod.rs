@@ -557,6 +557,10 @@ pub struct GatherCounts {
     pub near: u64,
     /// Cell table entries read.
     pub lookups: u64,
+    /// Of those, the entries read by particles whose rows are not contiguous
+    /// ([`rows_contiguous`]): a staging step's gather reads them again, where it holds the
+    /// others' rows from the staging.
+    pub wrapped_lookups: u64,
     /// The candidates whose positions a staging step reads from its tile's staged copy
     /// ([`staging`]), not from storage.
     pub staged_candidates: u64,
@@ -814,8 +818,10 @@ impl CpuSim {
                     let (pa, ra) = (Vec3A::from_vec4(p.pos_radius), p.radius());
                     let mine = self.values[j];
                     let (mut cursor, mut owned) = (0, 0);
+                    let wrapped = !rows_contiguous(&self.sort_grid, self.sort_grid.cell_coord(p.position()));
                     for_each_keyed_row_piece(&self.sort_grid, &self.cell_start, p.position(), gather_reach(u, ra), |key, range| {
                         counts.lookups += 2;
+                        counts.wrapped_lookups += 2 * wrapped as u64;
                         let staged = staging.stages(key);
                         for k in range.filter(|&k| k != j) {
                             let b = &self.sorted[k];
@@ -845,6 +851,7 @@ impl CpuSim {
                 contacts: a.contacts + b.contacts,
                 near: a.near + b.near,
                 lookups: a.lookups + b.lookups,
+                wrapped_lookups: a.wrapped_lookups + b.wrapped_lookups,
                 staged_candidates: a.staged_candidates + b.staged_candidates,
                 staged_slots: a.staged_slots + b.staged_slots,
                 history_ids: a.history_ids + b.history_ids,

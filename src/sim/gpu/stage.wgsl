@@ -30,11 +30,15 @@ var<workgroup> stage_run_count: u32;
 var<workgroup> staged_len: u32;
 
 // A particle's 27-cell neighbourhood as the gathers read it: its cell, the span of cells within
-// reach and whether its rows are contiguous (`rows_contiguous`).
+// reach and whether its rows are contiguous (`rows_contiguous`); and where they are and the tile
+// stages, each row's slots (its one piece) as the staging read them from the cell table, held for
+// the gather instead of read again.
 struct Rows {
     home: vec3<i32>,
     span: Span,
     contiguous: bool,
+    held: bool,
+    ranges: array<vec2<u32>, 9>,
 }
 
 // One piece of a row: its sorted slots, its key's shift, and whether the tile staged it.
@@ -70,7 +74,7 @@ fn stage_key(home: vec3<i32>, r: u32, dx: i32) -> u32 {
 // The rows of a particle at p whose gathers reach `reach` m.
 fn rows_of(p: vec3<f32>, reach: f32) -> Rows {
     let home = cell_coord(p);
-    return Rows(home, span_of(p, home, reach), rows_contiguous(home));
+    return Rows(home, span_of(p, home, reach), rows_contiguous(home), false, array<vec2<u32>, 9>());
 }
 
 // How many pieces row r has (`row_pieces`).
@@ -88,7 +92,10 @@ fn piece_slots(rows: ptr<function, Rows>, r: u32, piece: u32) -> vec3<u32> {
 
 // Piece `piece` of row r, as the gather reads it after `stage_tile`.
 fn piece_of(rows: ptr<function, Rows>, r: u32, piece: u32) -> Piece {
-    let s = piece_slots(rows, r, piece);
+    var s = vec3<u32>((*rows).ranges[r], stage_key((*rows).home, r, 0));
+    if !(*rows).held {
+        s = piece_slots(rows, r, piece);
+    }
     let shift = stage_shift[s.z];
     return Piece(s.xy, shift, STAGE_CANDIDATES && shift != UNSTAGED);
 }
@@ -116,12 +123,14 @@ fn stage_tile(lid: u32, live: bool, rows: ptr<function, Rows>) {
         for (var r = 0u; r < 9u; r++) {
             for (var piece = 0u; piece < piece_count(rows, r); piece++) {
                 let s = piece_slots(rows, r, piece);
+                (*rows).ranges[r] = s.xy;
                 if s.x < s.y {
                     atomicMin(&stage_lo[s.z], s.x);
                     atomicMax(&stage_hi[s.z], s.y);
                 }
             }
         }
+        (*rows).held = (*rows).contiguous;
     }
     workgroupBarrier();
     if lid == 0u {

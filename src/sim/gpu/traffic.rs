@@ -29,6 +29,9 @@ pub struct Workload {
     pub near: u64,
     /// Cell table entries the gathers read (two per row piece).
     pub cell_lookups: u64,
+    /// Of those, the entries of particles whose rows are not contiguous, which a staging step
+    /// reads twice (for the staging and for the gather); it holds the others' from the staging.
+    pub wrapped_lookups: u64,
     /// With the granular law, the partner ids the contacts' searches of the last history read.
     pub history_ids: u64,
     /// With the granular law, the contacts whose ξ those searches found.
@@ -68,6 +71,7 @@ impl Workload {
             contacts: gather.contacts,
             near: gather.near,
             cell_lookups: gather.lookups,
+            wrapped_lookups: gather.wrapped_lookups,
             history_ids: gather.history_ids,
             history_found: gather.history_found,
             history_kept: gather.history_kept,
@@ -100,7 +104,8 @@ pub enum Per {
     HistoryFound,
     /// Each entry the new history fills.
     KeptEntry,
-    /// Each cell table entry a gather reads, where the step stages (the staging reads it too).
+    /// Each cell table entry a gather of a particle whose rows are not contiguous reads, where
+    /// the step stages (the staging read it too; the other particles' rows are held from it).
     StagingLookup,
     /// Each particle of a live particle's cell, summed over live particles.
     CellMate,
@@ -213,7 +218,8 @@ pub const PASSES: [Pass; 4] = [
         name: "step",
         entry_points: &["step"],
         accesses: &[
-            // The row pieces' ends, for the gather and (where the step stages) for the staging.
+            // The row pieces' ends, read by the staging where the step stages and held for the
+            // gather (a particle's 9 rows), or read again where the rows split into cells.
             access("cell_start", U32, 0, Per::CellLookup),
             access("cell_start", U32, 0, Per::StagingLookup),
             // Each candidate's position (the particle itself skipped), once a tile where the
@@ -293,7 +299,7 @@ pub fn substep_traffic(w: &Workload) -> Vec<PassTraffic> {
                     Per::HistoryId => w.history_ids,
                     Per::HistoryFound => w.history_found,
                     Per::KeptEntry => w.history_kept,
-                    Per::StagingLookup => w.cell_lookups * w.staging as u64,
+                    Per::StagingLookup => w.wrapped_lookups * w.staging as u64,
                     Per::CellMate => w.cell_mates,
                     Per::TableEntry => w.table_entries,
                     Per::DepthCell => 9 * w.particles * w.depth_averaged as u64,
