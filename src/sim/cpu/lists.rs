@@ -28,7 +28,7 @@
 use bevy::math::{IVec3, Vec3A, Vec4};
 use rayon::prelude::*;
 
-use super::{GranularContact, contact_force, granular_force, in_grid, lanes, remembered};
+use super::{GranularContact, contact_force, granular_force, in_grid, lanes, remembered, rolling_budget, within_reach};
 use crate::compute::constants::NEIGHBOUR_REACH;
 use crate::sim::grid::SimGrid;
 use crate::sim::layout::{Particle, ParticleHistory, SimUniform};
@@ -343,21 +343,26 @@ impl NeighbourLists {
                 let (a, b, before) = (&sorted[ka], &sorted[kb], values[ka]);
                 let spin = |k: usize| Vec3A::from_vec4(spin_rest[k]);
                 let xi_old = || remembered(history, (before, &mut cursor), values[kb]);
-                let (pa, va) = (Vec3A::from_vec4(a.pos_radius), Vec3A::from_vec4(a.vel_inv_mass));
-                *c = PairContact::new(granular_force(u, pa, va, spin(ka), a.radius(), a.vel_inv_mass.w, b, spin(kb), xi_old));
+                let (pa, va, ra, rb) = (Vec3A::from_vec4(a.pos_radius), Vec3A::from_vec4(a.vel_inv_mass), a.radius(), b.radius());
+                let contact = granular_force(u, pa, va, spin(ka), ra, a.vel_inv_mass.w, b, spin(kb), xi_old);
+                let near = within_reach(pa, ra, Vec3A::from_vec4(b.pos_radius), rb);
+                *c = PairContact::new(near, contact.map(|c| (c, rolling_budget(u, c.normal, ra, rb))));
             }
         });
         self.pair_substeps += 1;
     }
 
-    /// The granular contact of entry `e`'s owner with its partner, from this substep's
-    /// [`NeighbourLists::granular_pairs`]: the pair's, mirrored where the owner's id is the higher
-    /// ([`GranularContact::mirrored`], which equals the owner's own evaluation).
+    /// Entry `e`'s pair from this substep's [`NeighbourLists::granular_pairs`]: whether its two
+    /// lie within [`NEIGHBOUR_REACH`], and where they touch the contact of the entry's owner with
+    /// its partner, with its [`rolling_budget`]: the pair's, mirrored where the owner's id is the
+    /// higher ([`GranularContact::mirrored`], which equals the owner's own evaluation; the
+    /// budget and the reach are the same from either side).
     #[inline]
-    pub(super) fn granular_contact(&self, contacts: &[PairContact], e: u32) -> Option<GranularContact> {
+    pub(super) fn granular_contact(&self, contacts: &[PairContact], e: u32) -> (bool, Option<(GranularContact, f32)>) {
         let source = self.sources[e as usize];
-        let c = contacts[(source & !NEGATED) as usize].get()?;
-        Some(if source & NEGATED != 0 { c.mirrored() } else { c })
+        let pair = &contacts[(source & !NEGATED) as usize];
+        let contact = pair.get().map(|(c, budget)| (if source & NEGATED != 0 { c.mirrored() } else { c }, budget));
+        (pair.near, contact)
     }
 
     /// Brings each particle's order of partners up to date with the sort (`keys` are the slots'
@@ -481,38 +486,45 @@ impl NeighbourLists {
 }
 
 /// A pair's granular contact as [`NeighbourLists::granular_pairs`] keeps it: a
-/// [`GranularContact`] in 40 bytes instead of 64 (the gathers read each once, from memory), with
-/// a negative `normal` where the two do not touch (a touching contact's F_n is at least 0).
+/// [`GranularContact`] with its [`rolling_budget`] in 48 bytes instead of 64 (the gathers read
+/// each once, from memory), a negative `normal` where the two do not touch (a touching
+/// contact's F_n is at least 0), and whether they lie within [`NEIGHBOUR_REACH`], so that the
+/// gathers need not read the partner's position.
 #[derive(Clone, Copy, Debug)]
 pub(super) struct PairContact {
     force: [f32; 3],
     twist: [f32; 3],
     xi: [f32; 3],
     normal: f32,
+    budget: f32,
+    near: bool,
 }
 
 impl Default for PairContact {
     fn default() -> Self {
-        Self::new(None)
+        Self::new(false, None)
     }
 }
 
 impl PairContact {
     #[inline]
-    fn new(c: Option<GranularContact>) -> Self {
+    fn new(near: bool, c: Option<(GranularContact, f32)>) -> Self {
         match c {
-            Some(c) => Self { force: c.force.to_array(), twist: c.twist.to_array(), xi: c.xi.to_array(), normal: c.normal },
-            None => Self { force: [0.0; 3], twist: [0.0; 3], xi: [0.0; 3], normal: -1.0 },
+            Some((c, budget)) => Self { force: c.force.to_array(), twist: c.twist.to_array(), xi: c.xi.to_array(), normal: c.normal, budget, near },
+            None => Self { force: [0.0; 3], twist: [0.0; 3], xi: [0.0; 3], normal: -1.0, budget: 0.0, near },
         }
     }
 
     #[inline]
-    fn get(&self) -> Option<GranularContact> {
-        (self.normal >= 0.0).then(|| GranularContact {
-            force: Vec3A::from_array(self.force),
-            twist: Vec3A::from_array(self.twist),
-            xi: Vec3A::from_array(self.xi),
-            normal: self.normal,
+    fn get(&self) -> Option<(GranularContact, f32)> {
+        (self.normal >= 0.0).then(|| {
+            let c = GranularContact {
+                force: Vec3A::from_array(self.force),
+                twist: Vec3A::from_array(self.twist),
+                xi: Vec3A::from_array(self.xi),
+                normal: self.normal,
+            };
+            (c, self.budget)
         })
     }
 }

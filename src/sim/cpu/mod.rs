@@ -153,11 +153,35 @@ pub struct RollingSums {
     pub weight: f32,
 }
 
+/// The most torque (N·m) a contact of normal force `normal` (N) between radii `ra` and `rb` (m)
+/// resists rolling with: μ_r·r_eff·F_n, r_eff = ra·rb/(ra + rb). The same bits from either side
+/// of the pair, so that a pair's is computed once (twin of `rolling_budget` in forces.wgsl).
+#[inline]
+pub fn rolling_budget(u: &SimUniform, normal: f32, ra: f32, rb: f32) -> f32 {
+    u.rolling_friction * (ra * rb / (ra + rb)) * normal
+}
+
+/// Whether a particle at `pa` of radius `ra` and one at `pb` of radius `rb` lie within
+/// [`NEIGHBOUR_REACH`] of each other (what a rest clock and a flow mean read): the same answer
+/// from either side.
+#[inline]
+pub fn within_reach(pa: Vec3A, ra: f32, pb: Vec3A, rb: f32) -> bool {
+    let reach = NEIGHBOUR_REACH * (ra + rb);
+    (pa - pb).length_squared() < reach * reach
+}
+
 impl RollingSums {
     /// Adds a contact with normal force `normal` against a partner of spin `spin`, radii `ra`, `rb`.
     #[inline]
     pub fn add(&mut self, u: &SimUniform, normal: f32, spin: Vec3A, ra: f32, rb: f32) {
-        self.budget += u.rolling_friction * ra * rb / (ra + rb) * normal;
+        self.add_contact(rolling_budget(u, normal, ra, rb), normal, spin);
+    }
+
+    /// Adds a contact whose [`rolling_budget`] is `budget`, of normal force `normal`, against a
+    /// partner of spin `spin`.
+    #[inline]
+    pub fn add_contact(&mut self, budget: f32, normal: f32, spin: Vec3A) {
+        self.budget += budget;
         self.weighted_spin += normal * spin;
         self.weight += normal;
     }
@@ -825,10 +849,9 @@ impl CpuSim {
                         let staged = staging.stages(key);
                         for k in range.filter(|&k| k != j) {
                             let b = &self.sorted[k];
-                            let reach = NEIGHBOUR_REACH * (ra + b.radius());
                             counts.candidates += 1;
                             counts.staged_candidates += staged as u64;
-                            counts.near += ((pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach) as u64;
+                            counts.near += within_reach(pa, ra, Vec3A::from_vec4(b.pos_radius), b.radius()) as u64;
                             if touching(pa, ra, b).is_none() {
                                 continue;
                             }
@@ -897,8 +920,7 @@ impl CpuSim {
         let reach = gather_reach(u, ra);
         let mut flow = (Vec3A::ZERO, 0.0f32);
         let mut add_flow = |b: &Particle| {
-            let reach = NEIGHBOUR_REACH * (ra + b.radius());
-            if averaged && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
+            if averaged && within_reach(pa, ra, Vec3A::from_vec4(b.pos_radius), b.radius()) {
                 flow.0 += Vec3A::from_vec4(b.vel_inv_mass);
                 flow.1 += 1.0;
             }
@@ -910,40 +932,25 @@ impl CpuSim {
             *next = ParticleHistory { rest: f32::MAX, ..ParticleHistory::default() };
             let before = self.values[j];
             let wa = Vec3A::from_array(self.history[before as usize].spin);
-            let clocks = reads_neighbourhood(u);
-            let mut kept = 0;
-            // What a candidate at sorted slot k adds, with its contact `c`, if they touch.
-            let mut meet = |k: usize, c: Option<GranularContact>| {
-                let b = &self.sorted[k];
-                let spin_rest = self.spin_rest[k];
-                let reach = NEIGHBOUR_REACH * (ra + b.radius());
-                if clocks && (pa - Vec3A::from_vec4(b.pos_radius)).length_squared() < reach * reach {
-                    next.rest = next.rest.min(spin_rest.w);
-                }
-                add_flow(b);
-                let Some(c) = c else { return };
-                force += c.force;
-                torque += c.torque(ra);
-                rolling.add(u, c.normal, Vec3A::from_vec4(spin_rest), ra, b.radius());
-                // The lower slot owns the contact; ξ's zeros are stored as +0, so that a mirrored
-                // contact leaves the bits of the partner's own evaluation.
-                if j < k && kept < CONTACT_SLOTS {
-                    next.contacts[kept] = ContactSlot { partner: k as u32 + 1, xi: (c.xi + Vec3A::ZERO).to_array() };
-                    kept += 1;
-                }
-            };
+            let mut meeting = Meeting { sim: self, j, ra, clocks: reads_neighbourhood(u), averaged, next, kept: 0, sums: GatherSums::default() };
             if let Some(entries) = self.pairs_evaluated.then(|| self.lists_in_order(j)).flatten() {
                 for &e in entries {
-                    meet(self.lists.partner_slot(e), self.lists.granular_contact(&self.pair_contacts, e));
+                    let (near, contact) = self.lists.granular_contact(&self.pair_contacts, e);
+                    meeting.meet(self.lists.partner_slot(e), near, contact);
                 }
             } else {
                 let mut cursor = 0;
                 self.for_each_candidate(j, p.position(), reach, |k| {
+                    let b = &self.sorted[k];
                     let xi_old = || remembered(&self.history, (before, &mut cursor), self.values[k]);
                     let wb = Vec3A::from_vec4(self.spin_rest[k]);
-                    meet(k, granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, &self.sorted[k], wb, xi_old));
+                    let contact = granular_force(u, pa, va, wa, ra, p.vel_inv_mass.w, b, wb, xi_old);
+                    let rb = b.radius();
+                    let near = within_reach(pa, ra, Vec3A::from_vec4(b.pos_radius), rb);
+                    meeting.meet(k, near, contact.map(|c| (c, rolling_budget(u, c.normal, ra, rb))));
                 });
             }
+            (force, torque, rolling, flow) = (meeting.sums.force, meeting.sums.torque, meeting.sums.rolling, meeting.sums.flow);
         } else if let Some(entries) = self.pairs_evaluated.then(|| self.lists_in_order(j)).flatten() {
             for &e in entries {
                 force += self.lists.pair_force(&self.pair_forces, e);
@@ -1172,6 +1179,61 @@ fn counting_sort(slot_keys: &[u32], starts: &mut [u32], keys: &mut [u32], values
         }
         range.iter_mut().for_each(|s| *s += offset);
     });
+}
+
+/// What a granular gather sums over a particle's contacts.
+#[derive(Default)]
+struct GatherSums {
+    force: Vec3A,
+    torque: Vec3A,
+    rolling: RollingSums,
+    /// Σ of the velocities of the neighbours within [`NEIGHBOUR_REACH`], and their count (for the
+    /// depth-averaged laws).
+    flow: (Vec3A, f32),
+}
+
+/// One granular gather of the particle at sorted slot `j` (of radius `ra`): what each candidate
+/// it meets adds. A method the compiler inlines into both of the gather's loops
+/// (a closure shared by the two was called, not inlined: 53 instructions a call).
+struct Meeting<'a> {
+    sim: &'a CpuSim,
+    j: usize,
+    ra: f32,
+    /// Whether the rest clocks read the neighbours (`reads_neighbourhood`).
+    clocks: bool,
+    /// Whether the law is depth-averaged (it takes the flow's mean velocity).
+    averaged: bool,
+    /// The new history: its rest clock, and the contacts the particle owns.
+    next: &'a mut ParticleHistory,
+    kept: usize,
+    sums: GatherSums,
+}
+
+impl Meeting<'_> {
+    /// What the candidate at sorted slot `k` adds: `near` whether it lies within
+    /// [`NEIGHBOUR_REACH`] ([`within_reach`]), and where they touch their contact with its
+    /// [`rolling_budget`].
+    #[inline(always)]
+    fn meet(&mut self, k: usize, near: bool, contact: Option<(GranularContact, f32)>) {
+        let spin_rest = self.sim.spin_rest[k];
+        if self.clocks && near {
+            self.next.rest = self.next.rest.min(spin_rest.w);
+        }
+        if self.averaged && near {
+            self.sums.flow.0 += Vec3A::from_vec4(self.sim.sorted[k].vel_inv_mass);
+            self.sums.flow.1 += 1.0;
+        }
+        let Some((c, budget)) = contact else { return };
+        self.sums.force += c.force;
+        self.sums.torque += c.torque(self.ra);
+        self.sums.rolling.add_contact(budget, c.normal, Vec3A::from_vec4(spin_rest));
+        // The lower slot owns the contact; ξ's zeros are stored as +0, so that a mirrored
+        // contact leaves the bits of the partner's own evaluation.
+        if self.j < k && self.kept < CONTACT_SLOTS {
+            self.next.contacts[self.kept] = ContactSlot { partner: k as u32 + 1, xi: (c.xi + Vec3A::ZERO).to_array() };
+            self.kept += 1;
+        }
+    }
 }
 
 /// The particles a substep removed: each one's tag and cause. Removals are rare, so a list.

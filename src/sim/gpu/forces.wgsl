@@ -55,13 +55,26 @@ struct GranularSums {
     flow: vec4<f32>,
 }
 
+// Whether a particle at pa of radius ra and one at pb.xyz of radius pb.w lie within
+// NEIGHBOUR_REACH of each other (twin of `within_reach` in cpu.rs).
+fn within_reach(pa: vec3<f32>, ra: f32, pb: vec4<f32>) -> bool {
+    let d = pa - pb.xyz;
+    let reach = NEIGHBOUR_REACH * (ra + pb.w);
+    return dot(d, d) < reach * reach;
+}
+
+// μ_r·r_eff·F_n, r_eff = ra·rb/(ra + rb): the same bits from either side of a pair (twin of
+// `rolling_budget` in cpu.rs).
+fn rolling_budget(f_n: f32, ra: f32, rb: f32) -> f32 {
+    return sim.rolling_friction * (ra * rb / (ra + rb)) * f_n;
+}
+
 // For the depth-averaged laws, what the particle at sorted slot k (position pb) adds to a's
 // neighbourhood flow (xyz: its velocity, w: one) when it lies within NEIGHBOUR_REACH of a, for
 // the basal friction's column velocity (the step adds a's own); else nothing. Twin of the
 // `add_flow` closure in `CpuSim::gather_force`.
 fn flow_of(pa: vec3<f32>, ra: f32, k: u32, pb: vec4<f32>) -> vec4<f32> {
-    let near = pa - pb.xyz;
-    if depth_averaged() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w) {
+    if depth_averaged() && within_reach(pa, ra, pb) {
         return vec4<f32>(sorted[k].vel_inv_mass.xyz, 1.0);
     }
     return vec4<f32>(0.0);
@@ -119,8 +132,7 @@ fn granular_force(
     cursor: ptr<function, u32>,
     sums: ptr<function, GranularSums>,
 ) {
-    let near = pa - pb.xyz;
-    let clock = reads_neighbourhood() && dot(near, near) < NEIGHBOUR_REACH * NEIGHBOUR_REACH * (ra + pb.w) * (ra + pb.w);
+    let clock = reads_neighbourhood() && within_reach(pa, ra, pb);
     (*sums).flow += flow_of(pa, ra, k, pb);
     let t = touching(pa, ra, pb);
     if !clock && t.w < 0.0 {
@@ -185,7 +197,7 @@ fn granular_force(
     }
     (*sums).force += f_n * n + f_t - sim.attraction * d;
     (*sums).torque += -ra * cross(n, f_t);
-    (*sums).budget += sim.rolling_friction * ra * rb / (ra + rb) * f_n;
+    (*sums).budget += rolling_budget(f_n, ra, rb);
     (*sums).weighted_spin += f_n * wb;
     (*sums).weight += f_n;
 }
