@@ -55,7 +55,7 @@ pub enum BackendChoice {
 #[derive(Resource, Reflect, Clone, Copy, Debug, PartialEq)]
 #[reflect(Resource)]
 pub struct SimConfig {
-    /// Particle slots (GPU memory: about 100 bytes each with the cell table, plus 256 for the
+    /// Particle slots (GPU memory: about 96 bytes each with the cell table, plus 256 for the
     /// granular law's contact history); removed particles' slots are taken by later releases.
     pub capacity: u32,
     /// Wrapped grid cells per axis; powers of two ≥ 4. Where they make fewer than four cells a

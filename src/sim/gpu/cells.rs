@@ -18,9 +18,10 @@ pub fn cell_table_len(grid: &SimGrid, particles: u32) -> u32 {
     grid.for_slots(particles).num_cells() + particles.div_ceil(WORKGROUP_SIZE) + 1
 }
 
-/// Bytes per particle slot of the sort's own buffers (cell key, unordered slot, and the rank that
-/// the sorted value replaces).
-pub const SORT_BYTES_PER_PARTICLE: u64 = 3 * 4;
+/// Bytes per particle slot of the sort's own buffers (cell key, and the rank that the sorted value
+/// replaces). The scatter's output, a slot per particle too, lies in the tags' spare order
+/// ([`SortInputs::scratch`]).
+pub const SORT_BYTES_PER_PARTICLE: u64 = 2 * 4;
 
 /// What the sort binds besides its own buffers.
 pub struct SortInputs<'a> {
@@ -31,6 +32,11 @@ pub struct SortInputs<'a> {
     pub sorted: &'a wgpu::Buffer,
     /// The flow depth field, cleared and summed on the way.
     pub depth: &'a wgpu::Buffer,
+    /// By the parity of the substep that sorts: a buffer of a u32 per slot that nothing holds
+    /// from before the sort's scatter until after its ordering, which put the live slots of each
+    /// cell in arrival order there (the tags' order that the substep's tag carry writes, see
+    /// `GpuSim::tags`).
+    pub scratch: [&'a wgpu::Buffer; 2],
 }
 
 /// The counting sort's buffers and bind groups (one owner: [`super::GpuSim`]).
@@ -38,8 +44,6 @@ pub struct CellSort {
     /// Per slot of the previous order: its cell, or the dead key when removed (written by the
     /// hash, or by the step for the next substep).
     pub cell_keys: wgpu::Buffer,
-    /// The live slots of each cell in arrival order (the scatter's output).
-    unordered: wgpu::Buffer,
     /// Per slot of the previous order, from the hash to the scatter: its arrival rank in its
     /// cell. Then, from the ordering to the next hash (the step reads it): per sorted slot, the
     /// slot it had in the previous order. One buffer, as the two are never needed at once.
@@ -51,8 +55,9 @@ pub struct CellSort {
     clear: wgpu::BindGroup,
     hash: wgpu::BindGroup,
     count: wgpu::BindGroup,
-    scatter: wgpu::BindGroup,
-    order: wgpu::BindGroup,
+    /// By parity (the scratch each writes or reads, see [`SortInputs::scratch`]).
+    scatter: [wgpu::BindGroup; 2],
+    order: [wgpu::BindGroup; 2],
 }
 
 impl CellSort {
@@ -62,16 +67,16 @@ impl CellSort {
         let per_slot = |name| storage(device, name, capacity as u64 * 4, wgpu::BufferUsages::empty());
         let table_len = cell_table_len(grid, capacity);
         let cell_start = storage(device, "avalanche cell table", table_len as u64 * 4, wgpu::BufferUsages::empty());
-        let (cell_keys, unordered) = (per_slot("avalanche cell keys"), per_slot("avalanche unordered slots"));
+        let cell_keys = per_slot("avalanche cell keys");
         let values = per_slot("avalanche cell ranks, then sorted values");
         let u = inputs.uniform;
         let clear = bind(device, &kernels.clear_cells, &[(0, u), (5, &cell_start)]);
-        let scatter = bind(device, &kernels.scatter, &[(0, u), (1, &cell_keys), (2, &values), (5, &cell_start), (6, &unordered)]);
+        let scatter = inputs.scratch.map(|scratch| bind(device, &kernels.scatter, &[(0, u), (1, &cell_keys), (2, &values), (5, &cell_start), (6, scratch)]));
         let count = bind(device, &kernels.count_keys, &[(0, u), (2, &cell_keys), (3, &values), (5, &cell_start)]);
         let scan = PrefixScan::with_kernels(device, &kernels.scan, &cell_start, table_len);
         // Placeholders until `bind` below.
-        let (hash, order) = (clear.clone(), clear.clone());
-        let mut sort = Self { cell_keys, unordered, values, cell_start, scan, clear, hash, count, scatter, order };
+        let (hash, order) = (clear.clone(), [clear.clone(), clear.clone()]);
+        let mut sort = Self { cell_keys, values, cell_start, scan, clear, hash, count, scatter, order };
         sort.bind(device, kernels, inputs);
         sort
     }
@@ -81,17 +86,19 @@ impl CellSort {
     pub fn bind(&mut self, device: &wgpu::Device, kernels: &Kernels, inputs: &SortInputs) {
         let (u, table) = (inputs.uniform, &self.cell_start);
         self.hash = bind(device, &kernels.hash, &[(0, u), (1, inputs.particles), (2, &self.cell_keys), (3, &self.values), (4, inputs.depth), (5, table)]);
-        self.order = bind(
-            device,
-            &kernels.order_cells,
-            &[(0, u), (1, &self.cell_keys), (3, inputs.particles), (4, inputs.sorted), (5, table), (6, &self.unordered), (7, inputs.depth), (8, &self.values)],
-        );
+        self.order = inputs.scratch.map(|scratch| {
+            bind(
+                device,
+                &kernels.order_cells,
+                &[(0, u), (1, &self.cell_keys), (3, inputs.particles), (4, inputs.sorted), (5, table), (6, scratch), (7, inputs.depth), (8, &self.values)],
+            )
+        });
     }
 
     /// Bytes of the sort's buffers as allocated (what [`SORT_BYTES_PER_PARTICLE`] and
-    /// [`cell_table_len`] account for).
+    /// [`cell_table_len`] account for; the scratch is the caller's).
     pub fn allocated_bytes(&self) -> u64 {
-        [&self.cell_keys, &self.unordered, &self.values, &self.cell_start].iter().map(|b| b.size()).sum()
+        [&self.cell_keys, &self.values, &self.cell_start].iter().map(|b| b.size()).sum()
     }
 
     /// Sets the slots of the simulation's `grid` the next sorts cover.
@@ -102,8 +109,9 @@ impl CellSort {
     /// Records one sort of `particles` slots of the simulation's `grid`; the kernels sort in
     /// `grid.for_slots(particles)`, whose dims the uniform carries. With `kept_keys` it counts the
     /// keys in `cell_keys` (the caller knows them to be the particles' own) instead of hashing the
-    /// particles.
-    pub fn encode(&self, pass: &mut wgpu::ComputePass, kernels: &Kernels, grid: &SimGrid, particles: u32, max_groups: u32, kept_keys: bool) {
+    /// particles. `parity` is the sorting substep's (which scratch it uses).
+    #[allow(clippy::too_many_arguments)]
+    pub fn encode(&self, pass: &mut wgpu::ComputePass, kernels: &Kernels, grid: &SimGrid, particles: u32, max_groups: u32, kept_keys: bool, parity: usize) {
         let groups = particles.div_ceil(WORKGROUP_SIZE);
         dispatch(pass, &kernels.clear_cells, &self.clear, cell_table_len(grid, particles).div_ceil(WORKGROUP_SIZE), max_groups);
         if kept_keys {
@@ -112,7 +120,7 @@ impl CellSort {
             dispatch(pass, &kernels.hash, &self.hash, groups, max_groups);
         }
         self.scan.encode(pass, max_groups);
-        dispatch(pass, &kernels.scatter, &self.scatter, groups, max_groups);
-        dispatch(pass, &kernels.order_cells, &self.order, groups, max_groups);
+        dispatch(pass, &kernels.scatter, &self.scatter[parity], groups, max_groups);
+        dispatch(pass, &kernels.order_cells, &self.order[parity], groups, max_groups);
     }
 }

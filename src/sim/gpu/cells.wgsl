@@ -11,7 +11,8 @@
 @group(0) @binding(3) var<storage, read> particles: array<Particle>;
 @group(0) @binding(4) var<storage, read_write> sorted: array<Particle>;
 @group(0) @binding(5) var<storage, read> cell_start: array<u32>;
-// The live particles of each cell, in arrival order (scatter), then by previous slot (values).
+// The live particles of each cell, in arrival order (scatter), then by previous slot (values);
+// the tags' spare order lends its buffer (`SortInputs::scratch` in cells.rs).
 @group(0) @binding(6) var<storage, read_write> unordered: array<u32>;
 // values[j]: the slot the particle at sorted slot j had in the previous order.
 @group(0) @binding(8) var<storage, read_write> values: array<u32>;

@@ -120,7 +120,9 @@ pub struct GpuSim {
     /// field around each particle, so every sort hashes.
     depth_averaged: bool,
     /// Particle tags (a u32 per slot, `tags[parity]` in the particles' order, 4 B per slot
-    /// twice), with the carry pass's bind groups by parity.
+    /// twice), with the carry pass's bind groups by parity. A substep of parity p writes the
+    /// carried tags to `tags[1 - p]` last, so until then that buffer holds nothing: its sort
+    /// puts each cell's slots in arrival order there ([`SortInputs::scratch`]).
     tags: ([wgpu::Buffer; 2], [wgpu::BindGroup; 2]),
 }
 
@@ -160,12 +162,13 @@ impl GpuSim {
         let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
         let deposit = storage(device, "avalanche deposit", 16, wgpu::BufferUsages::empty());
         let resistance = storage(device, "avalanche resistance", 16, wgpu::BufferUsages::empty());
-        let cells = CellSort::new(device, &kernels, &grid, capacity, &SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth });
         let tag_bytes = capacity as u64 * TAG_BYTES;
         let tags = [
             storage(device, "avalanche particle tags a", tag_bytes, wgpu::BufferUsages::empty()),
             storage(device, "avalanche particle tags b", tag_bytes, wgpu::BufferUsages::empty()),
         ];
+        let inputs = SortInputs { uniform: &uniform, particles: &particles, sorted: &sorted, depth: &depth, scratch: Self::sort_scratch(&tags) };
+        let cells = CellSort::new(device, &kernels, &grid, capacity, &inputs);
         let carry = |p: usize| {
             bind(
                 device,
@@ -205,6 +208,11 @@ impl GpuSim {
         })
     }
 
+    /// The sort's scratch by parity: the tags' order that the substep's carry writes last.
+    fn sort_scratch(tags: &[wgpu::Buffer; 2]) -> [&wgpu::Buffer; 2] {
+        [&tags[1], &tags[0]]
+    }
+
     /// Uploads the terrain's heights (the step derives its collision planes from them, with the
     /// deposit, which starts empty); `Err` (and the previous terrain kept) if too large.
     pub fn upload_terrain(&mut self, device: &wgpu::Device, planes: &TerrainPlanes) -> Result<(), GpuSimError> {
@@ -225,7 +233,8 @@ impl GpuSim {
         self.deposit_laid = false;
         self.resistance = storage(device, "avalanche resistance", cells * 4, wgpu::BufferUsages::empty());
         self.resistance_laid = false;
-        let inputs = SortInputs { uniform: &self.uniform, particles: &self.particles, sorted: &self.sorted, depth: &self.depth };
+        let scratch = Self::sort_scratch(&self.tags.0);
+        let inputs = SortInputs { uniform: &self.uniform, particles: &self.particles, sorted: &self.sorted, depth: &self.depth, scratch };
         self.cells.bind(device, &self.kernels, &inputs);
         self.rebind_step(device);
         Ok(())
@@ -514,15 +523,16 @@ impl GpuSim {
     /// cell table, hash and count (or count the keys the last step wrote), scan the counts into
     /// first slots, scatter, stable order.
     pub fn encode_grid(&self, pass: &mut wgpu::ComputePass) {
-        self.encode_sort(pass, self.keys_kept);
+        self.encode_sort(pass, self.keys_kept, self.parity);
     }
 
-    fn encode_sort(&self, pass: &mut wgpu::ComputePass, keys_kept: bool) {
+    /// The sort of a substep of `parity`.
+    fn encode_sort(&self, pass: &mut wgpu::ComputePass, keys_kept: bool, parity: usize) {
         let n = self.num_particles;
         if n == 0 {
             return;
         }
-        self.cells.encode(pass, &self.kernels, &self.grid, n, self.max_groups, keys_kept && !self.depth_averaged);
+        self.cells.encode(pass, &self.kernels, &self.grid, n, self.max_groups, keys_kept && !self.depth_averaged, parity);
     }
 
     /// Encodes this frame's blasts on the slots in use (before its substeps, after its new
@@ -595,7 +605,7 @@ impl GpuSim {
         let mut parity = self.parity;
         let mut keys_kept = self.keys_kept;
         for _ in 0..substeps {
-            self.encode_sort(&mut pass, keys_kept);
+            self.encode_sort(&mut pass, keys_kept, parity);
             self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(STEP_TILE));
             self.dispatch(&mut pass, &self.kernels.carry_tags, &self.tags.1[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
             parity = 1 - parity;
