@@ -17,7 +17,7 @@ use bevy_avalanche::sim::fault::{GpuFallback, GpuFault, GpuFaulted, GpuResumed};
 use bevy_avalanche::sim::gpu::kernels::Kernels;
 use bevy_avalanche::sim::gpu::{GpuSim, GpuSimError};
 use bevy_avalanche::sim::headless::HeadlessSim;
-use bevy_avalanche::sim::layout::CONTACT_GRANULAR;
+use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, SimUniform};
 
 use crate::common::{Rng, block, cpu_steps, flat, gpu, grid, uniform};
 
@@ -65,10 +65,10 @@ fn too_little_workgroup_storage_refuses_the_kernels() {
 
 #[test]
 fn too_few_storage_buffers_per_stage_is_refused() {
-    // WebGPU's default of 8 storage buffers per stage is below the step's 16.
+    // WebGPU's default of 8 storage buffers per stage is below the step's 18.
     let (device, _) = device_with(|l| l.max_storage_buffers_per_shader_stage = 8);
-    let err = GpuSim::new(&device, grid(UVec3::splat(8)), 64).err().expect("the step binds 16");
-    assert_eq!(err, GpuSimError::TooFewStorageBuffers { needed: 16, max: 8 });
+    let err = GpuSim::new(&device, grid(UVec3::splat(8)), 64).err().expect("the step binds 18");
+    assert_eq!(err, GpuSimError::TooFewStorageBuffers { needed: 18, max: 8 });
 }
 
 /// Without any optional feature (no timestamp queries, no subgroups) the GPU path steps as the
@@ -119,7 +119,49 @@ fn capacity_at_the_binding_limit_fits_and_one_past_is_refused() {
     let mut sim = GpuSim::new(&device, g, granular + 1).expect("fits for the paper's law");
     sim.write_uniform(&device, &queue, &u, 1).expect("the paper's law needs no history");
     let err = sim.write_uniform(&device, &queue, &granular_u, 1).expect_err("the history is one slot too large");
-    assert!(matches!(err, GpuSimError::BufferTooLarge { what: "the granular history", .. }), "{err}");
+    assert!(matches!(err, GpuSimError::BufferTooLarge { what: "a page of the granular history", .. }), "{err}");
+}
+
+/// A granular history larger than a binding lies in two pages, which the step compiled for pages
+/// reads: a pile stepped on a device whose bindings hold half its history (most slots past the
+/// first page touching) holds every bit of the particles and history that it holds on a device
+/// that binds the history whole. Then, with the slower half of the particles at rest by the rest
+/// clocks' measure, the bake pass reads each slot's clock from its page: it bakes the same of them
+/// into the same deposit on both devices.
+#[test]
+fn a_history_in_two_pages_steps_and_bakes_as_one_binding_does() {
+    const SLOTS: u32 = 1000;
+    let g = grid(UVec3::splat(16));
+    let planes = flat(32);
+    let mut u = uniform(&ActiveParams::default(), &g, &planes, 0);
+    u.contact_model = CONTACT_GRANULAR;
+    let pile = block(Vec3::new(3.0, 0.51, 3.0), 10, 8, 10, &mut Rng(7));
+    let run = |limit: fn(&mut wgpu::Limits)| {
+        let (device, queue) = device_with(limit);
+        let mut sim = HeadlessSim::gpu_on(device, queue, g, SLOTS, &planes, u).expect("the history fits");
+        sim.add(&pile);
+        sim.step(40);
+        let stepped = sim.state().expect("read back");
+        let mut speeds: Vec<f32> = stepped.particles.iter().map(|p| p.velocity().length()).collect();
+        speeds.sort_by(f32::total_cmp);
+        sim.set_uniform(SimUniform { bake_speed: speeds[speeds.len() / 2], bake_time: u.dt, ..u }).expect("the same law");
+        sim.step(1);
+        sim.bake();
+        sim.step(1);
+        (stepped, sim.state().expect("read back"), sim.deposit().expect("read back"))
+    };
+    let paged = run(|l| l.max_storage_buffer_binding_size = SLOTS as u64 / 2 * 128);
+    let whole = run(|_| {});
+    let touching = whole.0.history[SLOTS as usize / 2..pile.len()].iter().filter(|h| h.contacts[0].partner != 0).count();
+    assert!(touching > 200, "{touching} slots past the first page remember a contact");
+    let bits = |s: &bevy_avalanche::sim::headless::SimState| {
+        (bytemuck::cast_slice::<_, u32>(&s.particles).to_vec(), bytemuck::cast_slice::<_, u32>(&s.history).to_vec())
+    };
+    assert!(bits(&paged.0) == bits(&whole.0), "the particles or history differ");
+    let baked = whole.1.particles.iter().filter(|p| !p.is_alive()).count();
+    assert!(baked > pile.len() / 4 && baked < pile.len() * 3 / 4, "{baked} of {} baked", pile.len());
+    assert!(bits(&paged.1) == bits(&whole.1), "the baked particles or history differ");
+    assert!(paged.2 == whole.2 && paged.2.iter().any(|&c| c > 0), "the deposits differ or are empty");
 }
 
 /// The benchmark meets a size past the device's limits with a row that says why, and goes on:
@@ -127,9 +169,10 @@ fn capacity_at_the_binding_limit_fits_and_one_past_is_refused() {
 #[test]
 fn the_benchmark_refuses_a_size_past_the_limits_in_its_row() {
     let (device, queue, info) = headless_device_with(|l| l.max_storage_buffer_binding_size = 1 << 20).expect("a device with lowered limits");
-    // The granular history is 128 B a slot: 4,096 slots fit a 1 MiB binding, 16,384 do not.
+    // The granular history is 128 B a slot, in two pages where it overflows a binding: 16,384
+    // slots fill two pages of 1 MiB, 32,768 do not (their particles fill one binding exactly).
     let paths = avalanche_run::bench::Paths { gpu: true, cpu: false, gpu_staging: None, cpu_pairs: true, cpu_substeps: None };
-    let rows = avalanche_run::bench::run_bench_on(&device, &queue, &info, &[4096, 16_384], 0.05, paths, bevy_avalanche::params::SnowPreset::DRY_ICY)
+    let rows = avalanche_run::bench::run_bench_on(&device, &queue, &info, &[4096, 32_768], 0.05, paths, bevy_avalanche::params::SnowPreset::DRY_ICY)
         .expect("the benchmark runs");
     assert_eq!(rows.len(), 2);
     assert!(rows[0].gpu.as_ref().is_some_and(|t| t.mparticle_steps_per_s > 0.0) && rows[0].gpu_refused.is_none(), "{:?}", rows[0]);
@@ -138,7 +181,7 @@ fn the_benchmark_refuses_a_size_past_the_limits_in_its_row() {
     assert!(why.contains("granular history"), "{why}");
     assert_eq!(rows[1].gpu_history_bytes_per_particle, bevy_avalanche::sim::gpu::history_bytes_per_particle() as f64);
     let table = avalanche_run::bench::table(&rows);
-    assert!(table.contains("16384: the GPU path refused it") && table.contains("granular history"), "{table}");
+    assert!(table.contains("32768: the GPU path refused it") && table.contains("granular history"), "{table}");
 }
 
 /// A lost device fails the GPU reads with an error instead of a panic.

@@ -166,6 +166,12 @@ fn the_oracle_counts_the_gathers_candidates() {
 /// with 0 first in 0's entries and its own with 3, 2 finds its contact with 0 second in 0's
 /// (two ids) and its own, 3 finds each of its first in 1's and 2's: 9 ids, 8 found. Either way
 /// the new history fills 4 entries.
+///
+/// A particle with more contacts than it keeps: one in a cell with 8 small ones after it at its
+/// cell's diagonals, which touch it and not each other, owns all 8 and keeps the first 7. With no
+/// history each of the 16 sides reads one id. After a substep, its partner of entry e reads e + 1
+/// ids from the front and the eighth all 7 (35), it reads each kept entry once at its cursor and
+/// all 7 for the eighth (14), and every kept contact is found from both sides.
 #[test]
 fn the_oracle_counts_the_history_searches() {
     use crate::common::{flat, uniform};
@@ -190,6 +196,23 @@ fn the_oracle_counts_the_history_searches() {
     assert_eq!(cpu.values, [0, 1, 2, 3], "the same order");
     assert_eq!(cpu.history.iter().map(|h| h.contacts.iter().filter(|e| e.partner != 0).count()).collect::<Vec<_>>(), [2, 1, 1, 0], "the entries kept");
     assert_eq!(searches(&cpu), (8, 9, 8, 4), "the history of a substep");
+
+    let centre = Vec3::new(1.5, 1.5, 1.5);
+    let mut crowd = vec![particle(centre, Vec3::ZERO)];
+    crowd.extend(
+        (0..8)
+            .map(|i| Vec3::new((i & 1) as f32, (i >> 1 & 1) as f32, (i >> 2) as f32) * 2.0 - 1.0)
+            .map(|d| Particle::new(centre + 0.398 * d, Vec3::ZERO, 0.2, 10.0)),
+    );
+    let mut cpu = CpuSim::new(g, 9);
+    cpu.append(&crowd);
+    cpu.build_grid();
+    assert_eq!(searches(&cpu), (16, 16, 0, 7), "an empty history");
+    cpu.step(&u, &ground);
+    cpu.build_grid();
+    assert_eq!(cpu.values, [0, 1, 2, 3, 4, 5, 6, 7, 8], "the same order");
+    assert_eq!(cpu.history[0].contacts.iter().filter(|e| e.partner != 0).count(), 7, "the entries kept");
+    assert_eq!(searches(&cpu), (16, 49, 14, 7), "the history of a substep");
 }
 
 /// What a tile of the step stages, counted by the oracle's twin of the staging: a 3 × 3 × 3 block

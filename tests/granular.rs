@@ -174,9 +174,7 @@ fn a_state_read_back_holds_no_displacement_of_an_ended_contact() {
         assert!(state.particles[0].position().distance(state.particles[1].position()) > 1.0, "contact is over");
         assert!(entries(&state.history).iter().all(|e| e.partner == 0 && e.xi == [0.0; 3]), "gpu {on_gpu}: {:?}", state.history);
         if let Some((gpu_sim, device, queue)) = sim.gpu_sim() {
-            let bytes = 2 * size_of::<ParticleHistory>() as u64;
-            let raw: Vec<ParticleHistory> =
-                bytemuck::pod_collect_to_vec(&bevy_avalanche::compute::read_buffer_blocking(device, queue, gpu_sim.history_buffer(), bytes).unwrap());
+            let raw = gpu_sim.read_history(device, queue, 2).unwrap();
             assert!(entries(&raw).iter().any(|e| e.partner == 0 && e.xi != [0.0; 3]), "the buffer keeps the ended contact's ξ");
         }
     }
@@ -565,7 +563,7 @@ fn granular_substeps_and_history_match_the_cpu_oracle() {
     }
     let read = |b: &wgpu::Buffer, bytes: u64| bevy_avalanche::compute::read_buffer_blocking(&g_.device, &g_.queue, b, bytes).unwrap();
     let particles: Vec<Particle> = bytemuck::pod_collect_to_vec(&read(&sim.particles, n as u64 * 32));
-    let history: Vec<ParticleHistory> = bytemuck::pod_collect_to_vec(&read(sim.history_buffer(), n as u64 * size_of::<ParticleHistory>() as u64));
+    let history = sim.read_history(&g_.device, &g_.queue, n).unwrap();
     let to_cpu = slot_map(&particles, &cpu.particles);
     let (mut contacts, mut displaced, mut spinning) = (0, 0, 0);
     for (j, p) in particles.iter().enumerate() {

@@ -262,11 +262,11 @@ fn a_4096_square_dem_with_a_million_particles_runs_within_default_limits() {
 }
 
 /// Two million particles fit wgpu's default limits (128 MiB a binding, what a 4 GB GPU gives) with
-/// the paper's law: 64 MB of particles, 8 MB a sort buffer, a 32 MB cell table. The granular law's
-/// history (128 B a slot) would need 256 MB in one binding: refused with an error naming it,
-/// leaving the paper's uniform in force.
+/// either law: 64 MB of particles, 8 MB a sort buffer, a 32 MB cell table; the granular law's
+/// history (128 B a slot) in two pages of half the slots, so 2²¹ slots fill each page's binding
+/// exactly and one more is refused with an error naming the history.
 #[test]
-fn two_million_particles_fit_the_default_limits_with_the_papers_law() {
+fn two_million_particles_fit_the_default_limits_with_either_law() {
     use bevy_avalanche::params::{ActiveParams, ContactModel, DemParams};
     use bevy_avalanche::sim::build_uniform;
     use bevy_avalanche::sim::gpu::{GpuSim, GpuSimError, state_bytes};
@@ -276,18 +276,21 @@ fn two_million_particles_fit_the_default_limits_with_the_papers_law() {
     let grid = SimGrid::for_particles(Vec3::new(2048.0, 64.0, 2048.0), 1.0, n as u64);
     let (device, queue) = default_limits_device();
     let max = device.limits().max_storage_buffer_binding_size;
+    assert_eq!(max, 128 << 20);
+    assert_eq!(GpuSim::max_capacity(&device.limits(), &grid, true), n, "a page binds half the slots' history");
     let mut sim = GpuSim::new(&device, grid, n).expect("fits the default limits");
     // The reported state (the benchmark's bytes per particle) is what was allocated, to the
     // 16-byte rounding of each of its eight buffers.
     let (reported, allocated) = (state_bytes(&grid, n), sim.allocated_state_bytes());
     assert!(allocated >= reported && allocated - reported < 8 * 16, "reported {reported} B, allocated {allocated} B");
     assert!(reported < 4 * max, "{reported} bytes of state");
-    let paper = ActiveParams::try_new(DemParams { model: ContactModel::Paper, ..Default::default() }, Default::default(), Default::default(), 157.0).unwrap();
+    let params = |model| ActiveParams::try_new(DemParams { model, ..Default::default() }, Default::default(), Default::default(), 157.0).unwrap();
+    let (paper, granular) = (params(ContactModel::Paper), params(ContactModel::Granular));
     sim.write_uniform(&device, &queue, &build_uniform(&paper, &grid, &planes, n), n).expect("the paper's law needs no history");
-    let granular =
-        ActiveParams::try_new(DemParams { model: ContactModel::Granular, ..Default::default() }, Default::default(), Default::default(), 157.0).unwrap();
-    let err = sim.write_uniform(&device, &queue, &build_uniform(&granular, &grid, &planes, n), n).unwrap_err();
-    assert_eq!(err, GpuSimError::BufferTooLarge { what: "the granular history", bytes: n as u64 * 128, max });
+    sim.write_uniform(&device, &queue, &build_uniform(&granular, &grid, &planes, n), n).expect("the history fits");
+    let mut past = GpuSim::new(&device, grid, n + 1).expect("fits the paper's law");
+    let err = past.write_uniform(&device, &queue, &build_uniform(&granular, &grid, &planes, n), n).unwrap_err();
+    assert_eq!(err, GpuSimError::BufferTooLarge { what: "a page of the granular history", bytes: (n as u64 / 2 + 1) * 128, max });
     assert!(err.to_string().contains("granular history"), "{err}");
 }
 

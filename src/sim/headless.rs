@@ -251,8 +251,7 @@ impl<'a> HeadlessSim<'a> {
             _ if self.uniform.contact_model != CONTACT_GRANULAR => Vec::new(),
             Engine::Cpu(cpu) => cpu.history.clone(),
             Engine::Gpu { sim, device, queue } => {
-                let bytes = self.slots as u64 * std::mem::size_of::<ParticleHistory>() as u64;
-                let mut history: Vec<ParticleHistory> = bytemuck::pod_collect_to_vec(&read_buffer_blocking(device, queue, sim.history_buffer(), bytes)?);
+                let mut history = sim.read_history(device, queue, self.slots)?;
                 // The step leaves an empty entry's ξ as it was: zeroed, the state reads as the CPU
                 // path's.
                 history.iter_mut().flat_map(|h| &mut h.contacts).filter(|e| e.partner == 0).for_each(|e| e.xi = [0.0; 3]);

@@ -234,58 +234,59 @@ pub fn blast_push(b: &Blast, pos: Vec3, inv_mass: f32) -> Vec3 {
     dir * (b.impulse * (1.0 - dist / r) * inv_mass)
 }
 
-/// Where the entry for `partner` (slot + 1) lies among `remembered`, if it has one, and how many
-/// partner ids the search read. Entries fill from the front, so the first empty one ends them, and
-/// a partner has one entry at most, so the search may start at any `cursor` up to the entries'
-/// count: it reads from there to the end, then from the front up to `cursor`. Twin of
-/// `remembered_xi` in forces.wgsl (the traffic model counts the ids it reads).
+/// Where the entry for `partner` (slot + 1) lies among `remembered`, if it has one; `read` is
+/// called for each partner id the search reads (the traffic model counts them; the step passes a
+/// call that does nothing, so that it pays nothing for the count). Entries fill from the front, so the first
+/// empty one ends them, and a partner has one entry at most, so the search may start at any
+/// `cursor` up to the entries' count: it reads from there to the end, then from the front up to
+/// `cursor`. Twin of `remembered_xi` in forces.wgsl (the traffic model counts the ids it reads).
 #[inline(always)]
-pub fn find_remembered(remembered: &[ContactSlot; CONTACT_SLOTS], partner: u32, cursor: usize) -> (Option<usize>, u32) {
-    let (mut i, mut reads) = (cursor, 0);
+pub fn find_remembered(remembered: &[ContactSlot; CONTACT_SLOTS], partner: u32, cursor: usize, mut read: impl FnMut()) -> Option<usize> {
+    let mut i = cursor;
     while i < CONTACT_SLOTS {
-        reads += 1;
+        read();
         match remembered[i].partner {
-            id if id == partner => return (Some(i), reads),
+            id if id == partner => return Some(i),
             0 => break,
             _ => i += 1,
         }
     }
     i = 0;
     while i < cursor.min(CONTACT_SLOTS) {
-        reads += 1;
+        read();
         if remembered[i].partner == partner {
-            return (Some(i), reads);
+            return Some(i);
         }
         i += 1;
     }
-    (None, reads)
+    None
 }
 
 /// ξ of the contact of the particle of slot `mine` with that of slot `partner` (both in the order
 /// of the last substep) as it left the last substep, from its owner's `history` (see
 /// [`ContactSlot`]): as remembered where the particle owned it, negated where its partner did
-/// (ξ is antisymmetric), `None` where neither remembered it; and the ids the search read
-/// ([`find_remembered`]). The particle's own entries are searched from `cursor`, which is left
-/// just past the entry found (a substep meets its contacts in nearly the order of the last), the
-/// partner's from the front.
+/// (ξ is antisymmetric), `None` where neither remembered it; `read` is called for each id the
+/// search reads ([`find_remembered`]). The particle's own entries
+/// are searched from `cursor`, which is left just past the entry found (a substep meets its
+/// contacts in nearly the order of the last), the partner's from the front.
 #[inline(always)]
-pub fn search_contact(history: &[ParticleHistory], (mine, cursor): (u32, &mut usize), partner: u32) -> (Option<Vec3A>, u32) {
+pub fn search_contact(history: &[ParticleHistory], (mine, cursor): (u32, &mut usize), partner: u32, read: impl FnMut()) -> Option<Vec3A> {
     if mine < partner {
         let own = &history[mine as usize].contacts;
-        let (found, reads) = find_remembered(own, partner + 1, *cursor);
+        let found = find_remembered(own, partner + 1, *cursor, read);
         *cursor = found.map_or(*cursor, |i| i + 1);
-        (found.map(|i| Vec3A::from_array(own[i].xi)), reads)
+        found.map(|i| Vec3A::from_array(own[i].xi))
     } else {
         let theirs = &history[partner as usize].contacts;
-        let (found, reads) = find_remembered(theirs, mine + 1, 0);
-        (found.map(|i| -Vec3A::from_array(theirs[i].xi)), reads)
+        let found = find_remembered(theirs, mine + 1, 0, read);
+        found.map(|i| -Vec3A::from_array(theirs[i].xi))
     }
 }
 
 /// ξ of the contact as [`search_contact`] finds it, zero where neither remembered it.
 #[inline]
 fn remembered(history: &[ParticleHistory], mine: (u32, &mut usize), partner: u32) -> Vec3A {
-    search_contact(history, mine, partner).0.unwrap_or(Vec3A::ZERO)
+    search_contact(history, mine, partner, || ()).unwrap_or(Vec3A::ZERO)
 }
 
 /// The sorted slots of cell `c` from every cell's first slot `cell_start` (twin of `cell_range` in
@@ -857,8 +858,8 @@ impl CpuSim {
                             }
                             counts.contacts += 1;
                             if granular {
-                                let (found, ids) = search_contact(&self.history, (mine, &mut cursor), self.values[k]);
-                                counts.history_ids += ids as u64;
+                                let ids = &mut counts.history_ids;
+                                let found = search_contact(&self.history, (mine, &mut cursor), self.values[k], || *ids += 1);
                                 counts.history_found += found.is_some() as u64;
                                 owned += (j < k) as u64;
                             }

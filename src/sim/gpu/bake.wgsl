@@ -8,6 +8,16 @@
 @group(0) @binding(1) var<storage, read_write> particles: array<Particle>;
 // The latest history, in the particles' order.
 @group(0) @binding(2) var<storage, read> history: array<ParticleHistory>;
+// The slots past the first page of a history in two pages (see sim/gpu/history.rs).
+@group(0) @binding(7) var<storage, read> history_upper: array<ParticleHistory>;
+
+// The rest clock of slot i.
+fn rest_of(i: u32) -> f32 {
+    if i < arrayLength(&history) {
+        return history[i].rest;
+    }
+    return history_upper[i - arrayLength(&history)].rest;
+}
 @group(0) @binding(3) var<storage, read_write> deposit: array<atomic<u32>>;
 // [2]: baked; the zones' counts after the four (zones.wgsl).
 @group(0) @binding(4) var<storage, read_write> counters: array<atomic<u32>>;
@@ -86,7 +96,7 @@ fn bake(
         return;
     }
     let p = particles[i];
-    if !in_grid(p) || history[i].rest < sim.bake_time || depth_cell(p.pos_radius.xz).x < 0 {
+    if !in_grid(p) || rest_of(i) < sim.bake_time || depth_cell(p.pos_radius.xz).x < 0 {
         return;
     }
     bake_splat(p.pos_radius.xz, footprint(p.pos_radius.w), depth_counts(p));

@@ -9,6 +9,87 @@
 // The granular history in the previous substep's order (read) and in this one's (written).
 @group(0) @binding(14) var<storage, read> history_in: array<ParticleHistory>;
 @group(0) @binding(15) var<storage, read_write> history_out: array<ParticleHistory>;
+// A history in two pages (see sim/gpu/history.rs) has the slots past the first page here.
+@group(0) @binding(19) var<storage, read> history_in_upper: array<ParticleHistory>;
+@group(0) @binding(20) var<storage, read_write> history_out_upper: array<ParticleHistory>;
+
+// Whether the step reads a granular history in two pages: a slot below the first page's length
+// lies in history_in / history_out, the others in the upper pages. A pipeline constant, so that
+// the step without pages has no branch at its accesses.
+override HISTORY_PAGED: bool = false;
+
+// The slots of each first page.
+fn first_page() -> u32 {
+    return arrayLength(&history_in);
+}
+
+// The partner id of entry e of slot i in the last history.
+fn partner_in(i: u32, e: u32) -> u32 {
+    if !HISTORY_PAGED || i < first_page() {
+        return history_in[i].contacts[e].partner;
+    }
+    return history_in_upper[i - first_page()].contacts[e].partner;
+}
+
+// ξ of entry e of slot i in the last history.
+fn xi_in(i: u32, e: u32) -> array<f32, 3> {
+    if !HISTORY_PAGED || i < first_page() {
+        return history_in[i].contacts[e].xi;
+    }
+    return history_in_upper[i - first_page()].contacts[e].xi;
+}
+
+// The spin of slot i in the last history.
+fn spin_in(i: u32) -> vec3<f32> {
+    if !HISTORY_PAGED || i < first_page() {
+        return history_in[i].spin;
+    }
+    return history_in_upper[i - first_page()].spin;
+}
+
+// The rest clock of slot i in the last history.
+fn rest_in(i: u32) -> f32 {
+    if !HISTORY_PAGED || i < first_page() {
+        return history_in[i].rest;
+    }
+    return history_in_upper[i - first_page()].rest;
+}
+
+// Sets entry e of slot j in the new history.
+fn contact_out(j: u32, e: u32, entry: ContactSlot) {
+    if !HISTORY_PAGED || j < first_page() {
+        history_out[j].contacts[e] = entry;
+    } else {
+        history_out_upper[j - first_page()].contacts[e] = entry;
+    }
+}
+
+// Empties entry e of slot j in the new history: its id alone (its ξ is never read).
+fn empty_out(j: u32, e: u32) {
+    if !HISTORY_PAGED || j < first_page() {
+        history_out[j].contacts[e].partner = 0u;
+    } else {
+        history_out_upper[j - first_page()].contacts[e].partner = 0u;
+    }
+}
+
+// Sets the spin of slot j in the new history.
+fn spin_out(j: u32, spin: vec3<f32>) {
+    if !HISTORY_PAGED || j < first_page() {
+        history_out[j].spin = spin;
+    } else {
+        history_out_upper[j - first_page()].spin = spin;
+    }
+}
+
+// Sets the rest clock of slot j in the new history.
+fn rest_out(j: u32, rest: f32) {
+    if !HISTORY_PAGED || j < first_page() {
+        history_out[j].rest = rest;
+    } else {
+        history_out_upper[j - first_page()].rest = rest;
+    }
+}
 
 // Where a (centre pa, radius ra) touches b (centre and radius b): (unit normal n from b to a,
 // centre distance), or a negative distance when they do not touch (or coincide). Twin of
@@ -89,7 +170,7 @@ fn flow_of(pa: vec3<f32>, ra: f32, k: u32, pb: vec4<f32>) -> vec4<f32> {
 fn remembered_xi(owner: u32, partner: u32, cursor: ptr<function, u32>) -> vec4<f32> {
     var found = CONTACT_SLOTS;
     for (var e = *cursor; e < CONTACT_SLOTS; e++) {
-        let id = history_in[owner].contacts[e].partner;
+        let id = partner_in(owner, e);
         if id == partner {
             found = e;
             break;
@@ -99,7 +180,7 @@ fn remembered_xi(owner: u32, partner: u32, cursor: ptr<function, u32>) -> vec4<f
         }
     }
     for (var e = 0u; found == CONTACT_SLOTS && e < *cursor; e++) {
-        if history_in[owner].contacts[e].partner == partner {
+        if partner_in(owner, e) == partner {
             found = e;
         }
     }
@@ -107,7 +188,7 @@ fn remembered_xi(owner: u32, partner: u32, cursor: ptr<function, u32>) -> vec4<f
         return vec4<f32>(0.0);
     }
     *cursor = found + 1u;
-    let x = history_in[owner].contacts[found].xi;
+    let x = xi_in(owner, found);
     return vec4<f32>(x[0], x[1], x[2], 1.0);
 }
 
@@ -141,7 +222,7 @@ fn granular_force(
     // The partner's slot in the last substep's order, read once for its clock and its contact.
     let before = sorted_values[k];
     if clock {
-        (*sums).partner_rest = min((*sums).partner_rest, history_in[before].rest);
+        (*sums).partner_rest = min((*sums).partner_rest, rest_in(before));
     }
     if t.w < 0.0 {
         return;
@@ -152,7 +233,7 @@ fn granular_force(
     let d = pa - pb.xyz;
     let rb = pb.w;
     let reach = ra + rb;
-    let wb = history_in[before].spin;
+    let wb = spin_in(before);
     let v = va - b.vel_inv_mass.xyz - cross(ra * wa + rb * wb, n);
     let vn = dot(v, n);
     let vt = v - vn * n;
@@ -192,7 +273,7 @@ fn granular_force(
     if j < k && *kept < CONTACT_SLOTS {
         // ξ's zeros stored as +0, as the CPU path stores them.
         xi += vec3<f32>(0.0);
-        history_out[j].contacts[*kept] = ContactSlot(k + 1u, array<f32, 3>(xi.x, xi.y, xi.z));
+        contact_out(j, *kept, ContactSlot(k + 1u, array<f32, 3>(xi.x, xi.y, xi.z)));
         *kept += 1u;
     }
     (*sums).force += f_n * n + f_t - sim.attraction * d;
@@ -289,7 +370,7 @@ fn gather_granular(j: u32, mine: u32, rows: ptr<function, Rows>, pa: vec3<f32>, 
     }
     // An empty entry is its partner id alone: its ξ is never read (see `ContactSlot`).
     for (var e = kept; e < CONTACT_SLOTS; e++) {
-        history_out[j].contacts[e].partner = 0u;
+        empty_out(j, e);
     }
     return sums;
 }

@@ -63,14 +63,14 @@ fn step(
     if sim.contact_model == CONTACT_GRANULAR {
         let mine = sorted_values[j];
         // Its spin and rest clock; its contacts are read as its gather meets them.
-        let spin_before = history_in[mine].spin;
-        let rest_before = history_in[mine].rest;
+        let spin_before = spin_in(mine);
+        let rest_before = rest_in(mine);
         var sums = gather_granular(j, mine, &rows, p.pos_radius.xyz, p.vel_inv_mass.xyz, r, inv_mass, spin_before);
         force = sums.force;
         if is_terrain(here) {
             add_ground(&sums, ground_support(here, p.pos_radius.xyz, r, inv_mass), r);
         }
-        history_out[j].spin = spin_response(spin_before, sums, inv_mass, r);
+        spin_out(j, spin_response(spin_before, sums, inv_mass, r));
         rest = held_rest(rest_before, sums.partner_rest);
         flow = sums.flow;
     } else {
@@ -104,7 +104,7 @@ fn step(
         return;
     }
     if sim.contact_model == CONTACT_GRANULAR {
-        history_out[j].rest = rest_time(rest, v);
+        rest_out(j, rest_time(rest, v));
     }
     emit(j, Particle(vec4<f32>(bodies_project(terrain_project(there, c, r), r), r), vec4<f32>(v, inv_mass)));
 }

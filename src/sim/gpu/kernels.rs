@@ -3,6 +3,8 @@
 
 use crate::compute::constants::{STAGE_KEYS, STAGED_SLOTS};
 use crate::compute::scan::ScanKernels;
+use std::sync::{Arc, OnceLock};
+
 use crate::compute::{DISPATCH_WGSL, KernelError, compile};
 
 pub const COMMON_WGSL: &str = concat!(include_str!("../particle.wgsl"), "\n", include_str!("common.wgsl"));
@@ -22,6 +24,9 @@ pub use crate::sim::bodies::BODIES_WGSL;
 /// Workgroup storage the staging step keeps (bytes): the staged positions, and per key its
 /// bounds, its shift and a run (stage.wgsl's workgroup variables), with two counts.
 pub const STAGING_WORKGROUP_BYTES: u32 = STAGED_SLOTS * 16 + STAGE_KEYS * (4 + 4 + 4 + 8) + 8;
+
+/// Where the step's module lies in [`MODULES`].
+const STEP_MODULE: usize = 2;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 6] = [
@@ -49,6 +54,8 @@ pub struct Kernels {
     pub scan: ScanKernels,
     /// Whether the step stages its tiles' candidates in workgroup memory (stage.wgsl).
     pub stages: bool,
+    /// The step for a granular history in two pages, once a simulation needed it.
+    paged_step: Arc<OnceLock<wgpu::ComputePipeline>>,
 }
 
 impl Kernels {
@@ -76,11 +83,9 @@ impl Kernels {
             let message = format!("staging needs {STAGING_WORKGROUP_BYTES} bytes of workgroup storage; the device allows {max}");
             return Err(KernelError { label: "avalanche step".into(), message });
         }
-        let staging = [("STAGE_CANDIDATES", f64::from(u8::from(stages)))];
+        let staging = Self::step_constants(stages, false);
         let options = |parts: &[&str]| match parts.contains(&STAGE_WGSL) {
-            // The step initializes all the workgroup memory it reads, so it skips the zeroing
-            // (15 KiB a workgroup).
-            true => wgpu::PipelineCompilationOptions { constants: &staging, zero_initialize_workgroup_memory: false },
+            true => Self::step_options(&staging),
             false => Default::default(),
         };
         let compiled = MODULES.iter().map(|(label, parts, entries)| compile(device, label, parts, entries, options(parts))).collect::<Result<Vec<_>, _>>()?;
@@ -98,6 +103,38 @@ impl Kernels {
             carry_tags: next(),
             scan: ScanKernels::new(device)?,
             stages,
+            paged_step: Arc::default(),
         })
+    }
+
+    /// The step's pipeline constants: whether it stages its candidates and whether it reads a
+    /// granular history in two pages (see `super::history`).
+    fn step_constants(stages: bool, paged: bool) -> [(&'static str, f64); 2] {
+        [("STAGE_CANDIDATES", f64::from(u8::from(stages))), ("HISTORY_PAGED", f64::from(u8::from(paged)))]
+    }
+
+    /// The step's compilation options with `constants`: it initializes all the workgroup memory
+    /// it reads, so it skips the zeroing (15 KiB a workgroup).
+    fn step_options<'a>(constants: &'a [(&'static str, f64)]) -> wgpu::PipelineCompilationOptions<'a> {
+        wgpu::PipelineCompilationOptions { constants, zero_initialize_workgroup_memory: false }
+    }
+
+    /// The step for a granular history in one binding, or in two pages once
+    /// [`Kernels::paged_step`] compiled it (`None` before).
+    pub fn step_for(&self, paged: bool) -> Option<&wgpu::ComputePipeline> {
+        if paged { self.paged_step.get() } else { Some(&self.step) }
+    }
+
+    /// The step for a granular history in two pages, compiled the first time it is asked for (a
+    /// capacity whose history overflows a binding; the other capacities never pay for it).
+    #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point, and the step's module has one")]
+    pub fn paged_step(&self, device: &wgpu::Device) -> Result<&wgpu::ComputePipeline, KernelError> {
+        if let Some(step) = self.paged_step.get() {
+            return Ok(step);
+        }
+        let (label, parts, entries) = MODULES[STEP_MODULE];
+        let constants = Self::step_constants(self.stages, true);
+        let step = compile(device, label, parts, entries, Self::step_options(&constants))?.pop().expect("the step");
+        Ok(self.paged_step.get_or_init(|| step))
     }
 }

@@ -6,6 +6,7 @@
 //! scenario runner drive directly; not a stable API.
 
 pub mod cells;
+pub mod history;
 pub mod kernels;
 pub mod traffic;
 
@@ -14,6 +15,7 @@ use wgpu::util::DeviceExt;
 
 use super::grid::SimGrid;
 use super::layout::{Blast, CONTACT_GRANULAR, COUNTERS_BYTES, Particle, ParticleHistory, SimUniform, StepCounters, ZONE_COUNTED, ZoneRemovals};
+use crate::compute::GpuReadError;
 use crate::compute::constants::STEP_TILE;
 use crate::compute::{WORKGROUP_SIZE, bind, dispatch, max_binding, storage, uniform_buffer};
 use crate::sim::bodies::layout::{BodyImpulse, CouplingUniform, GpuBody};
@@ -21,10 +23,11 @@ use crate::sim::bodies::scene::BodyScene;
 use crate::terrain::TerrainPlanes;
 pub use cells::cell_table_len;
 use cells::{CellSort, SortInputs};
+use history::GpuHistory;
 use kernels::Kernels;
 
 /// Storage buffers the step kernel binds at once (the device must allow this many per stage).
-pub const STEP_STORAGE_BUFFERS: u32 = 16;
+pub const STEP_STORAGE_BUFFERS: u32 = 18;
 
 /// Why the GPU simulation cannot be built as configured.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -59,13 +62,14 @@ pub fn state_bytes(grid: &SimGrid, capacity: u32) -> u64 {
 
 /// Bytes of GPU memory per particle slot for the granular law's history (two orders).
 pub const fn history_bytes_per_particle() -> u64 {
-    2 * std::mem::size_of::<ParticleHistory>() as u64
+    2 * history::ENTRY_BYTES
 }
 
 /// GPU buffers, pipelines and bind groups of the simulation for a fixed capacity and grid.
 ///
 /// Invariants: after each substep `particles` holds every slot in grid order, removed ones last,
-/// and `history[parity]` the granular history (spin, contacts) of the live slots in that order.
+/// and the granular history's order `parity` the history (spin, contacts) of the live slots in
+/// that order.
 pub struct GpuSim {
     pub grid: SimGrid,
     pub capacity: u32,
@@ -85,9 +89,9 @@ pub struct GpuSim {
     /// The deposit of baked snow: u32 counts of `DEPTH_QUANTUM` m³ per terrain height sample
     /// (zeroed with each terrain upload; a placeholder before).
     pub deposit: wgpu::Buffer,
-    /// The step's bind groups by history parity: `[p]` reads `history[p]`, writes `history[1 − p]`.
+    /// The step's bind groups by history parity: `[p]` reads the history's order p, writes 1 − p.
     step_groups: Option<[wgpu::BindGroup; 2]>,
-    /// The bake pass's bind groups by history parity: `[p]` reads `history[p]`.
+    /// The bake pass's bind groups by history parity: `[p]` reads the heads of order p.
     bake_groups: Option<[wgpu::BindGroup; 2]>,
     /// Whether a bake pass ran since the deposit was last emptied (the step then reads it).
     deposit_laid: bool,
@@ -99,14 +103,9 @@ pub struct GpuSim {
     heights: Option<wgpu::Buffer>,
     /// The granular history (a [`ParticleHistory`] per slot), ping-ponged by the step; one entry
     /// each until the granular law is first used (see [`GpuSim::write_uniform`]).
-    pub history: [wgpu::Buffer; 2],
-    /// Whether `history` holds an entry per slot.
-    history_allocated: bool,
-    /// Which of `history` holds the latest history.
+    history: GpuHistory,
+    /// Which order of `history` (and of `tags`) holds the latest.
     parity: usize,
-    /// Slots whose history must be emptied before the next substep (new particles), or all of them
-    /// (the contact law changed).
-    stale_history: Option<std::ops::Range<u32>>,
     contact_model: u32,
     /// The rigid bodies the particles collide with (see [`GpuSim::upload_bodies`]).
     pub bodies: GpuBodies,
@@ -158,7 +157,7 @@ impl GpuSim {
         let particles = storage(device, "avalanche particles", particle_bytes, wgpu::BufferUsages::VERTEX);
         let sorted = storage(device, "avalanche sorted particles", particle_bytes, wgpu::BufferUsages::empty());
         let counters = storage(device, "avalanche counters", COUNTERS_BYTES, wgpu::BufferUsages::empty());
-        let history = Self::history_buffers(device, 1);
+        let history = GpuHistory::placeholder(device);
         let depth = storage(device, "avalanche flow depth", 16, wgpu::BufferUsages::empty());
         let deposit = storage(device, "avalanche deposit", 16, wgpu::BufferUsages::empty());
         let resistance = storage(device, "avalanche resistance", 16, wgpu::BufferUsages::empty());
@@ -196,9 +195,7 @@ impl GpuSim {
             resistance_laid: false,
             heights: None,
             history,
-            history_allocated: false,
             parity: 0,
-            stale_history: None,
             contact_model: 0,
             bodies: GpuBodies::new(device, 1, 1, 1),
             num_particles: 0,
@@ -278,7 +275,7 @@ impl GpuSim {
         let group = |p: usize| {
             bind(
                 device,
-                &self.kernels.step,
+                self.step_pipeline(),
                 &[
                     (0, &self.uniform),
                     (1, &self.sorted),
@@ -293,11 +290,13 @@ impl GpuSim {
                     (11, &b.broad),
                     (12, &b.impulses),
                     (13, &self.cells.values),
-                    (14, &self.history[p]),
-                    (15, &self.history[1 - p]),
+                    (14, &self.history.pages(p)[0]),
+                    (15, &self.history.pages(1 - p)[0]),
                     (16, &self.depth),
                     (17, &self.deposit),
                     (18, &self.resistance),
+                    (19, &self.history.pages(p)[1]),
+                    (20, &self.history.pages(1 - p)[1]),
                 ],
             )
         };
@@ -306,7 +305,16 @@ impl GpuSim {
             bind(
                 device,
                 &self.kernels.bake,
-                &[(0, &self.uniform), (1, &self.particles), (2, &self.history[p]), (3, &self.deposit), (4, &self.counters), (5, heights), (6, &self.tags.0[p])],
+                &[
+                    (0, &self.uniform),
+                    (1, &self.particles),
+                    (2, &self.history.pages(p)[0]),
+                    (3, &self.deposit),
+                    (4, &self.counters),
+                    (5, heights),
+                    (6, &self.tags.0[p]),
+                    (7, &self.history.pages(p)[1]),
+                ],
             )
         };
         self.bake_groups = Some([bake(0), bake(1)]);
@@ -358,11 +366,11 @@ impl GpuSim {
     /// `granular`), each against `max_binding` bytes: `Err` names the first that does not fit.
     fn check_buffers(grid: &SimGrid, capacity: u32, granular: bool, max_binding: u64) -> Result<(), GpuSimError> {
         let slots = capacity as u64;
-        let history = if granular { slots * history_bytes_per_particle() / 2 } else { 0 };
+        let history = if granular { history::page_slots(capacity, max_binding) as u64 * history::ENTRY_BYTES } else { 0 };
         let buffers = [
             ("the particle array", slots * std::mem::size_of::<Particle>() as u64),
             ("the cell table", cell_table_len(grid, capacity) as u64 * 4),
-            ("the granular history", history),
+            ("a page of the granular history", history),
         ];
         match buffers.into_iter().find(|&(_, bytes)| bytes > max_binding) {
             Some((what, bytes)) => Err(GpuSimError::BufferTooLarge { what, bytes, max: max_binding }),
@@ -385,23 +393,26 @@ impl GpuSim {
         lo
     }
 
-    fn history_buffers(device: &wgpu::Device, slots: u32) -> [wgpu::Buffer; 2] {
-        let bytes = slots as u64 * std::mem::size_of::<ParticleHistory>() as u64;
-        let none = wgpu::BufferUsages::empty();
-        [storage(device, "avalanche granular history a", bytes, none), storage(device, "avalanche granular history b", bytes, none)]
-    }
-
-    /// Gives the granular history an entry per slot, once; `Err` if it does not fit one buffer.
+    /// Gives the granular history an entry per slot, once (in two pages, with the step that
+    /// reads them, where one order overflows a binding); `Err` if a page does not fit one.
     fn allocate_history(&mut self, device: &wgpu::Device) -> Result<(), GpuSimError> {
-        if self.history_allocated {
+        if self.history.is_allocated() {
             return Ok(());
         }
-        Self::check_buffers(&self.grid, self.capacity, true, max_binding(device))?;
-        self.history = Self::history_buffers(device, self.capacity);
-        self.history_allocated = true;
-        self.mark_stale(0..self.capacity);
+        let max = max_binding(device);
+        Self::check_buffers(&self.grid, self.capacity, true, max)?;
+        if history::page_slots(self.capacity, max) < self.capacity {
+            self.kernels.paged_step(device)?;
+        }
+        self.history.allocate(device, self.capacity, max);
         self.rebind_step(device);
         Ok(())
+    }
+
+    /// The step that reads the granular history as it is laid out.
+    #[allow(clippy::expect_used, reason = "`allocate_history` compiles the paged step before it pages the history")]
+    fn step_pipeline(&self) -> &wgpu::ComputePipeline {
+        self.kernels.step_for(self.history.is_paged(self.capacity)).expect("compiled with the pages")
     }
 
     /// Bytes of the simulation state as allocated: the particles, their sorted copy, the sort's
@@ -412,22 +423,15 @@ impl GpuSim {
         self.particles.size() + self.sorted.size() + self.cells.allocated_bytes() + tags
     }
 
-    /// The buffer holding the latest granular history (`array<ParticleHistory>`, one per slot in
-    /// the particles' order; meaningful with the granular law).
-    pub fn history_buffer(&self) -> &wgpu::Buffer {
-        &self.history[self.parity]
-    }
-
-    /// Marks the history of `slots` for emptying before the next substep (nothing to empty before
-    /// the history is allocated, which empties all of it).
-    fn mark_stale(&mut self, slots: std::ops::Range<u32>) {
-        if !self.history_allocated {
-            return;
+    /// The latest granular history of slots `0..slots` (at most the capacity) in the particles'
+    /// order, as the buffers hold it (an empty entry keeps whatever ξ it had); all empty before
+    /// the granular law is first used. Waits for the GPU.
+    pub fn read_history(&self, device: &wgpu::Device, queue: &wgpu::Queue, slots: u32) -> Result<Vec<ParticleHistory>, GpuReadError> {
+        let slots = slots.min(self.capacity);
+        if !self.history.is_allocated() {
+            return Ok(vec![ParticleHistory::default(); slots as usize]);
         }
-        self.stale_history = Some(match self.stale_history.take() {
-            Some(r) => r.start.min(slots.start)..r.end.max(slots.end),
-            None => slots,
-        });
+        self.history.read(device, queue, self.parity, slots)
     }
 
     /// The simulation uniform (binding 0 of kernels that include common.wgsl).
@@ -449,7 +453,7 @@ impl GpuSim {
         debug_assert!(first as usize + particles.len() <= self.capacity as usize);
         if !particles.is_empty() {
             queue.write_buffer(&self.particles, first as u64 * std::mem::size_of::<Particle>() as u64, cast_slice(particles));
-            self.mark_stale(first..first + particles.len() as u32);
+            self.history.mark_stale(first..first + particles.len() as u32);
             self.keys_kept = false;
         }
     }
@@ -458,13 +462,8 @@ impl GpuSim {
     /// uniform with the granular law allocated it; otherwise nothing is written), so that those
     /// slots keep it instead of starting empty.
     pub fn write_history(&mut self, queue: &wgpu::Queue, history: &[ParticleHistory]) {
-        if !self.history_allocated || history.is_empty() {
-            return;
-        }
-        let n = (history.len() as u32).min(self.capacity);
-        queue.write_buffer(&self.history[self.parity], 0, cast_slice(&history[..n as usize]));
-        // Only what lies beyond the written slots is still to be emptied.
-        self.stale_history = self.stale_history.take().map(|r| r.start.max(n)..r.end).filter(|r| r.start < r.end);
+        let n = history.len().min(self.capacity as usize);
+        self.history.write(queue, self.parity, &history[..n]);
     }
 
     /// Sets the removal counters and the zones' ([`ZoneRemovals`] by place, the rest zero): a
@@ -503,7 +502,7 @@ impl GpuSim {
         if u.contact_model != self.contact_model {
             // Another law's entries (or none) are no history for this one.
             self.contact_model = u.contact_model;
-            self.mark_stale(0..self.capacity);
+            self.history.mark_stale(0..self.capacity);
         }
         self.depth_averaged = crate::sim::cpu::depth_averaged(&u);
         if n != self.num_particles {
@@ -559,7 +558,7 @@ impl GpuSim {
     /// substeps read the deposit from the next [`GpuSim::write_uniform`] on.
     pub fn encode_bake(&mut self, encoder: &mut wgpu::CommandEncoder, uniform: &SimUniform) {
         let Some(groups) = &self.bake_groups else { return };
-        if self.num_particles == 0 || !(uniform.bake_time > 0.0) || uniform.contact_model != CONTACT_GRANULAR || !self.history_allocated {
+        if self.num_particles == 0 || !(uniform.bake_time > 0.0) || uniform.contact_model != CONTACT_GRANULAR || !self.history.is_allocated() {
             return;
         }
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("avalanche bake"), timestamp_writes: None });
@@ -591,13 +590,7 @@ impl GpuSim {
         if self.step_groups.is_none() || self.num_particles == 0 || substeps == 0 {
             return;
         }
-        if let Some(stale) = self.stale_history.take() {
-            let entry = std::mem::size_of::<ParticleHistory>() as u64;
-            let end = stale.end.min(self.capacity) as u64;
-            if (stale.start as u64) < end {
-                encoder.clear_buffer(&self.history[self.parity], stale.start as u64 * entry, Some((end - stale.start as u64) * entry));
-            }
-        }
+        self.history.clear_stale(encoder, self.parity, self.capacity);
         let Some(step_groups) = &self.step_groups else {
             return;
         };
@@ -606,7 +599,7 @@ impl GpuSim {
         let mut keys_kept = self.keys_kept;
         for _ in 0..substeps {
             self.encode_sort(&mut pass, keys_kept, parity);
-            self.dispatch(&mut pass, &self.kernels.step, &step_groups[parity], self.num_particles.div_ceil(STEP_TILE));
+            self.dispatch(&mut pass, self.step_pipeline(), &step_groups[parity], self.num_particles.div_ceil(STEP_TILE));
             self.dispatch(&mut pass, &self.kernels.carry_tags, &self.tags.1[parity], self.num_particles.div_ceil(WORKGROUP_SIZE));
             parity = 1 - parity;
             keys_kept = true;

@@ -252,6 +252,10 @@ pub const PASSES: [Pass; 4] = [
             granular("history_in", SPIN + U32, 0, Per::Particle),
             granular("history_out", 0, SPIN + U32 + CONTACT_SLOTS as u64 * U32, Per::Particle),
             granular("history_out", 0, 3 * U32, Per::KeptEntry),
+            // A history in two pages (capacities whose history overflows a binding) has each
+            // slot's entries in one page or the other: counted above, as the first page's.
+            granular("history_in_upper", 0, 0, Per::Particle),
+            granular("history_out_upper", 0, 0, Per::Particle),
             // The terrain plane under the particle (4 corners); after the move only where it
             // crossed into another triangle, a few in a hundred a substep (not counted).
             access("heights", 4 * U32, 0, Per::Particle),
