@@ -10,14 +10,6 @@
 @group(0) @binding(2) var<storage, read> history: array<ParticleHistory>;
 // The slots past the first page of a history in two pages (see sim/gpu/history.rs).
 @group(0) @binding(7) var<storage, read> history_upper: array<ParticleHistory>;
-
-// The rest clock of slot i.
-fn rest_of(i: u32) -> f32 {
-    if i < arrayLength(&history) {
-        return history[i].rest;
-    }
-    return history_upper[i - arrayLength(&history)].rest;
-}
 @group(0) @binding(3) var<storage, read_write> deposit: array<atomic<u32>>;
 // [2]: baked; the zones' counts after the four (zones.wgsl).
 @group(0) @binding(4) var<storage, read_write> counters: array<atomic<u32>>;
@@ -26,6 +18,14 @@ fn rest_of(i: u32) -> f32 {
 @group(0) @binding(5) var<storage, read> heights: array<u32>;
 // The latest tags, in the particles' order.
 @group(0) @binding(6) var<storage, read> tags: array<u32>;
+
+// The rest clock of slot i.
+fn rest_of(i: u32) -> f32 {
+    if i < arrayLength(&history) {
+        return history[i].rest;
+    }
+    return history_upper[i - arrayLength(&history)].rest;
+}
 
 // Footprint radius (m) of a baked particle of radius r: at least its diameter and 1.5 samples,
 // at most BAKE_REACH samples.

@@ -1,10 +1,10 @@
 //! Compiles the WGSL kernels. Each module is its pass file prefixed with the shared
 //! `dispatch.wgsl` (and `common.wgsl` where it reads the simulation uniform).
 
-use crate::compute::constants::{STAGE_KEYS, STAGED_SLOTS};
-use crate::compute::scan::ScanKernels;
 use std::sync::{Arc, OnceLock};
 
+use crate::compute::constants::{STAGE_KEYS, STAGED_SLOTS};
+use crate::compute::scan::ScanKernels;
 use crate::compute::{DISPATCH_WGSL, KernelError, compile};
 
 pub const COMMON_WGSL: &str = concat!(include_str!("../particle.wgsl"), "\n", include_str!("common.wgsl"));
@@ -24,9 +24,6 @@ pub use crate::sim::bodies::BODIES_WGSL;
 /// Workgroup storage the staging step keeps (bytes): the staged positions, and per key its
 /// bounds, its shift and a run (stage.wgsl's workgroup variables), with two counts.
 pub const STAGING_WORKGROUP_BYTES: u32 = STAGED_SLOTS * 16 + STAGE_KEYS * (4 + 4 + 4 + 8) + 8;
-
-/// Where the step's module lies in [`MODULES`].
-const STEP_MODULE: usize = 2;
 
 /// The source of each compiled module: `(label, parts, entry points)`.
 pub const MODULES: [(&str, &[&str], &[&str]); 6] = [
@@ -127,12 +124,12 @@ impl Kernels {
 
     /// The step for a granular history in two pages, compiled the first time it is asked for (a
     /// capacity whose history overflows a binding; the other capacities never pay for it).
-    #[allow(clippy::expect_used, reason = "`compile` makes one pipeline per entry point, and the step's module has one")]
+    #[allow(clippy::expect_used, reason = "the step's module (the one with the staging) is in `MODULES`, with one entry point")]
     pub fn paged_step(&self, device: &wgpu::Device) -> Result<&wgpu::ComputePipeline, KernelError> {
         if let Some(step) = self.paged_step.get() {
             return Ok(step);
         }
-        let (label, parts, entries) = MODULES[STEP_MODULE];
+        let (label, parts, entries) = MODULES.iter().find(|(_, parts, _)| parts.contains(&STAGE_WGSL)).expect("the step's module");
         let constants = Self::step_constants(self.stages, true);
         let step = compile(device, label, parts, entries, Self::step_options(&constants))?.pop().expect("the step");
         Ok(self.paged_step.get_or_init(|| step))

@@ -91,7 +91,7 @@ pub struct GpuSim {
     pub deposit: wgpu::Buffer,
     /// The step's bind groups by history parity: `[p]` reads the history's order p, writes 1 − p.
     step_groups: Option<[wgpu::BindGroup; 2]>,
-    /// The bake pass's bind groups by history parity: `[p]` reads the heads of order p.
+    /// The bake pass's bind groups by history parity: `[p]` reads the history's order p.
     bake_groups: Option<[wgpu::BindGroup; 2]>,
     /// Whether a bake pass ran since the deposit was last emptied (the step then reads it).
     deposit_laid: bool,
