@@ -59,6 +59,15 @@ for law in ("paper", "granular"):
         w = lambda path: str(r[path]["window"]) if r.get(path) and "window" in r[path] else "—"
         windows.append(f'{r["particles"]:,} {law}: GPU {w("gpu")}, CPU {w("cpu")}')
 print("\nSubsteps timed from the laid bed, after one untimed (at most 200, as LAMMPS runs): " + "; ".join(windows) + ".")
+bindings = [
+    f'{r["particles"]:,} {law}: {r["gpu_largest_binding"][0]}, {r["gpu_largest_binding"][1]:,} B'
+    for law in ("paper", "granular")
+    for r in bed[law]
+    if "gpu_largest_binding" in r
+]
+if bindings:
+    limit = next(r["gpu_max_binding"] for law in ("paper", "granular") for r in bed[law] if "gpu_max_binding" in r)
+    print(f"\nThe largest GPU binding, against the device's {limit:,} B (`max_storage_buffer_binding_size`): " + "; ".join(bindings) + ".")
 for law in ("paper", "granular"):
     for r in bed[law]:
         if r.get("gpu_refused"):

@@ -180,8 +180,14 @@ fn the_benchmark_refuses_a_size_past_the_limits_in_its_row() {
     let why = rows[1].gpu_refused.as_deref().expect("the larger size is refused");
     assert!(why.contains("granular history"), "{why}");
     assert_eq!(rows[1].gpu_history_bytes_per_particle, bevy_avalanche::sim::gpu::history_bytes_per_particle() as f64);
+    // The largest binding, against the device's: the history in one page at 4,096 slots, and at
+    // 32,768 a page of half of them, twice the limit.
+    assert_eq!(rows[0].gpu_largest_binding, ("a page of the granular history".to_owned(), 4096 * 128));
+    assert_eq!(rows[1].gpu_largest_binding, ("a page of the granular history".to_owned(), 16_384 * 128));
+    assert!(rows.iter().all(|r| r.gpu_max_binding == 1 << 20));
     let table = avalanche_run::bench::table(&rows);
     assert!(table.contains("32768: the GPU path refused it") && table.contains("granular history"), "{table}");
+    assert!(table.contains("largest GPU binding of the device's 1048576 B: 4096 a page of the granular history 524288 B"), "{table}");
 }
 
 /// A lost device fails the GPU reads with an error instead of a panic.

@@ -47,6 +47,11 @@ pub struct BenchRow {
     pub gpu_history_bytes_per_particle: f64,
     /// Whether the GPU step staged its tiles' candidates (and the traffic counts it so).
     pub gpu_staging: bool,
+    /// The GPU path's largest binding at this size: what, bytes (see `GpuSim::largest_bindings`).
+    pub gpu_largest_binding: (String, u64),
+    /// The device's largest binding (`max_storage_buffer_binding_size`, or its largest buffer
+    /// where smaller; bytes).
+    pub gpu_max_binding: u64,
     /// Bytes the GPU substep reads and writes, per pass (see `sim::gpu::traffic`).
     pub gpu_traffic: Vec<PassTraffic>,
     /// Those bytes over all passes, per particle-step.
@@ -239,6 +244,9 @@ pub fn run_bench_on(
         oracle.append(&particles);
         oracle.step(&u, &planes);
         let gpu_traffic = substep_traffic(&Workload::of(&mut oracle, &u, staging));
+        let max_binding = bevy_avalanche::compute::max_binding(device);
+        let bindings = GpuSim::largest_bindings(&grid, n, u.contact_model == CONTACT_GRANULAR, max_binding);
+        let (what, bytes) = bindings.into_iter().max_by_key(|&(_, bytes)| bytes).unwrap_or(("none", 0));
         rows.push(BenchRow {
             particles: n,
             adapter: info.name.clone(),
@@ -249,6 +257,8 @@ pub fn run_bench_on(
             gpu_bytes_per_particle: state_bytes(&grid, n) as f64 / n as f64,
             gpu_history_bytes_per_particle: if u.contact_model == CONTACT_GRANULAR { history_bytes_per_particle() as f64 } else { 0.0 },
             gpu_bytes_per_particle_step: bytes_per_particle_step(&gpu_traffic, n),
+            gpu_largest_binding: (what.to_owned(), bytes),
+            gpu_max_binding: max_binding,
             gpu_traffic,
         });
     }
@@ -273,6 +283,10 @@ pub fn table(rows: &[BenchRow]) -> String {
     let window = |t: Option<&PathTiming>| t.map_or("-".into(), |t| t.window.to_string());
     let windows: Vec<String> = rows.iter().map(|r| format!("{} GPU {} CPU {}", r.particles, window(r.gpu.as_ref()), window(r.cpu.as_ref()))).collect();
     s += &format!("substeps timed from the laid bed, after one untimed (at most {WINDOW}): {}\n", windows.join(" · "));
+    let bindings: Vec<String> = rows.iter().map(|r| format!("{} {} {} B", r.particles, r.gpu_largest_binding.0, r.gpu_largest_binding.1)).collect();
+    if let Some(r) = rows.first() {
+        s += &format!("largest GPU binding of the device's {} B: {}\n", r.gpu_max_binding, bindings.join(" · "));
+    }
     for r in rows {
         if let Some(why) = &r.gpu_refused {
             s += &format!("{:>9}: the GPU path refused it: {why}\n", r.particles);

@@ -362,17 +362,22 @@ impl GpuSim {
         Self::check_buffers(grid, capacity.max(1), granular, limits.max_storage_buffer_binding_size.min(limits.max_buffer_size))
     }
 
-    /// The largest buffers of `capacity` slots on `grid` (the granular history too where
-    /// `granular`), each against `max_binding` bytes: `Err` names the first that does not fit.
-    fn check_buffers(grid: &SimGrid, capacity: u32, granular: bool, max_binding: u64) -> Result<(), GpuSimError> {
+    /// The largest bindings of `capacity` slots on `grid` (the granular history too where
+    /// `granular`) on a device whose bindings hold `max_binding` bytes: (what, bytes).
+    pub fn largest_bindings(grid: &SimGrid, capacity: u32, granular: bool, max_binding: u64) -> [(&'static str, u64); 3] {
         let slots = capacity as u64;
         let history = if granular { history::page_slots(capacity, max_binding) as u64 * history::ENTRY_BYTES } else { 0 };
-        let buffers = [
+        [
             ("the particle array", slots * std::mem::size_of::<Particle>() as u64),
             ("the cell table", cell_table_len(grid, capacity) as u64 * 4),
             ("a page of the granular history", history),
-        ];
-        match buffers.into_iter().find(|&(_, bytes)| bytes > max_binding) {
+        ]
+    }
+
+    /// [`GpuSim::largest_bindings`], each against `max_binding` bytes: `Err` names the first that
+    /// does not fit.
+    fn check_buffers(grid: &SimGrid, capacity: u32, granular: bool, max_binding: u64) -> Result<(), GpuSimError> {
+        match Self::largest_bindings(grid, capacity, granular, max_binding).into_iter().find(|&(_, bytes)| bytes > max_binding) {
             Some((what, bytes)) => Err(GpuSimError::BufferTooLarge { what, bytes, max: max_binding }),
             None => Ok(()),
         }
