@@ -154,14 +154,38 @@ fn a_history_in_two_pages_steps_and_bakes_as_one_binding_does() {
     let whole = run(|_| {});
     let touching = whole.0.history[SLOTS as usize / 2..pile.len()].iter().filter(|h| h.contacts[0].partner != 0).count();
     assert!(touching > 200, "{touching} slots past the first page remember a contact");
-    let bits = |s: &bevy_avalanche::sim::headless::SimState| {
-        (bytemuck::cast_slice::<_, u32>(&s.particles).to_vec(), bytemuck::cast_slice::<_, u32>(&s.history).to_vec())
-    };
     assert!(bits(&paged.0) == bits(&whole.0), "the particles or history differ");
     let baked = whole.1.particles.iter().filter(|p| !p.is_alive()).count();
     assert!(baked > pile.len() / 4 && baked < pile.len() * 3 / 4, "{baked} of {} baked", pile.len());
     assert!(bits(&paged.1) == bits(&whole.1), "the baked particles or history differ");
     assert!(paged.2 == whole.2 && paged.2.iter().any(|&c| c > 0), "the deposits differ or are empty");
+}
+
+/// A state read back from a history in two pages and restored into another simulation of the
+/// same device's pages steps on as the first does, bit for bit: the reads and writes join and split
+/// the pages where the steps do.
+#[test]
+fn a_state_restored_into_two_pages_steps_on_as_it_was() {
+    const SLOTS: u32 = 1000;
+    let (device, queue) = device_with(|l| l.max_storage_buffer_binding_size = SLOTS as u64 / 2 * 128);
+    let (g, planes) = (grid(UVec3::splat(16)), flat(32));
+    let mut u = uniform(&ActiveParams::default(), &g, &planes, 0);
+    u.contact_model = CONTACT_GRANULAR;
+    let mut first = HeadlessSim::gpu_on(device.clone(), queue.clone(), g, SLOTS, &planes, u).expect("the history fits");
+    first.add(&block(Vec3::new(3.0, 0.51, 3.0), 10, 8, 10, &mut Rng(7)));
+    first.step(30);
+    let state = first.state().expect("read back");
+    assert!(state.history[SLOTS as usize / 2..].iter().filter(|h| h.contacts[0].partner != 0).count() > 200, "the second page holds contacts");
+    let mut second = HeadlessSim::gpu_on(device, queue, g, SLOTS, &planes, u).expect("the history fits");
+    second.restore(&state).expect("the same simulation");
+    first.step(10);
+    second.step(10);
+    assert!(bits(&first.state().expect("read back")) == bits(&second.state().expect("read back")));
+}
+
+/// Every bit of a state's particles and history.
+fn bits(s: &bevy_avalanche::sim::headless::SimState) -> (Vec<u32>, Vec<u32>) {
+    (bytemuck::cast_slice::<_, u32>(&s.particles).to_vec(), bytemuck::cast_slice::<_, u32>(&s.history).to_vec())
 }
 
 /// The benchmark meets a size past the device's limits with a row that says why, and goes on:

@@ -236,10 +236,10 @@ pub fn blast_push(b: &Blast, pos: Vec3, inv_mass: f32) -> Vec3 {
 
 /// Where the entry for `partner` (slot + 1) lies among `remembered`, if it has one; `read` is
 /// called for each partner id the search reads (the traffic model counts them; the step passes a
-/// call that does nothing, so that it pays nothing for the count). Entries fill from the front, so the first
-/// empty one ends them, and a partner has one entry at most, so the search may start at any
-/// `cursor` up to the entries' count: it reads from there to the end, then from the front up to
-/// `cursor`. Twin of `remembered_xi` in forces.wgsl (the traffic model counts the ids it reads).
+/// call that does nothing, so that it pays nothing for the count). Entries fill from the front,
+/// so the first empty one ends them, and a partner has one entry at most, so the search may start
+/// at any `cursor` up to the entries' count: it reads from there to the end, then from the front
+/// up to `cursor`. Twin of `remembered_xi` in forces.wgsl.
 #[inline(always)]
 pub fn find_remembered(remembered: &[ContactSlot; CONTACT_SLOTS], partner: u32, cursor: usize, mut read: impl FnMut()) -> Option<usize> {
     let mut i = cursor;
@@ -266,9 +266,9 @@ pub fn find_remembered(remembered: &[ContactSlot; CONTACT_SLOTS], partner: u32, 
 /// of the last substep) as it left the last substep, from its owner's `history` (see
 /// [`ContactSlot`]): as remembered where the particle owned it, negated where its partner did
 /// (ξ is antisymmetric), `None` where neither remembered it; `read` is called for each id the
-/// search reads ([`find_remembered`]). The particle's own entries
-/// are searched from `cursor`, which is left just past the entry found (a substep meets its
-/// contacts in nearly the order of the last), the partner's from the front.
+/// search reads ([`find_remembered`]). The particle's own entries are searched from `cursor`,
+/// which is left just past the entry found (a substep meets its contacts in nearly the order of
+/// the last), the partner's from the front.
 #[inline(always)]
 pub fn search_contact(history: &[ParticleHistory], (mine, cursor): (u32, &mut usize), partner: u32, read: impl FnMut()) -> Option<Vec3A> {
     if mine < partner {
