@@ -90,11 +90,12 @@ impl GpuHistory {
         });
     }
 
-    /// Each page's part of `slots`: (page, the range within it).
-    fn in_pages(&self, slots: Range<u32>) -> [(usize, Range<u64>); 2] {
+    /// Each page's part of `slots`: (page, its first slot, the part as entries of the page).
+    fn in_pages(&self, slots: Range<u32>) -> [(usize, u64, Range<u64>); 2] {
         let split = self.first_page;
-        let part = |r: Range<u32>, offset: u32| r.start.saturating_sub(offset) as u64..r.end.saturating_sub(offset) as u64;
-        [(0, part(slots.start.min(split)..slots.end.min(split), 0)), (1, part(slots.start.max(split)..slots.end.max(split), split))]
+        let part = |r: Range<u32>, first: u32| (first as u64, r.start.saturating_sub(first) as u64..r.end.saturating_sub(first) as u64);
+        let (lower, upper) = (part(slots.start.min(split)..slots.end.min(split), 0), part(slots.start.max(split)..slots.end.max(split), split));
+        [(0, lower.0, lower.1), (1, upper.0, upper.1)]
     }
 
     /// Writes the history of slots `0..history.len()` in `order`, so that they keep it instead of
@@ -104,10 +105,10 @@ impl GpuHistory {
             return;
         }
         let n = history.len() as u32;
-        for (page, r) in self.in_pages(0..n) {
+        for (page, first, r) in self.in_pages(0..n) {
             if !r.is_empty() {
-                let first = (r.start + if page == 0 { 0 } else { self.first_page as u64 }) as usize;
-                queue.write_buffer(&self.pages[order][page], r.start * ENTRY_BYTES, cast_slice(&history[first..first + (r.end - r.start) as usize]));
+                let slots = (first + r.start) as usize..(first + r.end) as usize;
+                queue.write_buffer(&self.pages[order][page], r.start * ENTRY_BYTES, cast_slice(&history[slots]));
             }
         }
         // Only what lies beyond the written slots is still to be emptied.
@@ -117,7 +118,7 @@ impl GpuHistory {
     /// Empties the stale slots below `capacity` in `order` (before a substep reads it).
     pub fn clear_stale(&mut self, encoder: &mut wgpu::CommandEncoder, order: usize, capacity: u32) {
         let Some(stale) = self.stale.take() else { return };
-        for (page, r) in self.in_pages(stale.start..stale.end.min(capacity)) {
+        for (page, _, r) in self.in_pages(stale.start..stale.end.min(capacity)) {
             if !r.is_empty() {
                 encoder.clear_buffer(&self.pages[order][page], r.start * ENTRY_BYTES, Some((r.end - r.start) * ENTRY_BYTES));
             }
@@ -127,7 +128,7 @@ impl GpuHistory {
     /// The history of slots `0..slots` in `order` as the buffers hold it (waits for the GPU).
     pub fn read(&self, device: &wgpu::Device, queue: &wgpu::Queue, order: usize, slots: u32) -> Result<Vec<ParticleHistory>, GpuReadError> {
         let mut history = Vec::with_capacity(slots as usize);
-        for (page, r) in self.in_pages(0..slots) {
+        for (page, _, r) in self.in_pages(0..slots) {
             if !r.is_empty() {
                 let bytes = read_buffer_blocking(device, queue, &self.pages[order][page], r.end * ENTRY_BYTES)?;
                 history.extend_from_slice(&bytemuck::pod_collect_to_vec::<u8, ParticleHistory>(&bytes)[r.start as usize..]);
