@@ -66,10 +66,18 @@ fn wrapped_coordinates_alias_into_the_grid() {
     // Far outside the 8 × 8 × 8 grid's extent, negative too: Eq. 1 wraps them.
     let ps = random_particles(4000, Vec3::splat(-100.0), Vec3::splat(100.0), 9);
     assert_same(&ps, UVec3::splat(8), u32::MAX);
+    // One fold of the sort grid (the 8³ grid wrapped to four cells a slot) further in x and ten
+    // in z is that fold's skew further in y (less four wraps in y); one fold further in x alone
+    // is another cell.
+    use bevy_avalanche::sim::grid::{FOLD_SKEW_X, FOLD_SKEW_Z};
+    let d = grid(UVec3::splat(8)).for_slots(3).dims.as_vec3();
     let a = particle(Vec3::new(1.5, 0.5, 0.5), Vec3::ZERO);
-    let b = particle(Vec3::new(1.5 + 8.0, 0.5 - 16.0, 0.5 + 80.0), Vec3::ZERO);
-    let arrays = gpu_grid(grid(UVec3::splat(8)), &[a, b], u32::MAX);
-    assert_eq!(arrays.keys[0], arrays.keys[1], "positions 8 cells apart share a cell");
+    let b = particle(a.position() + Vec3::new(d.x, -4.0 * d.y - (FOLD_SKEW_X + 10 * FOLD_SKEW_Z) as f32, 10.0 * d.z), Vec3::ZERO);
+    let c = particle(a.position() + Vec3::new(d.x, 0.0, 0.0), Vec3::ZERO);
+    let arrays = gpu_grid(grid(UVec3::splat(8)), &[a, b, c], u32::MAX);
+    let key = |i: u32| arrays.keys[arrays.values.iter().position(|&v| v == i).unwrap()];
+    assert_eq!(key(0), key(1), "positions whole folds apart, less their skew, share a cell");
+    assert_ne!(key(0), key(2), "a fold further in x lies higher in the wrap");
 }
 
 #[test]

@@ -64,6 +64,29 @@ proptest! {
             prop_assert_eq!(grown.for_slots(slots), configured.for_slots(slots));
         }
     }
+
+    /// The 27 cells around any cell have 27 distinct ids, all in the grid, and a row's three
+    /// cells have consecutive ids wherever its middle cell is not at the wrap in x
+    /// (`rows_contiguous`): the skew moves a whole fold, never part of a row.
+    #[test]
+    fn the_27_cells_around_a_cell_are_distinct_and_rows_consecutive(
+        c in prop::array::uniform3(-5_000_000i32..5_000_000),
+        dims in prop::array::uniform3(2u32..7),
+    ) {
+        use bevy::math::IVec3;
+        let g = SimGrid { dims: UVec3::from_array(dims.map(|d| 1 << d)), cell_size: 1.0 };
+        let c = IVec3::from_array(c);
+        let mut ids: Vec<u32> = (0..27).map(|i| g.cell_id(c + IVec3::new(i % 3 - 1, i / 3 % 3 - 1, i / 9 - 1))).collect();
+        prop_assert!(ids.iter().all(|&id| id < g.num_cells()));
+        if bevy_avalanche::sim::cpu::rows_contiguous(&g, c) {
+            for row in ids.chunks(3) {
+                prop_assert!(row[1] == row[0] + 1 && row[2] == row[1] + 1, "{:?}", row);
+            }
+        }
+        ids.sort_unstable();
+        ids.dedup();
+        prop_assert_eq!(ids.len(), 27);
+    }
 }
 
 /// From a square, x and z double in turn; an invalid configuration is left for the check to name.
@@ -83,7 +106,7 @@ fn the_default_grid_grows_square_and_a_bad_one_not_at_all() {
 /// A bed of 900 particles, 15 m × 30 m in two layers, in a configured 8 × 8 × 8 grid (an 8 m
 /// period): the grown grid (16 × 8 × 32) holds it without folding, so 60 substeps on it are bit
 /// for bit those on a grid far larger than the bed, visiting the same candidates, where the
-/// configured grid folds eight copies of the bed's footprint into each cell.
+/// configured grid folds eight copies of the bed's footprint onto each column of cells.
 #[test]
 fn a_release_wider_than_the_configured_grid_does_not_fold_onto_itself() {
     let mut rng = Rng(11);
@@ -110,7 +133,8 @@ fn a_release_wider_than_the_configured_grid_does_not_fold_onto_itself() {
         per(folded_counts.candidates),
         per(grown_counts.contacts)
     );
-    assert!(folded_counts.candidates > 4 * grown_counts.candidates, "{folded_counts:?} against {grown_counts:?}");
+    // About three times as many on the configured 8-cell grid, its folds skewed apart in height.
+    assert!(folded_counts.candidates > 2 * grown_counts.candidates, "{folded_counts:?} against {grown_counts:?}");
     // Folding adds candidates, not contacts (the folded run sums in another order, so a few
     // borderline contacts may differ).
     assert!(folded_counts.contacts.abs_diff(grown_counts.contacts) * 100 < grown_counts.contacts, "{folded_counts:?}");
@@ -136,7 +160,6 @@ fn the_gathers_skip_only_cells_beyond_reach() {
     cpu.append(&ps);
     cpu.build_grid();
     let (g, sorted) = (cpu.sort_grid, cpu.sorted());
-    let wrapped = |c: IVec3| c & (g.dims.as_ivec3() - IVec3::ONE);
     for factor in [1.0, NEIGHBOUR_REACH] {
         let (mut visited_total, mut full_total) = (0usize, 0usize);
         for p in sorted {
@@ -144,10 +167,8 @@ fn the_gathers_skip_only_cells_beyond_reach() {
             let mut visited = Vec::new();
             for_each_row_piece(&g, &cpu.cell_start, p.position(), factor * (ra + 0.5 * g.cell_size), |r| visited.extend(r));
             let home = g.cell_coord(p.position());
-            let near = |b: &Particle| {
-                let d = wrapped(g.cell_coord(b.position()) - home + IVec3::ONE);
-                d.cmple(IVec3::splat(2)).all()
-            };
+            let cells: Vec<u32> = (0..27).map(|i| g.cell_id(home + IVec3::new(i % 3 - 1, i / 3 % 3 - 1, i / 9 - 1))).collect();
+            let near = |b: &Particle| cells.contains(&g.cell_id(g.cell_coord(b.position())));
             let full: Vec<usize> = (0..sorted.len()).filter(|&k| near(&sorted[k])).collect();
             assert!(visited.iter().all(|k| full.contains(k)), "only candidates of the 27 cells");
             for &k in &full {
@@ -166,4 +187,50 @@ fn the_gathers_skip_only_cells_beyond_reach() {
             assert!((0.6..0.85).contains(&kept), "{kept}");
         }
     }
+}
+
+/// A sheet spread across many folds of the sort grid does not stack them. Under Eq. 1's plain
+/// modulo every fold of a sheet on flat ground lands in the same cells, so a particle's 27 cells
+/// hold every fold's particles; each fold of x and z lying at its own offset of the wrap in height
+/// ([`FOLD_SKEW_X`], [`FOLD_SKEW_Z`]), they hold about what they hold unwrapped. 4,096 particles
+/// 1.5 m apart in one layer, a square of 96 m: 6 × 6 folds of the sort grid's 16 × 64 × 16 cells
+/// of 1 m. The plain and the unwrapped counts are the test's own, from the particles' cells.
+#[test]
+fn a_sheet_across_many_folds_does_not_stack_them() {
+    use bevy::math::IVec3;
+    use bevy_avalanche::sim::cpu::CpuSim;
+    use bevy_avalanche::sim::grid::{FOLD_SKEW_X, FOLD_SKEW_Z};
+    use bevy_avalanche::sim::layout::Particle;
+    use std::collections::HashMap;
+    let side = 64;
+    let n = side * side;
+    let at = |i: u32| Vec3::new((i % side) as f32 * 1.5 + 0.7, 0.5, (i / side) as f32 * 1.5 + 0.7);
+    let ps: Vec<Particle> = (0..n).map(|i| Particle::new(at(i), Vec3::ZERO, 0.5, 100.0)).collect();
+    let dims = UVec3::new(16, 64, 16);
+    let mut cpu = CpuSim::new(grid(dims), n);
+    cpu.append(&ps);
+    cpu.build_grid();
+    assert_eq!(cpu.sort_grid.dims, dims, "four cells a slot");
+    let g = cpu.sort_grid;
+    // Others in each particle's 27 cells, cells told apart by `key`.
+    let others = |key: &dyn Fn(IVec3) -> IVec3| {
+        let mut count: HashMap<IVec3, u64> = HashMap::new();
+        ps.iter().for_each(|p| *count.entry(key(g.cell_coord(p.position()))).or_default() += 1);
+        let around = |home: IVec3| (0..27).map(move |i| home + IVec3::new(i % 3 - 1, i / 3 % 3 - 1, i / 9 - 1));
+        let total: u64 = ps.iter().flat_map(|p| around(g.cell_coord(p.position()))).map(|c| count.get(&key(c)).copied().unwrap_or(0)).sum();
+        (total - n as u64) as f64 / n as f64
+    };
+    let unwrapped = others(&|c| c);
+    let plain = others(&|c| c & (dims.as_ivec3() - IVec3::ONE));
+    let skewed = others(&|c| g.wrapped(c).as_ivec3());
+    let u = uniform(&ActiveParams::default(), &g, &flat(16), n);
+    let visited = cpu.gather_counts(&u).candidates as f64 / n as f64;
+    eprintln!("others in the 27 cells: unwrapped {unwrapped:.2}, plain modulo {plain:.2}, skewed {skewed:.2}; the gathers visit {visited:.2}");
+    assert!(plain > 20.0 * unwrapped, "the plain modulo stacks the 36 folds: {plain} against {unwrapped}");
+    assert!(skewed < 4.0 * unwrapped, "the skew keeps them apart: {skewed} against {unwrapped}");
+    assert!(visited <= skewed, "the gathers visit the 27 cells at most: {visited} against {skewed}");
+    // One grid length along x or z is one skew along y.
+    let c = IVec3::new(3, 5, 7);
+    let shifted = |d: IVec3, y: i32| g.wrapped(c + d) == g.wrapped(c + IVec3::Y * y);
+    assert!(shifted(IVec3::X * 16, FOLD_SKEW_X) && shifted(IVec3::Z * 16, FOLD_SKEW_Z) && shifted(IVec3::X * -16, -FOLD_SKEW_X));
 }

@@ -56,6 +56,13 @@ shared_constants! {
     /// in cells) nearer, hundreds of times the rounding of position / cell size, so a skipped
     /// cell never holds a particle the kernels would have counted.
     SPAN_SLACK: f32 [f32] = 1e-6;
+    /// The neighbour grid's fold skew (`sim::grid`): the fold one grid length further along x
+    /// lies this many cells further along the grid's wrap in height (wrapping), so fold
+    /// (f_x, f_z) is shifted by 37·f_x + 11·f_z cells, distinct for the folds of a sheet a few
+    /// folds across, whatever the grid's height.
+    FOLD_SKEW_X: i32 [i32] = 37;
+    /// The fold skew along z (see [`FOLD_SKEW_X`]).
+    FOLD_SKEW_Z: i32 [i32] = 11;
     /// Baking: the longest a moving neighbour holds a resting particle's rest clock back, in rest
     /// times, so a pile bakes even while a few of its particles keep jiggling.
     REST_HOLD: f32 [f32] = 2.0;

@@ -30,7 +30,7 @@ use rayon::prelude::*;
 
 use super::{GranularContact, contact_force, granular_force, in_grid, lanes, remembered, rolling_budget, within_reach};
 use crate::compute::constants::NEIGHBOUR_REACH;
-use crate::sim::grid::SimGrid;
+use crate::sim::grid::{FOLD_SKEW_X, FOLD_SKEW_Z, SimGrid};
 use crate::sim::layout::{Particle, ParticleHistory, SimUniform};
 
 /// Partners a list may hold for the list to be used; a particle with more (a pile-up far
@@ -568,12 +568,23 @@ impl CellOrder {
     pub(super) fn rank(&self, home: [u32; 3], other: u32) -> Option<u32> {
         let o = self.coords(other);
         let mut d = [0u32; 3];
-        for a in 0..3 {
+        // A neighbour across the x or z wrap lies in the next fold, its skew further in y.
+        let mut skew = 0u32;
+        for (a, fold_skew) in [(0, FOLD_SKEW_X), (2, FOLD_SKEW_Z)] {
             // The wrapped difference plus one: 0, 1 or 2 for a neighbour (dims ≥ 4).
             d[a] = o[a].wrapping_sub(home[a]).wrapping_add(1) & (self.dims[a] - 1);
             if d[a] > 2 {
                 return None;
             }
+            if home[a] == 0 && d[a] == 0 {
+                skew = skew.wrapping_sub(fold_skew as u32);
+            } else if home[a] + 1 == self.dims[a] && d[a] == 2 {
+                skew = skew.wrapping_add(fold_skew as u32);
+            }
+        }
+        d[1] = o[1].wrapping_sub(home[1]).wrapping_sub(skew).wrapping_add(1) & (self.dims[1] - 1);
+        if d[1] > 2 {
+            return None;
         }
         let row = d[2] * 3 + d[1];
         let contiguous = home[0] >= 1 && home[0] + 1 < self.dims[0];

@@ -380,7 +380,7 @@ pub fn for_each_keyed_row_piece(grid: &SimGrid, cell_start: &[u32], p: Vec3, rea
     let home = grid.cell_coord(p);
     let span = Span::new(grid, p, home, reach);
     let contiguous = rows_contiguous(grid, home);
-    let g = home & (grid.dims.as_ivec3() - IVec3::ONE);
+    let g = grid.wrapped(home).as_ivec3();
     let wraps = |c: i32, axis: u32| (c < 0 || c >= axis as i32) as usize;
     for dz in -1..=1 {
         for dy in -1..=1 {

@@ -106,9 +106,17 @@ fn cell_coord(p: vec3<f32>) -> vec3<i32> {
     return vec3<i32>(floor(p / sim.cell_size));
 }
 
-// Eq. 1's wrap (power-of-two dims) and Eq. 2's linear id.
+// Eq. 1's wrap (power-of-two dims), each fold of x and z shifted in y by its skew (twin of
+// `SimGrid::wrapped`; i32 arithmetic wraps, and >> on i32 is the floor division by the dims).
+fn wrapped_cell(c: vec3<i32>) -> vec3<u32> {
+    let fold = vec2<i32>(c.x >> countTrailingZeros(sim.grid_dims.x), c.z >> countTrailingZeros(sim.grid_dims.z));
+    let y = c.y + fold.x * FOLD_SKEW_X + fold.y * FOLD_SKEW_Z;
+    return vec3<u32>(vec3<i32>(c.x, y, c.z) & (vec3<i32>(sim.grid_dims) - vec3<i32>(1)));
+}
+
+// Eq. 2's linear id of the wrapped cell.
 fn cell_id(c: vec3<i32>) -> u32 {
-    let g = vec3<u32>(c & (vec3<i32>(sim.grid_dims) - vec3<i32>(1)));
+    let g = wrapped_cell(c);
     return g.x + g.y * sim.grid_dims.x + g.z * sim.grid_dims.x * sim.grid_dims.y;
 }
 

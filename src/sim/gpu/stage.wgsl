@@ -66,7 +66,7 @@ fn wraps(c: i32, dim: u32) -> u32 {
 // piece of one cell at offset dx of a row that is not contiguous) in x. Twin of the key of
 // `for_each_keyed_row_piece` in cpu/mod.rs.
 fn stage_key(home: vec3<i32>, r: u32, dx: i32) -> u32 {
-    let g = home & (vec3<i32>(sim.grid_dims) - vec3<i32>(1));
+    let g = vec3<i32>(wrapped_cell(home));
     let d = sim.grid_dims;
     return r * 8u + wraps(g.y + row_dy(r), d.y) * 4u + wraps(g.z + row_dz(r), d.z) * 2u + wraps(g.x + dx, d.x);
 }
