@@ -15,6 +15,14 @@ use bevy::math::{IVec3, UVec3, Vec3, Vec3A};
 
 pub use crate::compute::constants::{FOLD_SKEW_X, FOLD_SKEW_Z};
 
+/// Cells of the sort's grid per particle slot, at least (rounded up to a power of two, so up to
+/// twice as many): the cell table, 4 B a cell, is the grid's share of the GPU state. Two a slot
+/// would save 8 B a particle but stack a spread flow's folds twice as densely: on the
+/// `avaframe_sample` snapshots above the gathers visited 11.9–21.8 candidates a particle with
+/// two, 5.5–7.4 with four; the benchmark's dense bed 24.7 and 24.6 at 128 K, 26.9 and 24.9 at
+/// 1 M.
+pub const CELLS_PER_SLOT: u64 = 4;
+
 /// The longest axis (cells) that [`SimGrid::grown_to`] makes.
 pub const MAX_GROWN_AXIS: u32 = 1 << 20;
 
@@ -32,14 +40,15 @@ pub struct SimGrid {
 }
 
 impl SimGrid {
-    /// A grid of `cell_size` cells shaped like `extent` (x, height, z; m) but with at most about four
-    /// cells per particle (and at least 2^16), wrapped where the extent is larger (Eqs. 1–2), so its
-    /// memory follows the particle count and not the terrain's size; far-apart particles that share
-    /// a wrapped cell are told apart by the distance test. At most 64 cells high.
+    /// A grid of `cell_size` cells shaped like `extent` (x, height, z; m) but with about
+    /// [`CELLS_PER_SLOT`] cells per particle (and at least 2^16), wrapped where the extent is
+    /// larger (Eqs. 1–2), so its memory follows the particle count and not the terrain's size;
+    /// far-apart particles that share a wrapped cell are told apart by the distance test. At most
+    /// 64 cells high.
     pub fn for_particles(extent: Vec3, cell_size: f32, particles: u64) -> Self {
         let axis = |e: f32, max: u32| ((e / cell_size).ceil().min(max as f32) as u32).next_power_of_two().clamp(4, max);
         let dims = UVec3::new(axis(extent.x, 1 << 20), axis(extent.y, 64), axis(extent.z, 1 << 20));
-        Self { dims, cell_size }.wrapped_to((4 * particles).next_power_of_two().max(1 << 16))
+        Self { dims, cell_size }.wrapped_to((CELLS_PER_SLOT * particles).next_power_of_two().max(1 << 16))
     }
 
     /// This grid wrapped further, halving the longer of x and z (then y) while it has more than
@@ -58,11 +67,11 @@ impl SimGrid {
         self
     }
 
-    /// The grid a sort of `slots` particle slots uses: this one wrapped to about four cells per
-    /// slot, so the cell table, cleared and scanned every substep, follows the slots in use rather
+    /// The grid a sort of `slots` particle slots uses: this one wrapped to about
+    /// [`CELLS_PER_SLOT`] cells per slot, so the cell table, cleared and scanned every substep, follows the slots in use rather
     /// than the capacity.
     pub fn for_slots(&self, slots: u32) -> Self {
-        self.wrapped_to((4 * slots as u64).next_power_of_two())
+        self.wrapped_to((CELLS_PER_SLOT * slots as u64).next_power_of_two())
     }
 
     /// This grid grown in x and z (never in height) until it has at least `cells` cells, or an

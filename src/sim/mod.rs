@@ -34,7 +34,7 @@ use crate::clock::AvalancheSim;
 use crate::params::ActiveParams;
 use crate::terrain::TerrainPlanes;
 use cpu::CpuSim;
-use grid::SimGrid;
+use grid::{CELLS_PER_SLOT, SimGrid};
 use layout::{Blast, Particle, SimUniform};
 pub use render_world::{GpuSimState, ReadbackChannel};
 use spawn::{ReleaseError, ReleaseZone, Released, ZoneState, release_particles_at, zone_placement};
@@ -76,12 +76,12 @@ impl Default for SimConfig {
 
 impl SimConfig {
     /// The wrapped neighbour-search grid at capacity: `grid_dims` cells of twice `max_radius`,
-    /// grown in x and z to about four cells a slot ([`SimGrid::grown_to`]), so a release wider
-    /// than the configured grid does not fold onto itself. Its cell table is 4 bytes a cell. While
-    /// no more slots are in use than `grid_dims` serve at four cells each, the sort wraps to the
-    /// same grids as without the growth.
+    /// grown in x and z to about [`CELLS_PER_SLOT`] cells a slot ([`SimGrid::grown_to`]), so a
+    /// release wider than the configured grid does not fold onto itself. Its cell table is 4 bytes
+    /// a cell. While no more slots are in use than `grid_dims` serve at that many cells each, the
+    /// sort wraps to the same grids as without the growth.
     pub fn grid(&self) -> SimGrid {
-        SimGrid { dims: self.grid_dims, cell_size: 2.0 * self.max_radius }.grown_to((4 * self.capacity as u64).next_power_of_two())
+        SimGrid { dims: self.grid_dims, cell_size: 2.0 * self.max_radius }.grown_to((CELLS_PER_SLOT * self.capacity as u64).next_power_of_two())
     }
 }
 

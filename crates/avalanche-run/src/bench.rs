@@ -13,7 +13,7 @@ use bevy_avalanche::sim::cpu::CpuSim;
 use bevy_avalanche::sim::gpu::kernels::Kernels;
 use bevy_avalanche::sim::gpu::traffic::{PassTraffic, Workload, substep_traffic};
 use bevy_avalanche::sim::gpu::{GpuSim, history_bytes_per_particle, state_bytes};
-use bevy_avalanche::sim::grid::SimGrid;
+use bevy_avalanche::sim::grid::{CELLS_PER_SLOT, SimGrid};
 use bevy_avalanche::sim::headless::HeadlessSim;
 use bevy_avalanche::sim::layout::{CONTACT_GRANULAR, Particle, SimUniform};
 use bevy_avalanche::sim::spawn::{DEFAULT_DENSITY, particle_mass};
@@ -63,9 +63,9 @@ fn bytes_per_particle_step(traffic: &[PassTraffic], particles: u32) -> f64 {
     traffic.iter().map(|t| (t.read + t.written) as f64).sum::<f64>() / particles as f64
 }
 
-/// A wrapped grid of 2r cells with about four cells per particle.
+/// A wrapped grid of 2r cells 32 high with about [`CELLS_PER_SLOT`] cells per particle.
 pub fn grid_for(n: u32) -> SimGrid {
-    let xz = ((n as f32 * 4.0 / 32.0).sqrt() as u32).next_power_of_two().clamp(16, 1024);
+    let xz = ((n as f32 * CELLS_PER_SLOT as f32 / 32.0).sqrt() as u32).next_power_of_two().clamp(16, 1024);
     SimGrid { dims: UVec3::new(xz, 32, xz), cell_size: 1.0 }
 }
 
