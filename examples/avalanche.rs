@@ -3,19 +3,28 @@
 //!
 //! `cargo run --example avalanche [-- path/to/dem.asc]`
 //! `cargo run --example avalanche -- --headless --frames 120 --screenshot shot.png`
+//! `cargo run --example avalanche -- --bench --particles 131072 --frames 30` (a wider, deeper slab)
 
 use std::path::PathBuf;
 
+use avalanche_examples::demo_release;
+use avalanche_examples::release::zone_for_particles;
 use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
 use bevy_avalanche::prelude::*;
 use bevy_avalanche::sim::spawn::ReleaseZone;
+use bevy_avalanche::terrain::TerrainPlanes;
 use clap::Parser;
 
 #[derive(Parser, Resource, Clone)]
 struct Args {
     /// A heightmap (.asc, or a 16-bit .png under assets/) instead of the procedural mountain.
     heightmap: Option<PathBuf>,
+    /// About how many snow particles to release (default: the slab of 60 m × 24 m × 3 m, about
+    /// 4,900). The slab widens up to three times along each side, then deepens; it is sized on the
+    /// procedural mountain, so no heightmap with it.
+    #[arg(long, conflicts_with = "heightmap")]
+    particles: Option<u32>,
     #[command(flatten)]
     scene: SceneArgs,
 }
@@ -24,7 +33,17 @@ fn main() {
     let mut args = Args::parse();
     args.scene.resolve("avalanche.png");
     let mut app = scene_app(&args.scene, "bevy_avalanche");
-    app.insert_resource(args.clone()).add_systems(Startup, setup);
+    let mountain = ProceduralMountain::default();
+    let mut zone = slab(&mountain);
+    if let Some(n) = args.particles {
+        zone = zone_for_particles(&zone, n.into(), MAX_GROWTH, &TerrainPlanes::from_heightmap(&mountain.build(), 0));
+        // Room for the slab, and a wrapped grid as tall as it (in cells of 2r, a power of two).
+        let default = SimConfig::default();
+        let tall = ((zone.depth / (2.0 * zone.radius)).ceil() as u32).next_power_of_two().max(default.grid_dims.y);
+        let capacity = (n + n / 4 + 1024).max(default.capacity);
+        app.insert_resource(SimConfig { capacity, grid_dims: UVec3 { y: tall, ..default.grid_dims }, ..default });
+    }
+    app.insert_resource(args.clone()).insert_resource(Release(zone)).add_systems(Startup, setup);
     #[cfg(feature = "ui")]
     {
         app.add_plugins(AvalancheUiPlugin);
@@ -33,15 +52,32 @@ fn main() {
     run_scene(app, "avalanche");
 }
 
-fn setup(mut commands: Commands, mut maps: ResMut<Assets<Heightmap>>, mut images: ResMut<Assets<Image>>, assets: Res<AssetServer>, args: Res<Args>) {
-    let mountain = ProceduralMountain::default();
-    let size = mountain.cells as f32 * mountain.cell_size;
+/// How far `--particles` may widen the slab along each side before it deepens it.
+const MAX_GROWTH: f32 = 3.0;
+
+/// The scene's release: a slab of 60 m × 24 m × 3 m near the top of the mountain.
+fn slab(mountain: &ProceduralMountain) -> ReleaseZone {
+    demo_release(mountain, Vec2::new(30.0, 12.0), 3.0)
+}
+
+/// The release the scene spawns.
+#[derive(Resource)]
+struct Release(ReleaseZone);
+
+fn setup(
+    mut commands: Commands,
+    mut maps: ResMut<Assets<Heightmap>>,
+    mut images: ResMut<Assets<Image>>,
+    assets: Res<AssetServer>,
+    args: Res<Args>,
+    release: Res<Release>,
+) {
     let map = match &args.heightmap {
         Some(path) => assets.load::<Heightmap>(path.to_string_lossy().into_owned()),
-        None => maps.add(mountain.build()),
+        None => maps.add(ProceduralMountain::default().build()),
     };
     commands.spawn(AvalancheTerrain::new(map));
-    commands.spawn(ReleaseZone::rect(Vec2::new(0.5 * size, 0.12 * size + 12.0), Vec2::new(30.0, 12.0), 3.0));
+    commands.spawn(release.0.clone());
     spawn_sun(&mut commands, Vec3::new(300.0, 140.0, 200.0), Vec3::new(128.0, 0.0, 110.0));
     let eye = Transform::from_xyz(178.0, 88.0, 118.0).looking_at(Vec3::new(128.0, 66.0, 52.0), Vec3::Y);
     spawn_scene_camera(&mut commands, &mut images, &args.scene, eye);

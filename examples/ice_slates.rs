@@ -7,6 +7,7 @@
 //! `cargo run --example ice_slates -- --headless --frames 240 --screenshot ice.png`
 //! `cargo run --example ice_slates -- --bench --particles 131072 --frames 60` (and `--slates 0`)
 
+use avalanche_examples::release::zone_for_particles;
 use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
 use bevy_avalanche::ice::cliff::IceCliff;
@@ -40,13 +41,17 @@ struct Args {
 /// Particle radius (m).
 const RADIUS: f32 = 0.3;
 
-/// The release: the zone's half extent and the snow depth (m) for about `particles` particles
-/// over a 56 m × 20 m zone.
-fn release_slab(particles: u32) -> (Vec2, f32) {
-    let (half, spacing) = (Vec2::new(28.0, 10.0), 2.0 * RADIUS * 1.001);
-    let columns = (2.0 * half / spacing).floor() + 1.0;
-    (half, (particles as f32 / (columns.x * columns.y)).ceil().max(1.0) * 2.0 * RADIUS)
+/// The release behind the ledge: a 56 m × 20 m slab as deep as lays about `particles` particles
+/// on `cliff` (in whole layers: its ground is flat).
+fn release(cliff: &IceCliff, particles: u32) -> ReleaseZone {
+    let mid = 0.5 * cliff.cells.x as f32;
+    let zone = ReleaseZone { radius: RADIUS, ..ReleaseZone::rect(Vec2::new(mid, cliff.ledge.x - 12.0), Vec2::new(28.0, 10.0), 2.0 * RADIUS) };
+    zone_for_particles(&zone, particles.into(), 1.0, &TerrainPlanes::from_heightmap(&cliff.build(), 0))
 }
+
+/// The release the sequence lets go.
+#[derive(Resource)]
+struct Release(ReleaseZone);
 
 fn main() {
     let mut args = Args::parse();
@@ -55,13 +60,14 @@ fn main() {
     // The wrapped grid as tall as the slab (in cells of 2r, a power of two, at least the default
     // 32), so the slab does not fold onto itself: at 590,200 slots a 32-cell grid put five
     // heights of the 101 m slab in each cell and the substep cost 2.5× as much.
-    let (_, depth) = release_slab(args.particles);
-    let tall = ((depth / (2.0 * RADIUS)).ceil() as u32).next_power_of_two().max(SimConfig::default().grid_dims.y);
+    let zone = release(&IceCliff::default(), args.particles);
+    let tall = ((zone.depth / (2.0 * RADIUS)).ceil() as u32).next_power_of_two().max(SimConfig::default().grid_dims.y);
     let grid_dims = UVec3 { y: tall, ..SimConfig::default().grid_dims };
     app.insert_resource(SimConfig { capacity: args.particles + args.particles / 4 + 1024, max_radius: RADIUS, grid_dims, ..default() })
         .insert_resource(SnowCoupling { two_way: !args.no_coupling, ..default() })
         .add_plugins(IcePlugin)
         .insert_resource(args.clone())
+        .insert_resource(Release(zone))
         .add_systems(Startup, setup)
         .add_systems(Update, place_obstacles);
     #[cfg(feature = "ui")]
@@ -79,6 +85,7 @@ fn setup(
     mut meshes: ResMut<Assets<Mesh>>,
     mut materials: ResMut<Assets<StandardMaterial>>,
     args: Res<Args>,
+    release: Res<Release>,
 ) {
     let cliff = IceCliff::default();
     commands.spawn(AvalancheTerrain::new(maps.add(cliff.build())));
@@ -97,9 +104,8 @@ fn setup(
             IceShelf { centre: Vec3::new(mid, cliff.ledge_y() + 0.02, edge + 3.0), slates: args.slates, hold_behind_z: Some(f32::INFINITY), ..default() };
         shelf.spawn(&mut commands, |slate| Some((meshes.add(slate_mesh(slate)), ice.clone())));
     }
-    let (half, depth) = release_slab(args.particles);
-    let zone = ReleaseZone { radius: RADIUS, ..ReleaseZone::rect(Vec2::new(mid, cliff.ledge.x - 12.0), half, depth) };
-    commands.insert_resource(IceSequence { break_at: args.break_at, release_at: args.release_at, release: Some(zone), broken: false, released: false });
+    let zone = Some(release.0.clone());
+    commands.insert_resource(IceSequence { break_at: args.break_at, release_at: args.release_at, release: zone, broken: false, released: false });
     spawn_sun(&mut commands, Vec3::new(mid + 120.0, 180.0, edge + 160.0), Vec3::new(mid, 50.0, edge));
     let eye = Transform::from_xyz(mid + 38.0, 76.0, edge + 62.0).looking_at(Vec3::new(mid - 4.0, 60.0, edge - 6.0), Vec3::Y);
     spawn_scene_camera(&mut commands, &mut images, &args.scene, eye);

@@ -323,3 +323,40 @@ fn a_plane_cache_gives_the_planes_of_the_heights() {
     }
     assert!(lookups > 50_000 && holes > 0, "{lookups} lookups, {holes} over the hole");
 }
+
+#[test]
+fn a_release_sized_by_count_lays_about_that_many() {
+    use avalanche_examples::demo_release;
+    use avalanche_examples::release::{released, zone_for_particles};
+    use bevy_avalanche::sim::spawn::{ReleaseShape, ReleaseZone, release_particles};
+    let mountain = ProceduralMountain::default();
+    let planes = TerrainPlanes::from_heightmap(&mountain.build(), 0);
+    let slab = demo_release(&mountain, Vec2::new(30.0, 12.0), 3.0);
+    let base = released(&slab, &planes);
+    assert!(base > 4_000, "the avalanche scene's slab lays {base}");
+    // A zone that already lays the count is left as it is.
+    assert_eq!(zone_for_particles(&slab, base, 3.0, &planes), slab);
+    let half = |z: &ReleaseZone| match z.shape {
+        ReleaseShape::Rect { half_size, .. } => half_size,
+        _ => unreachable!("a rectangle stays one"),
+    };
+    for (n, growth) in [(4 * base, 2.0), (131_072, 3.0), (524_288, 3.0)] {
+        let zone = zone_for_particles(&slab, n, 3.0, &planes);
+        // Counted by the spawner itself, at the grid's radius: what the scene releases.
+        let laid = release_particles(&zone, &planes, 0.5, u64::MAX).expect("the zone releases").len() as u64;
+        assert!(laid.abs_diff(n) * 50 <= n, "{laid} particles laid for {n}");
+        assert!((half(&zone) - half(&slab) * growth).abs().max_element() < 1e-3, "{n}: grown to {}", half(&zone));
+        if growth < 3.0 {
+            assert!((zone.depth - slab.depth).abs() < 0.1 * slab.depth, "{n}: the wider slab keeps about its depth, {}", zone.depth);
+        } else {
+            assert!(zone.depth > slab.depth, "{n}: past the growth the slab deepens, {}", zone.depth);
+        }
+    }
+    // On flat ground the count moves in whole layers: the nearest is within half a layer.
+    let flat = crate::common::flat(64);
+    let pad = ReleaseZone::rect(Vec2::splat(32.0), Vec2::new(10.0, 5.0), 1.0);
+    let layer = released(&pad, &flat);
+    let zone = zone_for_particles(&pad, 7 * layer + layer / 3, 1.0, &flat);
+    assert_eq!(half(&zone), half(&pad), "a growth of 1 keeps the outline");
+    assert_eq!(released(&zone, &flat), 7 * layer);
+}

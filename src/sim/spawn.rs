@@ -202,7 +202,7 @@ impl ReleaseShape {
 /// The outline is in the entity's local (x, z): its `Transform` moves it and turns it about the
 /// vertical ([`zone_placement`]); its height, pitch and roll are ignored (the snow lies on the
 /// terrain). Without a `Transform` the outline is in world (x, z).
-#[derive(Component, Reflect, Clone, Debug)]
+#[derive(Component, Reflect, Clone, Debug, PartialEq)]
 pub struct ReleaseZone {
     /// Its outline, in the entity's local (x, z).
     pub shape: ReleaseShape,

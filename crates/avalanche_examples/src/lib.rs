@@ -3,6 +3,7 @@
 //! camera, keys and HUD, and Bevy's plugins set up to run without a window.
 
 pub mod headless;
+pub mod release;
 pub mod scene;
 pub mod soak;
 
@@ -13,9 +14,14 @@ use bevy_avalanche::terrain::{AvalancheTerrain, Heightmap, ProceduralMountain};
 /// Spawns the mountain and a release zone of `half_size` (m, x and z) and `depth` (m) in the
 /// valley below the summit; returns the terrain entity.
 pub fn spawn_demo_slope(commands: &mut Commands, maps: &mut Assets<Heightmap>, mountain: ProceduralMountain, half_size: Vec2, depth: f32) -> Entity {
-    let size = mountain.cells as f32 * mountain.cell_size;
     let terrain = commands.spawn(AvalancheTerrain::new(maps.add(mountain.build()))).id();
-    let centre = Vec2::new(0.5 * size, 0.12 * size + half_size.y);
-    commands.spawn(ReleaseZone::rect(centre, half_size, depth));
+    commands.spawn(demo_release(&mountain, half_size, depth));
     terrain
+}
+
+/// The demo slope's release zone: `half_size` (m, x and z) and `depth` (m), centred across the
+/// map, its upper edge 0.12 of the map's size down from the summit's side (z = 0).
+pub fn demo_release(mountain: &ProceduralMountain, half_size: Vec2, depth: f32) -> ReleaseZone {
+    let size = mountain.cells as f32 * mountain.cell_size;
+    ReleaseZone::rect(Vec2::new(0.5 * size, 0.12 * size + half_size.y), half_size, depth)
 }

@@ -1,0 +1,45 @@
+//! Release slabs sized by a particle count: the scenes' `--particles`, so that a benchmark names
+//! how many particles it runs rather than how deep the snow lies.
+
+use bevy_avalanche::sim::spawn::{ReleaseShape, ReleaseZone, release_particles};
+use bevy_avalanche::terrain::TerrainPlanes;
+
+/// Particles `zone` lays on `planes` (0 where it lays none, or is not valid).
+pub fn released(zone: &ReleaseZone, planes: &TerrainPlanes) -> u64 {
+    release_particles(zone, planes, zone.radius, u64::MAX).map_or(0, |p| p.len() as u64)
+}
+
+/// Steps of the depth's search: each scales the depth by the count's miss (the count goes about
+/// as the depth), and the nearest count wins.
+const DEPTH_STEPS: usize = 8;
+
+/// `zone` resized to lay about `particles` particles on `planes`. A rectangle first grows about
+/// its centre, keeping its aspect, by up to `max_growth` along each side (1: the outline stays),
+/// towards the count at the zone's own depth; then the depth is what lays the nearest count. A
+/// column's layers are whole (`release_particles`), so the count moves in steps of the columns
+/// that gain a layer: on flat ground a whole layer's, on a slope a few columns'. Other shapes keep
+/// their outline. The zone unchanged where it already lays the count.
+pub fn zone_for_particles(zone: &ReleaseZone, particles: u64, max_growth: f32, planes: &TerrainPlanes) -> ReleaseZone {
+    let particles = particles.max(1);
+    let mut sized = zone.clone();
+    if let ReleaseShape::Rect { center, half_size } = zone.shape {
+        let base = released(zone, planes).max(1);
+        let growth = (particles as f32 / base as f32).sqrt().clamp(1.0, max_growth.max(1.0));
+        sized.shape = ReleaseShape::Rect { center, half_size: half_size * growth };
+    }
+    let (mut best, mut depth) = ((u64::MAX, zone.depth), zone.depth);
+    for _ in 0..DEPTH_STEPS {
+        sized.depth = depth;
+        let laid = released(&sized, planes);
+        let miss = laid.abs_diff(particles);
+        if miss < best.0 {
+            best = (miss, depth);
+        }
+        if laid == 0 || miss == 0 {
+            break;
+        }
+        depth *= particles as f32 / laid as f32;
+    }
+    sized.depth = best.1;
+    sized
+}
