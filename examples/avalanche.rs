@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use avalanche_examples::demo_release;
-use avalanche_examples::release::zone_for_particles;
+use avalanche_examples::release::{MAX_PARTICLES, zone_for_particles};
 use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
 use bevy_avalanche::prelude::*;
@@ -22,8 +22,8 @@ struct Args {
     heightmap: Option<PathBuf>,
     /// About how many snow particles to release (default: the slab of 60 m × 24 m × 3 m, about
     /// 4,900). The slab widens up to three times along each side, then deepens; it is sized on the
-    /// procedural mountain, so no heightmap with it.
-    #[arg(long, conflicts_with = "heightmap")]
+    /// procedural mountain, so no heightmap with it. At most 8,388,608.
+    #[arg(long, conflicts_with = "heightmap", value_parser = clap::value_parser!(u32).range(1..=MAX_PARTICLES as i64))]
     particles: Option<u32>,
     #[command(flatten)]
     scene: SceneArgs,
@@ -40,7 +40,7 @@ fn main() {
         // Room for the slab, and a wrapped grid as tall as it (in cells of 2r, a power of two).
         let default = SimConfig::default();
         let tall = ((zone.depth / (2.0 * zone.radius)).ceil() as u32).next_power_of_two().max(default.grid_dims.y);
-        let capacity = (n + n / 4 + 1024).max(default.capacity);
+        let capacity = n.saturating_add(n / 4 + 1024).max(default.capacity);
         app.insert_resource(SimConfig { capacity, grid_dims: UVec3 { y: tall, ..default.grid_dims }, ..default });
     }
     app.insert_resource(args.clone()).insert_resource(Release(zone)).add_systems(Startup, setup);

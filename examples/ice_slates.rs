@@ -7,7 +7,7 @@
 //! `cargo run --example ice_slates -- --headless --frames 240 --screenshot ice.png`
 //! `cargo run --example ice_slates -- --bench --particles 131072 --frames 60` (and `--slates 0`)
 
-use avalanche_examples::release::zone_for_particles;
+use avalanche_examples::release::{MAX_PARTICLES, zone_for_particles};
 use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
 use bevy_avalanche::ice::cliff::IceCliff;
@@ -23,8 +23,8 @@ struct Args {
     /// Ice slates in the shelf (0: the same scene without slates).
     #[arg(long, default_value_t = 232)]
     slates: usize,
-    /// About how many snow particles to release.
-    #[arg(long, default_value_t = 24_000)]
+    /// About how many snow particles to release (at most 8,388,608).
+    #[arg(long, default_value_t = 24_000, value_parser = clap::value_parser!(u32).range(1..=MAX_PARTICLES as i64))]
     particles: u32,
     /// Snow and slates ignore each other (the paper's behaviour).
     #[arg(long)]
@@ -42,7 +42,7 @@ struct Args {
 const RADIUS: f32 = 0.3;
 
 /// The release behind the ledge: a 56 m × 20 m slab as deep as lays about `particles` particles
-/// on `cliff` (in whole layers: its ground is flat).
+/// on `cliff` (in whole layers: its ground there is one plane).
 fn release(cliff: &IceCliff, particles: u32) -> ReleaseZone {
     let mid = 0.5 * cliff.cells.x as f32;
     let zone = ReleaseZone { radius: RADIUS, ..ReleaseZone::rect(Vec2::new(mid, cliff.ledge.x - 12.0), Vec2::new(28.0, 10.0), 2.0 * RADIUS) };
@@ -63,7 +63,7 @@ fn main() {
     let zone = release(&IceCliff::default(), args.particles);
     let tall = ((zone.depth / (2.0 * RADIUS)).ceil() as u32).next_power_of_two().max(SimConfig::default().grid_dims.y);
     let grid_dims = UVec3 { y: tall, ..SimConfig::default().grid_dims };
-    app.insert_resource(SimConfig { capacity: args.particles + args.particles / 4 + 1024, max_radius: RADIUS, grid_dims, ..default() })
+    app.insert_resource(SimConfig { capacity: args.particles.saturating_add(args.particles / 4 + 1024), max_radius: RADIUS, grid_dims, ..default() })
         .insert_resource(SnowCoupling { two_way: !args.no_coupling, ..default() })
         .add_plugins(IcePlugin)
         .insert_resource(args.clone())

@@ -345,6 +345,7 @@ fn a_release_sized_by_count_lays_about_that_many() {
         // Counted by the spawner itself, at the grid's radius: what the scene releases.
         let laid = release_particles(&zone, &planes, 0.5, u64::MAX).expect("the zone releases").len() as u64;
         assert!(laid.abs_diff(n) * 50 <= n, "{laid} particles laid for {n}");
+        assert_eq!(released(&zone, &planes), laid, "the count without laying them");
         assert!((half(&zone) - half(&slab) * growth).abs().max_element() < 1e-3, "{n}: grown to {}", half(&zone));
         if growth < 3.0 {
             assert!((zone.depth - slab.depth).abs() < 0.1 * slab.depth, "{n}: the wider slab keeps about its depth, {}", zone.depth);

@@ -1,12 +1,22 @@
 //! Release slabs sized by a particle count: the scenes' `--particles`, so that a benchmark names
 //! how many particles it runs rather than how deep the snow lies.
 
-use bevy_avalanche::sim::spawn::{ReleaseShape, ReleaseZone, release_particles};
+use bevy_avalanche::sim::spawn::{ReleaseError, ReleaseShape, ReleaseZone, release_particles};
 use bevy_avalanche::terrain::TerrainPlanes;
 
-/// Particles `zone` lays on `planes` (0 where it lays none, or is not valid).
+/// The most particles a scene's `--particles` takes (8 Mi). Past a few Mi they no longer fit a
+/// GPU's default bindings and go to the CPU path: `avalanche --headless --particles 8388608
+/// --frames 3` peaked at 7.3 GB resident there. Far more would only exhaust the memory.
+pub const MAX_PARTICLES: u32 = 1 << 23;
+
+/// Particles `zone` lays on `planes` (0 where it lays none, or is not valid), counted without
+/// laying them: asked to fit none, the spawner counts the columns' layers and names the count in
+/// its refusal, so a count of a billion costs no memory.
 pub fn released(zone: &ReleaseZone, planes: &TerrainPlanes) -> u64 {
-    release_particles(zone, planes, zone.radius, u64::MAX).map_or(0, |p| p.len() as u64)
+    match release_particles(zone, planes, zone.radius, 0) {
+        Err(ReleaseError::TooMany(count, _)) => count,
+        _ => 0,
+    }
 }
 
 /// Steps of the depth's search: each scales the depth by the count's miss (the count goes about
