@@ -28,7 +28,7 @@ const DEPTH_STEPS: usize = 8;
 /// towards the count at the zone's own depth; then the depth is what lays the nearest count. A
 /// column's layers are whole (`release_particles`), so the count moves in steps of the columns
 /// that gain a layer: on flat ground a whole layer's, on a slope a few columns'. Other shapes keep
-/// their outline. The zone unchanged where it already lays the count.
+/// their outline. A zone that already lays the count comes back unchanged.
 pub fn zone_for_particles(zone: &ReleaseZone, particles: u64, max_growth: f32, planes: &TerrainPlanes) -> ReleaseZone {
     let particles = particles.max(1);
     let mut sized = zone.clone();
