@@ -8,7 +8,7 @@
 use std::path::PathBuf;
 
 use avalanche_examples::demo_release;
-use avalanche_examples::release::{MAX_PARTICLES, zone_for_particles};
+use avalanche_examples::release::{MAX_PARTICLES, config_for_release, zone_for_particles};
 use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
 use bevy_avalanche::prelude::*;
@@ -37,11 +37,7 @@ fn main() {
     let mut zone = slab(&mountain);
     if let Some(n) = args.particles {
         zone = zone_for_particles(&zone, n.into(), MAX_GROWTH, &TerrainPlanes::from_heightmap(&mountain.build(), 0));
-        // Room for the slab, and a wrapped grid as tall as it (in cells of 2r, a power of two).
-        let default = SimConfig::default();
-        let tall = ((zone.depth / (2.0 * zone.radius)).ceil() as u32).next_power_of_two().max(default.grid_dims.y);
-        let capacity = n.saturating_add(n / 4 + 1024).max(default.capacity);
-        app.insert_resource(SimConfig { capacity, grid_dims: UVec3 { y: tall, ..default.grid_dims }, ..default });
+        app.insert_resource(config_for_release(SimConfig::default(), &zone, n));
     }
     app.insert_resource(args.clone()).insert_resource(Release(zone)).add_systems(Startup, setup);
     #[cfg(feature = "ui")]

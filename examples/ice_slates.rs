@@ -7,7 +7,7 @@
 //! `cargo run --example ice_slates -- --headless --frames 240 --screenshot ice.png`
 //! `cargo run --example ice_slates -- --bench --particles 131072 --frames 60` (and `--slates 0`)
 
-use avalanche_examples::release::{MAX_PARTICLES, zone_for_particles};
+use avalanche_examples::release::{MAX_PARTICLES, config_for_release, zone_for_particles};
 use avalanche_examples::scene::{SceneArgs, run_scene, scene_app, spawn_scene_camera, spawn_sun};
 use bevy::prelude::*;
 use bevy_avalanche::ice::cliff::IceCliff;
@@ -57,13 +57,12 @@ fn main() {
     let mut args = Args::parse();
     args.scene.resolve("ice_slates.png");
     let mut app = scene_app(&args.scene, "bevy_avalanche: ice slates");
-    // The wrapped grid as tall as the slab (in cells of 2r, a power of two, at least the default
-    // 32), so the slab does not fold onto itself: at 590,200 slots a 32-cell grid put five
-    // heights of the 101 m slab in each cell and the substep cost 2.5× as much.
+    // The wrapped grid as tall as the slab, so the slab does not fold onto itself: at 590,200
+    // slots a 32-cell grid put five heights of the 101 m slab in each cell and the substep cost
+    // 2.5× as much. The capacity is the slab's (no default's floor).
     let zone = release(&IceCliff::default(), args.particles);
-    let tall = ((zone.depth / (2.0 * RADIUS)).ceil() as u32).next_power_of_two().max(SimConfig::default().grid_dims.y);
-    let grid_dims = UVec3 { y: tall, ..SimConfig::default().grid_dims };
-    app.insert_resource(SimConfig { capacity: args.particles.saturating_add(args.particles / 4 + 1024), max_radius: RADIUS, grid_dims, ..default() })
+    let config = config_for_release(SimConfig { capacity: 0, max_radius: RADIUS, ..default() }, &zone, args.particles);
+    app.insert_resource(config)
         .insert_resource(SnowCoupling { two_way: !args.no_coupling, ..default() })
         .add_plugins(IcePlugin)
         .insert_resource(args.clone())

@@ -327,7 +327,8 @@ fn a_plane_cache_gives_the_planes_of_the_heights() {
 #[test]
 fn a_release_sized_by_count_lays_about_that_many() {
     use avalanche_examples::demo_release;
-    use avalanche_examples::release::{released, zone_for_particles};
+    use avalanche_examples::release::{config_for_release, released, zone_for_particles};
+    use bevy_avalanche::sim::SimConfig;
     use bevy_avalanche::sim::spawn::{ReleaseShape, ReleaseZone, release_particles};
     let mountain = ProceduralMountain::default();
     let planes = TerrainPlanes::from_heightmap(&mountain.build(), 0);
@@ -347,6 +348,9 @@ fn a_release_sized_by_count_lays_about_that_many() {
         assert!(laid.abs_diff(n) * 50 <= n, "{laid} particles laid for {n}");
         assert_eq!(released(&zone, &planes), laid, "the count without laying them");
         assert!((half(&zone) - half(&slab) * growth).abs().max_element() < 1e-3, "{n}: grown to {}", half(&zone));
+        // Room for the slab, and a grid at least as tall as it in cells of 2r.
+        let config = config_for_release(SimConfig::default(), &zone, n as u32);
+        assert!(u64::from(config.capacity) >= laid && config.grid_dims.y as f32 * 2.0 * zone.radius >= zone.depth, "{n}: {config:?}");
         if growth < 3.0 {
             assert!((zone.depth - slab.depth).abs() < 0.1 * slab.depth, "{n}: the wider slab keeps about its depth, {}", zone.depth);
         } else {

@@ -1,6 +1,8 @@
 //! Release slabs sized by a particle count: the scenes' `--particles`, so that a benchmark names
 //! how many particles it runs rather than how deep the snow lies.
 
+use bevy::math::UVec3;
+use bevy_avalanche::sim::SimConfig;
 use bevy_avalanche::sim::spawn::{ReleaseError, ReleaseShape, ReleaseZone, release_particles};
 use bevy_avalanche::terrain::TerrainPlanes;
 
@@ -52,4 +54,13 @@ pub fn zone_for_particles(zone: &ReleaseZone, particles: u64, max_growth: f32, p
     }
     sized.depth = best.1;
     sized
+}
+
+/// `config` with room for a release of `particles` (a quarter more and 1,024, at least
+/// `config.capacity`) and its wrapped grid as tall as `zone`'s slab (in cells of 2r, a power of
+/// two, at least `config.grid_dims.y`), so the slab does not fold onto itself in height.
+pub fn config_for_release(config: SimConfig, zone: &ReleaseZone, particles: u32) -> SimConfig {
+    let tall = ((zone.depth / (2.0 * zone.radius)).ceil() as u32).next_power_of_two().max(config.grid_dims.y);
+    let capacity = particles.saturating_add(particles / 4 + 1024).max(config.capacity);
+    SimConfig { capacity, grid_dims: UVec3 { y: tall, ..config.grid_dims }, ..config }
 }
